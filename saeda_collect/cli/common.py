@@ -1,0 +1,27 @@
+"""What every command group shares: the app factory and one-line errors."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+from typer.core import TyperGroup
+
+from saeda_collect.errors import SaedaError
+
+EXIT_ERROR = 2
+
+
+class SaedaGroup(TyperGroup):
+    """Turns any SaedaError into one line on stderr and a non-zero exit."""
+
+    def invoke(self, ctx: Any) -> Any:
+        try:
+            return super().invoke(ctx)
+        except SaedaError as err:
+            typer.echo(f"error: {err}", err=True)
+            raise typer.Exit(code=EXIT_ERROR) from None
+
+
+def make_app(help_text: str) -> typer.Typer:
+    return typer.Typer(help=help_text, cls=SaedaGroup, no_args_is_help=True, pretty_exceptions_enable=False)

@@ -1,0 +1,5 @@
+"""`saeda label ...`: placeholder until its issue lands."""
+
+from saeda_collect.cli.common import make_app
+
+app = make_app("label commands")

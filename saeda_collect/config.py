@@ -1,0 +1,126 @@
+"""Rig TOML -> validated dataclasses.
+
+The rig file is validated against `schemas/rig.schema.json`; an error names the
+file, the field and what was expected. `simulated_rig()` is the embedded default
+used by `saeda capture --simulate` and `saeda demo`.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from saeda_collect.errors import ConfigError, SchemaError
+from saeda_collect.validation import validate
+
+HPS3D_SHAPE = (60, 160)  # rows x columns of the HPS-3D160 depth frame
+
+# The arena of design.md's example rig: R 10-200 cm, theta +-15 deg, phi +-45 deg.
+DEFAULT_ARENA = {"r": [10.0, 200.0, 2.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """One sensor of the rig. `options` keeps every driver-specific TOML field."""
+
+    name: str
+    driver: str
+    fps: float
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def modality(self) -> str:
+        return self.options.get("modality", self.name)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self.options.get(key, default)
+
+    def frame_shape(self) -> tuple[int, ...]:
+        """Shape of one frame as the driver delivers it."""
+        if "shape" in self.options:
+            return tuple(self.options["shape"])
+        if self.driver == "hps3d" or self.modality == "lidar":
+            return HPS3D_SHAPE
+        return arena_shape(self.get("arena", DEFAULT_ARENA), self.get("profile", "sensor"), self.get("image", "slice"))
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    name: str
+    sensors: dict[str, SensorConfig]
+    source: str = "<embedded>"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The rig as it would be written in TOML (stored in session attributes)."""
+        return {
+            "name": self.name,
+            "sensors": {n: {"driver": s.driver, "fps": s.fps, **s.options} for n, s in self.sensors.items()},
+        }
+
+
+def bins(axis: list[float]) -> int:
+    """Walabot bins per arena axis: (max - min) / res + 1."""
+    lo, hi, res = axis
+    return int(round((hi - lo) / res)) + 1
+
+
+def arena_shape(arena: dict[str, list[float]], profile: str, image: str) -> tuple[int, ...]:
+    """Raw image shape the Walabot SDK returns for this arena.
+
+    Sensor profiles: a slice is [Phi][R], a 3-D image [Theta][Phi][R];
+    short-range imaging uses X/Y/Z the same way.
+    """
+    if profile == "short_range_imaging":
+        axes = ("x", "y", "z")
+    else:
+        axes = ("theta", "phi", "r")
+    try:
+        full = tuple(bins(arena[a]) for a in axes)
+    except KeyError as missing:
+        raise ConfigError(f"arena: field {missing.args[0]} is required for profile {profile!r}") from None
+    return full if image == "3d" else full[1:]
+
+
+def rig_from_dict(data: dict[str, Any], source: str) -> RigConfig:
+    try:
+        validate(data, "rig", source)
+    except SchemaError as err:
+        raise ConfigError(str(err)) from None
+    sensors = {
+        name: SensorConfig(
+            name=name,
+            driver=spec["driver"],
+            fps=float(spec["fps"]),
+            options={k: v for k, v in spec.items() if k not in ("driver", "fps")},
+        )
+        for name, spec in data["sensors"].items()
+    }
+    return RigConfig(name=data["name"], sensors=sensors, source=source)
+
+
+def load_rig(path: str | Path) -> RigConfig:
+    """Read and validate a rig TOML file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: rig file not found") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    return rig_from_dict(data, str(path))
+
+
+def simulated_rig(seed: int = 0) -> RigConfig:
+    """The embedded default rig: the design's radar and lidar, both simulated."""
+    return rig_from_dict(
+        {
+            "name": "simulated-rig",
+            "sensors": {
+                "radar": {"driver": "simulated", "fps": 8, "profile": "sensor", "arena": DEFAULT_ARENA, "seed": seed},
+                "lidar": {"driver": "simulated", "fps": 17, "seed": seed + 1},
+            },
+        },
+        "<simulated rig>",
+    )

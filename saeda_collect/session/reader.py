@@ -1,0 +1,101 @@
+"""Read a session folder: attributes, per-sensor frames, stamps and counters.
+
+Frames stay on disk as a zarr array (read a slice to load it); stamps and
+counters are small and are loaded as numpy. Time in seconds is counted from the
+session's start (`clock.start_monotonic_ns`), the same seconds the Rerun
+timeline shows and `saeda label` takes.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+
+from saeda_collect.errors import SessionError
+from saeda_collect.session import layout
+from saeda_collect.validation import check_schema_version, validate
+
+
+class Session:
+    """An open session (read only). `Session(path)` validates its attributes."""
+
+    def __init__(self, path: str | Path, *, validate_attrs: bool = True) -> None:
+        self.path = Path(path)
+        if not (self.path / "zarr.json").is_file():
+            raise SessionError(f"{self.path}: not a session folder (no zarr.json)")
+        self.root = zarr.open_group(zarr.storage.LocalStore(self.path, read_only=True), mode="r")
+        self.attrs: dict[str, Any] = dict(self.root.attrs)
+        if self.attrs.get("schema") != layout.SCHEMA_ID:
+            raise SessionError(f"{self.path}: attribute schema is {self.attrs.get('schema')!r}, expected {layout.SCHEMA_ID!r}")
+        check_schema_version("session", self.attrs.get("schema_version", "0"), str(self.path))
+        if validate_attrs:
+            validate(self.attrs, "session", str(self.path))
+
+    @property
+    def session_id(self) -> str:
+        return self.attrs["session_id"]
+
+    @property
+    def status(self) -> str:
+        return self.attrs["status"]
+
+    @property
+    def task(self) -> str:
+        return self.attrs["task"]
+
+    @property
+    def label(self) -> str:
+        return self.attrs["label"]
+
+    @property
+    def sensors(self) -> list[str]:
+        return sorted(self.attrs["sensors"])
+
+    @property
+    def start_ns(self) -> int:
+        return int(self.attrs["clock"]["start_monotonic_ns"])
+
+    def info(self, sensor: str) -> dict[str, Any]:
+        return self.attrs["sensors"][sensor]
+
+    def fps(self, sensor: str) -> float:
+        return float(self.info(sensor)["fps"])
+
+    def frames(self, sensor: str) -> zarr.Array:
+        """The (N, *shape) frame array, lazily read from disk."""
+        return self._array(sensor, layout.FRAMES)
+
+    @cached_property
+    def _stamps(self) -> dict[str, np.ndarray]:
+        return {s: self._array(s, layout.STAMPS)[:] for s in self.sensors}
+
+    def stamps_ns(self, sensor: str) -> np.ndarray:
+        return self._stamps[sensor]
+
+    def seconds(self, sensor: str) -> np.ndarray:
+        """Frame arrival times in seconds from the session's start."""
+        return (self._stamps[sensor] - self.start_ns) / 1e9
+
+    def counter(self, sensor: str) -> np.ndarray:
+        return self._array(sensor, layout.COUNTER)[:]
+
+    def n_frames(self, sensor: str) -> int:
+        return self._array(sensor, layout.STAMPS).shape[0]
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        return self.attrs["stats"]
+
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        return self.attrs["events"]
+
+    def _array(self, sensor: str, name: str) -> zarr.Array:
+        try:
+            return self.root[f"{sensor}/{name}"]
+        except KeyError:
+            raise SessionError(f"{self.path}: sensor {sensor!r} has no array {name!r}") from None

@@ -1,0 +1,48 @@
+"""JSON Schema validation of every document this toolkit writes or reads.
+
+Schemas live in `schemas/` (shipped as the package `saeda_collect.schemas`).
+Each carries `x-schema-version` "MAJOR.MINOR"; a document written by a newer
+major version is refused with the saeda version that reads it.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from importlib import resources
+from typing import Any
+
+import jsonschema
+
+from saeda_collect.errors import SchemaError
+
+
+@cache
+def load_schema(name: str) -> dict[str, Any]:
+    """The schema `schemas/<name>.schema.json` as a dict."""
+    text = resources.files("saeda_collect").joinpath("schemas", f"{name}.schema.json").read_text()
+    return json.loads(text)
+
+
+def schema_version(name: str) -> str:
+    return load_schema(name)["x-schema-version"]
+
+
+def check_schema_version(name: str, found: str, source: str) -> None:
+    """Refuse a document whose major schema version is newer than this package reads."""
+    ours = int(schema_version(name).split(".")[0])
+    theirs = int(str(found).split(".")[0])
+    if theirs > ours:
+        raise SchemaError(
+            f"{source}: {name} schema version {found} is newer than this saeda reads "
+            f"({schema_version(name)}); upgrade saeda to a release that reads {name} schema {theirs}.x"
+        )
+
+
+def validate(document: Any, name: str, source: str) -> None:
+    """Validate `document` against schema `name`; SchemaError names `source` and the field."""
+    validator = jsonschema.Draft202012Validator(load_schema(name))
+    error = jsonschema.exceptions.best_match(validator.iter_errors(document))
+    if error is not None:
+        field = "/".join(str(p) for p in error.absolute_path) or "(top level)"
+        raise SchemaError(f"{source}: field {field}: {error.message}")

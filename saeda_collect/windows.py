@@ -1,0 +1,104 @@
+"""Fixed-length windows over a session, on the host clock.
+
+A window is an index range per sensor, never a copy of frames. Windows cover
+the span that every sensor covers; a window whose coverage (frames present /
+frames expected at the nominal rate) is below `min_coverage` for any sensor, or
+that overlaps a recorded gap, is kept but marked low quality.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from saeda_collect.errors import ConfigError
+from saeda_collect.session.reader import Session
+
+DEFAULT_LENGTH_S = 5.0
+DEFAULT_STRIDE_S = 3.0  # 40% overlap, as in the paper
+DEFAULT_MIN_COVERAGE = 0.9
+
+
+@dataclass(frozen=True)
+class WindowParams:
+    length_s: float = DEFAULT_LENGTH_S
+    stride_s: float = DEFAULT_STRIDE_S
+    min_coverage: float = DEFAULT_MIN_COVERAGE
+
+    def __post_init__(self) -> None:
+        if self.length_s <= 0 or self.stride_s <= 0:
+            raise ConfigError(f"window length {self.length_s} s and stride {self.stride_s} s must both be > 0")
+        if not 0 <= self.min_coverage <= 1:
+            raise ConfigError(f"min_coverage {self.min_coverage} must be within [0, 1]")
+
+
+@dataclass(frozen=True)
+class SensorSpan:
+    """Frames [start, stop) of one sensor inside a window."""
+
+    start: int
+    stop: int
+    coverage: float
+
+
+@dataclass(frozen=True)
+class Window:
+    id: int
+    start_s: float  # seconds from session start
+    end_s: float
+    spans: dict[str, SensorSpan]
+    low_quality: bool
+    reasons: tuple[str, ...]
+
+
+def common_span(session: Session) -> tuple[float, float]:
+    """[start, end] seconds that every sensor covers; (0, 0) if a sensor has no frames."""
+    starts, ends = [], []
+    for sensor in session.sensors:
+        t = session.seconds(sensor)
+        if t.size == 0:
+            return 0.0, 0.0
+        starts.append(t[0])
+        ends.append(t[-1])
+    return float(max(starts)), float(min(ends))
+
+
+def _gaps(session: Session, sensor: str) -> list[tuple[float, float]]:
+    return [(g["start_s"], g["end_s"]) for g in session.stats.get(sensor, {}).get("gaps", [])]
+
+
+def compute_windows(session: Session, params: WindowParams = WindowParams()) -> list[Window]:
+    """Every window of the session, in time order, ids 0, 1, 2, ..."""
+    first, last = common_span(session)
+    n = int(np.floor((last - first - params.length_s) / params.stride_s + 1e-9)) + 1 if last - first >= params.length_s else 0
+    starts = first + params.stride_s * np.arange(max(n, 0))
+    seconds = {s: session.seconds(s) for s in session.sensors}
+    windows = []
+    for i, start in enumerate(starts):
+        end = start + params.length_s
+        spans, reasons = {}, []
+        for sensor, t in seconds.items():
+            lo, hi = np.searchsorted(t, [start, end], side="left")
+            coverage = (hi - lo) / (params.length_s * session.fps(sensor))
+            spans[sensor] = SensorSpan(int(lo), int(hi), round(float(coverage), 4))
+            if coverage < params.min_coverage:
+                reasons.append(f"{sensor} coverage {coverage:.2f} < {params.min_coverage}")
+            if any(g0 < end and g1 > start for g0, g1 in _gaps(session, sensor)):
+                reasons.append(f"{sensor} gap")
+        windows.append(Window(i, round(float(start), 6), round(float(end), 6), spans, bool(reasons), tuple(reasons)))
+    return windows
+
+
+def windows_frame(windows: list[Window]) -> pd.DataFrame:
+    """One row per window: id, start_s, end_s, low_quality, reasons, and per sensor start/stop/coverage."""
+    rows = []
+    for w in windows:
+        row = {"window": w.id, "start_s": w.start_s, "end_s": w.end_s, "low_quality": w.low_quality, "reasons": "; ".join(w.reasons)}
+        for sensor, span in w.spans.items():
+            row[f"{sensor}_start"] = span.start
+            row[f"{sensor}_stop"] = span.stop
+            row[f"{sensor}_coverage"] = span.coverage
+        rows.append(row)
+    return pd.DataFrame(rows)
