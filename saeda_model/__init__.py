@@ -1,0 +1,1 @@
+"""saeda_model: the trainer side of saeda (SAEDA and its baselines)."""
