@@ -9,6 +9,7 @@ that overlaps a recorded gap, is kept but marked low quality.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -32,6 +33,13 @@ class WindowParams:
             raise ConfigError(f"window length {self.length_s} s and stride {self.stride_s} s must both be > 0")
         if not 0 <= self.min_coverage <= 1:
             raise ConfigError(f"min_coverage {self.min_coverage} must be within [0, 1]")
+
+    def to_dict(self) -> dict[str, float]:
+        return {"length_s": self.length_s, "stride_s": self.stride_s, "min_coverage": self.min_coverage}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> WindowParams:
+        return cls(float(d["length_s"]), float(d["stride_s"]), float(d["min_coverage"]))
 
 
 @dataclass(frozen=True)
