@@ -8,7 +8,7 @@ that overlaps a recorded gap, is kept but marked low quality.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -60,6 +60,12 @@ class Window:
     low_quality: bool
     reasons: tuple[str, ...]
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: id, start_s, end_s, low_quality, reasons, spans {sensor: {start, stop, coverage}}."""
+        d = asdict(self)
+        d["reasons"] = list(self.reasons)
+        return d
+
 
 def common_span(session: Session) -> tuple[float, float]:
     """[start, end] seconds that every sensor covers; (0, 0) if a sensor has no frames."""
@@ -77,30 +83,66 @@ def _gaps(session: Session, sensor: str) -> list[tuple[float, float]]:
     return [(g["start_s"], g["end_s"]) for g in session.stats.get(sensor, {}).get("gaps", [])]
 
 
+def window_starts(first: float, last: float, params: WindowParams) -> np.ndarray:
+    """Start seconds of every whole window inside [first, last]; empty when the span is too short."""
+    if last - first < params.length_s:
+        return np.zeros(0)
+    # The epsilon keeps a window that ends exactly on `last` despite float rounding.
+    n = int(np.floor((last - first - params.length_s) / params.stride_s + 1e-9)) + 1
+    return first + params.stride_s * np.arange(n)
+
+
 def compute_windows(session: Session, params: WindowParams = WindowParams()) -> list[Window]:
-    """Every window of the session, in time order, ids 0, 1, 2, ..."""
-    first, last = common_span(session)
-    n = int(np.floor((last - first - params.length_s) / params.stride_s + 1e-9)) + 1 if last - first >= params.length_s else 0
-    starts = first + params.stride_s * np.arange(max(n, 0))
+    """Every window of the session, in time order, ids 0, 1, 2, ...
+
+    Per sensor a window holds the frames that arrived in [start, end) and their
+    coverage: frames present / (length_s * nominal fps). A window is low quality
+    (kept, with reasons) where any sensor's coverage is below `min_coverage` or a
+    recorded gap (session.stats[sensor]["gaps"]) overlaps it.
+    """
     seconds = {s: session.seconds(s) for s in session.sensors}
+    fps = {s: session.fps(s) for s in session.sensors}
+    gaps = {s: _gaps(session, s) for s in session.sensors}
     windows = []
-    for i, start in enumerate(starts):
+    for i, start in enumerate(window_starts(*common_span(session), params)):
         end = start + params.length_s
         spans, reasons = {}, []
         for sensor, t in seconds.items():
-            lo, hi = np.searchsorted(t, [start, end], side="left")
-            coverage = (hi - lo) / (params.length_s * session.fps(sensor))
-            spans[sensor] = SensorSpan(int(lo), int(hi), round(float(coverage), 4))
-            if coverage < params.min_coverage:
-                reasons.append(f"{sensor} coverage {coverage:.2f} < {params.min_coverage}")
-            if any(g0 < end and g1 > start for g0, g1 in _gaps(session, sensor)):
-                reasons.append(f"{sensor} gap")
+            spans[sensor] = _span(t, start, end, params.length_s * fps[sensor])
+            reasons += _problems(sensor, spans[sensor], gaps[sensor], start, end, params.min_coverage)
         windows.append(Window(i, round(float(start), 6), round(float(end), 6), spans, bool(reasons), tuple(reasons)))
     return windows
 
 
+def _span(t: np.ndarray, start: float, end: float, expected: float) -> SensorSpan:
+    lo, hi = np.searchsorted(t, [start, end], side="left")
+    return SensorSpan(int(lo), int(hi), round(float((hi - lo) / expected), 4))
+
+
+def _problems(
+    sensor: str, span: SensorSpan, gaps: list[tuple[float, float]], start: float, end: float, min_coverage: float
+) -> list[str]:
+    problems = []
+    if span.coverage < min_coverage:
+        problems.append(f"{sensor} coverage {span.coverage:.2f} < {min_coverage}")
+    problems += [f"{sensor} gap {g0:.2f}..{g1:.2f} s" for g0, g1 in gaps if g0 < end and g1 > start]
+    return problems
+
+
+def training_windows(windows: list[Window], *, include_low_quality: bool = False) -> list[Window]:
+    """The windows a model trains on: low-quality ones are left out unless asked for."""
+    return [w for w in windows if include_low_quality or not w.low_quality]
+
+
+def window_at(windows: list[Window], t_s: float) -> Window | None:
+    """The window under time `t_s` (seconds from session start): of the windows holding it
+    (they overlap), the one whose middle is nearest; None where no window holds it."""
+    holding = [w for w in windows if w.start_s <= t_s < w.end_s]
+    return min(holding, key=lambda w: abs((w.start_s + w.end_s) / 2 - t_s), default=None)
+
+
 def windows_frame(windows: list[Window]) -> pd.DataFrame:
-    """One row per window: id, start_s, end_s, low_quality, reasons, and per sensor start/stop/coverage."""
+    """One row per window: window, start_s, end_s, low_quality, reasons, and per sensor start/stop/coverage."""
     rows = []
     for w in windows:
         row = {"window": w.id, "start_s": w.start_s, "end_s": w.end_s, "low_quality": w.low_quality, "reasons": "; ".join(w.reasons)}
@@ -109,4 +151,4 @@ def windows_frame(windows: list[Window]) -> pd.DataFrame:
             row[f"{sensor}_stop"] = span.stop
             row[f"{sensor}_coverage"] = span.coverage
         rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=None if rows else ["window", "start_s", "end_s", "low_quality", "reasons"])
