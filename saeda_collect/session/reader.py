@@ -94,6 +94,10 @@ class Session:
     def events(self) -> list[dict[str, Any]]:
         return self.attrs["events"]
 
+    def array(self, sensor: str, name: str) -> zarr.Array:
+        """Any of the sensor's arrays by layout name (frames, stamps_ns, counter)."""
+        return self._array(sensor, name)
+
     def _array(self, sensor: str, name: str) -> zarr.Array:
         try:
             return self.root[f"{sensor}/{name}"]

@@ -2,8 +2,16 @@
 
 A single writer owns every array (Zarr loses data when two writers share a
 chunk). Each flush first grows the arrays, then writes the chunk, so a process
-killed at any instant leaves every chunk either whole or absent, and at most the
+killed at any instant leaves every chunk either whole or absent (zarr's local
+store writes each file to a temporary name and renames it), and at most the
 buffered second per sensor is lost; `saeda session repair` trims the rest.
+
+Empty chunks are written too (zarr skips all-fill-value chunks by default), so a
+chunk file on disk is the proof that its frames were stored.
+
+A failed chunk write (ENOSPC, say) shrinks the arrays back to the frames stored
+before it and raises `ChunkWriteError`; the writer then accepts no more frames,
+and `close()` still writes the final attributes.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ import zarr
 from saeda_collect import __version__
 from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Frame, SensorInfo
+from saeda_collect.errors import DiskError
 from saeda_collect.session import layout
 from saeda_collect.validation import schema_version, validate
 
@@ -33,6 +42,14 @@ class _Buffer:
     frames: list[np.ndarray] = field(default_factory=list)
     stamps: list[int] = field(default_factory=list)
     counters: list[int] = field(default_factory=list)
+
+
+class ChunkWriteError(DiskError):
+    """A chunk could not be written; `errno` is the OS error's (ENOSPC when the disk is full)."""
+
+
+# Every array is created with these, so a chunk on disk proves its frames were written.
+ARRAY_CONFIG = {"write_empty_chunks": True}
 
 
 def new_session_id(task: str, label: str, now: datetime) -> str:
@@ -82,23 +99,33 @@ class SessionWriter:
         self.root = zarr.open_group(self.path, mode="w-", attributes=copy.deepcopy(self.attrs))
         self._buffers: dict[str, _Buffer] = {}
         self._arrays: dict[str, dict[str, zarr.Array]] = {}
+        self.bytes_written = 0  # raw (uncompressed) bytes of frames, stamps and counters stored
+        self.failed: OSError | None = None
         for name, info in sensors.items():
             self._create_sensor(name, info)
 
     def _create_sensor(self, name: str, info: SensorInfo) -> None:
         chunk_len = layout.chunk_length(info.fps)
         group = self.root.create_group(name, attributes={"info": info.to_dict()})
+
+        def make(key: str, shape: tuple[int, ...], dtype: str) -> zarr.Array:
+            return group.create_array(key, shape=(0, *shape), chunks=(chunk_len, *shape), dtype=dtype, config=ARRAY_CONFIG)
+
         self._arrays[name] = {
-            layout.FRAMES: group.create_array(
-                layout.FRAMES, shape=(0, *info.shape), chunks=(chunk_len, *info.shape), dtype=info.dtype
-            ),
-            layout.STAMPS: group.create_array(layout.STAMPS, shape=(0,), chunks=(chunk_len,), dtype="int64"),
-            layout.COUNTER: group.create_array(layout.COUNTER, shape=(0,), chunks=(chunk_len,), dtype="int64"),
+            layout.FRAMES: make(layout.FRAMES, tuple(info.shape), info.dtype),
+            layout.STAMPS: make(layout.STAMPS, (), "int64"),
+            layout.COUNTER: make(layout.COUNTER, (), "int64"),
         }
         self._buffers[name] = _Buffer(chunk_len)
 
     def add(self, sensor: str, frame: Frame) -> None:
-        """Buffer one frame; a full second of frames is written as one chunk."""
+        """Buffer one frame; a full second of frames is written as one chunk.
+
+        Raises ChunkWriteError when that chunk cannot be written (and on every
+        later call: a writer whose disk failed stores nothing more).
+        """
+        if self.failed is not None:
+            raise ChunkWriteError(f"{self.path}: writing stopped after an earlier error: {self.failed}")
         buf = self._buffers[sensor]
         buf.frames.append(frame.data)
         buf.stamps.append(frame.stamp_ns)
@@ -118,14 +145,29 @@ class SessionWriter:
             layout.STAMPS: np.asarray(buf.stamps, dtype=np.int64),
             layout.COUNTER: np.asarray(buf.counters, dtype=np.int64),
         }
-        for key, array in arrays.items():
-            array.resize((stop, *array.shape[1:]))
-        for key, array in arrays.items():
-            array[start:stop] = columns[key]
+        try:
+            for key, array in arrays.items():
+                array.resize((stop, *array.shape[1:]))
+            for key, array in arrays.items():
+                array[start:stop] = columns[key]
+        except OSError as err:
+            self._fail(sensor, start, err)
+        finally:
+            buf.frames.clear()
+            buf.stamps.clear()
+            buf.counters.clear()
         self.attrs["stats"][sensor]["frames"] = stop
-        buf.frames.clear()
-        buf.stamps.clear()
-        buf.counters.clear()
+        self.bytes_written += sum(c.nbytes for c in columns.values())
+
+    def _fail(self, sensor: str, stored: int, err: OSError) -> None:
+        """Shrink the sensor's arrays back to the frames stored before `err`, then raise."""
+        self.failed = err
+        try:
+            for array in self._arrays[sensor].values():
+                array.resize((stored, *array.shape[1:]))
+        except OSError:
+            pass  # metadata can't be written either: `saeda session repair` trims it later
+        raise ChunkWriteError(f"{self.path}: could not write {sensor} frames from {stored}: {err}") from err
 
     def frames_written(self, sensor: str) -> int:
         return self._arrays[sensor][layout.STAMPS].shape[0]
@@ -137,16 +179,38 @@ class SessionWriter:
         """Record something that happened (gap, unplug, reconnect, disk_full, ...)."""
         self.attrs["events"].append({"sensor": sensor, "kind": kind, "t_s": t_s, "detail": detail, **extra})
 
+    def checkpoint(self) -> None:
+        """Store the attributes as they are now (status stays "recording").
+
+        A killed session keeps the stats and events of its last checkpoint.
+        """
+        self._put_attrs()
+
     def close(self, status: str = layout.STATUS_COMPLETE) -> Path:
-        """Write what is buffered and the final attributes; returns the session path."""
+        """Write what is buffered and the final attributes; returns the session path.
+
+        After a failed chunk write the buffered frames are discarded (the disk
+        refused them) and only the attributes are written.
+        """
         for sensor in self._buffers:
-            self._flush(sensor)
+            if self.failed is not None:
+                break
+            try:
+                self._flush(sensor)
+            except ChunkWriteError:
+                pass  # recorded in self.failed; the frames stored so far stay valid
         self.attrs["status"] = status
         self.attrs["clock"]["stop_monotonic_ns"] = time.monotonic_ns()
+        try:
+            self._put_attrs()
+        except OSError as err:
+            raise DiskError(f"{self.path}: could not write the final attributes ({err}); free space, then run `saeda session repair {self.path}`") from err
+        return self.path
+
+    def _put_attrs(self) -> None:
         validate(self.attrs, "session", str(self.path))
         # zarr keeps the dict it is given and clears it on the next put: hand it a copy.
         self.root.attrs.put(copy.deepcopy(self.attrs))
-        return self.path
 
 
 def empty_stats() -> dict[str, Any]:

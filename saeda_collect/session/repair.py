@@ -1,0 +1,117 @@
+"""Turn a killed session (status "recording") into a valid one (status "repaired").
+
+The writer grows each array before it writes the chunk, and every file lands
+whole or not at all (zarr's local store renames a temporary file into place), so
+after a kill the arrays may claim more frames than their chunks hold, and the
+three arrays of a sensor may hold different numbers of chunks. Repair keeps, per
+sensor, the leading run of chunks present in all of frames, stamps and counter,
+shrinks the arrays to exactly those frames, recounts the stats, and records how
+many claimed frames it trimmed. Frames still buffered in memory at the kill
+(at most one chunk, one second, per sensor) were never on disk and cannot come back.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+
+import zarr
+
+from saeda_collect.errors import SessionError
+from saeda_collect.session import layout
+from saeda_collect.validation import validate
+
+
+@dataclass(frozen=True)
+class SensorRepair:
+    sensor: str
+    kept: int  # frames kept
+    trimmed: int  # frames the arrays claimed but whose chunks were incomplete
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    path: Path
+    status_before: str
+    sensors: tuple[SensorRepair, ...]
+
+    @property
+    def repaired(self) -> bool:
+        return self.status_before == layout.STATUS_RECORDING
+
+
+def chunk_file(array: zarr.Array, array_dir: Path, index: int) -> Path:
+    """The file that holds chunk `index` (along time) of `array`."""
+    coords = (index,) + (0,) * (array.ndim - 1)
+    return array_dir / array.metadata.encode_chunk_key(coords)
+
+
+def chunks_on_disk(array: zarr.Array, array_dir: Path) -> int:
+    """How many chunks, from the first, are present without a hole."""
+    n = 0
+    while chunk_file(array, array_dir, n).is_file():
+        n += 1
+    return n
+
+
+def _remove_partial_files(path: Path) -> int:
+    """Temporary files a kill left behind mid-write (never renamed into place)."""
+    partial = list(path.rglob("*.partial"))
+    for file in partial:
+        file.unlink()
+    return len(partial)
+
+
+def _repair_sensor(root: zarr.Group, path: Path, sensor: str) -> SensorRepair:
+    try:
+        arrays = {name: root[f"{sensor}/{name}"] for name in layout.ARRAYS}
+    except KeyError as missing:
+        raise SessionError(f"{path}: sensor {sensor!r} has no array {missing.args[0]!r}; the session cannot be repaired") from None
+    chunk_len = arrays[layout.STAMPS].chunks[0]
+    claimed = max(a.shape[0] for a in arrays.values())
+    whole = min(chunks_on_disk(a, path / sensor / name) for name, a in arrays.items())
+    # A last chunk shorter than chunk_len is whole when every array's shape ends inside it.
+    kept = min(whole * chunk_len, *(a.shape[0] for a in arrays.values()))
+    for array in arrays.values():
+        if array.shape[0] != kept:
+            array.resize((kept, *array.shape[1:]))
+    return SensorRepair(sensor, kept, claimed - kept)
+
+
+def _last_stamp(root: zarr.Group, sensors: list[str]) -> int | None:
+    last = [int(root[f"{s}/{layout.STAMPS}"][-1]) for s in sensors if root[f"{s}/{layout.STAMPS}"].shape[0]]
+    return max(last) if last else None
+
+
+def repair(path: str | Path) -> RepairReport:
+    """Repair a session left in status "recording"; a finished session is left untouched."""
+    path = Path(path)
+    if not (path / "zarr.json").is_file():
+        raise SessionError(f"{path}: not a session folder (no zarr.json)")
+    root = zarr.open_group(zarr.storage.LocalStore(path), mode="r+")
+    attrs = copy.deepcopy(dict(root.attrs))
+    if attrs.get("schema") != layout.SCHEMA_ID:
+        raise SessionError(f"{path}: attribute schema is {attrs.get('schema')!r}, expected {layout.SCHEMA_ID!r}")
+    status = attrs.get("status")
+    if status != layout.STATUS_RECORDING:
+        return RepairReport(path, status, ())
+    _remove_partial_files(path)
+    sensors = sorted(attrs["sensors"])
+    done = tuple(_repair_sensor(root, path, s) for s in sensors)
+    end_s = None
+    last = _last_stamp(root, sensors)
+    if last is not None:
+        attrs["clock"]["stop_monotonic_ns"] = last
+        end_s = (last - attrs["clock"]["start_monotonic_ns"]) / 1e9
+    for fix in done:
+        attrs["stats"][fix.sensor]["frames"] = fix.kept
+        attrs["events"].append({
+            "sensor": fix.sensor, "kind": "repaired", "t_s": end_s or 0.0, "trimmed": fix.trimmed, "kept": fix.kept,
+            "detail": f"kept {fix.kept} frames, trimmed {fix.trimmed} claimed frames whose chunks were incomplete; "
+                      "frames buffered in memory at the kill (at most 1 s) are lost",
+        })
+    attrs["status"] = layout.STATUS_REPAIRED
+    validate(attrs, "session", str(path))
+    root.attrs.put(attrs)
+    return RepairReport(path, status, done)

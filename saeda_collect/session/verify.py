@@ -1,0 +1,87 @@
+"""Check a session for everything a later stage relies on; return the problems found.
+
+A problem is one line naming the sensor, array or field. An empty list means
+the session is finished (complete or repaired), its arrays agree with each other
+and with the attributes, every chunk within each array's shape is on disk
+(zarr would silently read a missing chunk as zeros), and stamps strictly increase.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from saeda_collect.errors import SaedaError
+from saeda_collect.session import layout
+from saeda_collect.session.reader import Session
+from saeda_collect.session.repair import chunks_on_disk
+
+FINISHED = (layout.STATUS_COMPLETE, layout.STATUS_REPAIRED)
+
+
+def _check_arrays(session: Session, sensor: str) -> list[str]:
+    info = session.info(sensor)
+    frames = session.frames(sensor)
+    n = frames.shape[0]
+    problems = []
+    if list(frames.shape[1:]) != list(info["shape"]):
+        problems.append(f"{sensor}/frames: frame shape {list(frames.shape[1:])} != sensor info shape {info['shape']}")
+    if str(frames.dtype) != info["dtype"]:
+        problems.append(f"{sensor}/frames: dtype {frames.dtype} != sensor info dtype {info['dtype']}")
+    for name in (layout.STAMPS, layout.COUNTER):
+        array = session.array(sensor, name)
+        if str(array.dtype) != "int64":
+            problems.append(f"{sensor}/{name}: dtype {array.dtype}, expected int64")
+        if array.shape[0] != n:
+            problems.append(f"{sensor}/{name}: {array.shape[0]} entries but frames has {n}")
+    for name in layout.ARRAYS:
+        array = session.array(sensor, name)
+        need = -(-array.shape[0] // array.chunks[0])
+        have = chunks_on_disk(array, session.path / sensor / name)
+        if have < need:
+            problems.append(f"{sensor}/{name}: chunk {have} of {need} missing on disk; run `saeda session repair`")
+    return problems
+
+
+def _check_stamps(session: Session, sensor: str) -> list[str]:
+    stamps = session.stamps_ns(sensor)
+    problems = []
+    steps = np.diff(stamps)
+    if np.any(steps <= 0):
+        first = int(np.argmax(steps <= 0)) + 1
+        problems.append(f"{sensor}/stamps_ns: not strictly increasing at frame {first}")
+    if stamps.size and stamps[0] < session.start_ns:
+        problems.append(f"{sensor}/stamps_ns: first stamp is before the session's clock.start_monotonic_ns")
+    stop = session.attrs["clock"].get("stop_monotonic_ns")
+    if stop is not None and stamps.size and stamps[-1] > stop:
+        problems.append(f"{sensor}/stamps_ns: last stamp is after clock.stop_monotonic_ns")
+    return problems
+
+
+def _check_stats(session: Session, sensor: str) -> list[str]:
+    stats = session.stats.get(sensor)
+    if stats is None:
+        return [f"stats: no entry for sensor {sensor!r}"]
+    problems = []
+    if stats["frames"] != session.n_frames(sensor):
+        problems.append(f"stats.{sensor}.frames is {stats['frames']} but the arrays hold {session.n_frames(sensor)}")
+    problems += [f"stats.{sensor}.gaps: gap ends ({g['end_s']}) before it starts ({g['start_s']})" for g in stats["gaps"] if g["end_s"] < g["start_s"]]
+    return problems
+
+
+def verify(path: str | Path) -> list[str]:
+    """Every problem found in the session at `path` (empty when it is sound)."""
+    try:
+        session = Session(path)
+    except SaedaError as err:
+        return [str(err)]
+    problems = []
+    if session.status not in FINISHED:
+        problems.append(f"status is {session.status!r}, expected one of {FINISHED}; run `saeda session repair {session.path}`")
+    for sensor in session.sensors:
+        try:
+            problems += _check_arrays(session, sensor) + _check_stamps(session, sensor) + _check_stats(session, sensor)
+        except SaedaError as err:
+            problems.append(str(err))
+    return problems
