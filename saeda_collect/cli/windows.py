@@ -1,7 +1,74 @@
-"""`saeda session windows PATH`: placeholder until the curation issue lands."""
+"""`saeda session windows PATH`: the windows of a session, their quality and current label."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from typing import Any, Optional
 
 import typer
+
+from saeda_collect.labels import load_session_labels
+from saeda_collect.labels.model import LabelState
+from saeda_collect.session.reader import Session
+from saeda_collect.windows import Window, WindowParams, compute_windows
+
+UNKNOWN_LABEL = "?"
 
 
 def register(session_app: typer.Typer) -> None:
     """Add the `windows` command to the `session` group."""
+    session_app.command("windows")(windows_command)
+
+
+def windows_command(
+    path: str = typer.Argument(..., help="session folder"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON instead of a table"),
+    length: Optional[float] = typer.Option(None, "--length", help="window length in seconds (default: the labels' windowing, 5)"),
+    stride: Optional[float] = typer.Option(None, "--stride", help="stride in seconds (default: the labels' windowing, 3)"),
+    min_coverage: Optional[float] = typer.Option(None, "--min-coverage", help="coverage below this marks a window low quality (default 0.9)"),
+) -> None:
+    """List id, start/end seconds from session start, coverage per sensor, quality and label."""
+    session = Session(path)
+    state = load_session_labels(session)
+    params = _params(state.window_params, length, stride, min_coverage)
+    windows = compute_windows(session, params)
+    labels = window_labels(state, params, windows)
+    if as_json:
+        typer.echo(json.dumps(_document(session, params, windows, labels), indent=2))
+        return
+    _print_table(session, params, windows, labels)
+    if UNKNOWN_LABEL in labels:
+        p = state.window_params
+        typer.echo(f"labels ('{UNKNOWN_LABEL}') are kept per window of the {p.length_s} s / {p.stride_s} s windowing; "
+                   "leave out --length/--stride to see them")
+
+
+def _params(stored: WindowParams, length: float | None, stride: float | None, min_coverage: float | None) -> WindowParams:
+    given = {"length_s": length, "stride_s": stride, "min_coverage": min_coverage}
+    return replace(stored, **{k: v for k, v in given.items() if v is not None})
+
+
+def window_labels(state: LabelState, params: WindowParams, windows: list[Window]) -> list[str]:
+    """Current label per window. Window ids only match the labels' own windowing (length and
+    stride); under another one a window's label is known only while nothing was overridden."""
+    same = (params.length_s, params.stride_s) == (state.window_params.length_s, state.window_params.stride_s)
+    if same or not state.overrides:
+        return [state.label(w.id) if same else state.default for w in windows]
+    return [UNKNOWN_LABEL] * len(windows)
+
+
+def _document(session: Session, params: WindowParams, windows: list[Window], labels: list[str]) -> dict[str, Any]:
+    rows = [{**w.to_dict(), "label": label} for w, label in zip(windows, labels)]
+    return {"session_id": session.session_id, "window_params": params.to_dict(), "windows": rows}
+
+
+def _print_table(session: Session, params: WindowParams, windows: list[Window], labels: list[str]) -> None:
+    sensors = session.sensors
+    typer.echo(f"{session.session_id}: {len(windows)} windows of {params.length_s} s every {params.stride_s} s")
+    header = ["id", "start_s", "end_s", *[f"{s}_cov" for s in sensors], "label", "quality"]
+    typer.echo("  ".join(f"{h:>9}" for h in header[:-1]) + "  quality")
+    for w, label in zip(windows, labels):
+        quality = "low: " + "; ".join(w.reasons) if w.low_quality else "ok"
+        cells = [w.id, f"{w.start_s:.3f}", f"{w.end_s:.3f}", *[f"{w.spans[s].coverage:.2f}" for s in sensors], label]
+        typer.echo("  ".join(f"{c:>9}" for c in cells) + f"  {quality}")
