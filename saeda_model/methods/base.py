@@ -1,0 +1,429 @@
+"""The common method API: every method (SAEDA, the references, the baselines) is one.
+
+A method is scikit-learn shaped: `fit(X_source, y_source, X_target_labelled,
+y_target_labelled, X_target_unlabelled=None)` returns the method, `predict(X_target)`
+gives labels of the kind given (or floats), `embed_target(X_target)` gives the
+(N, bottleneck) features. Images are numpy (N, C, H, W), any C and H, W >= 4, and
+the two domains may differ in C, H and W.
+
+This module holds what they all share: label handling (`Targets`), input scaling with
+training statistics, seeding, the minibatch settings, the `history` of per-stage
+losses, and checkpoints that load with `torch.load(..., weights_only=True)` (plain
+tensors and JSON-able values, no pickled objects). A subclass writes `_build`
+(create its networks in `self.nets` from `self.fitted_`), `_fit` (train them),
+`_target_outputs` and `_embed_target`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Self
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from saeda_collect.errors import SaedaError
+from saeda_model.nets import Encoder, NetConfig, make_head
+from saeda_model.scaling import Scaler
+from saeda_model.training import Progress, TrainConfig, batched, train
+
+CHECKPOINT_FORMAT = "saeda-model-checkpoint/1"
+
+
+class ModelError(SaedaError, ValueError):
+    """Training data, a setting or a checkpoint is unusable by a model."""
+
+
+TASKS = ("classification", "regression")
+
+
+@dataclass(frozen=True)
+class Targets:
+    """Fitted encoding of one task's labels."""
+
+    task: str
+    levels: tuple[Any, ...]  # classes, or the unique regression values (groups)
+    mean: float = 0.0
+    std: float = 1.0
+
+    @classmethod
+    def fit(cls, task: str, *ys: np.ndarray) -> Targets:
+        if task not in TASKS:
+            raise ModelError(f"task {task!r}: use one of {', '.join(TASKS)}")
+        y = np.concatenate([np.asarray(v).ravel() for v in ys])
+        try:
+            levels = np.unique(y)
+        except TypeError as e:
+            raise ModelError(f"labels {y[:5].tolist()}...: labels must be of one sortable kind ({e})") from None
+        if task == "classification":
+            return cls(task, tuple(levels.tolist()))
+        y = _as_float(y)
+        std = float(y.std()) or 1.0
+        return cls(task, tuple(np.unique(y).tolist()), float(y.mean()), std)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.levels) if self.task == "classification" else 1
+
+    def encode(self, y: np.ndarray) -> torch.Tensor:
+        """Class codes (int64) or standardised targets (float32, shape (N, 1))."""
+        if self.task == "classification":
+            return torch.from_numpy(self._codes(np.asarray(y).ravel()))
+        y = (_as_float(y) - self.mean) / self.std
+        return torch.from_numpy(y.astype(np.float32).reshape(-1, 1))
+
+    def groups(self, y: np.ndarray) -> torch.Tensor:
+        """Integer group ids for class-wise alignment: class codes or unique-value index."""
+        y = np.asarray(y).ravel()
+        return torch.from_numpy(self._codes(y if self.task == "classification" else _as_float(y)))
+
+    def loss(self, outputs: torch.Tensor, encoded: torch.Tensor) -> torch.Tensor:
+        """Categorical cross-entropy on logits, or mean squared error."""
+        if self.task == "classification":
+            return F.cross_entropy(outputs, encoded)
+        return F.mse_loss(outputs, encoded)
+
+    def decode(self, outputs: torch.Tensor) -> np.ndarray:
+        """Head outputs -> labels of the kind given to fit, or floats in label units."""
+        out = outputs.detach().cpu()
+        if self.task == "classification":
+            return np.asarray(self.levels)[out.argmax(dim=1).numpy()]
+        return out[:, 0].double().numpy() * self.std + self.mean
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"task": self.task, "levels": list(self.levels), "mean": self.mean, "std": self.std}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Targets:
+        return cls(d["task"], tuple(d["levels"]), float(d["mean"]), float(d["std"]))
+
+    def _codes(self, y: np.ndarray) -> np.ndarray:
+        levels = np.asarray(self.levels)
+        codes = np.searchsorted(levels, y)
+        codes = np.clip(codes, 0, len(levels) - 1)
+        unknown = levels[codes] != y
+        if np.any(unknown):
+            raise ModelError(f"label {y[unknown][0]!r}: not among the labels seen in training {list(self.levels)}")
+        return codes.astype(np.int64)
+
+
+def _as_float(y: np.ndarray) -> np.ndarray:
+    try:
+        y = np.asarray(y, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise ModelError("regression labels must be numbers (e.g. roughness in micrometres)") from None
+    if not np.all(np.isfinite(y)):
+        raise ModelError("regression labels contain NaN or inf: drop or fix those windows")
+    return y
+
+
+@dataclass
+class Fitted:
+    """What fit learned besides the weights: shapes and scalers per domain, labels."""
+
+    shapes: dict[str, tuple[int, int, int]]  # domain name -> (C, H, W)
+    scalers: dict[str, Scaler]
+    targets: Targets
+    extra: dict[str, Any] = field(default_factory=dict)  # method-specific, JSON-able
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "shapes": {k: list(v) for k, v in self.shapes.items()},
+            "scalers": {k: s.to_dict() for k, s in self.scalers.items()},
+            "targets": self.targets.to_dict(),
+            "extra": self.extra,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Fitted:
+        return cls(
+            {k: tuple(v) for k, v in d["shapes"].items()},
+            {k: Scaler.from_dict(s) for k, s in d["scalers"].items()},
+            Targets.from_dict(d["targets"]),
+            dict(d.get("extra", {})),
+        )
+
+
+@dataclass
+class FitData:
+    """Training data as scaled float32 tensors; y encoded; g the alignment groups."""
+
+    xs: torch.Tensor
+    ys: torch.Tensor
+    gs: torch.Tensor
+    xt: torch.Tensor
+    yt: torch.Tensor
+    gt: torch.Tensor
+    xu: torch.Tensor | None = None  # unlabelled target windows, if given
+
+
+@contextlib.contextmanager
+def seeded(seed: int) -> Iterator[np.random.Generator]:
+    """Seed torch (without touching the caller's global RNG state) and yield a numpy
+    Generator for data order: same seed, same data, same machine -> same weights."""
+    was_deterministic = torch.are_deterministic_algorithms_enabled()
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        torch.use_deterministic_algorithms(True, warn_only=True)
+        try:
+            yield np.random.default_rng(seed)
+        finally:
+            torch.use_deterministic_algorithms(was_deterministic)
+
+
+def check_images(X: np.ndarray, name: str) -> np.ndarray:
+    """X as a numpy (N, C, H, W) array with N >= 1 and H, W >= 4, else ModelError."""
+    X = np.asarray(X)
+    if X.ndim != 4 or X.shape[0] < 1 or X.shape[2] < 4 or X.shape[3] < 4:
+        raise ModelError(f"{name} has shape {X.shape}: expected (N, C, H, W) with N >= 1 and H, W >= 4")
+    if not np.issubdtype(X.dtype, np.number):
+        raise ModelError(f"{name} has dtype {X.dtype}: expected numbers")
+    return X
+
+
+def check_pair(X: np.ndarray, y: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+    X, y = check_images(X, f"X_{name}"), np.asarray(y).ravel()
+    if len(y) != len(X):
+        raise ModelError(f"y_{name} has {len(y)} labels for {len(X)} images in X_{name}: give one label per image")
+    return X, y
+
+
+class Method:
+    """Base of every method; see the module docstring for the contract."""
+
+    # Domain names used for shapes and scalers; Fusion uses its own.
+    domains: ClassVar[tuple[str, ...]] = ("source", "target")
+
+    def __init__(
+        self,
+        *,
+        task: str = "classification",
+        bottleneck: int = 100,
+        seed: int = 0,
+        lr: float = 1e-3,
+        batch_size: int = 32,
+        max_epochs: int = 200,
+        patience: int = 15,
+        min_delta: float = 1e-4,
+        val_fraction: float = 0.15,
+        scaling: str = "minmax",
+        device: str = "cpu",
+        progress: Progress | None = None,
+    ) -> None:
+        if task not in TASKS:
+            raise ModelError(f"task {task!r}: use one of {', '.join(TASKS)}")
+        if bottleneck < 1:
+            raise ModelError(f"bottleneck={bottleneck}: must be >= 1")
+        self.config: dict[str, Any] = dict(
+            task=task, bottleneck=bottleneck, seed=seed, lr=lr, batch_size=batch_size, max_epochs=max_epochs,
+            patience=patience, min_delta=min_delta, val_fraction=val_fraction, scaling=scaling, device=device,
+        )  # fmt: skip
+        self.train_config(lr)  # validate the loop settings now, not mid-fit
+        self.progress = progress
+        self.device = torch.device(device)
+        self.history: dict[str, Any] = {}
+        self.nets = nn.ModuleDict()
+        self.fitted_: Fitted | None = None
+
+    def _add_config(self, **extra: Any) -> None:
+        """Subclasses record their own JSON-able settings (restored by from_checkpoint)."""
+        json.dumps(extra)
+        self.config.update(extra)
+
+    @property
+    def task(self) -> str:
+        return self.config["task"]
+
+    @property
+    def seed(self) -> int:
+        return self.config["seed"]
+
+    def train_config(self, lr: float | None = None, **overrides: Any) -> TrainConfig:
+        """The loop settings from the constructor, with a stage's own lr or overrides."""
+        c = self.config
+        keys = ("batch_size", "max_epochs", "patience", "min_delta", "val_fraction")
+        args = {k: c[k] for k in keys} | {"lr": c["lr"] if lr is None else lr} | overrides
+        try:
+            return TrainConfig(**args)
+        except ValueError as e:
+            raise ModelError(str(e)) from None
+
+    # ---- fit / predict -------------------------------------------------------------
+
+    def fit(
+        self,
+        X_source: np.ndarray,
+        y_source: np.ndarray,
+        X_target_labelled: np.ndarray,
+        y_target_labelled: np.ndarray,
+        X_target_unlabelled: np.ndarray | None = None,
+    ) -> Self:
+        """Train on labelled source, labelled target and optional unlabelled target windows."""
+        data = self._prepare(X_source, y_source, X_target_labelled, y_target_labelled, X_target_unlabelled)
+        self.history = {}
+        with seeded(self.seed) as rng:
+            self._build()
+            self._fit(data, rng)
+        return self
+
+    def predict(self, X_target: np.ndarray) -> np.ndarray:
+        """Labels (the kind given to fit) or floats for target windows (N, C, H, W)."""
+        x = self.scale("target", X_target)
+        with torch.no_grad():
+            self.nets.eval()
+            return self.fitted.targets.decode(batched(self._target_outputs, x))
+
+    def embed_target(self, X_target: np.ndarray) -> np.ndarray:
+        """Bottleneck features (N, bottleneck) of target windows."""
+        x = self.scale("target", X_target)
+        with torch.no_grad():
+            self.nets.eval()
+            return batched(self._embed_target, x).cpu().numpy()
+
+    # ---- what subclasses write -------------------------------------------------------
+
+    def _build(self) -> None:
+        """Create the networks in `self.nets` from `self.fitted_` (shapes, outputs)."""
+        raise NotImplementedError
+
+    def _fit(self, data: FitData, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def _target_outputs(self, x: torch.Tensor) -> torch.Tensor:
+        """Head outputs (logits or standardised values) for scaled target images."""
+        raise NotImplementedError
+
+    def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    # ---- shared helpers --------------------------------------------------------------
+
+    @property
+    def fitted(self) -> Fitted:
+        if self.fitted_ is None:
+            raise ModelError(f"{type(self).__name__} is not fitted: call fit(...) or load a checkpoint first")
+        return self.fitted_
+
+    def net_config(self, domain: str) -> NetConfig:
+        return NetConfig(in_shape=self.fitted.shapes[domain], bottleneck=self.config["bottleneck"])
+
+    def new_encoder(self, domain: str) -> Encoder:
+        return Encoder(self.net_config(domain)).to(self.device)
+
+    def new_head(self) -> nn.Module:
+        return make_head(self.config["bottleneck"], self.fitted.targets.n_outputs).to(self.device)
+
+    def scale(self, domain: str, X: np.ndarray) -> torch.Tensor:
+        """Images of `domain` scaled with its training statistics, as a float32 tensor."""
+        X = check_images(X, f"X_{domain}")
+        want = self.fitted.shapes[domain]
+        if tuple(X.shape[1:]) != tuple(want):
+            raise ModelError(f"X_{domain} images are {tuple(X.shape[1:])}: this model was trained on {tuple(want)}")
+        return torch.from_numpy(self.fitted.scalers[domain].transform(X)).to(self.device)
+
+    def _prepare(self, Xs, ys, Xt, yt, Xu) -> FitData:
+        Xs, ys = check_pair(Xs, ys, "source")
+        Xt, yt = check_pair(Xt, yt, "target_labelled")
+        if Xu is not None:
+            Xu = check_images(Xu, "X_target_unlabelled")
+            if Xu.shape[1:] != Xt.shape[1:]:
+                raise ModelError(f"X_target_unlabelled is {Xu.shape[1:]}, X_target_labelled {Xt.shape[1:]}: same sensor, same shape")
+        targets = Targets.fit(self.task, ys, yt)
+        method = self.config["scaling"]
+        try:
+            scalers = {"source": Scaler.fit(Xs, method), "target": Scaler.fit(Xt if Xu is None else np.concatenate([Xt, Xu]), method)}
+        except ValueError as e:
+            raise ModelError(str(e)) from None
+        self.fitted_ = Fitted({"source": tuple(Xs.shape[1:]), "target": tuple(Xt.shape[1:])}, scalers, targets)
+        return FitData(
+            self.scale("source", Xs), targets.encode(ys).to(self.device), targets.groups(ys).to(self.device),
+            self.scale("target", Xt), targets.encode(yt).to(self.device), targets.groups(yt).to(self.device),
+            None if Xu is None else self.scale("target", Xu),
+        )  # fmt: skip
+
+    def fit_supervised(
+        self, modules: list[nn.Module], forward, x: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, *, stage: str, lr: float | None = None
+    ) -> dict[str, Any]:
+        """Train `modules` so that forward(x) predicts y (cross-entropy or MSE); records
+        the loss curve under history[stage] and the training-set score as
+        history[stage]["score"] (accuracy, or R^2 for regression)."""
+        targets = self.fitted.targets
+
+        def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
+            return targets.loss(forward(batch[0]), batch[1])
+
+        hist = train(modules, loss_fn, [x, y], self.train_config(lr), rng, stage=stage, progress=self.progress)
+        hist["score"] = self._score(batched(forward, x), y)
+        self.history[stage] = hist
+        return hist
+
+    def _score(self, outputs: torch.Tensor, y: torch.Tensor) -> float:
+        if self.task == "classification":
+            return float((outputs.argmax(dim=1) == y).double().mean())
+        resid = F.mse_loss(outputs, y, reduction="sum")
+        total = ((y - y.mean()) ** 2).sum().clamp_min(1e-12)
+        return float(1.0 - resid / total)
+
+    # ---- checkpoints -----------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """A checkpoint of plain tensors and JSON-able values (weights_only=True safe)."""
+        doc = {
+            "format": CHECKPOINT_FORMAT,
+            "method": type(self).__name__,
+            "config": dict(self.config),
+            "fitted": self.fitted.to_dict(),
+            "history": self.history,
+        }
+        try:
+            json.dumps(doc)
+        except TypeError as e:
+            raise ModelError(f"checkpoint of {type(self).__name__}: labels and settings must be JSON-able ({e})") from None
+        doc["weights"] = {k: v.detach().cpu().clone() for k, v in self.nets.state_dict().items()}
+        return doc
+
+    def save(self, path: str | Path) -> None:
+        torch.save(self.state_dict(), Path(path))
+
+    @classmethod
+    def from_checkpoint(cls, source: str | Path | dict[str, Any], *, progress: Progress | None = None) -> Method:
+        """Rebuild a fitted method from `state_dict()` or a file written by `save`.
+
+        Called on `Method`, it picks the subclass named in the checkpoint."""
+        doc = source if isinstance(source, dict) else _load(Path(source))
+        if doc.get("format") != CHECKPOINT_FORMAT:
+            raise ModelError(f"checkpoint format {doc.get('format')!r}: expected {CHECKPOINT_FORMAT!r}")
+        klass = _find_method(cls, doc.get("method", ""))
+        model = klass(**doc["config"], progress=progress)
+        model.fitted_ = Fitted.from_dict(doc["fitted"])
+        model.history = doc.get("history", {})
+        with seeded(model.seed):
+            model._build()
+        model.nets.load_state_dict(doc["weights"])
+        return model
+
+
+def _load(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise ModelError(f"checkpoint {path}: no such file")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises several types for a damaged or foreign file
+        raise ModelError(f"checkpoint {path}: not a readable saeda checkpoint ({type(e).__name__}: {e})") from None
+
+
+def _find_method(cls: type[Method], name: str) -> type[Method]:
+    stack, seen = [cls], []
+    while stack:
+        k = stack.pop()
+        if k.__name__ == name:
+            return k
+        seen.append(k.__name__)
+        stack.extend(k.__subclasses__())
+    raise ModelError(f"checkpoint is for method {name!r}: import the module that defines it (known: {sorted(seen)})")
