@@ -1,0 +1,113 @@
+"""Copy sessions into a dataset, once each, in one commit.
+
+A session already in the dataset (same id, same content hash) is skipped, so
+adding it twice changes nothing. A session of another task, a session still
+marked recording, or a different session under an id already present is
+refused before anything is written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import zarr
+
+from saeda_collect.dataset import integrity, layout
+from saeda_collect.dataset.repo import now_iso, read_attrs, write_attrs, writing
+from saeda_collect.dataset.sessions import new_session_doc, read_session_doc, resplit, write_session_doc
+from saeda_collect.errors import DatasetError
+from saeda_collect.labels import load_session_labels
+from saeda_collect.session import layout as session_layout
+from saeda_collect.session.reader import Session
+from saeda_collect.windows import WindowParams, compute_windows
+
+ProgressFn = Callable[[str, int], None]  # (session id, frames copied since last call)
+
+
+@dataclass
+class AddReport:
+    added: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)  # already in the dataset, same content
+
+
+def _check(session: Session, task: str, doc: dict[str, Any]) -> bool:
+    """True if the session must be copied, False if it is already there unchanged."""
+    if session.task != task:
+        raise DatasetError(f"{session.path}: session task is {session.task!r} but the dataset's task is {task!r}; add it to a {session.task} dataset")
+    if session.status == session_layout.STATUS_RECORDING:
+        raise DatasetError(f"{session.path}: session is still marked recording; run `saeda session repair {session.path}` first")
+    known = doc["sessions"].get(session.session_id)
+    if known is None:
+        return True
+    hashes = {k: integrity.array_hashes(session.root[k]) for k in integrity.session_arrays(session.sensors)}
+    if integrity.content_hash(hashes) != known["content_hash"]:
+        raise DatasetError(f"{session.path}: a different session with id {session.session_id} is already in the dataset; it cannot be replaced")
+    return False
+
+
+def _copy(session: Session, root: zarr.Group, progress: ProgressFn | None) -> dict[str, list[str]]:
+    group = root.create_group(layout.session_group(session.session_id))
+    hashes = {}
+    for sensor in session.sensors:
+        sub = group.create_group(sensor, attributes=dict(session.root[sensor].attrs))
+        for name in session_layout.ARRAYS:
+            on_rows = (lambda n: progress(session.session_id, n)) if progress and name == session_layout.FRAMES else None
+            hashes[layout.array_key(sensor, name)] = integrity.copy_array(session.root[layout.array_key(sensor, name)], sub, name, on_rows)
+    return hashes
+
+
+def _labels(session: Session, params: WindowParams) -> dict[str, Any]:
+    """The session's labels, under the dataset's windowing (window ids only mean something under one)."""
+    state = load_session_labels(session)
+    if state.overrides and state.window_params != params:
+        raise DatasetError(
+            f"{session.path}: its window labels were made with windows {state.window_params.to_dict()}, "
+            f"the dataset uses {params.to_dict()}; relabel under the dataset's windowing or init the dataset with the session's"
+        )
+    return replace(state, window_params=params).to_dict()
+
+
+def _entry(session: Session, content_hash: str, n_windows: int) -> dict[str, Any]:
+    return {
+        "content_hash": content_hash,
+        "label": session.label,
+        "added_at": now_iso(),
+        "source": str(session.path),
+        "status": session.status,
+        "capture_stats": session.stats,
+        "sensors": {s: session.info(s) for s in session.sensors},
+        "n_windows": n_windows,
+    }
+
+
+def add_sessions(path: str | Path, session_paths: Sequence[str | Path], progress: ProgressFn | None = None) -> AddReport:
+    """Add sessions to main's head of the dataset at `path`, as ONE commit (or none if nothing is new)."""
+    report = AddReport()
+    sessions = [Session(p) for p in session_paths]
+    with writing(path, "add sessions " + ", ".join(s.session_id for s in sessions)) as root:
+        doc = read_attrs(root, str(path))
+        params = WindowParams.from_dict(doc["window_params"])
+        new: dict[str, Session] = {}
+        for session in sessions:
+            if session.session_id not in new and _check(session, doc["task"], doc):
+                new[session.session_id] = session
+            else:
+                report.skipped.append(session.session_id)
+        if not new:
+            return report
+        session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
+        for sid, session in new.items():
+            hashes = _copy(session, root, progress)
+            windows = compute_windows(session, params)
+            labels = _labels(session, params)
+            chash = integrity.content_hash(hashes)
+            session_docs[sid] = new_session_doc(session.attrs, chash, hashes, windows, labels)
+            write_session_doc(root, sid, session_docs[sid])
+            doc["sessions"][sid] = _entry(session, chash, len(windows))
+            report.added.append(sid)
+        resplit(root, doc, session_docs)
+        write_attrs(root, doc, str(path))
+    return report

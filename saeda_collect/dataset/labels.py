@@ -1,0 +1,57 @@
+"""Label windows on a dataset's main branch: a LabelTarget for `saeda label set DATASET ...`.
+
+All changes of one call land as ONE Icechunk commit; `saeda dataset tag` then
+releases them as a new version. Released tags are never touched.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from saeda_collect.dataset.repo import open_root, read_attrs, write_attrs, writing
+from saeda_collect.dataset.sessions import read_session_doc, resplit, write_session_doc
+from saeda_collect.errors import LabelError
+from saeda_collect.labels import LabelChange, LabelState, apply_changes
+from saeda_collect.dataset.reader import DatasetVersion
+from saeda_collect.tasks import Task
+from saeda_collect.windows import Window
+
+
+class DatasetLabels:
+    """The labels of every session on main's head of the dataset at `path`."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._head = DatasetVersion(open_root(self.path), str(self.path))
+        self.task: Task = self._head.task
+
+    def session_ids(self) -> list[str]:
+        return self._head.sessions()
+
+    def windows(self, session_id: str) -> list[Window]:
+        return self._head.windows(self._check(session_id))
+
+    def state(self, session_id: str) -> LabelState:
+        return self._head.labels(self._check(session_id))
+
+    def commit(self, changes: dict[str, list[LabelChange]], message: str) -> None:
+        """Apply every change and commit once; refused if the branch moved since it was read."""
+        for session_id in changes:
+            self._check(session_id)
+        with writing(self.path, message) as root:
+            doc = read_attrs(root, str(self.path))
+            session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
+            for sid, session_changes in changes.items():
+                stored = LabelState.from_dict(session_docs[sid]["labels"], f"{self.path} session {sid} labels")
+                if len(stored.history) != len(self.state(sid).history):
+                    raise LabelError(f"{self.path}: labels of {sid} were changed by someone else meanwhile; run the command again")
+                session_docs[sid]["labels"] = apply_changes(stored, session_changes).to_dict()
+                write_session_doc(root, sid, session_docs[sid])
+            resplit(root, doc, session_docs)
+            write_attrs(root, doc, str(self.path))
+        self._head = DatasetVersion(open_root(self.path), str(self.path))
+
+    def _check(self, session_id: str) -> str:
+        if session_id not in self._head.attrs["sessions"]:
+            raise LabelError(f"{self.path}: no session {session_id!r} in the dataset; see `saeda dataset info {self.path}`")
+        return session_id

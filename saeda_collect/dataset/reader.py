@@ -1,0 +1,160 @@
+"""Read one dataset version: the API trainers and the review use.
+
+    v = open_version("floor-ds@1.0.0")     # or "floor-ds" (main's head) or "floor-1.0.0.zarr.zip"
+    table = v.window_table()                # one row per window, with label, target and split
+    frames = v.window_frames(sid, window)   # {"lidar": (n, 60, 160) uint16, "radar": (m, 61, 96) uint8}
+
+Array handles are cached, and a window reads only its slice of frames.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import zarr
+
+from saeda_collect.dataset import layout
+from saeda_collect.dataset.repo import open_root, parse_target, read_attrs
+from saeda_collect.dataset.sessions import windows_from_records
+from saeda_collect.errors import DatasetError
+from saeda_collect.labels import LabelState
+from saeda_collect.session import layout as session_layout
+from saeda_collect.tasks import Task, get_task
+from saeda_collect.windows import Window
+
+
+def open_root_of(target: str) -> tuple[zarr.Group, str | None]:
+    """The root group of a target, and the version it names (None for main's head)."""
+    if str(target).endswith(layout.PACK_SUFFIX):
+        if not Path(target).is_file():
+            raise DatasetError(f"{target}: no such pack file")
+        store = zarr.storage.ZipStore(target, mode="r")
+        return zarr.open_group(store, mode="r"), None
+    path, version = parse_target(target)
+    return open_root(path, version), version
+
+
+def open_version(target: str) -> DatasetVersion:
+    """"PATH@1.0.0", "PATH" (main branch head), or a .zarr.zip pack."""
+    root, version = open_root_of(target)
+    return DatasetVersion(root, str(target), version)
+
+
+class DatasetVersion:
+    """One version of a dataset, read only."""
+
+    def __init__(self, root: zarr.Group, source: str, version: str | None = None) -> None:
+        self.root, self.source = root, source
+        self.attrs: dict[str, Any] = read_attrs(root, source)
+        self.task: Task = get_task(self.attrs["task"])
+        release = self.attrs["release"]
+        self.version: str | None = version or (release["version"] if release and source.endswith(layout.PACK_SUFFIX) else None)
+        self.stats: dict[str, Any] = self.attrs["stats"]
+        self._docs: dict[str, dict[str, Any]] = {}
+        self._arrays: dict[tuple[str, str], zarr.Array] = {}
+
+    def sessions(self) -> list[str]:
+        return sorted(self.attrs["sessions"])
+
+    def session_doc(self, session_id: str) -> dict[str, Any]:
+        """The attributes of a session group (captured attributes, windows, labels, splits)."""
+        if session_id not in self._docs:
+            if session_id not in self.attrs["sessions"]:
+                raise DatasetError(f"{self.source}: no session {session_id!r}; see `saeda dataset info {self.source}`")
+            self._docs[session_id] = read_attrs(self.root[layout.session_group(session_id)], f"{self.source} session {session_id}")
+        return self._docs[session_id]
+
+    def windows(self, session_id: str) -> list[Window]:
+        return windows_from_records(self.session_doc(session_id)["windows"])
+
+    def labels(self, session_id: str) -> LabelState:
+        return LabelState.from_dict(self.session_doc(session_id)["labels"], f"{self.source} session {session_id} labels")
+
+    def splits(self, session_id: str) -> list[str]:
+        return list(self.session_doc(session_id)["splits"])
+
+    def array(self, session_id: str, sensor: str, name: str = session_layout.FRAMES) -> zarr.Array:
+        key = (session_id, layout.array_key(sensor, name))
+        if key not in self._arrays:
+            self._arrays[key] = self.root[f"{layout.session_group(session_id)}/{key[1]}"]
+        return self._arrays[key]
+
+    def window_frames(self, session_id: str, window: int) -> dict[str, np.ndarray]:
+        """The frames of one window per sensor (a slice read, never the whole array)."""
+        record = self.session_doc(session_id)["windows"][window]
+        return {s: self.array(session_id, s)[span["start"] : span["stop"]] for s, span in record["spans"].items()}
+
+    def window_table(self, include_low_quality: bool = False) -> pd.DataFrame:
+        """One row per window in a split (dropped windows are left out), sessions in id order."""
+        rows = []
+        for sid in self.sessions():
+            doc = self.session_doc(sid)
+            state = self.labels(sid)
+            for record, split in zip(doc["windows"], doc["splits"]):
+                if split == layout.DROPPED or (record["low_quality"] and not include_low_quality):
+                    continue
+                rows.append(self._row(sid, record, split, state.label(record["id"])))
+        return pd.DataFrame(rows, columns=self._columns())
+
+    def _row(self, sid: str, record: dict[str, Any], split: str, label: str) -> dict[str, Any]:
+        target = self.task.target(label) if self.task.kind == "regression" else math.nan
+        row = {"session_id": sid, "window": record["id"], "start_s": record["start_s"], "end_s": record["end_s"],
+               "label": label, "target": target, "split": split, "low_quality": record["low_quality"]}
+        for sensor, span in sorted(record["spans"].items()):
+            row.update({f"{sensor}_start": span["start"], f"{sensor}_stop": span["stop"], f"{sensor}_coverage": span["coverage"]})
+        return row
+
+    def _columns(self) -> list[str]:
+        sensors = sorted({s for entry in self.attrs["sessions"].values() for s in entry["sensors"]})
+        base = ["session_id", "window", "start_s", "end_s", "label", "target", "split", "low_quality"]
+        return base + [f"{s}_{c}" for s in sensors for c in ("start", "stop", "coverage")]
+
+    def session(self, session_id: str) -> DatasetSession:
+        return DatasetSession(self, session_id)
+
+
+class DatasetSession:
+    """A session inside a dataset, duck-typed like saeda_collect.session.reader.Session."""
+
+    def __init__(self, version: DatasetVersion, session_id: str) -> None:
+        self._version, self.session_id = version, session_id
+        self.attrs: dict[str, Any] = version.session_doc(session_id)["session"]
+        self.path = f"{version.source}#{session_id}"
+
+    task = property(lambda self: self.attrs["task"])
+    label = property(lambda self: self.attrs["label"])
+    status = property(lambda self: self.attrs["status"])
+    sensors = property(lambda self: sorted(self.attrs["sensors"]))
+    start_ns = property(lambda self: int(self.attrs["clock"]["start_monotonic_ns"]))
+    stats = property(lambda self: self.attrs["stats"])
+    events = property(lambda self: self.attrs["events"])
+
+    def info(self, sensor: str) -> dict[str, Any]:
+        return self.attrs["sensors"][sensor]
+
+    def fps(self, sensor: str) -> float:
+        return float(self.info(sensor)["fps"])
+
+    def frames(self, sensor: str) -> zarr.Array:
+        return self._version.array(self.session_id, sensor)
+
+    @cached_property
+    def _stamps(self) -> dict[str, np.ndarray]:
+        return {s: self._version.array(self.session_id, s, session_layout.STAMPS)[:] for s in self.sensors}
+
+    def stamps_ns(self, sensor: str) -> np.ndarray:
+        return self._stamps[sensor]
+
+    def seconds(self, sensor: str) -> np.ndarray:
+        return (self._stamps[sensor] - self.start_ns) / 1e9
+
+    def counter(self, sensor: str) -> np.ndarray:
+        return self._version.array(self.session_id, sensor, session_layout.COUNTER)[:]
+
+    def n_frames(self, sensor: str) -> int:
+        return self._version.array(self.session_id, sensor, session_layout.STAMPS).shape[0]

@@ -1,0 +1,96 @@
+"""Leakage-free train/val/test splits, seeded and stratified by class.
+
+Windows overlap in time, so two windows that share a frame must sit in the same
+split. Where a class has at least `min_sessions` sessions, whole sessions are
+assigned to splits. Where it has fewer (the paper's floor set is one 5-minute
+session per surface), each session is cut into contiguous time blocks, the
+blocks are assigned to splits, and a window that straddles the boundary between
+blocks of two different splits is dropped (windows straddling a boundary
+between two blocks of the same split share no frame with another split and are
+kept). Windows wholly inside different blocks cover disjoint time, hence
+disjoint frames.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from saeda_collect.dataset import layout
+from saeda_collect.dataset.repo import SplitParams
+from saeda_collect.windows import Window
+
+MODE_SESSION = "session"
+MODE_BLOCK = "block"
+
+
+@dataclass(frozen=True)
+class SplitInput:
+    session_id: str
+    label: str  # the class the session is stratified by (its capture label)
+    windows: list[Window]
+
+
+def _rng(params: SplitParams, key: str) -> np.random.Generator:
+    # One stream per class or session, so adding another class leaves this one's split as it was.
+    return np.random.default_rng([params.seed, zlib.crc32(key.encode())])
+
+
+def _assignment(n: int, params: SplitParams, rng: np.random.Generator) -> list[str]:
+    """`n` split names in a seeded random order, every split with a non-zero fraction getting one."""
+    counts = {name: int(round(n * getattr(params, name))) for name in ("val", "test")}
+    for name in counts:
+        if getattr(params, name) > 0:
+            counts[name] = max(1, counts[name])
+    train = max(n - counts["val"] - counts["test"], 1 if params.train > 0 else 0)
+    names = ["train"] * train + ["val"] * counts["val"] + ["test"] * counts["test"]
+    return [str(x) for x in rng.permutation(names[:n])]
+
+
+def _block_splits(item: SplitInput, params: SplitParams) -> list[str]:
+    windows = item.windows
+    if not windows:
+        return []
+    first, last = windows[0].start_s, windows[-1].end_s
+    length = windows[0].end_s - windows[0].start_s
+    # Blocks of at least two window lengths, so that most windows fit inside one.
+    n_blocks = int(max(3, min(params.n_blocks, (last - first) // (2 * length))))
+    edges = np.linspace(first, last, n_blocks + 1)
+    block_split = _assignment(n_blocks, params, _rng(params, item.session_id))
+    splits = []
+    for w in windows:
+        lo = int(np.clip(np.searchsorted(edges, w.start_s, side="right") - 1, 0, n_blocks - 1))
+        hi = int(np.clip(np.searchsorted(edges, w.end_s, side="left") - 1, 0, n_blocks - 1))
+        touched = set(block_split[lo : hi + 1])
+        splits.append(touched.pop() if len(touched) == 1 else layout.DROPPED)
+    return splits
+
+
+def assign_splits(items: list[SplitInput], params: SplitParams) -> tuple[dict[str, list[str]], dict[str, Any]]:
+    """Split name per window of every session, and a summary (modes per class, counts, dropped)."""
+    by_class: dict[str, list[SplitInput]] = {}
+    for item in sorted(items, key=lambda i: i.session_id):
+        by_class.setdefault(item.label, []).append(item)
+    splits: dict[str, list[str]] = {}
+    modes: dict[str, str] = {}
+    for label, group in sorted(by_class.items()):
+        if len(group) >= params.min_sessions:
+            modes[label] = MODE_SESSION
+            order = _assignment(len(group), params, _rng(params, label))
+            for item, split in zip(group, order):
+                splits[item.session_id] = [split] * len(item.windows)
+        else:
+            modes[label] = MODE_BLOCK
+            for item in group:
+                splits[item.session_id] = _block_splits(item, params)
+    counts = Counter(s for per_session in splits.values() for s in per_session)
+    summary = {
+        "modes": modes,
+        "dropped_windows": counts.pop(layout.DROPPED, 0),
+        "windows": {name: counts.get(name, 0) for name in layout.SPLITS},
+    }
+    return splits, summary

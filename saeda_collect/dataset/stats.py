@@ -1,0 +1,97 @@
+"""Per-modality statistics of the train split, over valid pixels only.
+
+Frames are integers (lidar uint16 mm, radar uint8 power), so a histogram of
+every valid pixel gives exact mean, std, min, max and quantiles in one pass.
+Lidar codes >= 65300 mark invalid pixels and are left out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import zarr
+
+from saeda_collect.dataset import layout
+from saeda_collect.session import layout as session_layout
+from saeda_collect.windows import Window
+
+QUANTILES = {"q01": 0.01, "q50": 0.50, "q99": 0.99}
+
+
+def modality(session_attrs: dict[str, Any], sensor: str) -> str:
+    """The rig's modality of a sensor (defaults to the sensor name)."""
+    return session_attrs.get("rig", {}).get("sensors", {}).get(sensor, {}).get("modality", sensor)
+
+
+def frame_ranges(windows: list[Window], splits: list[str], sensor: str, split: str = "train") -> list[tuple[int, int]]:
+    """Merged [start, stop) frame ranges of `sensor` covered by the windows of `split`."""
+    spans = sorted((w.spans[sensor].start, w.spans[sensor].stop) for w, s in zip(windows, splits) if s == split)
+    merged: list[list[int]] = []
+    for lo, hi in spans:
+        if merged and lo <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], hi)
+        else:
+            merged.append([lo, hi])
+    return [(lo, hi) for lo, hi in merged]
+
+
+class _Histogram:
+    """Counts of each integer pixel value seen so far."""
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(0, dtype=np.int64)
+        self.frames = 0
+        self.invalid = 0
+
+    def add(self, frames: np.ndarray, invalid_min: int | None) -> None:
+        if not np.issubdtype(frames.dtype, np.integer) or frames.min(initial=0) < 0:
+            raise TypeError(f"statistics need non-negative integer frames, got {frames.dtype}")
+        values = frames.ravel()
+        if invalid_min is not None:
+            valid = values < invalid_min
+            self.invalid += int(values.size - valid.sum())
+            values = values[valid]
+        counts = np.bincount(values, minlength=self.counts.size)
+        if self.counts.size < counts.size:
+            self.counts = np.pad(self.counts, (0, counts.size - self.counts.size))
+        self.counts += counts
+        self.frames += frames.shape[0]
+
+    def summary(self) -> dict[str, Any]:
+        n = int(self.counts.sum())
+        if n == 0:
+            return {"n_frames": self.frames, "n_pixels": 0, "n_invalid": self.invalid}
+        values = np.arange(self.counts.size, dtype=np.float64)
+        mean = float((values * self.counts).sum() / n)
+        var = float((self.counts * (values - mean) ** 2).sum() / n)
+        nonzero = np.flatnonzero(self.counts)
+        cdf = np.cumsum(self.counts) / n
+        out = {"n_frames": self.frames, "n_pixels": n, "n_invalid": self.invalid, "mean": mean, "std": var**0.5}
+        out.update({"min": float(nonzero[0]), "max": float(nonzero[-1])})
+        out.update({k: float(np.searchsorted(cdf, q)) for k, q in QUANTILES.items()})
+        return out
+
+
+def train_stats(
+    sessions: dict[str, tuple[zarr.Group, dict[str, Any], list[Window], list[str]]],
+    on_frames: Callable[[int], None] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Statistics per modality over the train windows of every session.
+
+    `sessions` maps id -> (session group, its original attributes, windows, split per window).
+    """
+    hists: dict[str, _Histogram] = {}
+    for _, (group, attrs, windows, splits) in sorted(sessions.items()):
+        for sensor in sorted(attrs["sensors"]):
+            kind = modality(attrs, sensor)
+            invalid_min = layout.LIDAR_INVALID_MIN if kind == "lidar" else None
+            frames = group[layout.array_key(sensor, session_layout.FRAMES)]
+            for lo, hi in frame_ranges(windows, splits, sensor):
+                for start in range(lo, hi, 512):
+                    block = frames[start : min(start + 512, hi)]
+                    hists.setdefault(kind, _Histogram()).add(block, invalid_min)
+                    if on_frames is not None:
+                        on_frames(len(block))
+    return {kind: h.summary() for kind, h in sorted(hists.items())}

@@ -1,0 +1,91 @@
+"""Release a version (a tag, never rewritten) and list the released ones.
+
+Tagging first commits the train-split statistics and the release note onto
+`main` (one commit), then tags that commit. Statistics are recomputed only
+when the sessions or the splits changed since they were last computed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import zarr
+from rich.progress import Progress
+
+from saeda_collect.dataset import layout
+from saeda_collect.dataset.repo import check_version_name, now_iso, open_repository, read_attrs, write_attrs, writing
+from saeda_collect.dataset.sessions import read_session_doc, windows_from_records
+from saeda_collect.dataset.stats import train_stats
+from saeda_collect.errors import DatasetError
+
+
+@dataclass(frozen=True)
+class VersionInfo:
+    version: str
+    message: str
+    at: str
+    snapshot: str
+    windows: dict[str, int]  # per split
+    dropped_windows: int
+    n_sessions: int
+
+
+def _stats_key(session_docs: dict[str, dict[str, Any]]) -> str:
+    key = {sid: [d["content_hash"], d["splits"]] for sid, d in sorted(session_docs.items())}
+    return hashlib.sha256(json.dumps(key).encode()).hexdigest()
+
+
+def refresh_stats(root: zarr.Group, doc: dict[str, Any], *, show_progress: bool = False) -> None:
+    """Recompute `doc["stats"]` over the train split where sessions or splits changed."""
+    session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
+    key = _stats_key(session_docs)
+    if key == doc["stats_key"]:
+        return
+    inputs = {
+        sid: (root[layout.session_group(sid)], d["session"], windows_from_records(d["windows"]), d["splits"])
+        for sid, d in session_docs.items()
+    }
+    total = sum(sum(w.spans[s].stop - w.spans[s].start for w in inputs[sid][2] for s in w.spans) for sid in inputs)
+    with Progress(disable=not show_progress, transient=True) as progress:
+        bar = progress.add_task("statistics of the train split", total=total)
+        doc["stats"] = train_stats(inputs, on_frames=lambda n: progress.advance(bar, n))
+    doc["stats_key"] = key
+
+
+def tag_version(path: str | Path, version: str, message: str, *, show_progress: bool = False) -> str:
+    """Release main's head as `version`; returns the tagged snapshot id. An existing tag is refused."""
+    check_version_name(version)
+    repo = open_repository(path)
+    if version in repo.list_tags():
+        raise DatasetError(f"{path}: version {version} already exists and a released version is never rewritten; tag a new version")
+    with writing(path, f"release {version}: {message}") as root:
+        doc = read_attrs(root, str(path))
+        if not doc["sessions"]:
+            raise DatasetError(f"{path}: the dataset has no sessions; add some with `saeda dataset add` before tagging")
+        refresh_stats(root, doc, show_progress=show_progress)
+        doc["release"] = {"version": version, "message": message, "at": now_iso()}
+        write_attrs(root, doc, str(path))
+    snapshot = repo.lookup_branch(layout.BRANCH)
+    repo.create_tag(version, snapshot)
+    return snapshot
+
+
+def _version_key(version: str) -> tuple[int, ...]:
+    return tuple(int(x) for x in version.split(".")) if all(x.isdigit() for x in version.split(".")) else (0,)
+
+
+def list_versions(path: str | Path) -> list[VersionInfo]:
+    """Every tag, oldest version number first, with its release note and window counts."""
+    repo = open_repository(path)
+    out = []
+    for tag in sorted(repo.list_tags(), key=_version_key):
+        root = zarr.open_group(repo.readonly_session(tag=tag).store, mode="r")
+        doc = read_attrs(root, f"{path}@{tag}")
+        release = doc["release"] or {"message": "", "at": ""}
+        out.append(VersionInfo(tag, release["message"], release["at"], repo.lookup_tag(tag),
+                               doc["splits"]["windows"], doc["splits"]["dropped_windows"], len(doc["sessions"])))
+    return out
