@@ -1,0 +1,162 @@
+"""Pure tests of the HPS-3D wire protocol: frames, CRC, decoding, and resync."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from saeda_collect.devices.hps3d import protocol as p
+from saeda_collect.devices.hps3d.emulator import synthetic_depth
+
+
+def depth_packet(cnt: int, k: int = 0, address: int = 0) -> bytes:
+    return p.encode_packet(address, p.RID_FULL_DEPTH, p.encode_depth_payload(synthetic_depth(k), cnt, temperature=-12))
+
+
+def counts(packets: list[p.Packet]) -> list[int]:
+    return [p.decode_depth_frame(pkt).frame_cnt for pkt in packets if pkt.rid == p.RID_FULL_DEPTH]
+
+
+def feed_all(framer: p._Framer, stream: bytes, chunk: int) -> list[p.Packet]:
+    return [pkt for i in range(0, len(stream), chunk) for pkt in framer.feed(stream[i : i + chunk], i)]
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        ((p.CMD_ADDRESS, p.BROADCAST, p.READ), "F5 0A 05 BA FF 02 1F D6"),
+        ((p.CMD_RUN_MODE, 0, p.WRITE, bytes([p.RUN_CONTINUOUS])), "F5 0A 06 A3 00 01 02 19 E6"),
+        ((p.CMD_RUN_MODE, 0, p.WRITE, bytes([p.RUN_IDLE])), "F5 0A 06 A3 00 01 00 5B C6"),
+        ((p.CMD_RUN_MODE, 0, p.WRITE, bytes([p.RUN_SINGLE])), "F5 0A 06 A3 00 01 01 7A D6"),
+        ((p.CMD_PACKET_TYPE, 0, p.WRITE, bytes([p.PACKET_FULL])), "F5 0A 06 BB 00 01 00 3F 58"),
+    ],
+)
+def test_known_good_command_frames(args: tuple, expected: str) -> None:
+    assert p.encode_command(*args) == bytes.fromhex(expected)
+
+
+@pytest.mark.parametrize(("data", "crc"), [(b"123456789", 0x29B1), (b"", 0xFFFF), (bytes.fromhex("BAFF02"), 0xD61F)])
+def test_crc16_ccitt_false(data: bytes, crc: int) -> None:
+    assert p.crc16(data) == crc
+
+
+def test_command_frames_decode_back() -> None:
+    framer = p.CommandFramer()
+    stream = p.encode_command(p.CMD_VERSION, 0, p.READ) + b"\x00junk" + p.encode_command(p.CMD_INTEGRATION_TIME, 3, p.WRITE, (2000).to_bytes(4, "little"))
+    cmds = [p.decode_command(pkt.raw) for pkt in feed_all(framer, stream, 3)]
+    assert cmds == [p.Command(p.CMD_VERSION, 0, p.READ, b""), p.Command(p.CMD_INTEGRATION_TIME, 3, p.WRITE, (2000).to_bytes(4, "little"))]
+    assert framer.discarded_bytes == 5
+
+
+def test_depth_frame_layout_and_decode() -> None:
+    raw = depth_packet(cnt=123456, k=2, address=7)
+    assert len(raw) == p.FULL_DEPTH_SIZE == 19234
+    assert raw[:2] == b"\xf5\x5f" and raw[-2:] == b"\x5f\xf5"
+    assert int.from_bytes(raw[2:4], "little") == 19230 and raw[5] == 0x18
+    frame = p.decode_depth_frame(raw)
+    image = synthetic_depth(2)
+    valid = image[image < p.INVALID_LOW_AMPLITUDE]
+    assert frame.address == 7 and frame.frame_cnt == 123456 and frame.temperature == -12
+    assert frame.depth.shape == (60, 160) and frame.depth.dtype == np.uint16
+    np.testing.assert_array_equal(frame.depth, image)
+    assert (frame.distance_min, frame.distance_max) == (int(valid.min()), int(valid.max()))
+    assert frame.low_amplitude_count == 20 and frame.saturated_count == 12
+    assert p.INVALID_PIXEL in frame.depth  # invalid codes stay in the raw data
+    assert frame.depth.base is not None  # a view on the packet, not a per-pixel copy
+
+
+def test_decode_depth_frame_rejects_other_packets() -> None:
+    with pytest.raises(ValueError, match="not a full depth packet"):
+        p.decode_depth_frame(p.encode_reply(0, p.CMD_VERSION, b"\x01"))
+
+
+@pytest.mark.parametrize("success", [True, False])
+def test_reply_roundtrip(success: bool) -> None:
+    framer = p.PacketFramer()
+    (pkt,) = framer.feed(p.encode_reply(0, p.CMD_FACTORY_INFO, b"SN-42", success=success))
+    assert p.decode_reply(pkt.raw) == p.Reply(0, p.CMD_FACTORY_INFO, success, b"SN-42")
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 4095, 19234, 100000])
+def test_framer_any_chunking_and_header_stamp(chunk: int) -> None:
+    stream = b"".join(depth_packet(i) for i in range(4))
+    got = feed_all(p.PacketFramer(), stream, chunk)
+    assert counts(got) == [0, 1, 2, 3]
+    # The stamp is that of the chunk holding each packet's first header byte.
+    assert [pkt.stamp for pkt in got] == [(i * 19234) // chunk * chunk for i in range(4)]
+
+
+def garbage(n: int, seed: int) -> bytes:
+    return np.random.default_rng(seed).integers(0, 256, n, dtype=np.uint8).tobytes()
+
+
+def corrupt_crc(raw: bytes) -> bytes:
+    b = bytearray(raw)
+    b[-4] ^= 0x01
+    return bytes(b)
+
+
+def corrupt_trailer(raw: bytes) -> bytes:
+    return raw[:-1] + b"\x00"
+
+
+def flip_pixel(raw: bytes) -> bytes:
+    b = bytearray(raw)
+    b[5000] ^= 0x80
+    return bytes(b)
+
+
+CORRUPTIONS = {
+    "mid_frame_start": (lambda f: f[9000:], 0, 0),
+    "truncated": (lambda f: f[:5000], 0, 1),
+    "corrupt_crc": (corrupt_crc, 1, 0),
+    "flipped_pixel": (flip_pixel, 1, 0),
+    "corrupt_trailer": (corrupt_trailer, 0, 1),
+    "header_only": (lambda f: f[:2], 0, 0),
+    "len_mismatch": (lambda f: f[:2] + (19000).to_bytes(2, "little") + f[4:], 0, 0),
+    "len_too_large": (lambda f: f[:2] + (40000).to_bytes(2, "little") + f[4:], 0, 0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CORRUPTIONS))
+@pytest.mark.parametrize("chunk", [1000, 4095, 65536])
+def test_resync_after_each_corruption(name: str, chunk: int) -> None:
+    mangle, crc, trailer = CORRUPTIONS[name]
+    stream = depth_packet(0) + mangle(depth_packet(1)) + depth_packet(2) + depth_packet(3)
+    framer = p.PacketFramer()
+    assert counts(feed_all(framer, stream, chunk)) == [0, 2, 3]
+    assert (framer.crc_errors, framer.trailer_errors) == (crc, trailer)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_resync_over_random_garbage(seed: int) -> None:
+    """Random garbage (it may hold header bytes and plausible lengths) between
+    frames never loses a good frame and never raises."""
+    rng = np.random.default_rng(seed)
+    parts = [garbage(int(rng.integers(0, 3000)), seed)]
+    for i in range(6):
+        parts += [depth_packet(i), garbage(int(rng.integers(0, 3000)), seed * 100 + i)]
+        if rng.random() < 0.3:
+            parts.append(b"\xf5\x5f" + garbage(int(rng.integers(0, 40)), seed + 7))  # fake headers
+    got = feed_all(p.PacketFramer(), b"".join(parts), int(rng.integers(1, 20000)))
+    assert counts(got) == list(range(6))
+
+
+def test_split_header_across_chunks() -> None:
+    raw = depth_packet(9)
+    framer = p.PacketFramer()
+    assert list(framer.feed(b"\x00\x00\xf5", 1)) == []
+    got = list(framer.feed(raw[1:], 2))
+    assert counts(got) == [9] and got[0].stamp == 1
+
+
+def test_framer_is_linear_in_frame_size() -> None:
+    """Small reads of many frames stay cheap: no quadratic buffer copies."""
+    stream = b"".join(depth_packet(i) for i in range(50))
+    t0 = time.perf_counter()
+    got = feed_all(p.PacketFramer(), stream, 512)
+    elapsed = time.perf_counter() - t0
+    assert len(got) == 50
+    assert elapsed < 0.5, f"framing 50 frames in 512-byte reads took {elapsed:.3f} s"
