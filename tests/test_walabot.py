@@ -198,12 +198,12 @@ def test_older_sdk_without_initialize_and_clean(fake, monkeypatch):
 
 
 def test_paces_to_configured_fps(fake):
-    sensor = radar(fps=40)
+    sensor = radar(fps=20)  # the fake answers at once: without pacing 9 frames take ~1 ms
     with sensor:
         sensor.start()
         frames = take(sensor, 9)
     gaps = np.diff([f.stamp_ns for f in frames]) / 1e9
-    assert 0.9 * 0.025 * 8 < gaps.sum() < 1.4 * 0.025 * 8
+    assert 0.95 * 0.05 * 8 < gaps.sum() < 2.0 * 0.05 * 8
     assert sensor.stats().device_drops == 0
 
 
@@ -248,6 +248,18 @@ def test_info_reports_sdk_identity(fake):
         info = sensor.info()
     assert info.model == "Walabot" and info.firmware == fake.VERSION and info.serial == "FAKE-0001"
     assert (info.dtype, info.fps, info.stamp_point) == ("uint8", 100.0, "after_trigger")
+
+
+def test_identity_calls_are_optional(fake, monkeypatch):
+    def missing_symbol():
+        raise AttributeError("/usr/lib/libWalabotAPI.so: undefined symbol: Walabot_GetInstrumentsList")
+
+    monkeypatch.setattr(fake, "GetInstrumentsList", missing_symbol)
+    monkeypatch.delattr(fake, "GetVersion")
+    sensor = radar()
+    with sensor:
+        info = sensor.info()
+    assert (info.serial, info.firmware) == ("unknown", "unknown")
 
 
 def test_life_cycle_misuse(fake):

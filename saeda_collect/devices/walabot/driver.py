@@ -238,8 +238,11 @@ class WalabotSensor(Sensor):
     def _call(self, step: str, *args: Any) -> Any:
         sdk = self._sdk
         assert sdk is not None
+        fn = getattr(sdk, step, None)
+        if fn is None:
+            raise DeviceError(f"this Walabot SDK ({getattr(sdk, '__file__', '?')}) has no {step}(); install a newer Walabot SDK package")
         try:
-            return getattr(sdk, step)(*args)
+            return fn(*args)
         except walabot_sdk.sdk_error_type(sdk) as err:
             raise walabot_sdk.translate(sdk, err, step) from err
 
@@ -283,7 +286,7 @@ class WalabotSensor(Sensor):
         """Identity strings some SDKs expose; 'unknown' where they do not."""
         try:
             value = self._call(step) if hasattr(self._sdk, step) else None
-        except DeviceError as err:
+        except Exception as err:  # optional: an old library may even lack the C symbol (ctypes AttributeError)
             log.debug("Walabot %s unavailable: %s", step, err)
             value = None
         if isinstance(value, bytes):
