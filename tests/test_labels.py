@@ -55,7 +55,7 @@ def test_a_range_covering_everything_selects_every_window():
         (LabelRequest("leather", start_s=30.0, end_s=40.0), "is outside session a, whose windows cover 0.0..17.0 s"),
         (LabelRequest("leather", start_s=2.9, end_s=7.5), "nearest is window 1 at 3.0..8.0 s"),
         (LabelRequest("leather", start_s=7.0, end_s=3.0), "needs a start below its end"),
-        (LabelRequest("leather", start_s=3.0), "needs a start below its end"),
+        (LabelRequest("leather", start_s=3.0), "needs both a start and an end"),
         (LabelRequest("leather"), "give either a window id or a time range"),
         (LabelRequest("leather", window=1, start_s=3.0, end_s=8.0), "not both or neither"),
         (LabelRequest("leather", window=1, session_id="zz"), "unknown session id 'zz'"),

@@ -176,7 +176,9 @@ def _windows_of(request: LabelRequest, session_id: str, windows: list[Window]) -
 
 def _windows_in_range(request: LabelRequest, session_id: str, windows: list[Window]) -> list[int]:
     start, end = request.start_s, request.end_s
-    if start is None or end is None or not start < end:
+    if start is None or end is None:
+        raise LabelError(f"{request.source}: a time range needs both a start and an end (seconds from session start)")
+    if not start < end:
         raise LabelError(f"{request.source}: time range {start}..{end} s needs a start below its end")
     first, last = windows[0].start_s, windows[-1].end_s
     if end <= first or start >= last:
