@@ -1,5 +1,78 @@
-"""`saeda session ...`: placeholder until its issue lands."""
+"""`saeda session list|info|verify|repair` (the `windows` command is mounted by cli/windows.py)."""
 
-from saeda_collect.cli.common import make_app
+from __future__ import annotations
 
-app = make_app("session commands")
+import json
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from saeda_collect.cli.common import EXIT_ERROR, make_app
+from saeda_collect.errors import SessionError
+
+app = make_app("session commands: list, info, verify, repair, windows")
+
+
+@app.command("list")
+def list_cmd(directory: Path = typer.Argument(..., help="folder holding session folders")) -> None:
+    """One line per session under DIRECTORY: id, status, task, label, frames per sensor."""
+    from saeda_collect.session.catalog import list_sessions
+
+    if not directory.is_dir():
+        raise SessionError(f"{directory}: no such folder")
+    table = Table("session", "status", "task", "label", "frames", "started")
+    for row in list_sessions(directory):
+        frames = ", ".join(f"{s} {n}" for s, n in row.get("frames", {}).items()) or row["error"]
+        table.add_row(row["session_id"], row["status"], row.get("task", ""), row.get("label", ""), frames, row.get("started", ""))
+    Console(width=200).print(table)
+
+
+@app.command("info")
+def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
+    """What the session holds: labels, clock, per-sensor frames, rates, drops, gaps, events."""
+    from saeda_collect.session.catalog import describe
+
+    info = describe(path)
+    if as_json:
+        typer.echo(json.dumps(info, indent=2))
+        return
+    console = Console(width=200)
+    console.print(f"[bold]{info['session_id']}[/]  status {info['status']}  task {info['task']}  label {info['label']}")
+    console.print(f"started {info['started']}  duration {info['duration_s']} s  operator {info['operator']}  rig {info['rig']}")
+    table = Table("sensor", "frames", "fps nominal", "fps measured", "max interval s", "device drops", "queue drops", "CRC errors", "gaps")
+    for name, s in info["sensors"].items():
+        gaps = ", ".join(f"{g['start_s']:.2f}-{g['end_s']:.2f} s" for g in s["gaps"] or []) or "-"
+        table.add_row(name, str(s["frames"]), f"{s['fps_nominal']:g}", str(s["fps_measured"]), str(s["max_interval_s"]),
+                      str(s["device_drops"]), str(s["queue_drops"]), str(s["crc_errors"]), gaps)
+    console.print(table)
+    for event in info["events"]:
+        console.print(f"  {event['t_s']:8.2f} s  {event['sensor']:<8} {event['kind']:<10} {event['detail']}")
+
+
+@app.command("verify")
+def verify_cmd(path: Path = typer.Argument(..., help="session folder")) -> None:
+    """Check counts, shapes, dtypes, stamps, stats and status; exit non-zero on any problem."""
+    from saeda_collect.session.verify import verify
+
+    problems = verify(path)
+    for problem in problems:
+        typer.echo(f"problem: {problem}", err=True)
+    if problems:
+        raise typer.Exit(EXIT_ERROR)
+    typer.echo(f"ok: {path}")
+
+
+@app.command("repair")
+def repair_cmd(path: Path = typer.Argument(..., help="session folder left in status 'recording'")) -> None:
+    """Trim a killed session to its whole chunks and mark it 'repaired'."""
+    from saeda_collect.session.repair import repair
+
+    report = repair(path)
+    if not report.repaired:
+        typer.echo(f"{path}: status is {report.status_before!r}; nothing to repair")
+        return
+    for fix in report.sensors:
+        typer.echo(f"{fix.sensor}: kept {fix.kept} frames, trimmed {fix.trimmed}")
+    typer.echo(f"repaired: {path}")

@@ -1,0 +1,48 @@
+"""One capture from a rig: check the label, build the drivers, record with signals handled."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+from saeda_collect.capture.recorder import CaptureResult, LiveStatus, Recorder, stop_on_signals
+from saeda_collect.config import RigConfig, simulated_rig
+from saeda_collect.devices.registry import make_sensor
+from saeda_collect.errors import ConfigError
+from saeda_collect.tasks import get_task
+
+
+def simulated_capture_rig(task: str, label: str, *, seed: int = 0, realtime: bool = True) -> RigConfig:
+    """The embedded simulated rig, each sensor told what surface (or grit) it looks at."""
+    rig = simulated_rig(seed)
+    sensors = {
+        name: dataclasses.replace(s, options={**s.options, "surface": label, "task": task, "realtime": realtime})
+        for name, s in rig.sensors.items()
+    }
+    return dataclasses.replace(rig, sensors=sensors)
+
+
+def record(
+    rig: RigConfig,
+    out_dir: str | Path,
+    *,
+    task: str,
+    label: str,
+    duration_s: float,
+    operator: str | None = None,
+    note: str = "",
+    on_update: Callable[[LiveStatus], None] | None = None,
+) -> CaptureResult:
+    """Record `duration_s` seconds of every sensor of `rig` into one new session under `out_dir`.
+
+    SIGINT and SIGTERM finish the session early (status "complete").
+    """
+    get_task(task).check_label(label)
+    if duration_s <= 0:
+        raise ConfigError(f"--duration {duration_s}: must be > 0 seconds")
+    sensors = {name: make_sensor(config) for name, config in rig.sensors.items()}
+    recorder = Recorder(sensors, out_dir, rig=rig, task=task, label=label, duration_s=duration_s,
+                        operator=operator, note=note, on_update=on_update)
+    with stop_on_signals(recorder):
+        return recorder.run()

@@ -1,0 +1,74 @@
+"""What `saeda session list` and `info` show: one summary per session folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from saeda_collect.errors import SaedaError
+from saeda_collect.session.reader import Session
+
+
+def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
+    t = session.seconds(sensor)
+    span = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    stats = session.stats.get(sensor, {})
+    return {
+        "frames": session.n_frames(sensor),
+        "fps_nominal": session.fps(sensor),
+        "fps_measured": round((t.size - 1) / span, 3) if span > 0 else None,
+        "first_s": round(float(t[0]), 6) if t.size else None,
+        "last_s": round(float(t[-1]), 6) if t.size else None,
+        "max_interval_s": round(float(np.max(np.diff(t))), 6) if t.size > 1 else None,
+        "shape": session.info(sensor)["shape"],
+        "dtype": session.info(sensor)["dtype"],
+        "model": session.info(sensor)["model"],
+        "serial": session.info(sensor)["serial"],
+        **{k: stats.get(k) for k in ("device_drops", "queue_drops", "crc_errors", "gaps")},
+    }
+
+
+def describe(path: str | Path) -> dict[str, Any]:
+    """Everything `saeda session info` shows, as plain JSON-able data."""
+    session = Session(path)
+    a = session.attrs
+    clock = a["clock"]
+    stop = clock.get("stop_monotonic_ns")
+    return {
+        "path": str(session.path),
+        "session_id": session.session_id,
+        "status": session.status,
+        "task": session.task,
+        "label": session.label,
+        "operator": a["operator"],
+        "note": a["note"],
+        "rig": a["rig"]["name"],
+        "started": clock["start_iso"],
+        "duration_s": round((stop - clock["start_monotonic_ns"]) / 1e9, 3) if stop else None,
+        "planned_duration_s": a.get("planned_duration_s"),
+        "saeda_version": a["saeda_version"],
+        "sensors": {s: _sensor_summary(session, s) for s in session.sensors},
+        "events": session.events,
+    }
+
+
+def list_sessions(directory: str | Path) -> list[dict[str, Any]]:
+    """One row per session folder directly under `directory`, oldest first.
+
+    A folder that is not a readable session is listed with its error, so a
+    broken capture is seen rather than skipped.
+    """
+    rows = []
+    for path in sorted(p for p in Path(directory).iterdir() if (p / "zarr.json").is_file()):
+        try:
+            session = Session(path)
+            rows.append({
+                "path": str(path), "session_id": session.session_id, "status": session.status,
+                "task": session.task, "label": session.label, "started": session.attrs["clock"]["start_iso"],
+                "frames": {s: session.n_frames(s) for s in session.sensors}, "error": None,
+            })
+        except SaedaError as err:
+            rows.append({"path": str(path), "session_id": path.name, "status": "unreadable", "error": str(err)})
+    return sorted(rows, key=lambda r: r.get("started", ""))
