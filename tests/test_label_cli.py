@@ -125,3 +125,20 @@ def test_session_windows_lists_quality_and_current_label(app, session):
 def test_session_windows_of_a_short_session(app, tmp_path):
     result = _run(app, "session", "windows", make_session(tmp_path, 3.0))
     assert result.exit_code == 0 and "0 windows" in result.stdout
+
+
+def test_label_a_dataset_branch_by_session_id(app, tmp_path):
+    from saeda_collect.dataset.add import add_sessions
+    from saeda_collect.dataset.repo import init_dataset
+
+    sessions = [make_session(tmp_path / "s", 14.0), make_session(tmp_path / "s", 14.0, label="leather")]
+    init_dataset(tmp_path / "ds", "floor")
+    add_sessions(tmp_path / "ds", sessions)
+    missing = _run(app, "label", "set", tmp_path / "ds", "--window", 1, "--label", "wet_tiles")
+    assert missing.exit_code == 2 and "give the session id" in missing.stderr
+    sid = sessions[0].name
+    done = _run(app, "label", "set", tmp_path / "ds", "--session", sid, "--window", 1, "--label", "wet_tiles")
+    assert done.exit_code == 0, done.output
+    shown = json.loads(_run(app, "label", "show", tmp_path / "ds", "--json").stdout)
+    labels = {s["session_id"]: [w["label"] for w in s["windows"]] for s in shown["sessions"]}
+    assert labels[sid] == ["tiles", "wet_tiles", "tiles"] and set(labels[sessions[1].name]) == {"leather"}

@@ -15,8 +15,8 @@ def open_label_target(target: str) -> LabelTarget:
     "PATH@TAG" is refused: a released tag is never rewritten.
     """
     path = Path(target)
-    if not path.exists() and "@" in target:
-        repo, tag = target.rsplit("@", 1)
+    repo, at, tag = target.rpartition("@")
+    if not path.exists() and at and "/" not in tag:
         raise LabelError(
             f"{target}: labels of released tag {tag!r} are never rewritten; label the branch ({repo}), then tag a new version"
         )
