@@ -298,9 +298,9 @@ class HPS3DEmulator:
         struct.pack_into("<I", frame, _CNT_AT, cnt & 0xFFFFFFFF)
         if self.embed_send_time:
             struct.pack_into("<Q", frame, _TIME_AT, time.monotonic_ns())
-        crc = p.crc16(memoryview(frame)[4:-4]) ^ (0xFFFF if self._take("corrupt_crc") else 0)
+        fault = next((f for f in ("tail", "truncate", "corrupt_crc") if self._take(f)), None)  # one per frame
+        crc = p.crc16(memoryview(frame)[4:-4]) ^ (0xFFFF if fault == "corrupt_crc" else 0)
         struct.pack_into("<H", frame, len(frame) - 4, crc)
         half = len(frame) // 2
-        data = frame[:half] if self._take("truncate") else frame[half:] if self._take("tail") else frame
-        self._send(data)
+        self._send(frame[:half] if fault == "truncate" else frame[half:] if fault == "tail" else frame)
         self.frames_sent += 1

@@ -1,0 +1,198 @@
+"""HPS3DSensor against the pty emulator: start-up, streaming, faults, exit paths, unplug."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from itertools import islice
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+
+from saeda_collect.config import SensorConfig
+from saeda_collect.devices.base import Frame
+from saeda_collect.devices.hps3d import protocol as p
+from saeda_collect.devices.hps3d.driver import HPS3DSensor
+from saeda_collect.devices.hps3d.emulator import HPS3DEmulator
+from saeda_collect.devices.registry import make_sensor
+from saeda_collect.errors import ConfigError, DeviceNotFoundError, DeviceTimeoutError
+
+FPS = 60.0  # faster than the rig's 17 so the suite stays quick
+IDLE = p.Command(p.CMD_RUN_MODE, 0, p.WRITE, bytes([p.RUN_IDLE]))
+
+
+@pytest.fixture(autouse=True)
+def short_startup(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(HPS3DSensor, "STARTUP_DELAY_S", 0.05)
+
+
+@pytest.fixture
+def emu() -> Iterator[HPS3DEmulator]:
+    with HPS3DEmulator(fps=FPS) as e:
+        yield e
+
+
+def sensor(port: str, **options: object) -> HPS3DSensor:
+    return HPS3DSensor(SensorConfig(name="lidar", driver="hps3d", fps=17, options={"port": port, **options}))
+
+
+def take(frames: Iterator[Frame], n: int) -> list[Frame]:
+    """The next n frames of one frames() generator (ending a generator sends idle)."""
+    return list(islice(frames, n))
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
+def test_constructor_does_no_io_and_port_is_required() -> None:
+    sensor("/dev/does-not-exist")  # nothing opened yet, so nothing fails
+    with pytest.raises(ConfigError, match="sensors.lidar.port"):
+        HPS3DSensor(SensorConfig(name="lidar", driver="hps3d", fps=17))
+    assert isinstance(make_sensor(SensorConfig("lidar", "hps3d", 17, {"port": "/dev/x"})), HPS3DSensor)
+
+
+def test_vendor_startup_order_and_info(emu: HPS3DEmulator) -> None:
+    s = sensor(emu.path)
+    s.open()
+    assert emu.commands == [
+        p.Command(p.CMD_RUN_MODE, p.BROADCAST, p.WRITE, bytes([p.RUN_IDLE])),
+        p.Command(p.CMD_ADDRESS, p.BROADCAST, p.READ, b""),
+        p.Command(p.CMD_VERSION, 0, p.READ, b""),
+        p.Command(p.CMD_FACTORY_INFO, 0, p.READ, b""),
+        p.Command(p.CMD_PACKET_TYPE, 0, p.WRITE, bytes([p.PACKET_FULL])),
+    ]
+    s.start()
+    assert wait_for(lambda: emu.commands[-1] == p.Command(p.CMD_RUN_MODE, 0, p.WRITE, bytes([p.RUN_CONTINUOUS])))
+    info = s.info()
+    assert (info.model, info.serial, info.firmware) == ("HPS-3D160", "HPS3D160-EMU-0001", "1.7.2")
+    assert (info.shape, info.dtype, info.fps, info.stamp_point) == ((60, 160), "uint16", 17, "header")
+    s.close()
+
+
+def test_frames_have_monotonic_stamps_and_counters(emu: HPS3DEmulator) -> None:
+    with sensor(emu.path) as s:
+        s.start()
+        before = time.monotonic_ns()
+        frames = take(s.frames(), 8)
+        after = time.monotonic_ns()
+    stamps = [f.stamp_ns for f in frames]
+    assert stamps == sorted(stamps) and len(set(stamps)) == 8
+    assert before - 10**9 < stamps[0] and stamps[-1] <= after
+    counters = [f.counter for f in frames]
+    assert counters == list(range(counters[0], counters[0] + 8))
+    assert all(f.data.shape == (60, 160) and f.data.dtype == np.uint16 for f in frames)
+    assert s.stats().device_drops == 0 and s.stats().crc_errors == 0
+
+
+def test_injected_faults_are_counted_exactly(emu: HPS3DEmulator) -> None:
+    with sensor(emu.path) as s:
+        s.start()
+        stream = s.frames()
+        frames = take(stream, 2)
+        emu.inject("corrupt_crc", 2)
+        emu.inject("truncate", 1)
+        emu.inject("skip", 3)
+        frames += take(stream, 4)
+        stats = s.stats()
+    assert emu.frames_dropped == 0
+    # corrupt x2 and truncated x1 rejected (crc_errors); 3 counter values never sent
+    # (device_drops): each loss counted once, and the counters show all six.
+    assert (stats.crc_errors, stats.device_drops) == (3, 3)
+    counters = [f.counter for f in frames]
+    assert counters[-1] - counters[0] - (len(frames) - 1) == 6
+
+
+def test_resync_after_mid_frame_start_and_garbage() -> None:
+    with HPS3DEmulator(fps=FPS, start_mid_frame=True) as emu, sensor(emu.path) as s:
+        emu.inject_garbage(5000, seed=3)
+        s.start()
+        stream = s.frames()
+        frames = take(stream, 3)
+        emu.inject_garbage(777, seed=4)
+        frames += take(stream, 3)
+        stats = s.stats()
+    assert [f.counter for f in frames] == list(range(1, 7))  # frame 0 came as a tail only
+    assert (stats.crc_errors, stats.device_drops) == (0, 0)
+    assert s._framer.discarded_bytes >= 5000 + 777 + p.FULL_DEPTH_SIZE // 2
+
+
+def test_idle_sent_on_stop_close_and_exception(emu: HPS3DEmulator) -> None:
+    s = sensor(emu.path)
+    s.open()
+    s.start()
+    with pytest.raises(RuntimeError):
+        for _ in s.frames():
+            raise RuntimeError("consumer failed")
+    assert wait_for(lambda: emu.commands[-1] == IDLE and emu.mode == p.RUN_IDLE)
+    s.start()
+    stream = s.frames()
+    take(stream, 1)
+    n = len(emu.commands)
+    s.stop()
+    assert len(list(stream)) < 5  # frames() ends soon after stop()
+    assert wait_for(lambda: IDLE in emu.commands[n:])
+    s.start()
+    n = len(emu.commands)
+    s.close()
+    s.close()  # idempotent
+    assert wait_for(lambda: IDLE in emu.commands[n:] and emu.mode == p.RUN_IDLE)
+
+
+def test_stop_from_another_thread_ends_frames(emu: HPS3DEmulator) -> None:
+    with sensor(emu.path) as s:
+        s.start()
+        threading.Timer(0.2, s.stop).start()
+        t0 = time.monotonic()
+        n = sum(1 for _ in s.frames())
+        assert time.monotonic() - t0 < 1.0 and n >= 3
+
+
+def test_timeout_names_the_port(emu: HPS3DEmulator) -> None:
+    with sensor(emu.path, timeout_s=0.3) as s:  # opened but never started: silence
+        with pytest.raises(DeviceTimeoutError, match=emu.path):
+            next(s.frames())
+    assert wait_for(lambda: emu.commands[-1] == IDLE)
+
+
+def test_open_silent_port_times_out() -> None:
+    master, slave = os.openpty()
+    try:
+        with pytest.raises(DeviceTimeoutError, match=os.ttyname(slave)):
+            sensor(os.ttyname(slave), timeout_s=0.3).open()
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_missing_port_is_not_found() -> None:
+    with pytest.raises(DeviceNotFoundError, match="/dev/no-such-hps3d"):
+        sensor("/dev/no-such-hps3d").open()
+
+
+def test_unplug_raises_not_found_and_reopen_after_replug(emu: HPS3DEmulator) -> None:
+    s = sensor(emu.path)
+    s.open()
+    s.start()
+    stream = s.frames()
+    take(stream, 2)
+    emu.unplug()
+    with pytest.raises(DeviceNotFoundError, match=emu.path):
+        for _ in stream:
+            pass
+    s.close()
+    with pytest.raises(DeviceNotFoundError, match=emu.path):
+        s.open()  # still unplugged: the port is gone
+    emu.replug()
+    s.open()
+    s.start()
+    frames = take(s.frames(), 3)
+    s.close()
+    assert len(frames) == 3 and s.stats().crc_errors == 0
