@@ -111,3 +111,15 @@ def _chunk_hashes_or_errors(array: zarr.Array) -> Iterator[str]:
                     yield from chunk_hashes(array[i : i + length], length)
                 except Exception as err:
                     yield f"!unreadable ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})"
+
+
+def verify_root(root: zarr.Group, source: str) -> list[Problem]:
+    """Every chunk of every session of one version (root group) against its stored hashes."""
+    from saeda_collect.dataset.repo import read_attrs  # repo sits above this module
+
+    problems = []
+    for session_id in sorted(read_attrs(root, source)["sessions"]):
+        group = root[layout.session_group(session_id)]
+        doc = read_attrs(group, f"{source} session {session_id}")
+        problems += verify_session(group, session_id, doc["chunk_hashes"])
+    return problems

@@ -72,13 +72,18 @@ def open_repository(path: str | Path) -> icechunk.Repository:
         raise DatasetError(f"{path}: cannot open the dataset repository: {str(err).splitlines()[0]}") from None
 
 
+def create_repository(path: str | Path) -> icechunk.Repository:
+    """A new, empty Icechunk repository at `path` (which must not exist or be empty)."""
+    path = Path(path)
+    if path.exists() and any(path.iterdir()):
+        raise DatasetError(f"{path}: already exists and is not empty; choose a new dataset path")
+    return icechunk.Repository.create(_storage(path))
+
+
 def init_dataset(
     path: str | Path, task: str, *, window_params: WindowParams = WindowParams(), split_params: SplitParams = SplitParams()
 ) -> None:
     """Create an empty dataset for `task` at `path` (which must not exist or be empty)."""
-    path = Path(path)
-    if path.exists() and any(path.iterdir()):
-        raise DatasetError(f"{path}: already exists and is not empty; choose a new dataset path")
     doc = {
         "schema": layout.SCHEMA_ID,
         "schema_version": schema_version(layout.SCHEMA_NAME),
@@ -94,8 +99,7 @@ def init_dataset(
         "release": None,
     }
     validate(doc, layout.SCHEMA_NAME, str(path))
-    repo = icechunk.Repository.create(_storage(path))
-    session = repo.writable_session(layout.BRANCH)
+    session = create_repository(path).writable_session(layout.BRANCH)
     root = zarr.open_group(session.store, mode="w", attributes=doc)
     root.create_group(layout.SESSIONS)
     session.commit(f"init dataset for task {task}")

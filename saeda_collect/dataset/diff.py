@@ -1,0 +1,52 @@
+"""What changed between two versions: sessions, label changes, windows per class and split."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import pandas as pd
+
+from saeda_collect.dataset.reader import DatasetVersion
+from saeda_collect.labels import LabelChange
+
+
+@dataclass(frozen=True)
+class VersionDiff:
+    added: list[str]
+    removed: list[str]
+    label_changes: list[LabelChange]  # in the newer version's history, not in the older's
+    windows_before: pd.DataFrame  # windows per class (rows) and split (columns)
+    windows_after: pd.DataFrame
+
+
+def windows_per_class(version: DatasetVersion) -> pd.DataFrame:
+    """Counts of windows in a split, per label (rows) and split (columns)."""
+    table = version.window_table()
+    counts = pd.crosstab(table["label"], table["split"]) if len(table) else pd.DataFrame()
+    return counts.reindex(columns=[c for c in ("train", "val", "test") if c in counts.columns])
+
+
+def diff_versions(a: DatasetVersion, b: DatasetVersion) -> VersionDiff:
+    old, new = set(a.sessions()), set(b.sessions())
+    changes: list[LabelChange] = []
+    for sid in sorted(new):
+        before = len(a.labels(sid).history) if sid in old else 0
+        changes += b.labels(sid).history[before:]
+    return VersionDiff(sorted(new - old), sorted(old - new), changes, windows_per_class(a), windows_per_class(b))
+
+
+def describe(version: DatasetVersion) -> dict[str, Any]:
+    """What `saeda dataset info` shows: sessions, windows per class and split, splits, stats."""
+    sessions = {sid: {"label": e["label"], "windows": e["n_windows"], "content_hash": e["content_hash"]}
+                for sid, e in sorted(version.attrs["sessions"].items())}
+    return {
+        "task": version.task.name,
+        "version": version.version,
+        "release": version.attrs["release"],
+        "sessions": sessions,
+        "windows_per_class": windows_per_class(version).to_dict(orient="index"),
+        "splits": version.attrs["splits"],
+        "window_params": version.attrs["window_params"],
+        "stats": version.stats,
+    }
