@@ -1,0 +1,141 @@
+"""Kill, interrupt and damage real capture processes and sessions; repair and verify them."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zarr
+from typer.testing import CliRunner
+
+from capture_fakes import fake_pair, fake_rig
+from saeda_collect.cli.main import app
+from saeda_collect.devices.base import Frame
+from saeda_collect.session.reader import Session
+from saeda_collect.session.repair import repair
+from saeda_collect.session.verify import verify
+from saeda_collect.session.writer import SessionWriter
+
+FAKES = Path(__file__).with_name("capture_fakes.py")
+runner = CliRunner()
+
+
+def _start_capture(out: Path, duration_s: float) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, str(FAKES), str(out), str(duration_s)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_chunks(out: Path, proc: subprocess.Popen, timeout_s: float = 20.0) -> Path:
+    """The session folder, once both sensors have a whole chunk on disk."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        found = [p for p in out.iterdir() if p.is_dir()] if out.exists() else []
+        if found and all((found[0] / s / "stamps_ns" / "c" / "0").is_file() for s in ("radar", "lidar")):
+            return found[0]
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    raise AssertionError("capture produced no chunk in time")
+
+
+def test_sigkill_loses_at_most_one_second_per_sensor_and_repair_makes_it_valid(tmp_path):
+    proc = _start_capture(tmp_path, 60)
+    path = _wait_for_chunks(tmp_path, proc)
+    time.sleep(1.3)  # mid-second: some frames are buffered, a flush may be in progress
+    killed_ns = time.monotonic_ns()
+    proc.kill()
+    proc.wait()
+    assert Session(path).status == "recording"
+    assert verify(path)  # not yet valid: status, and maybe claimed frames without chunks
+
+    result = runner.invoke(app, ["session", "repair", str(path)])
+    assert result.exit_code == 0, result.output
+    assert verify(path) == []
+    session = Session(path)
+    assert session.status == "repaired"
+    for sensor in session.sensors:
+        lost_s = (killed_ns - session.stamps_ns(sensor)[-1]) / 1e9
+        # one chunk (1 s) buffered + one frame period + scheduling slack
+        assert lost_s <= 1.0 + 1 / session.fps(sensor) + 0.25, (sensor, lost_s)
+        assert session.stats[sensor]["frames"] == session.n_frames(sensor) > 0
+    assert {e["kind"] for e in session.events} >= {"repaired"}
+    assert runner.invoke(app, ["session", "verify", str(path)]).exit_code == 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_finish_the_session_cleanly(tmp_path, sig):
+    proc = _start_capture(tmp_path, 60)
+    path = _wait_for_chunks(tmp_path, proc)
+    time.sleep(0.3)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=15)
+    assert proc.returncode == 0, err
+    assert out.split() == [str(path), sig.name]
+    session = Session(path)
+    assert session.status == "complete"
+    assert session.events[-1] == {**session.events[-1], "kind": "stop", "detail": sig.name}
+    assert verify(path) == []
+
+
+def _killed_session(tmp_path, seconds=3):
+    """A session written through the real writer, left as a kill would leave it."""
+    sensors = fake_pair()
+    infos = {n: s.info() for n, s in sensors.items()}
+    writer = SessionWriter(tmp_path, rig=fake_rig(sensors), sensors=infos, task="floor", label="tiles")
+    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    for name, info in infos.items():
+        for i in range(int(info.fps * seconds)):
+            writer.add(name, Frame(np.full(info.shape, i % 200, info.dtype), t0 + 1 + int(i * 1e9 / info.fps), i))
+    writer.checkpoint()
+    return writer.path
+
+
+def test_repair_after_a_kill_between_resize_and_chunk_write(tmp_path):
+    path = _killed_session(tmp_path)
+    root = zarr.open_group(path, mode="r+")
+    # lidar: arrays grown for the 4th chunk, frames chunk written, stamps/counter not yet
+    for name in ("frames", "stamps_ns", "counter"):
+        array = root[f"lidar/{name}"]
+        array.resize((68, *array.shape[1:]))
+    root["lidar/frames"][51:68] = np.ones((17, 6, 16), "uint16")
+    # radar: only frames grown, nothing written; plus a temporary file a kill left behind
+    root["radar/frames"].resize((32, 5, 7))
+    (path / "radar" / "frames" / "c" / "3.tmp.partial").write_bytes(b"half")
+    assert any("missing on disk" in p for p in verify(path))
+
+    report = repair(path)
+    assert {(f.sensor, f.kept, f.trimmed) for f in report.sensors} == {("lidar", 51, 17), ("radar", 24, 8)}
+    assert verify(path) == []
+    session = Session(path)
+    assert [session.n_frames(s) for s in ("lidar", "radar")] == [51, 24]
+    np.testing.assert_array_equal(session.counter("lidar"), np.arange(51))
+    trimmed = {e["sensor"]: e["trimmed"] for e in session.events if e["kind"] == "repaired"}
+    assert trimmed == {"lidar": 17, "radar": 8}
+    assert not list(path.rglob("*.partial"))
+
+
+def test_repair_leaves_a_finished_session_alone(tmp_path):
+    path = _killed_session(tmp_path)
+    repair(path)
+    before = (path / "zarr.json").read_text()
+    result = runner.invoke(app, ["session", "repair", str(path)])
+    assert result.exit_code == 0 and "nothing to repair" in result.output
+    assert (path / "zarr.json").read_text() == before
+
+
+def test_verify_reports_stamps_that_go_back_and_stats_that_disagree(tmp_path):
+    path = _killed_session(tmp_path)
+    repair(path)
+    root = zarr.open_group(path, mode="r+")
+    stamps = root["radar/stamps_ns"]
+    stamps[5] = stamps[4]
+    attrs = dict(root.attrs)
+    attrs["stats"]["lidar"]["frames"] = 7
+    root.attrs.put(attrs)
+    problems = verify(path)
+    assert any("radar/stamps_ns: not strictly increasing at frame 5" in p for p in problems)
+    assert any("stats.lidar.frames is 7 but the arrays hold 51" in p for p in problems)
+    result = runner.invoke(app, ["session", "verify", str(path)])
+    assert result.exit_code == 2 and "not strictly increasing" in result.output
