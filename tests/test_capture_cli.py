@@ -1,0 +1,123 @@
+"""`saeda capture`, `saeda session ...` and `saeda demo` through typer's CliRunner.
+
+Drivers are swapped for the fake sensor where a test needs frames without the
+simulator; everything else (label checks, rig loading, disk checks, the
+recorder, the writer, Zarr on disk) is the real code.
+"""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from capture_fakes import FakeSensor
+from saeda_collect.capture import disk, run
+from saeda_collect.cli.main import app
+from saeda_collect.session.reader import Session
+
+runner = CliRunner()
+SHAPES = {"radar": ((5, 7), "uint8"), "lidar": ((60, 160), "uint16")}
+
+
+@pytest.fixture
+def fake_drivers(monkeypatch):
+    built = []
+
+    def make(config):
+        shape, dtype = SHAPES[config.name]
+        sensor = FakeSensor(config.name, config.fps, shape, dtype)
+        sensor.config = config
+        built.append(sensor)
+        return sensor
+
+    monkeypatch.setattr(run, "make_sensor", make)
+    return built
+
+
+def _capture(out, *extra, duration="1.2"):
+    return runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "wet_tiles", "--duration", duration, "--out", str(out), *extra])
+
+
+def test_capture_writes_one_session_that_list_info_verify_show(tmp_path, fake_drivers):
+    result = _capture(tmp_path, "--operator", "ana", "--note", "hall B")
+    assert result.exit_code == 0, result.output
+    (folder,) = list(tmp_path.iterdir())
+    assert str(folder) in result.output
+    session = Session(folder)
+    assert (session.status, session.task, session.label, session.attrs["operator"], session.attrs["note"]) == ("complete", "floor", "wet_tiles", "ana", "hall B")
+    assert {s.config.get("surface") for s in fake_drivers} == {"wet_tiles"}
+    assert {s.config.get("task") for s in fake_drivers} == {"floor"}
+    assert session.attrs["rig"]["sensors"]["lidar"]["surface"] == "wet_tiles"
+
+    listing = runner.invoke(app, ["session", "list", str(tmp_path)])
+    assert listing.exit_code == 0 and session.session_id in listing.output and "complete" in listing.output
+    info = json.loads(runner.invoke(app, ["session", "info", str(folder), "--json"]).output)
+    assert info["sensors"]["lidar"]["frames"] == session.n_frames("lidar") >= 17
+    assert 14 < info["sensors"]["lidar"]["fps_measured"] < 20
+    assert info["events"][-1]["detail"] == "duration"
+    text = runner.invoke(app, ["session", "info", str(folder)])
+    assert text.exit_code == 0 and "wet_tiles" in text.output
+    assert runner.invoke(app, ["session", "verify", str(folder)]).exit_code == 0
+
+
+def test_quiet_capture_prints_only_the_session_path(tmp_path, fake_drivers):
+    result = _capture(tmp_path, "--quiet", duration="0.5")
+    assert result.exit_code == 0
+    (folder,) = list(tmp_path.iterdir())
+    assert result.output.strip() == str(folder)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--simulate", "--task", "floor", "--label", "wet"], "label 'wet' is not in task 'floor'"),
+        (["--simulate", "--task", "cooking", "--label", "tiles"], "unknown task 'cooking'"),
+        (["--task", "floor", "--label", "tiles"], "exactly one of --rig"),
+        (["--simulate", "--task", "floor", "--label", "tiles", "--duration", "0"], "--duration 0.0: must be > 0"),
+    ],
+)
+def test_bad_options_fail_in_one_line_without_a_session(tmp_path, fake_drivers, args, message):
+    if "--duration" not in args:
+        args = [*args, "--duration", "1"]
+    result = runner.invoke(app, ["capture", *args, "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert message in result.output and len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists() and fake_drivers == []
+
+
+def test_bad_rig_toml_names_the_file_and_field(tmp_path):
+    rig = tmp_path / "rig.toml"
+    rig.write_text('name = "r"\n[sensors.lidar]\ndriver = "hps3d"\nport = "/dev/ttyACM0"\nfps = "fast"\n')
+    result = runner.invoke(app, ["capture", "--rig", str(rig), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2
+    assert str(rig) in result.output and "sensors/lidar/fps" in result.output
+    missing = runner.invoke(app, ["capture", "--rig", str(tmp_path / "nope.toml"), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path)])
+    assert missing.exit_code == 2 and "nope.toml: rig file not found" in missing.output
+
+
+def test_unwritable_out_and_too_little_space_fail_before_capture(tmp_path, fake_drivers, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    result = _capture(blocker / "sessions")
+    assert result.exit_code == 2 and "not writable" in result.output
+
+    monkeypatch.setattr(disk.shutil, "disk_usage", lambda p: type("U", (), {"free": 50 * 2**20})())
+    result = _capture(tmp_path / "small", duration="300")
+    assert result.exit_code == 2 and "MiB free but 300 s of capture may need up to" in result.output
+    assert list((tmp_path / "small").iterdir()) == []
+
+
+def test_session_commands_on_missing_paths_fail_in_one_line(tmp_path):
+    for args in (["list", str(tmp_path / "none")], ["info", str(tmp_path)], ["repair", str(tmp_path)]):
+        result = runner.invoke(app, ["session", *args])
+        assert result.exit_code == 2 and result.output.startswith("error: "), args
+    result = runner.invoke(app, ["session", "verify", str(tmp_path)])
+    assert result.exit_code == 2 and "not a session folder" in result.output
+
+
+def test_demo_records_and_describes_a_session(tmp_path, fake_drivers):
+    result = runner.invoke(app, ["demo", "--out", str(tmp_path), "--seconds", "1"])
+    assert result.exit_code == 0, result.output
+    (folder,) = list(tmp_path.iterdir())
+    assert f"session: {folder}" in result.output.replace("\n", "") or str(folder) in result.output
+    assert "verify: ok" in result.output and "lidar:" in result.output
