@@ -1,0 +1,161 @@
+"""Log one session into a Rerun recording: frames, pairing, windows, capture statistics.
+
+Everything is sent as columns (`send_columns`), a batch of frames per call, so a
+5-minute session is written in a few seconds. Every entity is stamped on the
+`session_time` duration timeline (seconds from session start, the seconds
+`saeda label` takes); frames also carry their index on `<sensor>_frame`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+from rich.progress import Progress
+
+from saeda_collect.review import paths
+from saeda_collect.review.blueprint import review_blueprint
+from saeda_collect.review.capture_stats import log_capture_stats, log_summary
+from saeda_collect.review.pairing import Pairing, default_slop_s, pair_nearest
+from saeda_collect.review.segments import log_windows
+from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
+
+BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
+# HPS-3D depth codes at or above this value mark invalid pixels (hardware.md); 0 is
+# what DepthImage shows as "no depth".
+LIDAR_INVALID_MIN = 65300
+RADAR_COLORMAP = "inferno"
+
+
+def write_review(
+    item: ReviewItem, out: str | Path, *, window: int | None = None, slop_s: float | None = None, progress: bool = False
+) -> Path:
+    """Write `item` as an .rrd file at `out` (with its default blueprint); returns the path."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with _stream(item) as rec:
+        rec.save(out, default_blueprint=review_blueprint(item, window=window))
+        log_review(rec, item, slop_s=slop_s, progress=progress)
+    return out
+
+
+@contextmanager
+def _stream(item: ReviewItem) -> Iterator[rr.RecordingStream]:
+    """A recording stream of its own (never the global one), flushed and closed on exit."""
+    rec = rr.RecordingStream(paths.APP_ID, recording_id=item.session.session_id)
+    try:
+        yield rec
+    finally:
+        rec.flush()
+        rec.disconnect()
+
+
+def log_review(rec: rr.RecordingStream, item: ReviewItem, *, slop_s: float | None = None, progress: bool = False) -> None:
+    """Log everything a review shows into `rec` (any sink: file, memory, viewer)."""
+    session = item.session
+    with Progress(disable=not progress, transient=True) as bar:
+        for sensor in session.sensors:
+            log_frames(rec, session, sensor, bar)
+    pairing = pair_sensors(session, slop_s)
+    if pairing is not None:
+        log_pairing(rec, session, *pairing)
+    log_windows(rec, item.windows)
+    log_capture_stats(rec, session)
+    log_summary(rec, item, None if pairing is None else pairing[2])
+
+
+def log_frames(rec: rr.RecordingStream, session: SessionLike, sensor: str, bar: Progress) -> None:
+    """Every frame of `sensor`, in batches; uint16 frames are depth (mm), others power."""
+    frames = session.frames(sensor)
+    times = frame_times(session, sensor)
+    n = int(times.size)
+    if n == 0:
+        return
+    height, width = frames.shape[1:3]
+    depth = np.dtype(frames.dtype) == np.uint16
+    rec.log(paths.image(sensor), _static_image(width, height, depth), static=True)
+    task = bar.add_task(f"{sensor} frames", total=n)
+    for start in range(0, n, BATCH_FRAMES):
+        stop = min(n, start + BATCH_FRAMES)
+        batch = np.asarray(frames[start:stop])
+        buffer = mask_invalid_depth(batch) if depth else colormap_power(batch)
+        indexes = [
+            rr.TimeColumn(paths.TIMELINE, duration=times[start:stop]),
+            rr.TimeColumn(paths.frame_timeline(sensor), sequence=np.arange(start, stop)),
+        ]
+        archetype = rr.DepthImage if depth else rr.Image
+        rec.send_columns(paths.image(sensor), indexes=indexes, columns=archetype.columns(buffer=buffer.reshape(stop - start, -1).view(np.uint8)))
+        bar.advance(task, stop - start)
+
+
+def _static_image(width: int, height: int, depth: bool) -> rr.DepthImage | rr.Image:
+    if depth:
+        fmt = rr.components.ImageFormat(width=width, height=height, channel_datatype="U16")
+        return rr.DepthImage.from_fields(format=fmt, meter=1000.0, colormap="turbo")
+    fmt = rr.components.ImageFormat(width=width, height=height, color_model="RGB", channel_datatype="U8")
+    return rr.Image.from_fields(format=fmt)
+
+
+def mask_invalid_depth(depth_mm: np.ndarray) -> np.ndarray:
+    """A copy with the invalid-pixel codes (>= 65300) set to 0, which DepthImage treats as invalid."""
+    out = np.array(depth_mm, dtype=np.uint16, copy=True)
+    out[out >= LIDAR_INVALID_MIN] = 0
+    return out
+
+
+def _colormap_lut() -> np.ndarray:
+    import matplotlib  # only here: a review is the one place that colormaps radar power
+
+    return (matplotlib.colormaps[RADAR_COLORMAP](np.arange(256))[:, :3] * 255).round().astype(np.uint8)
+
+
+_LUT: np.ndarray | None = None
+
+
+def colormap_power(power: np.ndarray) -> np.ndarray:
+    """uint8 power (N, H, W) -> RGB (N, H, W, 3) through the radar colormap."""
+    global _LUT
+    if _LUT is None:
+        _LUT = _colormap_lut()
+    return _LUT[np.asarray(power, dtype=np.uint8)]
+
+
+def pair_sensors(session: SessionLike, slop_s: float | None) -> tuple[str, str, Pairing] | None:
+    """Pair the slowest sensor (radar) with the fastest (lidar); None with fewer than two sensors."""
+    if len(session.sensors) < 2:
+        return None
+    by_rate = sorted(session.sensors, key=session.fps)
+    own, other = by_rate[0], by_rate[-1]
+    slop = default_slop_s(session.fps(other)) if slop_s is None else slop_s
+    return own, other, pair_nearest(session.seconds(own), session.seconds(other), slop)
+
+
+def log_pairing(rec: rr.RecordingStream, session: SessionLike, own: str, other: str, pairing: Pairing) -> None:
+    """Per `own` frame: the partner's offset, a line naming the partner, a lane while unpaired."""
+    times = frame_times(session, own)
+    if times.size == 0:
+        return
+    time = [rr.TimeColumn(paths.TIMELINE, duration=times)]
+    rec.send_columns(paths.PAIR_OFFSET, indexes=time, columns=rr.Scalars.columns(scalars=pairing.offset_s * 1e3))
+    text = [_pair_line(own, other, i, pairing) for i in range(times.size)]
+    rec.send_columns(paths.PAIR_STATUS, indexes=time, columns=rr.TextDocument.columns(text=text))
+    unpaired = pairing.partner < 0
+    flips = np.flatnonzero(np.diff(unpaired.astype(np.int8), prepend=0) != 0)
+    if flips.size:
+        states = [f"{own} unpaired" if unpaired[i] else "" for i in flips]
+        rec.send_columns(
+            paths.PAIR_UNPAIRED, indexes=[rr.TimeColumn(paths.TIMELINE, duration=times[flips])], columns=rr.StateChange.columns(state=states)
+        )
+
+
+def _pair_line(own: str, other: str, i: int, pairing: Pairing) -> str:
+    nearest, offset_ms = int(pairing.nearest[i]), pairing.nearest_offset_s[i] * 1e3
+    if pairing.partner[i] >= 0:
+        return f"{own} frame {i} <-> {other} frame {nearest} ({offset_ms:+.1f} ms)"
+    if nearest < 0:
+        return f"{own} frame {i}: UNPAIRED ({other} has no frames)"
+    return f"{own} frame {i}: UNPAIRED (nearest {other} frame {nearest} is {offset_ms:+.1f} ms away, slop {pairing.slop_s * 1e3:.1f} ms)"
+

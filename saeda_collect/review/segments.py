@@ -1,0 +1,105 @@
+"""Windows as segments on the timeline, readable though they overlap (5 s long, 3 s apart).
+
+Windows are dealt onto lanes so that no two windows on one lane overlap (with
+the default windowing, even ids on lane 0 and odd ids on lane 1); each lane is a
+state entity showing "w<id> <label>" from the window's start to its end. A text
+entity lists the window(s) under the cursor with label and quality, and a
+static table lists every window with its label history.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from saeda_collect.review import paths
+from saeda_collect.review.source import WindowView
+
+# Qualitative palette (matplotlib tab10), one colour per label in sorted order.
+_PALETTE = [0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x7F7F7F, 0xBCBD22, 0x17BECF]
+_LOW_QUALITY_ALPHA = 0x50  # low-quality windows are drawn faint
+LOW = "LOW QUALITY"
+
+
+def window_state(w: WindowView) -> str:
+    """The text a window's segment shows on its lane."""
+    return f"w{w.id} {w.label}" + (f" [{LOW}]" if w.low_quality else "")
+
+
+def assign_lanes(windows: list[WindowView]) -> list[list[WindowView]]:
+    """Greedy interval colouring in time order: each window goes on the first lane free at its start."""
+    lanes: list[list[WindowView]] = []
+    for w in sorted(windows, key=lambda w: (w.start_s, w.id)):
+        for lane in lanes:
+            if lane[-1].end_s <= w.start_s:
+                lane.append(w)
+                break
+        else:
+            lanes.append([w])
+    return lanes
+
+
+def log_windows(rec: rr.RecordingStream, windows: list[WindowView]) -> None:
+    colors = _label_colors(windows)
+    for k, lane in enumerate(assign_lanes(windows)):
+        _log_lane(rec, paths.window_lane(k), lane, colors)
+    _log_current(rec, windows)
+    rec.log(paths.WINDOWS_TABLE, rr.TextDocument(window_table(windows), media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def _label_colors(windows: list[WindowView]) -> dict[str, int]:
+    labels = sorted({w.label for w in windows})
+    return {label: _PALETTE[i % len(_PALETTE)] for i, label in enumerate(labels)}
+
+
+def _log_lane(rec: rr.RecordingStream, entity: str, lane: list[WindowView], colors: dict[str, int]) -> None:
+    times: list[float] = []
+    states: list[str] = []
+    for i, w in enumerate(lane):
+        times.append(w.start_s)
+        states.append(window_state(w))
+        touching_next = i + 1 < len(lane) and lane[i + 1].start_s == w.end_s
+        if not touching_next:
+            times.append(w.end_s)
+            states.append("")  # an empty state ends the segment
+    rec.send_columns(entity, indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))], columns=rr.StateChange.columns(state=states))
+    alpha = [_LOW_QUALITY_ALPHA if w.low_quality else 0xFF for w in lane]
+    rgba = [(colors[w.label] << 8) | a for w, a in zip(lane, alpha)]
+    values = [window_state(w) for w in lane]
+    rec.log(entity, rr.StateConfiguration(values=values, labels=values, colors=rgba), static=True)
+
+
+def _log_current(rec: rr.RecordingStream, windows: list[WindowView]) -> None:
+    """At every window bound, the list of windows under the cursor from there on."""
+    if not windows:
+        rec.log(paths.WINDOWS_CURRENT, rr.TextDocument("This session has no windows (shorter than one window?)"), static=True)
+        return
+    bounds = sorted({w.start_s for w in windows} | {w.end_s for w in windows})
+    text = [current_text([w for w in windows if w.start_s <= b < w.end_s]) for b in bounds]
+    rec.send_columns(
+        paths.WINDOWS_CURRENT,
+        indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(bounds))],
+        columns=rr.TextDocument.columns(text=text, media_type=[rr.MediaType.MARKDOWN] * len(text)),
+    )
+
+
+def current_text(active: list[WindowView]) -> str:
+    if not active:
+        return "No window here (outside the windowed span)."
+    lines = ["| window | seconds | label | quality |", "|---|---|---|---|"]
+    for w in active:
+        quality = f"{LOW}: {'; '.join(w.reasons)}" if w.low_quality else "ok"
+        lines.append(f"| **{w.id}** | {w.start_s:.3f} .. {w.end_s:.3f} | **{w.label}** | {quality} |")
+    lines.append("")
+    lines.append(f"Relabel: `saeda label set TARGET --window {active[0].id} --label CLASS`")
+    return "\n".join(lines)
+
+
+def window_table(windows: list[WindowView]) -> str:
+    """Markdown: one row per window with its bounds, label, quality and every change of its label."""
+    lines = ["| window | start s | end s | label | quality | history |", "|---|---|---|---|---|---|"]
+    for w in windows:
+        history = "; ".join(f"{c.old} -> {c.new} by {c.annotator} at {c.at}" + (f" ({c.note})" if c.note else "") for c in w.history)
+        quality = f"{LOW}: {'; '.join(w.reasons)}" if w.low_quality else "ok"
+        lines.append(f"| {w.id} | {w.start_s:.3f} | {w.end_s:.3f} | {w.label} | {quality} | {history or '-'} |")
+    return "\n".join(lines)

@@ -1,0 +1,149 @@
+"""Turn what `saeda review` is given into one session to show, with its windows and labels.
+
+TARGET is a session folder, a dataset version (`PATH@1.0.0`) or a pack
+(`X.zarr.zip`). A dataset holds many sessions: `session_id` or `label` picks
+one, else the first is shown and the others are listed so the user can pick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from saeda_collect.errors import LabelError, SessionError
+from saeda_collect.labels import LabelChange, LabelState, load_session_labels
+from saeda_collect.session.reader import Session
+from saeda_collect.windows import Window, compute_windows
+
+PACK_SUFFIX = ".zarr.zip"
+
+
+class SessionLike(Protocol):
+    """What the recording reads of a session (Session, or a dataset's view of one)."""
+
+    @property
+    def session_id(self) -> str: ...
+    @property
+    def task(self) -> str: ...
+    @property
+    def label(self) -> str: ...
+    @property
+    def sensors(self) -> list[str]: ...
+    @property
+    def stats(self) -> dict[str, Any]: ...
+    @property
+    def events(self) -> list[dict[str, Any]]: ...
+    def fps(self, sensor: str) -> float: ...
+    def frames(self, sensor: str) -> Any: ...
+    @property
+    def start_ns(self) -> int: ...
+    def stamps_ns(self, sensor: str) -> Any: ...
+    def seconds(self, sensor: str) -> Any: ...
+    def counter(self, sensor: str) -> Any: ...
+    def n_frames(self, sensor: str) -> int: ...
+
+
+@dataclass(frozen=True)
+class WindowView:
+    """One window as the annotator sees it: bounds, current label, quality, label history."""
+
+    id: int
+    start_s: float
+    end_s: float
+    label: str
+    low_quality: bool
+    reasons: tuple[str, ...]
+    history: tuple[LabelChange, ...] = ()
+
+
+@dataclass
+class ReviewItem:
+    """One session ready to log: the session, its windows, and where it came from."""
+
+    session: SessionLike
+    windows: list[WindowView]
+    origin: str
+    others: list[str] = field(default_factory=list)  # "id (label)" of the sessions not shown
+
+
+def frame_times(session: SessionLike, sensor: str) -> np.ndarray:
+    """Arrival times from session start as timedelta64[ns]: exact, where float seconds would round."""
+    return (np.asarray(session.stamps_ns(sensor), dtype=np.int64) - session.start_ns).astype("timedelta64[ns]")
+
+
+def window_views(windows: list[Window], state: LabelState) -> list[WindowView]:
+    """Join windows with their current labels and per-window history."""
+    history: dict[int, list[LabelChange]] = {}
+    for change in state.history:
+        history.setdefault(change.window, []).append(change)
+    return [
+        WindowView(w.id, w.start_s, w.end_s, state.label(w.id), w.low_quality, w.reasons, tuple(history.get(w.id, ())))
+        for w in windows
+    ]
+
+
+def open_review(target: str | Path, *, session_id: str | None = None, label: str | None = None) -> ReviewItem:
+    """The session to show for TARGET; SessionError/DatasetError name what is wrong."""
+    text = str(target)
+    path = Path(text)
+    if (path / "zarr.json").is_file():
+        return _from_session_folder(path, session_id, label)
+    if text.endswith(PACK_SUFFIX) or "@" in path.name or path.is_dir():
+        return _from_dataset(text, session_id, label)
+    raise SessionError(f"{text}: no such session folder, dataset (PATH or PATH@VERSION) or pack ({PACK_SUFFIX})")
+
+
+def _from_session_folder(path: Path, session_id: str | None, label: str | None) -> ReviewItem:
+    session = Session(path)
+    if session_id is not None and session_id != session.session_id:
+        raise SessionError(f"{path}: holds session {session.session_id}, not {session_id!r}; drop --session or pick another folder")
+    state = load_session_labels(session)
+    if label is not None and label != session.label:
+        raise SessionError(f"{path}: session {session.session_id} was captured as {session.label!r}, not {label!r}; drop --label")
+    windows = compute_windows(session, state.window_params)
+    return ReviewItem(session, window_views(windows, state), origin=f"session folder {path}")
+
+
+def _from_dataset(target: str, session_id: str | None, label: str | None) -> ReviewItem:
+    # Imported here: the dataset package pulls in icechunk, which a session review never needs.
+    from saeda_collect.dataset.reader import open_version
+
+    version = open_version(target)
+    ids = list(version.sessions())
+    chosen = _pick_session(target, ids, version, session_id, label)
+    others = [f"{sid} ({version.session(sid).label})" for sid in ids if sid != chosen]
+    windows = version.windows(chosen)
+    state = version.labels(chosen)
+    return ReviewItem(version.session(chosen), window_views(windows, state), origin=f"dataset {target}", others=others)
+
+
+def _pick_session(target: str, ids: list[str], version: Any, session_id: str | None, label: str | None) -> str:
+    from saeda_collect.errors import DatasetError
+
+    if not ids:
+        raise DatasetError(f"{target}: holds no sessions; add one with `saeda dataset add`")
+    if session_id is not None:
+        if session_id not in ids:
+            raise DatasetError(f"{target}: no session {session_id!r}; it holds {', '.join(ids)}")
+        return session_id
+    if label is not None:
+        # A session matches when any of its windows carries the class (overrides included).
+        present = {sid: {version.labels(sid).default, *version.labels(sid).overrides.values()} for sid in ids}
+        matching = [sid for sid in ids if label in present[sid]]
+        if not matching:
+            labels = sorted(set().union(*present.values()))
+            raise DatasetError(f"{target}: no session labelled {label!r}; labels present: {', '.join(labels)}")
+        return matching[0]
+    return ids[0]
+
+
+def window_span(windows: list[WindowView], window: int) -> tuple[float, float]:
+    """Start and end seconds of window `window`; LabelError if there is no such window."""
+    for w in windows:
+        if w.id == window:
+            return w.start_s, w.end_s
+    known = f"ids run 0..{len(windows) - 1}" if windows else "the session has no windows"
+    raise LabelError(f"window {window} does not exist; {known}")
