@@ -1,0 +1,57 @@
+"""Tiny learnable datasets for the trainer tests: class-dependent synthetic frames.
+
+Lidar (8, 12) uint16 at 17 fps with invalid codes in a corner, radar (6, 10) uint8
+at 8 fps; the class shifts both sensors' levels (radar noisier), so a model can learn.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from saeda_collect.config import simulated_rig
+from saeda_collect.devices.base import Frame, SensorInfo
+from saeda_collect.session.writer import SessionWriter
+
+LIDAR = SensorInfo("sim", "0", "0", (8, 12), "uint16", 17.0, "header")
+RADAR = SensorInfo("sim", "0", "0", (6, 10), "uint8", 8.0, "after_trigger")
+LABELS = ["tiles", "thick_carpet", "wet_tiles"]
+
+
+def lidar_frame(rng: np.random.Generator, k: int, i: int) -> np.ndarray:
+    data = (1000 + 300 * k + rng.normal(0, 30, LIDAR.shape)).astype(np.uint16)
+    data[k % 8, :] += 200  # class-specific stripe
+    data[0, :2] = 65300 + i % 3  # invalid-pixel codes: masked by the data pipeline
+    return data
+
+
+def radar_frame(rng: np.random.Generator, k: int) -> np.ndarray:
+    return np.clip(60 + 40 * k + rng.normal(0, 25, RADAR.shape), 0, 255).astype(np.uint8)
+
+
+def make_session(out: Path, label: str, seconds: float, seed: int) -> Path:
+    writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task="floor", label=label)
+    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    rng, k = np.random.default_rng(seed), LABELS.index(label)
+    for i in range(int(LIDAR.fps * seconds)):
+        writer.add("lidar", Frame(lidar_frame(rng, k, i), t0 + int(i * 1e9 / LIDAR.fps), i))
+    for i in range(int(RADAR.fps * seconds)):
+        writer.add("radar", Frame(radar_frame(rng, k), t0 + int(i * 1e9 / RADAR.fps), i))
+    return writer.close()
+
+
+def build_dataset(root: Path, *, sessions_per_class: int = 3, seconds: float = 20.0) -> Path:
+    """root/ds tagged 1.0.0: `sessions_per_class` sessions per label, split by session."""
+    from saeda_collect.dataset import add_sessions, init_dataset, tag_version
+
+    paths = [
+        make_session(root / "sessions", label, seconds, seed=10 * k + j)
+        for k, label in enumerate(LABELS)
+        for j in range(sessions_per_class)
+    ]
+    path = root / "ds"
+    init_dataset(path, "floor")
+    add_sessions(path, paths)
+    tag_version(path, "1.0.0", "test release")
+    return path

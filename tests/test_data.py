@@ -1,0 +1,91 @@
+"""saeda_model.data: window tensors (grid, masking, normalisation, views) and the paired loader."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from model_datasets import LABELS, LIDAR, RADAR, build_dataset
+from saeda_collect.dataset import open_version
+from saeda_collect.errors import DatasetError
+from saeda_model.data import Norm, ViewSpec, WindowDataset, frames_to_image, grid_indices, paired_loader, parse_size
+
+
+@pytest.fixture(scope="module")
+def version(tmp_path_factory):
+    return open_version(f"{build_dataset(tmp_path_factory.mktemp('data'))}@1.0.0")
+
+
+def test_grid_picks_the_nearest_frame_and_fills_drops():
+    seconds = np.array([0.0, 0.1, 0.2, 0.52, 0.61])  # frames near 0.3 and 0.4 dropped, jitter
+    idx = grid_indices(seconds, 0.0, 10.0, 0.7)
+    # grid points 0.0 .. 0.6: a drop is filled by the nearest surviving frame
+    assert idx.tolist() == [0, 1, 2, 2, 3, 3, 4]
+
+
+def test_meanstd_masks_invalid_pixels_and_normalises():
+    frames = np.array([[[100, 65300]], [[300, 65400]], [[200, 1000]]], dtype=np.uint16).reshape(3, 1, 2)
+    frames = np.tile(frames, (1, 4, 2))  # (3, 4, 4): H, W >= 4 like real frames
+    image = frames_to_image(frames, Norm(200.0, 100.0, 65300), ViewSpec("meanstd"))
+    assert image.shape == (2, 4, 4) and image.dtype == np.float32
+    assert image[0, 0, 0] == pytest.approx(0.0) and image[1, 0, 0] == pytest.approx(np.std([-1, 1, 0]))
+    # column 1: only the valid 1000 counts -> (1000 - 200) / 100 = 8, std 0
+    assert image[0, 0, 1] == pytest.approx(8.0) and image[1, 0, 1] == pytest.approx(0.0)
+
+
+def test_stack_view_fills_masked_pixels_with_the_mean():
+    frames = np.full((3, 4, 4), 65300, dtype=np.uint16)
+    image = frames_to_image(frames, Norm(10.0, 2.0, 65300), ViewSpec("stack", (5, 6)))
+    assert image.shape == (3, 5, 6) and np.all(image == 0.0)
+
+
+def test_window_shapes_per_view_and_size(version):
+    meanstd = WindowDataset(version, ["lidar", "radar"], split="train")
+    x, y = meanstd[0]
+    assert x["lidar"].shape == (2, *LIDAR.shape) and x["radar"].shape == (2, *RADAR.shape)
+    assert x["lidar"].dtype == torch.float32 and y in LABELS
+    stack = WindowDataset(version, ["lidar", "radar"], split="test", spec=ViewSpec("stack", (4, 6)))
+    x, _ = stack[0]
+    assert x["lidar"].shape == (85, 4, 6) and x["radar"].shape == (40, 4, 6)  # 5 s at 17 and 8 fps
+
+
+def test_window_matches_raw_frames_normalised_with_version_stats(version):
+    ds = WindowDataset(version, ["lidar"], split="val")
+    row = ds.table.iloc[3]
+    raw = version.window_frames(row["session_id"], int(row["window"]))["lidar"].astype(np.float64)
+    stats = version.stats["lidar"]
+    expected = (raw[:, 3, 5].mean() - stats["mean"]) / stats["std"]
+    # the 85-point grid at 17 fps over 5 s takes each raw frame once
+    assert ds[3][0]["lidar"][0, 3, 5].item() == pytest.approx(expected, rel=1e-4)
+    assert ds[3][0]["lidar"][0, 0, 0].item() == 0.0  # always-invalid corner: masked
+
+
+def test_paired_loader_yields_the_same_window_in_both_sensors(version):
+    ds = WindowDataset(version, ["lidar", "radar"], split="train")
+    lidar_only = WindowDataset(version, ["lidar"], split="train")
+    radar_only = WindowDataset(version, ["radar"], split="train")
+    seen = 0
+    for batch, labels in paired_loader(ds, batch_size=4, shuffle=True, seed=1):
+        for j, y in enumerate(labels):
+            i = next(i for i in range(len(ds)) if torch.equal(lidar_only[i][0]["lidar"], batch["lidar"][j]))
+            assert torch.equal(radar_only[i][0]["radar"], batch["radar"][j]) and ds.labels()[i] == y
+            seen += 1
+    assert seen == len(ds) == 15
+
+
+def test_arrays_are_numpy_stacks_and_cached(version):
+    ds = WindowDataset(version, ["radar"], split="test")
+    a = ds.arrays("radar")
+    assert a.shape == (len(ds), 2, *RADAR.shape) and a.dtype == np.float32
+    assert ds.images(0)["radar"] is ds.images(0)["radar"]  # decoded once
+
+
+def test_bad_inputs_are_one_line_errors(version):
+    with pytest.raises(DatasetError, match="no sensor 'sonar'"):
+        WindowDataset(version, ["sonar"])
+    with pytest.raises(DatasetError, match="HxW"):
+        parse_size("32by32")
+    with pytest.raises(DatasetError, match="--view"):
+        ViewSpec("median")
+    assert parse_size("32x16") == (32, 16) and parse_size(None) is None
