@@ -27,3 +27,16 @@ def make_session(out: Path, label: str, seconds: float = 30.0, *, task: str = "f
                 data[0, :2] = 65300 + i % 3  # invalid-pixel codes, excluded from statistics
             writer.add(name, Frame(data, t0 + int(i * 1e9 / info.fps), i))
     return writer.close()
+
+
+def build_dataset(root: Path, labels: list[str], seconds: float = 30.0, *, task: str = "floor", tag: str | None = "1.0.0") -> tuple[Path, list[Path]]:
+    """A dataset at root/ds holding one session per label (seeded frames), tagged `tag`."""
+    from saeda_collect.dataset import add_sessions, init_dataset, tag_version
+
+    sessions = [make_session(root / "sessions", label, seconds, task=task, seed=i) for i, label in enumerate(labels)]
+    path = root / "ds"
+    init_dataset(path, task)
+    add_sessions(path, sessions)
+    if tag:
+        tag_version(path, tag, "first release")
+    return path, sessions

@@ -1,0 +1,48 @@
+"""Labelling a dataset's main branch: one commit per call, history kept, released by a new tag."""
+
+import pytest
+from typer.testing import CliRunner
+
+from dataset_helpers import build_dataset
+from saeda_collect.cli.main import app
+from saeda_collect.dataset import open_version, tag_version
+from saeda_collect.dataset.repo import open_repository
+from saeda_collect.errors import LabelError
+from saeda_collect.labels import LabelRequest, open_label_target, set_labels
+
+runner = CliRunner()
+
+
+def _commits(path):
+    return len(list(open_repository(path).ancestry(branch="main")))
+
+
+def test_label_changes_commit_once_and_release_as_new_version(tmp_path):
+    path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=30)
+    target = open_label_target(str(path))
+    tiles = next(s for s in target.session_ids() if "tiles" in s)
+    commits = _commits(path)
+    requests = [LabelRequest("wet_tiles", session_id=tiles, window=2), LabelRequest("wet_tiles", session_id=tiles, start_s=15.0, end_s=23.0)]
+    changes = set_labels(target, requests, annotator="ana")
+    assert [c.window for c in changes[tiles]] == [2, 5, 6]  # 15..20 s and 18..23 s
+    assert _commits(path) == commits + 1  # one commit for the whole call
+
+    with pytest.raises(LabelError):  # a bad row: nothing is committed
+        set_labels(open_label_target(str(path)), [LabelRequest("wet_tiles", session_id=tiles, window=0), LabelRequest("lava", session_id=tiles, window=1)], "ana")
+    assert _commits(path) == commits + 1
+
+    head = open_version(str(path))
+    assert head.labels(tiles).label(2) == "wet_tiles" and head.labels(tiles).history[0].annotator == "ana"
+    tag_version(path, "1.1.0", "wet tiles relabelled")
+    old, new = open_version(f"{path}@1.0.0"), open_version(f"{path}@1.1.0")
+    assert old.labels(tiles).label(2) == "tiles"  # a released version never changes
+    assert new.labels(tiles).label(5) == "wet_tiles"
+    assert old.attrs["splits"] == new.attrs["splits"]  # relabelling windows moves no window between splits
+
+    result = runner.invoke(app, ["dataset", "diff", f"{path}@1.0.0", f"{path}@1.1.0"])
+    assert result.exit_code == 0, result.output
+    assert "label changes: 3" in result.output and "tiles -> wet_tiles by ana" in result.output
+    assert "sessions added: -" in result.output
+
+    with pytest.raises(LabelError, match="never rewritten"):
+        open_label_target(f"{path}@1.0.0")

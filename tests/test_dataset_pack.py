@@ -1,0 +1,82 @@
+"""A pack is plain Zarr v3 read without saeda; an HDF5 export imports back to the same dataset."""
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from dataset_helpers import build_dataset
+from saeda_collect.cli.main import app
+from saeda_collect.dataset import open_version
+
+runner = CliRunner()
+PROJECT = Path(__file__).resolve().parents[1]
+
+# Runs isolated (-I: no user site, no PYTHONPATH) with the project's paths stripped, so only
+# zarr-python (and its dependencies) can be imported.
+PLAIN_READER = """
+import json, sys
+project = sys.argv[3]
+sys.path = [p for p in sys.path if p and not p.startswith(project)]
+# The editable install finds saeda_collect through a meta-path finder: take it out too.
+sys.meta_path = [f for f in sys.meta_path if "editable" not in (getattr(f, "__module__", "") + type(f).__module__).lower()]
+sys.path_hooks = [h for h in sys.path_hooks if "editable" not in getattr(h, "__module__", "").lower()]
+sys.path_importer_cache.clear()
+try:
+    import saeda_collect
+    raise SystemExit("saeda_collect must not be importable here")
+except ImportError:
+    pass
+import zarr
+root = zarr.open_group(zarr.storage.ZipStore(sys.argv[1], mode="r"), mode="r")
+sid = sys.argv[2]
+frames = root[f"sessions/{sid}/lidar/frames"]
+windows = root[f"sessions/{sid}"].attrs["windows"]
+span = windows[1]["spans"]["lidar"]
+print(json.dumps({"version": root.attrs["release"]["version"], "sum": int(frames[span["start"]:span["stop"]].sum()),
+                  "shape": list(frames.shape)}))
+"""
+
+
+def test_pack_reads_with_plain_zarr(tmp_path):
+    path, _ = build_dataset(tmp_path, ["tiles"], seconds=12)
+    out = tmp_path / "floor-1.0.0.zarr.zip"
+    result = runner.invoke(app, ["dataset", "pack", f"{path}@1.0.0", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    sha = (tmp_path / "floor-1.0.0.zarr.zip.sha256").read_text().split()
+    assert sha == [hashlib.sha256(out.read_bytes()).hexdigest(), out.name]
+    v = open_version(f"{path}@1.0.0")
+    sid = v.sessions()[0]
+    proc = subprocess.run([sys.executable, "-I", "-c", PLAIN_READER, str(out), sid, str(PROJECT)], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    seen = json.loads(proc.stdout)
+    assert seen["version"] == "1.0.0"
+    assert seen["sum"] == int(v.window_frames(sid, 1)["lidar"].sum())
+    assert seen["shape"] == [v.session(sid).n_frames("lidar"), 6, 16]
+    assert runner.invoke(app, ["dataset", "verify", str(out)]).exit_code == 0
+    data = bytearray(out.read_bytes())
+    data[-1] ^= 0xFF
+    out.write_bytes(bytes(data))
+    assert runner.invoke(app, ["dataset", "verify", str(out)]).exit_code == 2
+
+
+def test_hdf5_round_trip(tmp_path):
+    path, _ = build_dataset(tmp_path, ["tiles", "wet_tiles"], seconds=20)
+    h5 = tmp_path / "floor.h5"
+    assert runner.invoke(app, ["dataset", "export", f"{path}@1.0.0", "--format", "hdf5", "-o", str(h5)]).exit_code == 0
+    result = runner.invoke(app, ["dataset", "import", str(h5), str(tmp_path / "copy")])
+    assert result.exit_code == 0, result.output
+    a, b = open_version(f"{path}@1.0.0"), open_version(f"{tmp_path / 'copy'}@1.0.0")
+    assert a.sessions() == b.sessions()
+    assert a.window_table().equals(b.window_table())  # windows, labels, splits
+    assert a.stats == b.stats
+    for sid in a.sessions():
+        assert a.labels(sid) == b.labels(sid)
+        for sensor in ("lidar", "radar"):
+            np.testing.assert_array_equal(a.session(sid).frames(sensor)[:], b.session(sid).frames(sensor)[:])
+            np.testing.assert_array_equal(a.session(sid).stamps_ns(sensor), b.session(sid).stamps_ns(sensor))
+    assert runner.invoke(app, ["dataset", "verify", f"{tmp_path / 'copy'}@1.0.0"]).exit_code == 0

@@ -1,0 +1,41 @@
+"""The reading API: window table, window frames (slices), sessions duck-typed like Session."""
+
+import math
+
+import numpy as np
+
+from dataset_helpers import build_dataset
+from saeda_collect.dataset import open_version
+from saeda_collect.session.reader import Session
+
+
+def test_window_table_frames_and_sessions(tmp_path):
+    path, sessions = build_dataset(tmp_path, ["tiles", "leather"], seconds=20)
+    v = open_version(f"{path}@1.0.0")
+    assert v.version == "1.0.0" and v.task.name == "floor" and set(v.stats) == {"lidar", "radar"}
+    table = v.window_table()
+    expected = ["session_id", "window", "start_s", "end_s", "label", "target", "split", "low_quality"]
+    expected += [f"{s}_{c}" for s in ("lidar", "radar") for c in ("start", "stop", "coverage")]
+    assert list(table.columns) == expected
+    assert table["target"].isna().all() and not table["low_quality"].any()
+    for path_ in sessions:
+        original = Session(path_)
+        sid = original.session_id
+        inside = v.session(sid)
+        assert inside.sensors == original.sensors and inside.label == original.label and inside.start_ns == original.start_ns
+        assert inside.fps("lidar") == 17.0 and inside.n_frames("radar") == original.n_frames("radar")
+        np.testing.assert_array_equal(inside.seconds("lidar"), original.seconds("lidar"))
+        np.testing.assert_array_equal(inside.counter("radar"), original.counter("radar"))
+        assert inside.stats == original.stats and inside.events == original.events
+        row = table[table.session_id == sid].iloc[0]
+        frames = v.window_frames(sid, int(row.window))
+        np.testing.assert_array_equal(frames["lidar"], original.frames("lidar")[row.lidar_start : row.lidar_stop])
+        np.testing.assert_array_equal(frames["radar"], original.frames("radar")[row.radar_start : row.radar_stop])
+        assert [w.id for w in v.windows(sid)] == list(range(5))
+
+
+def test_regression_targets(tmp_path):
+    path, _ = build_dataset(tmp_path, ["240", "1000"], seconds=12, task="sandpaper")
+    table = open_version(f"{path}@1.0.0").window_table()
+    assert set(zip(table.label, table.target)) <= {("240", 30.0), ("1000", 9.2)}
+    assert not any(math.isnan(t) for t in table.target)
