@@ -121,3 +121,14 @@ def blueprint_components(path: Path) -> dict[str, dict[str, Any]]:
                 if n != "rerun.controls.RowId":
                     comps[n] = batch.column(n).to_pylist()[-1]
     return out
+
+
+def blueprint_views(path: Path) -> dict[str, tuple[str, str, list[str]]]:
+    """View name -> (view class, origin, contents query) of the stored blueprint."""
+    bp = blueprint_components(path)
+    views = {}
+    for key, comps in bp.items():
+        if key.startswith("view/") and "ViewBlueprint:display_name" in comps:
+            query = bp.get(f"{key}/ViewContents", {}).get("ViewContents:query", [])
+            views[comps["ViewBlueprint:display_name"][0]] = (comps["ViewBlueprint:class_identifier"][0], comps["ViewBlueprint:space_origin"][0], query)
+    return views

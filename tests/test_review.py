@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from review_sessions import INVALID_CODES, LIDAR, RADAR, blueprint_components, lidar_frame, make_session, radar_frame, read_rrd
+from review_sessions import (
+    INVALID_CODES,
+    LIDAR,
+    RADAR,
+    blueprint_components,
+    blueprint_views,
+    lidar_frame,
+    make_session,
+    radar_frame,
+    read_rrd,
+)
 
 from saeda_collect.errors import LabelError
 from saeda_collect.labels import LabelRequest, set_labels
@@ -150,6 +160,17 @@ def test_label_change_shows_in_rereview_with_history(tmp_path):
     colors = dict(zip(rec["windows/lane1"].static["StateConfiguration:values"], rec["windows/lane1"].static["StateConfiguration:colors"]))
     lane0 = dict(zip(rec["windows/lane0"].static["StateConfiguration:values"], rec["windows/lane0"].static["StateConfiguration:colors"]))
     assert colors["w1 wet_tiles"] != lane0["w0 tiles"]  # one colour per label
+
+
+def test_default_blueprint_lays_out_sensors_windows_and_series(tmp_path):
+    out = write_review(open_review(make_session(tmp_path)), tmp_path / "bp.rrd")
+    views = blueprint_views(out)
+    assert views["radar"][:2] == ("2D", "radar") and views["lidar"][:2] == ("2D", "lidar")
+    assert views["window under cursor"][:2] == ("TextDocument", "windows/current")
+    assert views["windows, gaps, unpaired"] == ("StateTimeline", "/", ["/windows/lane0", "/windows/lane1", "/gaps/**", "/pairing/unpaired"])
+    assert views["frame rate (fps)"][2] == ["/stats/radar/fps", "/stats/lidar/fps"]
+    assert views["events"][:2] == ("TextLog", "/events")
+    assert blueprint_components(out)["time_panel"]["TimePanelBlueprint:timeline"] == ["session_time"]
 
 
 def test_window_option_selects_its_span_in_the_blueprint(tmp_path):

@@ -18,11 +18,12 @@ import rerun.blueprint as rrb
 from rerun.blueprint.components import AbsoluteTimeRange
 
 from saeda_collect.review import paths
+from saeda_collect.review.segments import assign_lanes
 from saeda_collect.review.source import ReviewItem, window_span
 
 
 def review_blueprint(item: ReviewItem, *, window: int | None = None) -> rrb.Blueprint:
-    sensors = item.session.sensors
+    sensors = sorted(item.session.sensors, key=item.session.fps)  # radar (8 fps) left of lidar (17 fps)
     top = rrb.Horizontal(
         *[rrb.Spatial2DView(origin=sensor, name=sensor) for sensor in sensors],
         rrb.Tabs(
@@ -37,12 +38,16 @@ def review_blueprint(item: ReviewItem, *, window: int | None = None) -> rrb.Blue
         ),
         column_shares=[*([2] * len(sensors)), 2],
     )
+    # Entity filters take "/**" only at the end, no mid-path wildcards: name every entity.
+    n_lanes = len(assign_lanes(item.windows))
     lanes = rrb.StateTimelineView(
-        origin="/", contents=[f"/{paths.WINDOWS}/lane*", "/gaps/**", f"/{paths.PAIR_UNPAIRED}"], name="windows, gaps, unpaired"
+        origin="/",
+        contents=[*[f"/{paths.window_lane(k)}" for k in range(n_lanes)], "/gaps/**", f"/{paths.PAIR_UNPAIRED}"],
+        name="windows, gaps, unpaired",
     )
     series = rrb.Horizontal(
-        rrb.TimeSeriesView(origin="/stats", contents=["/stats/*/fps"], name="frame rate (fps)"),
-        rrb.TimeSeriesView(origin="/stats", contents=["/stats/*/device_drops"], name="device drops (cumulative)"),
+        rrb.TimeSeriesView(origin="/stats", contents=[f"/{paths.fps(s)}" for s in sensors], name="frame rate (fps)"),
+        rrb.TimeSeriesView(origin="/stats", contents=[f"/{paths.device_drops(s)}" for s in sensors], name="device drops (cumulative)"),
         rrb.TimeSeriesView(origin="/pairing", contents=[f"/{paths.PAIR_OFFSET}"], name="pair offset (ms)"),
         rrb.TextLogView(origin="/events", name="events"),
     )

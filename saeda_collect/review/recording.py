@@ -16,6 +16,7 @@ import numpy as np
 import rerun as rr
 from rich.progress import Progress
 
+from saeda_collect.devices.hps3d.protocol import INVALID_CODES
 from saeda_collect.review import paths
 from saeda_collect.review.blueprint import review_blueprint
 from saeda_collect.review.capture_stats import log_capture_stats, log_summary
@@ -24,9 +25,9 @@ from saeda_collect.review.segments import log_windows
 from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
-# HPS-3D depth codes at or above this value mark invalid pixels (hardware.md); 0 is
-# what DepthImage shows as "no depth".
-LIDAR_INVALID_MIN = 65300
+# HPS-3D depth codes at or above the lowest invalid code mark invalid pixels; 0 is what
+# DepthImage shows as "no depth".
+LIDAR_INVALID_MIN = min(INVALID_CODES)
 RADAR_COLORMAP = "inferno"
 
 
