@@ -95,24 +95,22 @@ def _killed_session(tmp_path, seconds=3):
 def test_repair_after_a_kill_between_resize_and_chunk_write(tmp_path):
     path = _killed_session(tmp_path)
     root = zarr.open_group(path, mode="r+")
-    # lidar: arrays grown for the 4th chunk, frames chunk written, stamps/counter not yet
-    for name in ("frames", "stamps_ns", "counter"):
-        array = root[f"lidar/{name}"]
-        array.resize((68, *array.shape[1:]))
+    # The writer grew the arrays ahead (8 chunks); lidar: the 4th chunk reached frames, not stamps/counter
+    assert root["lidar/frames"].shape[0] == 8 * 17 and root["radar/stamps_ns"].shape[0] == 8 * 8
     root["lidar/frames"][51:68] = np.ones((17, 6, 16), "uint16")
-    # radar: only frames grown, nothing written; plus a temporary file a kill left behind
-    root["radar/frames"].resize((32, 5, 7))
+    # radar: frames grown further, mid-resize; plus a temporary file a kill left behind
+    root["radar/frames"].resize((72, 5, 7))
     (path / "radar" / "frames" / "c" / "3.tmp.partial").write_bytes(b"half")
     assert any("missing on disk" in p for p in verify(path))
 
     report = repair(path)
-    assert {(f.sensor, f.kept, f.trimmed) for f in report.sensors} == {("lidar", 51, 17), ("radar", 24, 8)}
+    assert {(f.sensor, f.kept, f.trimmed) for f in report.sensors} == {("lidar", 51, 17), ("radar", 24, 0)}
     assert verify(path) == []
     session = Session(path)
     assert [session.n_frames(s) for s in ("lidar", "radar")] == [51, 24]
     np.testing.assert_array_equal(session.counter("lidar"), np.arange(51))
     trimmed = {e["sensor"]: e["trimmed"] for e in session.events if e["kind"] == "repaired"}
-    assert trimmed == {"lidar": 17, "radar": 8}
+    assert trimmed == {"lidar": 17, "radar": 0}
     assert not list(path.rglob("*.partial"))
 
 

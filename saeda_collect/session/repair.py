@@ -5,8 +5,9 @@ whole or not at all (zarr's local store renames a temporary file into place), so
 after a kill the arrays may claim more frames than their chunks hold, and the
 three arrays of a sensor may hold different numbers of chunks. Repair keeps, per
 sensor, the leading run of chunks present in all of frames, stamps and counter,
-shrinks the arrays to exactly those frames, recounts the stats, and records how
-many claimed frames it trimmed. Frames still buffered in memory at the kill
+shrinks the arrays to exactly those frames (the writer grows them ahead of the
+data), recounts the stats, and records how many frames it trimmed because only
+some of their arrays had reached the disk. Frames still buffered in memory at the kill
 (at most one chunk, one second, per sensor) were never on disk and cannot come back.
 """
 
@@ -27,7 +28,7 @@ from saeda_collect.validation import validate
 class SensorRepair:
     sensor: str
     kept: int  # frames kept
-    trimmed: int  # frames the arrays claimed but whose chunks were incomplete
+    trimmed: int  # frames on disk in some of frames/stamps/counter but not all
 
 
 @dataclass(frozen=True)
@@ -69,14 +70,14 @@ def _repair_sensor(root: zarr.Group, path: Path, sensor: str) -> SensorRepair:
     except KeyError as missing:
         raise SessionError(f"{path}: sensor {sensor!r} has no array {missing.args[0]!r}; the session cannot be repaired") from None
     chunk_len = arrays[layout.STAMPS].chunks[0]
-    claimed = max(a.shape[0] for a in arrays.values())
-    whole = min(chunks_on_disk(a, path / sensor / name) for name, a in arrays.items())
-    # A last chunk shorter than chunk_len is whole when every array's shape ends inside it.
-    kept = min(whole * chunk_len, *(a.shape[0] for a in arrays.values()))
+    # Frames each array holds on disk; a last chunk shorter than chunk_len (written
+    # by close()) counts up to the array's shape, which close() set exactly.
+    present = [min(chunks_on_disk(a, path / sensor / name) * chunk_len, a.shape[0]) for name, a in arrays.items()]
+    kept = min(present)
     for array in arrays.values():
         if array.shape[0] != kept:
-            array.resize((kept, *array.shape[1:]))
-    return SensorRepair(sensor, kept, claimed - kept)
+            array.resize((kept, *array.shape[1:]))  # also drops chunks beyond `kept`
+    return SensorRepair(sensor, kept, max(present) - kept)
 
 
 def _last_stamp(root: zarr.Group, sensors: list[str]) -> int | None:
@@ -108,7 +109,7 @@ def repair(path: str | Path) -> RepairReport:
         attrs["stats"][fix.sensor]["frames"] = fix.kept
         attrs["events"].append({
             "sensor": fix.sensor, "kind": "repaired", "t_s": end_s or 0.0, "trimmed": fix.trimmed, "kept": fix.kept,
-            "detail": f"kept {fix.kept} frames, trimmed {fix.trimmed} claimed frames whose chunks were incomplete; "
+            "detail": f"kept {fix.kept} frames, trimmed {fix.trimmed} whose chunks were not in all three arrays; "
                       "frames buffered in memory at the kill (at most 1 s) are lost",
         })
     attrs["status"] = layout.STATUS_REPAIRED

@@ -1,7 +1,10 @@
 """Writes one session: frames buffered per sensor and flushed as whole chunks.
 
 A single writer owns every array (Zarr loses data when two writers share a
-chunk). Each flush first grows the arrays, then writes the chunk, so a process
+chunk). The arrays are grown ahead of the data, `GROW_CHUNKS` chunks at a time
+(one metadata write per array every few seconds instead of every second), and a
+chunk is only written inside the grown shape; `close()` sets the exact shape.
+So a process
 killed at any instant leaves every chunk either whole or absent (zarr's local
 store writes each file to a temporary name and renames it), and at most the
 buffered second per sensor is lost; `saeda session repair` trims the rest.
@@ -16,6 +19,7 @@ and `close()` still writes the final attributes.
 
 from __future__ import annotations
 
+import asyncio
 import copy
 import getpass
 import time
@@ -27,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import zarr
+from zarr.core.sync import sync
 
 from saeda_collect import __version__
 from saeda_collect.config import RigConfig
@@ -50,6 +55,7 @@ class ChunkWriteError(DiskError):
 
 # Every array is created with these, so a chunk on disk proves its frames were written.
 ARRAY_CONFIG = {"write_empty_chunks": True}
+GROW_CHUNKS = 8  # chunks the arrays are grown by at a time (about 8 s of frames)
 
 
 def new_session_id(task: str, label: str, now: datetime) -> str:
@@ -99,6 +105,7 @@ class SessionWriter:
         self.root = zarr.open_group(self.path, mode="w-", attributes=copy.deepcopy(self.attrs))
         self._buffers: dict[str, _Buffer] = {}
         self._arrays: dict[str, dict[str, zarr.Array]] = {}
+        self._stored: dict[str, int] = {}  # frames whose chunks are on disk, per sensor
         self.bytes_written = 0  # raw (uncompressed) bytes of frames, stamps and counters stored
         self.failed: OSError | None = None
         for name, info in sensors.items():
@@ -117,6 +124,7 @@ class SessionWriter:
             layout.COUNTER: make(layout.COUNTER, (), "int64"),
         }
         self._buffers[name] = _Buffer(chunk_len)
+        self._stored[name] = 0
 
     def add(self, sensor: str, frame: Frame) -> None:
         """Buffer one frame; a full second of frames is written as one chunk.
@@ -138,24 +146,26 @@ class SessionWriter:
         if not buf.frames:
             return
         arrays = self._arrays[sensor]
-        start = arrays[layout.STAMPS].shape[0]
+        start = self._stored[sensor]
         stop = start + len(buf.frames)
         columns = {
             layout.FRAMES: np.stack(buf.frames),
             layout.STAMPS: np.asarray(buf.stamps, dtype=np.int64),
             layout.COUNTER: np.asarray(buf.counters, dtype=np.int64),
         }
+        grow_to = None
+        if stop > arrays[layout.STAMPS].shape[0]:
+            grow_to = start + GROW_CHUNKS * buf.chunk_len
         try:
-            for key, array in arrays.items():
-                array.resize((stop, *array.shape[1:]))
-            for key, array in arrays.items():
-                array[start:stop] = columns[key]
+            # One hand-over to zarr's event loop per flush; the three arrays are written concurrently.
+            sync(_write_chunk(arrays, columns, start, grow_to))
         except OSError as err:
             self._fail(sensor, start, err)
         finally:
             buf.frames.clear()
             buf.stamps.clear()
             buf.counters.clear()
+        self._stored[sensor] = stop
         self.attrs["stats"][sensor]["frames"] = stop
         self.bytes_written += sum(c.nbytes for c in columns.values())
 
@@ -170,7 +180,14 @@ class SessionWriter:
         raise ChunkWriteError(f"{self.path}: could not write {sensor} frames from {stored}: {err}") from err
 
     def frames_written(self, sensor: str) -> int:
-        return self._arrays[sensor][layout.STAMPS].shape[0]
+        return self._stored[sensor]
+
+    def _trim(self) -> None:
+        """Shrink every array from its grown shape to the frames stored."""
+        for sensor, arrays in self._arrays.items():
+            for array in arrays.values():
+                if array.shape[0] != self._stored[sensor]:
+                    array.resize((self._stored[sensor], *array.shape[1:]))
 
     def update_stats(self, sensor: str, **counts: Any) -> None:
         self.attrs["stats"][sensor].update(counts)
@@ -202,6 +219,7 @@ class SessionWriter:
         self.attrs["status"] = status
         self.attrs["clock"]["stop_monotonic_ns"] = time.monotonic_ns()
         try:
+            self._trim()
             self._put_attrs()
         except OSError as err:
             raise DiskError(f"{self.path}: could not write the final attributes ({err}); free space, then run `saeda session repair {self.path}`") from err
@@ -211,6 +229,15 @@ class SessionWriter:
         validate(self.attrs, "session", str(self.path))
         # zarr keeps the dict it is given and clears it on the next put: hand it a copy.
         self.root.attrs.put(copy.deepcopy(self.attrs))
+
+
+async def _write_chunk(arrays: dict[str, zarr.Array], columns: dict[str, np.ndarray], start: int, grow_to: int | None) -> None:
+    """Grow the arrays (when `grow_to` is given) and only then write the chunk's columns."""
+    targets = {key: array.async_array for key, array in arrays.items()}
+    if grow_to is not None:
+        await asyncio.gather(*(a.resize((grow_to, *a.shape[1:])) for a in targets.values()))
+    stop = start + len(columns[layout.STAMPS])
+    await asyncio.gather(*(a.setitem(slice(start, stop), columns[key]) for key, a in targets.items()))
 
 
 def empty_stats() -> dict[str, Any]:
