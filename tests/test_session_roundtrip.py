@@ -40,3 +40,55 @@ def test_written_frames_read_back_and_window(tmp_path):
     assert windows[0].spans["radar"].stop - windows[0].spans["radar"].start == 40
     assert windows[0].spans["lidar"].stop - windows[0].spans["lidar"].start == 85
     assert not any(w.low_quality for w in windows)
+
+
+def test_all_zero_chunks_are_on_disk_and_close_sets_exact_shapes(tmp_path):
+    from saeda_collect.session.repair import chunks_on_disk
+
+    infos = {"lidar": _info((3, 4), 5.0, "uint16")}
+    writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
+    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    for i in range(12):  # two whole chunks of 5 and a partial one of 2
+        writer.add("lidar", Frame(np.zeros((3, 4), "uint16"), t0 + 1 + i, i))
+    assert writer.frames_written("lidar") == 10
+    assert writer.root["lidar/frames"].shape[0] == 40  # grown 8 chunks ahead while recording
+    session = Session(writer.close())
+    for name in ("frames", "stamps_ns", "counter"):
+        array = session.array("lidar", name)
+        assert array.shape[0] == 12
+        assert chunks_on_disk(array, session.path / "lidar" / name) == 3  # zero frames were written, not skipped
+    assert session.stats["lidar"]["frames"] == 12
+
+
+def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, monkeypatch):
+    import errno
+
+    import pytest
+    import zarr
+
+    from saeda_collect.session.verify import verify
+    from saeda_collect.session.writer import ChunkWriteError
+
+    infos = {"lidar": _info((2, 2), 4.0, "uint8")}
+    writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
+    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    frame = lambda i: Frame(np.full((2, 2), i, "uint8"), t0 + 1 + i, i)  # noqa: E731
+    for i in range(8):
+        writer.add("lidar", frame(i))
+    real_set = zarr.storage.LocalStore.set
+
+    async def full_for_frames(self, key, value):
+        if "frames/c/" in key:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        await real_set(self, key, value)
+
+    monkeypatch.setattr(zarr.storage.LocalStore, "set", full_for_frames)
+    with pytest.raises(ChunkWriteError, match="No space left"):
+        for i in range(8, 12):
+            writer.add("lidar", frame(i))
+    with pytest.raises(ChunkWriteError):
+        writer.add("lidar", frame(12))  # a failed writer takes nothing more
+    monkeypatch.undo()
+    session = Session(writer.close())
+    assert session.n_frames("lidar") == 8 and verify(session.path) == []
+    np.testing.assert_array_equal(session.counter("lidar"), np.arange(8))

@@ -235,9 +235,17 @@ async def _write_chunk(arrays: dict[str, zarr.Array], columns: dict[str, np.ndar
     """Grow the arrays (when `grow_to` is given) and only then write the chunk's columns."""
     targets = {key: array.async_array for key, array in arrays.items()}
     if grow_to is not None:
-        await asyncio.gather(*(a.resize((grow_to, *a.shape[1:])) for a in targets.values()))
+        await _all(a.resize((grow_to, *a.shape[1:])) for a in targets.values())
     stop = start + len(columns[layout.STAMPS])
-    await asyncio.gather(*(a.setitem(slice(start, stop), columns[key]) for key, a in targets.items()))
+    await _all(a.setitem(slice(start, stop), columns[key]) for key, a in targets.items())
+
+
+async def _all(steps: Any) -> None:
+    """Run the steps concurrently; raise the first failure only once all have ended
+    (so nothing is still writing when the caller rolls back)."""
+    for outcome in await asyncio.gather(*steps, return_exceptions=True):
+        if isinstance(outcome, BaseException):
+            raise outcome
 
 
 def empty_stats() -> dict[str, Any]:
