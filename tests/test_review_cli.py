@@ -60,6 +60,21 @@ def test_spawn_without_a_display_is_one_line_error(tmp_path, monkeypatch):
     assert both.exit_code == 2 and "not both" in both.output
 
 
+def test_spawn_whose_viewer_never_listens_is_one_line_error(tmp_path, monkeypatch):
+    import socket
+
+    import rerun as rr
+
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.setattr(rr.RecordingStream, "spawn", lambda self, **kwargs: None)  # a viewer that dies at start
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # free once closed: nothing listens there
+    result = _run("review", make_session(tmp_path, seconds=6), "--spawn", "--port", port)
+    assert result.exit_code == 2
+    assert result.output == f"error: the Rerun viewer did not start listening on port {port}; write a file instead with `--out review.rrd` and open it where there is a screen: `rerun review.rrd`\n"
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

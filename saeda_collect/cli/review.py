@@ -30,6 +30,7 @@ def review_command(
     session_id: Optional[str] = typer.Option(None, "--session", help="dataset targets: the session to show"),
     label: Optional[str] = typer.Option(None, "--label", help="dataset targets: show the first session holding this class"),
     slop_ms: Optional[float] = typer.Option(None, "--slop-ms", help="pairing slop in ms (default: half a lidar period)"),
+    port: int = typer.Option(9876, "--port", help="--spawn: the viewer's gRPC port"),
 ) -> None:
     """Write (or spawn) a Rerun recording: radar | lidar side by side on one timeline, window lanes, capture stats."""
     from saeda_collect.review import open_review, spawn_review, write_review
@@ -42,7 +43,7 @@ def review_command(
     slop_s = None if slop_ms is None else slop_ms / 1e3
     _print_listing(item.session.session_id, item.others)
     if spawn:
-        spawn_review(item, window=window, slop_s=slop_s)
+        spawn_review(item, window=window, slop_s=slop_s, port=port)
         typer.echo(f"streamed {item.session.session_id} into the Rerun viewer")
         return
     began = time.perf_counter()

@@ -7,6 +7,7 @@ viewer executable are checked first, and the port after spawning.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import socket
@@ -67,6 +68,11 @@ def spawn_review(item: ReviewItem, *, window: int | None = None, slop_s: float |
         if not _listening(port):
             raise ViewerError(f"the Rerun viewer did not start listening on port {port}; {_fallback()}")
         log_review(rec, item, slop_s=slop_s, progress=True)
-    finally:
         rec.flush()
-        rec.disconnect()
+    except RuntimeError as err:  # the SDK's own error when the viewer goes away mid-stream
+        if isinstance(err, ViewerError):
+            raise
+        raise ViewerError(f"the Rerun viewer closed the connection ({str(err).splitlines()[0]}); {_fallback()}") from None
+    finally:
+        with contextlib.suppress(RuntimeError):  # closing a dead connection only repeats the error
+            rec.disconnect()
