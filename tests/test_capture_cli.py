@@ -121,3 +121,22 @@ def test_demo_records_and_describes_a_session(tmp_path, fake_drivers):
     (folder,) = list(tmp_path.iterdir())
     assert f"session: {folder}" in result.output.replace("\n", "") or str(folder) in result.output
     assert "verify: ok" in result.output and "lidar:" in result.output
+
+
+def test_live_table_shows_rates_drops_and_link_state():
+    from rich.console import Console
+
+    from saeda_collect.capture.display import live_table
+    from saeda_collect.capture.recorder import LiveStatus, SensorStatus
+
+    status = LiveStatus(12.5, 300.0, 42_000_000, {
+        "radar": SensorStatus(100, 8.0, 0, 0, 0, True),
+        "lidar": SensorStatus(210, 16.5, 3, 7, 2, False),
+    })
+    console = Console(record=True, width=140)
+    console.print(live_table(status))
+    text = console.export_text()
+    assert "12.5 s / 300 s" in text and "42.0 MB written" in text
+    lidar = next(line for line in text.splitlines() if "lidar" in line)
+    assert [cell.strip() for cell in lidar.split("│")[2:7]] == ["16.5", "210", "3", "7", "2"]
+    assert "reconnecting" in lidar
