@@ -32,7 +32,11 @@ def review_command(
     slop_ms: Optional[float] = typer.Option(None, "--slop-ms", help="pairing slop in ms (default: half a lidar period)"),
     port: int = typer.Option(9876, "--port", help="--spawn: the viewer's gRPC port"),
 ) -> None:
-    """Write (or spawn) a Rerun recording: radar | lidar side by side on one timeline, window lanes, capture stats."""
+    """Write (or spawn) a Rerun recording: radar | lidar side by side on one timeline, window lanes, capture stats.
+
+    Read a window id (or a time range) off the viewer, label it with
+    `saeda label set TARGET --window ID --label CLASS`, then review again.
+    """
     from saeda_collect.review import open_review, spawn_review, write_review
 
     if spawn and out is not None:
