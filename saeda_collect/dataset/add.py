@@ -16,6 +16,7 @@ from typing import Any
 import zarr
 
 from saeda_collect.dataset import integrity, layout
+from saeda_collect.dataset.copy import copy_array
 from saeda_collect.dataset.repo import now_iso, read_attrs, write_attrs, writing
 from saeda_collect.dataset.sessions import new_session_doc, read_session_doc, resplit, write_session_doc
 from saeda_collect.errors import DatasetError
@@ -55,7 +56,7 @@ def _copy(session: Session, root: zarr.Group, progress: ProgressFn | None) -> di
         sub = group.create_group(sensor, attributes=dict(session.root[sensor].attrs))
         for name in session_layout.ARRAYS:
             on_rows = (lambda n: progress(session.session_id, n)) if progress and name == session_layout.FRAMES else None
-            hashes[layout.array_key(sensor, name)] = integrity.copy_array(session.root[layout.array_key(sensor, name)], sub, name, on_rows)
+            hashes[layout.array_key(sensor, name)] = copy_array(session.root[layout.array_key(sensor, name)], sub, name, on_rows)
     return hashes
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,20 +33,6 @@ def batches(array: zarr.Array) -> Iterator[tuple[int, np.ndarray]]:
     step = array.chunks[0] * BATCH_CHUNKS
     for start in range(0, array.shape[0], step):
         yield start, array[start : start + step]
-
-
-def copy_array(
-    source: zarr.Array, group: zarr.Group, name: str, on_rows: Callable[[int], None] | None = None
-) -> list[str]:
-    """Copy `source` into `group[name]` with the same chunks and dtype; returns its chunk hashes."""
-    target = group.create_array(name, shape=source.shape, chunks=source.chunks, dtype=source.dtype)
-    hashes: list[str] = []
-    for start, rows in batches(source):
-        target[start : start + len(rows)] = rows
-        hashes += chunk_hashes(rows, source.chunks[0])
-        if on_rows is not None:
-            on_rows(len(rows))
-    return hashes
 
 
 def array_hashes(array: zarr.Array) -> list[str]:

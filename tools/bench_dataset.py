@@ -1,0 +1,150 @@
+"""Benchmark datasets: build time, size, a label-only version, random window reads.
+
+    python tools/bench_dataset.py [--minutes 5] [--reads 500] [--keep DIR]
+
+Writes 8 floor sessions of `--minutes` each (simulated frames: lidar (60, 160)
+uint16 @ 17 fps, radar (61, 96) uint8 @ 8 fps), then side by side on the same disk:
+
+1. build: `init` + `add` of all sessions (one commit), and `tag 1.0.0` (statistics),
+   against a plain zarr-python copy of the same arrays (target <= 1.5x);
+2. size: the repository against the raw session folders (target <= 1.1x);
+3. a second version that changes one label (target: adds < 1% to the repository);
+4. random window reads per second from the tagged version, next to slicing the same
+   frames from in-memory numpy arrays.
+
+Nothing is asserted; it prints what it measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import zarr
+from rich.console import Console
+from rich.progress import track
+from rich.table import Table
+
+from saeda_collect.config import simulated_rig
+from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
+from saeda_collect.dataset.integrity import batches
+from saeda_collect.devices.base import Frame, SensorInfo
+from saeda_collect.labels import LabelRequest, open_label_target, set_labels
+from saeda_collect.session import layout
+from saeda_collect.session.reader import Session
+from saeda_collect.session.writer import SessionWriter
+from saeda_collect.tasks import FLOOR
+
+SENSORS = {
+    "lidar": SensorInfo("sim", "0", "0", (60, 160), "uint16", 17.0, "header"),
+    "radar": SensorInfo("sim", "0", "0", (61, 96), "uint8", 8.0, "after_trigger"),
+}
+
+
+def frames_of(sensor: str, label: str, t: np.ndarray, seed: int) -> np.ndarray:
+    try:
+        from saeda_collect.simulation import render_frames
+    except ImportError:  # the simulator is optional here: synthetic frames of the same shapes
+        info = SENSORS[sensor]
+        rng = np.random.default_rng(seed)
+        return rng.integers(0, 3000 if sensor == "lidar" else 255, (len(t), *info.shape)).astype(info.dtype)
+    return render_frames(sensor, label, "floor", t, SENSORS[sensor].shape, seed)
+
+
+def write_session(out: Path, label: str, minutes: float, seed: int) -> Path:
+    writer = SessionWriter(out, rig=simulated_rig(), sensors=SENSORS, task="floor", label=label)
+    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    rng = np.random.default_rng(seed)
+    for sensor, info in SENSORS.items():
+        n = int(minutes * 60 * info.fps)
+        t = np.arange(n) / info.fps + rng.uniform(0, 2e-3, n)  # arrival jitter
+        for i, frame in enumerate(frames_of(sensor, label, t, seed)):
+            writer.add(sensor, Frame(frame, t0 + int(t[i] * 1e9), i))
+    return writer.close()
+
+
+def du(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+
+
+def plain_copy(sessions: list[Path], out: Path) -> float:
+    """Seconds to copy every session array into plain zarr (LocalStore), same chunks and batches."""
+    start = time.perf_counter()
+    for path in sessions:
+        session = Session(path)
+        root = zarr.open_group(out / path.name, mode="w")
+        for sensor in session.sensors:
+            for name in layout.ARRAYS:
+                source = session.root[f"{sensor}/{name}"]
+                target = root.create_array(f"{sensor}/{name}", shape=source.shape, chunks=source.chunks, dtype=source.dtype)
+                for first, rows in batches(source):
+                    target[first : first + len(rows)] = rows
+    return time.perf_counter() - start
+
+
+def timed(fn, *args, **kwargs) -> tuple[float, object]:
+    start = time.perf_counter()
+    result = fn(*args, **kwargs)
+    return time.perf_counter() - start, result
+
+
+def read_rates(target: str, n_reads: int, seed: int) -> tuple[float, float]:
+    """Random window reads per second: from the dataset, and from in-memory numpy arrays."""
+    version = open_version(target)
+    table = version.window_table()
+    picks = np.random.default_rng(seed).integers(0, len(table), n_reads)
+    rows = [(table.session_id.iat[i], int(table.window.iat[i])) for i in picks]
+    start = time.perf_counter()
+    for sid, window in rows:
+        version.window_frames(sid, window)
+    dataset_rate = n_reads / (time.perf_counter() - start)
+    memory = {(sid, s): version.session(sid).frames(s)[:] for sid in version.sessions() for s in SENSORS}
+    spans = {(sid, w.id): w.spans for sid in version.sessions() for w in version.windows(sid)}
+    start = time.perf_counter()
+    for sid, window in rows:
+        {s: memory[sid, s][span.start : span.stop].copy() for s, span in spans[sid, window].items()}
+    return dataset_rate, n_reads / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=5.0, help="minutes per surface (8 surfaces)")
+    parser.add_argument("--reads", type=int, default=500, help="random window reads")
+    parser.add_argument("--keep", type=Path, default=None, help="work here and keep the files (default: a temp dir)")
+    args = parser.parse_args()
+    work = args.keep or Path(tempfile.mkdtemp(prefix="saeda-bench-dataset-", dir=os.environ.get("TMPDIR")))
+    work.mkdir(parents=True, exist_ok=True)
+    sessions = [write_session(work / "sessions", label, args.minutes, seed) for seed, label in
+                enumerate(track(FLOOR.labels, description="writing sessions"))]
+    raw = du(work / "sessions")
+    copy_s = plain_copy(sessions, work / "plain")
+    ds = work / "dataset"
+    add_s, _ = timed(lambda: (init_dataset(ds, "floor"), add_sessions(ds, sessions)))
+    tag_s, _ = timed(tag_version, ds, "1.0.0", "bench")
+    size_1 = du(ds)
+    target = open_label_target(str(ds))
+    sid = target.session_ids()[0]
+    set_labels(target, [LabelRequest("wet_tiles" if "wet_tiles" not in sid else "tiles", session_id=sid, window=3)], "bench")
+    tag_version(ds, "1.1.0", "one label changed")
+    size_2 = du(ds)
+    dataset_rate, memory_rate = read_rates(f"{ds}@1.1.0", args.reads, seed=0)
+    report(args.minutes, raw, copy_s, add_s, tag_s, size_1, size_2, dataset_rate, memory_rate)
+
+
+def report(minutes, raw, copy_s, add_s, tag_s, size_1, size_2, dataset_rate, memory_rate) -> None:
+    table = Table("figure", "dataset", "reference", "ratio", "target", title=f"8 floor sessions x {minutes:g} min")
+    table.add_row("build: init + add (s)", f"{add_s:.2f}", f"{copy_s:.2f} plain zarr copy", f"{add_s / copy_s:.2f}x", "<= 1.5x")
+    table.add_row("build + tag 1.0.0 with stats (s)", f"{add_s + tag_s:.2f}", f"{copy_s:.2f} plain zarr copy", f"{(add_s + tag_s) / copy_s:.2f}x", "")
+    table.add_row("size (MB)", f"{size_1 / 1e6:.1f}", f"{raw / 1e6:.1f} raw sessions", f"{size_1 / raw:.3f}x", "<= 1.1x")
+    table.add_row("version 1.1.0, one label (kB added)", f"{(size_2 - size_1) / 1e3:.1f}", f"{size_1 / 1e6:.1f} MB repository",
+                  f"{100 * (size_2 - size_1) / size_1:.4f}%", "< 1%")
+    table.add_row("random window reads/s", f"{dataset_rate:.0f}", f"{memory_rate:.0f} in-memory numpy", f"{dataset_rate / memory_rate:.3f}x", "")
+    Console(width=160).print(table)
+
+
+if __name__ == "__main__":
+    main()
