@@ -46,3 +46,14 @@ def test_label_changes_commit_once_and_release_as_new_version(tmp_path):
 
     with pytest.raises(LabelError, match="never rewritten"):
         open_label_target(f"{path}@1.0.0")
+
+
+def test_label_cli_on_dataset_then_tag(tmp_path):
+    path, _ = build_dataset(tmp_path, ["leather"], seconds=15)
+    sid = open_version(str(path)).sessions()[0]
+    result = runner.invoke(app, ["label", "set", str(path), "--session", sid, "--window", "1", "--label", "wet_leather", "--annotator", "bob"])
+    assert result.exit_code == 0, result.output
+    assert runner.invoke(app, ["dataset", "tag", str(path), "1.1.0", "-m", "relabel"]).exit_code == 0
+    state = open_version(f"{path}@1.1.0").labels(sid)
+    assert state.label(1) == "wet_leather" and state.history[-1].annotator == "bob"
+    assert open_version(f"{path}@1.0.0").labels(sid).label(1) == "leather"
