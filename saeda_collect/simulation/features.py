@@ -1,0 +1,101 @@
+"""How separable the simulated classes are: window features and session-split scores.
+
+Used by tools/calibrate_simulator.py (to tune surfaces.py) and by the tests (a fast
+check that lidar wins on floor types and radar on sandpaper). Features per 5 s
+window: per-pixel temporal mean and std, block-downsampled; lidar invalid codes
+are masked and their per-pixel fraction is a feature of its own. Scores always
+split by session (train on some sessions, test on others) so a model has to
+generalise across sessions instead of memorising one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from saeda_collect.simulation.render import make_renderer
+from saeda_collect.simulation.scene import stable_hash
+from saeda_collect.tasks import get_task
+
+FPS = {"lidar": 17.0, "radar": 8.0}
+SHAPE = {"lidar": (60, 160), "radar": (61, 96)}
+BLOCK = {"lidar": (4, 8), "radar": (3, 4)}
+INVALID_FROM = 65300  # HPS-3D codes 65300 and above are no distance
+
+
+def block_mean(image: np.ndarray, block: tuple[int, int]) -> np.ndarray:
+    """Mean over (block) tiles of the last two axes, cropping the remainder."""
+    h, w = image.shape[-2] // block[0], image.shape[-1] // block[1]
+    crop = image[..., : h * block[0], : w * block[1]]
+    return crop.reshape(*image.shape[:-2], h, block[0], w, block[1]).mean(axis=(-3, -1))
+
+
+def window_features(modality: str, frames: np.ndarray) -> np.ndarray:
+    """One window (N, H, W) of raw frames -> a flat feature vector."""
+    block = BLOCK[modality]
+    if modality == "lidar":
+        valid = frames < INVALID_FROM
+        count = valid.sum(axis=0)
+        depth = np.where(valid, frames, 0).astype(np.float64)
+        mean = depth.sum(axis=0) / np.maximum(count, 1)
+        var = (depth**2).sum(axis=0) / np.maximum(count, 1) - mean**2
+        fill = np.where(count > 0, mean, np.nan)
+        fill = np.where(np.isnan(fill), np.nanmean(fill) if np.isfinite(fill).any() else 0.0, fill)
+        parts = [fill, np.sqrt(np.maximum(var, 0)), count / len(frames)]
+    else:
+        x = frames.astype(np.float64)
+        parts = [x.mean(axis=0), x.std(axis=0)]
+    return np.concatenate([block_mean(p, block).ravel() for p in parts])
+
+
+@dataclass(frozen=True)
+class SessionPlan:
+    sessions_per_class: int = 6
+    duration_s: float = 60.0
+    length_s: float = 5.0
+    stride_s: float = 3.0
+    seed: int = 0
+
+
+def session_features(modality: str, task: str, label: str, session: int, plan: SessionPlan) -> np.ndarray:
+    """Feature matrix (windows, features) of one simulated session."""
+    seed = stable_hash("calibration", plan.seed, task, label, session) % 2**31
+    renderer = make_renderer(modality, label, task, SHAPE[modality], seed, scene_seed=seed)
+    fps = FPS[modality]
+    frames = np.stack([renderer.frame(k / fps) for k in range(int(plan.duration_s * fps))])
+    per_window, step = int(plan.length_s * fps), plan.stride_s * fps
+    starts = np.arange(0, len(frames) - per_window + 1e-9, step).astype(int)
+    return np.stack([window_features(modality, frames[s : s + per_window]) for s in starts])
+
+
+def dataset(modality: str, task: str, plan: SessionPlan, progress=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(X, y, groups): windows of every session of every label; y is the label or its target."""
+    spec = get_task(task)
+    xs, ys, groups = [], [], []
+    for label in spec.labels:
+        for s in range(plan.sessions_per_class):
+            x = session_features(modality, task, label, s, plan)
+            xs.append(x)
+            ys += [spec.targets.get(label, label)] * len(x)
+            groups += [s] * len(x)
+            if progress is not None:
+                progress()
+    return np.concatenate(xs), np.array(ys), np.array(groups)
+
+
+def session_split_score(task: str, x: np.ndarray, y: np.ndarray, groups: np.ndarray, folds: int = 3) -> float:
+    """Accuracy (classification) or R^2 (regression) over folds that hold out whole sessions."""
+    from sklearn.linear_model import LogisticRegression, Ridge
+    from sklearn.metrics import accuracy_score, r2_score
+    from sklearn.model_selection import GroupKFold
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    regression = get_task(task).kind == "regression"
+    predictions = np.empty(len(y), dtype=y.dtype)
+    for train, test in GroupKFold(n_splits=folds).split(x, y, groups):
+        head = Ridge(alpha=10.0) if regression else LogisticRegression(C=0.05, max_iter=2000)
+        model = make_pipeline(StandardScaler(), head).fit(x[train], y[train])
+        predictions[test] = model.predict(x[test])
+    return float(r2_score(y, predictions) if regression else accuracy_score(y, predictions))
