@@ -1,7 +1,162 @@
-"""`saeda model`: placeholder until its issue lands (registers nothing yet)."""
+"""`saeda train | evaluate | predict | sweep`: the trainer side on the command line.
+
+Command bodies only parse options and call saeda_model (imported inside the
+commands: torch is heavy and the lab side never needs it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, Optional
 
 import typer
 
+from saeda_collect.errors import ConfigError
+
+SOURCE = typer.Option("lidar", "--source", help="the sensor whose labels are all used")
+TARGET = typer.Option("radar", "--target", help="the sensor the model will run on (few labels)")
+SEED = typer.Option(0, "--seed", help="seed of the labelled draw and of training")
+EPOCHS = typer.Option(None, "--epochs", help="cap on epochs per training stage (default: the method's; stages stop at convergence)")
+VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal mean + std, 2 channels) or stack (frames as channels)")
+SIZE = typer.Option(None, "--size", help="resize window images to HxW, e.g. 32x32")
+PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
+
 
 def register(app: typer.Typer) -> None:
-    """Add this group's top-level commands to the root app."""
+    """Add the top-level train/evaluate/predict/sweep commands to the root app."""
+    app.command("train")(train_command)
+    app.command("evaluate")(evaluate_command)
+    app.command("predict")(predict_command)
+    app.command("sweep")(sweep_command)
+
+
+def parse_params(items: list[str]) -> dict[str, Any]:
+    """['beta=0.5', 'mmd="global"'] -> {'beta': 0.5, 'mmd': 'global'} (bare words are strings)."""
+    params: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--param {item!r}: write KEY=VALUE, e.g. --param beta=0.5")
+        try:
+            params[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            params[key.strip()] = value
+    return params
+
+
+def view_spec(view: str, size: str | None) -> Any:
+    from saeda_model.data import ViewSpec, parse_size
+
+    return ViewSpec(view, parse_size(size))
+
+
+@contextlib.contextmanager
+def training_progress() -> Iterator[tuple[Any, Any]]:
+    """(per-epoch callback, per-window callback) drawing rich progress bars."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from saeda_model.training import rich_progress_callback
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), transient=False) as bars:
+        tasks: dict[str, Any] = {}
+
+        def on_window(split: str, done: int, total: int) -> None:
+            if split not in tasks:
+                tasks[split] = bars.add_task(f"decode {split} windows", total=total)
+            bars.update(tasks[split], completed=done)
+
+        yield rich_progress_callback(bars), on_window
+
+
+def train_command(
+    dataset: str = typer.Argument(..., help="dataset version PATH@1.0.0 (or a .zarr.zip pack)"),
+    out: Path = typer.Option(..., "--out", help="the new run folder"),
+    source: str = SOURCE,
+    target: str = TARGET,
+    method: str = typer.Option("saeda", "--method", help="saeda, target-only, source-only, coral, dann, vada, ape, fusion"),
+    labelled_per_class: int = typer.Option(5, "--labelled-per-class", help="labelled target windows per class (0: all of the train split)"),
+    seed: int = SEED,
+    epochs: Optional[int] = EPOCHS,
+    view: str = VIEW,
+    size: Optional[str] = SIZE,
+    param: list[str] = PARAM,
+) -> None:
+    """Train one method and write a run folder (config, metrics, pictures, checkpoint)."""
+    from saeda_model.run import RunSpec, train_run
+
+    spec = RunSpec(dataset, source, target, method, labelled_per_class or None, seed, epochs, view_spec(view, size), parse_params(param))
+    with training_progress() as (progress, on_window):
+        result = train_run(spec, out, progress=progress, on_window=on_window)
+    typer.echo(f"{method} {source} -> {target}: {_summary(result.metrics)} in {result.seconds:.1f} s")
+    typer.echo(f"run folder: {result.out} ({', '.join(result.files)})")
+
+
+def _summary(metrics: dict[str, Any]) -> str:
+    if metrics["kind"] == "regression":
+        return f"R^2 {metrics['r2']:.3f}, MSE {metrics['mse']:.3f}, MAE {metrics['mae']:.3f} on {metrics['n']} test windows"
+    return f"accuracy {metrics['accuracy']:.3f}, macro F1 {metrics['macro_f1']:.3f} on {metrics['n']} test windows"
+
+
+def evaluate_command(
+    run: Path = typer.Argument(..., help="a run folder written by saeda train"),
+    dataset: Optional[str] = typer.Option(None, "--dataset", help="score on this version's test split instead of the run's"),
+    as_json: bool = typer.Option(False, "--json", help="print the metrics as JSON"),
+) -> None:
+    """Score a trained run on a test split (its own dataset version by default)."""
+    from saeda_model.evaluate import evaluate_run
+
+    metrics = evaluate_run(run, dataset)
+    typer.echo(json.dumps(metrics, indent=2) if as_json else _summary(metrics))
+
+
+def predict_command(
+    run: Path = typer.Argument(..., help="a run folder written by saeda train"),
+    session: Optional[Path] = typer.Argument(None, help="a session folder: one prediction per window"),
+    live: bool = typer.Option(False, "--live", help="run on the live target-sensor stream (the radar-only robot)"),
+    rig: Optional[Path] = typer.Option(None, "--rig", help="--live: the rig TOML"),
+    simulate: bool = typer.Option(False, "--simulate", help="--live: the simulated rig"),
+    label: Optional[str] = typer.Option(None, "--label", help="--live --simulate: the surface the simulated robot drives over"),
+    duration: float = typer.Option(30.0, "--duration", help="--live: seconds to run"),
+    rrd: Optional[Path] = typer.Option(None, "--rrd", help="--live: also log frames and predictions to this Rerun file"),
+) -> None:
+    """Predict with a trained run: each window of a session folder, or live."""
+    if live:
+        from saeda_model.live import run_live
+
+        if (rig is None) == (not simulate):
+            raise ConfigError("--live needs exactly one of --rig RIG.toml or --simulate")
+        if simulate and not label:
+            raise ConfigError("--live --simulate needs --label: the surface the simulated robot drives over")
+        for p in run_live(run, rig=rig, simulate_label=label, duration_s=duration, rrd=rrd):
+            typer.echo(f"{p.start_s:7.1f}-{p.end_s:6.1f} s  {p.prediction}")
+        return
+    if session is None:
+        raise ConfigError("give a SESSION folder, or --live")
+    from saeda_model.evaluate import predict_session
+
+    table = predict_session(run, session)
+    for row in table.itertuples():
+        flag = "  (low quality)" if row.low_quality else ""
+        typer.echo(f"window {row.window:3d}  {row.start_s:7.1f}-{row.end_s:6.1f} s  {row.prediction}{flag}")
+
+
+def sweep_command(
+    dataset: str = typer.Argument(..., help="dataset version PATH@1.0.0"),
+    out: Path = typer.Option(..., "--out", help="folder for the table (JSON, CSV) and the curve picture"),
+    methods: str = typer.Option("saeda,target-only,coral,dann,vada,ape", "--methods", help="comma-separated methods"),
+    budgets: str = typer.Option("1,2,5,10,20", "--budgets", help="labelled target windows per class, comma-separated"),
+    seeds: int = typer.Option(5, "--seeds", help="seeds per cell (mean and std over them)"),
+    directions: str = typer.Option("lidar->radar,radar->lidar", "--directions", help="source->target pairs"),
+    columns: bool = typer.Option(True, "--columns/--no-columns", help="also the paper's five columns (alone, transfer, fusion)"),
+    epochs: Optional[int] = EPOCHS,
+    view: str = VIEW,
+    size: Optional[str] = SIZE,
+) -> None:
+    """The label-budget question: every method x budget x seed x direction, as a table and a curve."""
+    from saeda_model.sweep import SweepGrid, run_sweep
+
+    grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size))
+    run_sweep(grid, out)

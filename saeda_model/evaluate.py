@@ -1,0 +1,99 @@
+"""Scores, and a trained run applied to new data: its test split again, or a session.
+
+    metrics = evaluate_run("runs/saeda-5")                  # re-scores the run's test split
+    table = predict_session("runs/saeda-5", "sessions/20261212T...")   # one row per window
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from sklearn import metrics as skm
+
+from saeda_collect.dataset.reader import open_version
+from saeda_collect.errors import ConfigError
+from saeda_collect.session.reader import Session
+from saeda_collect.windows import WindowParams, compute_windows
+from saeda_model.data import Norm, ViewSpec, WindowDataset, decode_window
+from saeda_model.run import CHECKPOINT, RunSpec, read_config
+
+
+def score(kind: str, y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, Any]:
+    """Classification: accuracy, macro F1, per-class precision/recall/F1/support and the
+    confusion matrix (rows: truth, columns: prediction, in `labels` order).
+    Regression: R^2, MSE, MAE (label units)."""
+    if kind == "regression":
+        y_true, y_pred = np.asarray(y_true, float), np.asarray(y_pred, float)
+        return {"kind": kind, "n": len(y_true), "r2": float(skm.r2_score(y_true, y_pred)),
+                "mse": float(skm.mean_squared_error(y_true, y_pred)), "mae": float(skm.mean_absolute_error(y_true, y_pred))}  # fmt: skip
+    y_true, y_pred = np.asarray(y_true).astype(str), np.asarray(y_pred).astype(str)
+    labels = sorted(str(v) for v in set(y_true) | set(y_pred))
+    p, r, f, s = skm.precision_recall_fscore_support(y_true, y_pred, labels=labels, zero_division=0)
+    per_class = {lab: {"precision": float(p[i]), "recall": float(r[i]), "f1": float(f[i]), "support": int(s[i])} for i, lab in enumerate(labels)}
+    return {
+        "kind": kind, "n": len(y_true), "accuracy": float(skm.accuracy_score(y_true, y_pred)),
+        "macro_f1": float(skm.f1_score(y_true, y_pred, labels=labels, average="macro", zero_division=0)),
+        "per_class": per_class, "labels": labels,
+        "confusion_matrix": skm.confusion_matrix(y_true, y_pred, labels=labels).tolist(),
+    }  # fmt: skip
+
+
+def headline(metrics: dict[str, Any]) -> float:
+    """The one number a table shows: accuracy, or R^2 for regression."""
+    return float(metrics["r2"] if metrics["kind"] == "regression" else metrics["accuracy"])
+
+
+def write_predictions(path: Path, table: pd.DataFrame, y_true: np.ndarray, y_pred: np.ndarray) -> None:
+    out = table[["session_id", "window", "start_s", "end_s"]].copy()
+    out["truth"], out["prediction"] = y_true, y_pred
+    out.to_csv(path, index=False)
+
+
+def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any]]:
+    """The fitted method of a run folder and its config.json."""
+    config = read_config(run_dir)
+    from saeda_model.run import method_class
+
+    cls = method_class(config["spec"]["method"])
+    return cls.from_checkpoint(Path(run_dir) / CHECKPOINT), config
+
+
+def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, Any]:
+    """Scores of a run on the test split of its dataset version (or of `dataset`)."""
+    model, config = load_model(run_dir)
+    spec = RunSpec.from_dict(config["spec"])
+    version = open_version(dataset or spec.dataset)
+    test = WindowDataset(version, [spec.target], split="test", spec=spec.view)
+    if len(test) == 0:
+        raise ConfigError(f"{version.source}: the test split has no windows to evaluate on")
+    test.norms = run_norms(config, [spec.target])  # the run's normalisation, not the new version's
+    return score(version.task.kind, test.labels(), model.predict(test.arrays(spec.target)))
+
+
+def run_norms(config: dict[str, Any], sensors: list[str]) -> dict[str, Norm]:
+    return {s: Norm(**config["norms"][s]) for s in sensors}
+
+
+def session_images(session: Session, sensor: str, norm: Norm, view: ViewSpec, params: WindowParams) -> tuple[pd.DataFrame, np.ndarray]:
+    """Every window of a session folder (low quality flagged, not dropped) and its images."""
+    if sensor not in session.sensors:
+        raise ConfigError(f"{session.path}: no sensor {sensor!r} (has {', '.join(session.sensors)})")
+    windows = compute_windows(session, params)
+    if not windows:
+        raise ConfigError(f"{session.path}: shorter than one {params.length_s:g} s window; record a longer session")
+    images = [decode_window(session, sensor, w.spans[sensor].start, w.spans[sensor].stop, w.start_s, norm, view) for w in windows]
+    rows = [{"window": w.id, "start_s": w.start_s, "end_s": w.end_s, "low_quality": w.low_quality} for w in windows]
+    return pd.DataFrame(rows), np.stack(images)
+
+
+def predict_session(run_dir: str | Path, session_path: str | Path) -> pd.DataFrame:
+    """One prediction per window of a session folder, from the run's target sensor alone."""
+    model, config = load_model(run_dir)
+    spec = RunSpec.from_dict(config["spec"])
+    params = WindowParams.from_dict(config["dataset"]["window_params"]) if config["dataset"].get("window_params") else WindowParams()
+    table, images = session_images(Session(session_path), spec.target, run_norms(config, [spec.target])[spec.target], spec.view, params)
+    table["prediction"] = model.predict(images)
+    return table

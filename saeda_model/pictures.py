@@ -1,0 +1,115 @@
+"""Pictures of a run and of a sweep (matplotlib, Agg backend: no display needed).
+
+- confusion_matrix.png: counts, rows truth, columns prediction (classification);
+  predictions.png for regression (prediction vs truth).
+- tsne.png: the target test windows before adaptation (their input images) and
+  after (the method's target bottleneck features), coloured by class, as in the
+  paper's figure; sklearn's TSNE, seeded.
+- curve pictures for `saeda sweep`: score vs labelled windows per class.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from sklearn.manifold import TSNE  # noqa: E402
+
+CONFUSION, REGRESSION, TSNE_FILE = "confusion_matrix.png", "predictions.png", "tsne.png"
+
+
+def confusion_picture(path: Path, metrics: dict[str, Any], title: str = "") -> None:
+    cm, labels = np.asarray(metrics["confusion_matrix"]), metrics["labels"]
+    fig, ax = plt.subplots(figsize=(1.0 + 0.7 * len(labels), 0.8 + 0.6 * len(labels)))
+    ax.imshow(cm, cmap="Blues")
+    ax.set_xticks(range(len(labels)), labels, rotation=45, ha="right")
+    ax.set_yticks(range(len(labels)), labels)
+    for (i, j), v in np.ndenumerate(cm):
+        ax.text(j, i, str(v), ha="center", va="center", color="white" if v > cm.max() / 2 else "black")
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    ax.set_title(title or f"accuracy {metrics['accuracy']:.3f}, macro F1 {metrics['macro_f1']:.3f}")
+    _save(fig, path)
+
+
+def regression_picture(path: Path, y_true: np.ndarray, y_pred: np.ndarray, metrics: dict[str, Any]) -> None:
+    fig, ax = plt.subplots(figsize=(4.5, 4.5))
+    ax.scatter(y_true, y_pred, s=12, alpha=0.6)
+    lo, hi = float(np.min(y_true)), float(np.max(y_true))
+    ax.plot([lo, hi], [lo, hi], "k--", lw=1)
+    ax.set_xlabel("true")
+    ax.set_ylabel("predicted")
+    ax.set_title(f"R^2 {metrics['r2']:.3f}, MAE {metrics['mae']:.2f}")
+    _save(fig, path)
+
+
+def embed_2d(features: np.ndarray, seed: int = 0) -> np.ndarray:
+    """2-D t-SNE of (N, D) features (perplexity kept below N)."""
+    n = len(features)
+    if n < 3:
+        return np.zeros((n, 2))
+    tsne = TSNE(n_components=2, perplexity=float(min(30, max(2, (n - 1) // 3))), init="pca", random_state=seed)
+    return tsne.fit_transform(np.asarray(features, dtype=np.float64))
+
+
+def tsne_picture(path: Path, before: np.ndarray, after: np.ndarray, labels: np.ndarray, titles: tuple[str, str], seed: int = 0) -> None:
+    """Side by side t-SNE of the same windows' features before and after adaptation."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    numeric = np.issubdtype(np.asarray(labels).dtype, np.number)
+    for ax, feats, title in zip(axes, (before, after), titles):
+        xy = embed_2d(feats.reshape(len(feats), -1), seed)
+        if numeric:
+            points = ax.scatter(xy[:, 0], xy[:, 1], c=labels, s=10, cmap="viridis")
+            fig.colorbar(points, ax=ax)
+        else:
+            for lab in sorted(set(labels.tolist())):
+                sel = labels == lab
+                ax.scatter(xy[sel, 0], xy[sel, 1], s=10, label=lab)
+        ax.set_title(title)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if not numeric:
+        axes[1].legend(fontsize=7, loc="best")
+    _save(fig, path)
+
+
+def run_pictures(out: Path, kind: str, model: Any, data: Any, metrics: dict[str, Any]) -> None:
+    """The pictures of one run folder (see the module docstring)."""
+    if kind == "classification":
+        confusion_picture(out / CONFUSION, metrics)
+    else:
+        regression_picture(out / REGRESSION, data.y_test, model.predict(data.x_test), metrics)
+    name = type(model).__name__
+    titles = ("target test windows before adaptation (inputs)", f"after: {name} target features")
+    tsne_picture(out / TSNE_FILE, data.x_test, model.embed_target(data.x_test), np.asarray(data.y_test), titles)
+
+
+def curve_picture(path: Path, rows: list[dict[str, Any]], metric_name: str, title: str) -> None:
+    """Score vs labelled windows per class, one line per method with a +-std band,
+    one panel per direction. rows: {direction, method, budget, mean, std}."""
+    directions = sorted({r["direction"] for r in rows})
+    fig, axes = plt.subplots(1, len(directions), figsize=(5.5 * len(directions), 4.2), squeeze=False)
+    for ax, direction in zip(axes[0], directions):
+        for method in sorted({r["method"] for r in rows if r["direction"] == direction}):
+            pts = sorted((r["budget"], r["mean"], r["std"]) for r in rows if r["direction"] == direction and r["method"] == method)
+            b, m, s = (np.array(v, dtype=float) for v in zip(*pts))
+            ax.plot(b, m, marker="o", label=method)
+            ax.fill_between(b, m - s, m + s, alpha=0.2)
+        ax.set_xscale("log")
+        ax.set_xlabel("labelled target windows per class")
+        ax.set_ylabel(metric_name)
+        ax.set_title(direction)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    _save(fig, path)
+
+
+def _save(fig: Any, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

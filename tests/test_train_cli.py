@@ -1,0 +1,92 @@
+"""saeda train / evaluate / predict through CliRunner on a tiny learnable dataset."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from model_datasets import LABELS, build_dataset
+from saeda_collect.cli.main import app
+from saeda_collect.session.reader import Session
+from saeda_collect.windows import compute_windows
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("train")
+    ds = build_dataset(root)
+    run = root / "runs" / "saeda"
+    args = ["train", f"{ds}@1.0.0", "--method", "saeda", "--labelled-per-class", "2", "--epochs", "3", "--out", str(run)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    return root, ds, run, result.output
+
+
+def test_train_writes_the_run_folder(trained):
+    _, ds, run, output = trained
+    names = {p.name for p in run.iterdir()}
+    assert {"config.json", "metrics.json", "predictions.csv", "confusion_matrix.png", "tsne.png", "model.pt"} <= names
+    assert "accuracy" in output and str(run) in output
+    config = json.loads((run / "config.json").read_text())
+    assert config["dataset"]["version"] == "1.0.0" and config["spec"]["method"] == "saeda"
+    assert config["spec"]["seed"] == 0 and config["hyper_parameters"]["beta"] == 0.25
+    assert config["counts"]["target_labelled"] == 2 * len(LABELS) and config["counts"]["target_unlabelled"] == 15 - 6
+    assert config["saeda_version"]
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert set(metrics["per_class"]) == set(LABELS) and 0.0 <= metrics["macro_f1"] <= 1.0
+    assert sum(map(sum, metrics["confusion_matrix"])) == metrics["n"] == len(pd.read_csv(run / "predictions.csv"))
+    for png in ("confusion_matrix.png", "tsne.png"):
+        assert (run / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_checkpoint_loads_weights_only(trained):
+    doc = torch.load(trained[2] / "model.pt", weights_only=True)
+    assert doc["method"] == "SAEDA" and any(k.startswith("ae_target") for k in doc["weights"])
+
+
+def test_evaluate_reproduces_the_metrics(trained):
+    run = trained[2]
+    result = runner.invoke(app, ["evaluate", str(run), "--json"])
+    assert result.exit_code == 0, result.output
+    again, saved = json.loads(result.output), json.loads((run / "metrics.json").read_text())
+    assert again["accuracy"] == saved["accuracy"] and again["confusion_matrix"] == saved["confusion_matrix"]
+
+
+def test_predict_gives_one_line_per_window_of_a_session(trained):
+    root, _, run, _ = trained
+    session = sorted((root / "sessions").iterdir())[0]
+    result = runner.invoke(app, ["predict", str(run), str(session)])
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.output.splitlines() if line.startswith("window")]
+    assert len(lines) == len(compute_windows(Session(session)))
+    assert all(line.split()[-1] in LABELS for line in lines)
+
+
+def test_target_only_with_all_labels_and_a_resized_stack_view(trained):
+    root, ds, _, _ = trained
+    run = root / "runs" / "target-only"
+    args = ["train", f"{ds}@1.0.0", "--method", "target-only", "--labelled-per-class", "0", "--epochs", "40",
+            "--view", "stack", "--size", "4x6", "--out", str(run)]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    config = json.loads((run / "config.json").read_text())
+    assert config["counts"]["target_labelled"] == 15 and config["counts"]["target_unlabelled"] == 0
+    assert config["spec"]["view"] == {"view": "stack", "size": [4, 6], "length_s": 5.0}
+    # radar levels separate the classes well: a supervised model must learn them
+    assert json.loads((run / "metrics.json").read_text())["accuracy"] >= 0.8
+
+
+def test_bad_requests_are_one_line_errors(trained):
+    _, ds, run, _ = trained
+    again = runner.invoke(app, ["train", f"{ds}@1.0.0", "--out", str(run)])
+    assert again.exit_code == 2 and "already holds a run" in again.output
+    bad = runner.invoke(app, ["train", f"{ds}@1.0.0", "--method", "magic", "--out", str(run.parent / "x")])
+    assert bad.exit_code == 2 and "--method 'magic'" in bad.output
+    missing = runner.invoke(app, ["evaluate", str(run.parent / "nothing")])
+    assert missing.exit_code == 2 and "not a run folder" in missing.output
