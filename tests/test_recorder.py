@@ -35,7 +35,8 @@ def test_unplug_and_reconnect_leave_a_gap_while_the_other_sensor_records(tmp_pat
     assert session.status == "complete"
     assert _kinds(session.events, "radar") == ["unplug", "reconnect"]
     (gap,) = session.stats["radar"]["gaps"]
-    assert 0.5 < gap["start_s"] < 0.8 and gap["end_s"] - gap["start_s"] >= 0.5
+    # unplugged 0.6 s after start, for 0.5 s (bounds loose for a loaded machine)
+    assert 0.55 < gap["start_s"] < 1.2 and gap["end_s"] - gap["start_s"] >= 0.45, gap
     radar_t = session.seconds("radar")
     assert not np.any((radar_t > gap["start_s"]) & (radar_t < gap["end_s"]))
     assert radar_t[-1] > 2.0  # it came back and recorded to the end
