@@ -196,3 +196,20 @@ def test_unplug_raises_not_found_and_reopen_after_replug(emu: HPS3DEmulator) -> 
     frames = take(s.frames(), 3)
     s.close()
     assert len(frames) == 3 and s.stats().crc_errors == 0
+
+
+def test_emulator_closes_cleanly_without_start() -> None:
+    emu = HPS3DEmulator()
+    emu.close()
+    emu.close()
+
+
+def test_close_then_open_again_on_the_same_object(emu: HPS3DEmulator) -> None:
+    s = sensor(emu.path, timeout_s=0.3)
+    s.open()
+    s.close()
+    s.open()  # a fresh start-up on the same object
+    s.start()
+    assert len(take(s.frames(), 2)) == 2
+    s.close()
+    assert sum(c == p.Command(p.CMD_PACKET_TYPE, 0, p.WRITE, b"\x00") for c in emu.commands) == 2

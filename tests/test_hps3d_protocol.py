@@ -19,7 +19,7 @@ def counts(packets: list[p.Packet]) -> list[int]:
     return [p.decode_depth_frame(pkt).frame_cnt for pkt in packets if pkt.rid == p.RID_FULL_DEPTH]
 
 
-def feed_all(framer: p._Framer, stream: bytes, chunk: int) -> list[p.Packet]:
+def feed_all(framer: p.PacketFramer | p.CommandFramer, stream: bytes, chunk: int) -> list[p.Packet]:
     return [pkt for i in range(0, len(stream), chunk) for pkt in framer.feed(stream[i : i + chunk], i)]
 
 

@@ -60,6 +60,7 @@ class HPS3DSensor(Sensor):
     def open(self) -> None:
         if self._serial is not None:
             return
+        self._stop.clear()  # a close() before this reopen set it
         try:
             self._serial = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=self.POLL_S, write_timeout=self.timeout_s)
         except (serial.SerialException, OSError) as err:

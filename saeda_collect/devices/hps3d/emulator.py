@@ -114,8 +114,9 @@ class HPS3DEmulator:
         if self._closing:
             return
         self._closing = True
-        os.write(self._wake_w, b"x")
-        self._thread.join(timeout=5)
+        if self._thread.is_alive():
+            os.write(self._wake_w, b"x")
+            self._thread.join(timeout=5)
         self._unplug()
         os.close(self._wake_r)
         os.close(self._wake_w)
