@@ -126,22 +126,36 @@ def draw_labelled(labels: np.ndarray, per_class: int | None, seed: int) -> list[
     return sorted(rows)
 
 
-def load_run_data(version: DatasetVersion, spec: RunSpec, on_window: Callable[[str, int, int], None] | None = None) -> RunData:
-    """Decode the train and test splits and draw the labelled target windows."""
-    sensors = [spec.source, spec.target] if spec.source != spec.target else [spec.target]
-    train = WindowDataset(version, sensors, split="train", spec=spec.view)
-    test = WindowDataset(version, [spec.target], split="test", spec=spec.view)
-    for name, ds in (("train", train), ("test", test)):
+def decode_splits(
+    version: DatasetVersion, sensors: list[str], view: ViewSpec, on_window: Callable[[str, int, int], None] | None = None
+) -> tuple[WindowDataset, WindowDataset]:
+    """The train and test splits of `sensors`, every window decoded (cached)."""
+    splits = []
+    for name in ("train", "test"):
+        ds = WindowDataset(version, sensors, split=name, spec=view)
         if len(ds) == 0:
             raise DatasetError(f"{version.source}: the {name} split has no windows; add sessions or check the splits (saeda dataset info)")
         ds.preload(None if on_window is None else lambda i, n=name, d=ds: on_window(n, i + 1, len(d)))
+        splits.append(ds)
+    return splits[0], splits[1]
+
+
+def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec) -> RunData:
+    """Arrays of one run from decoded splits: the seeded labelled draw, the pool, the test set."""
     y = train.labels()
     labelled = draw_labelled(y, spec.labelled_per_class, spec.seed)
-    pool = [i for i in range(len(train)) if i not in set(labelled)]
+    chosen = set(labelled)
+    pool = [i for i in range(len(train)) if i not in chosen]
     return RunData(
         train.arrays(spec.source), y, train.arrays(spec.target, labelled), y[labelled],
         train.arrays(spec.target, pool) if pool else None, test.arrays(spec.target), test.labels(), test.table, labelled,
     )  # fmt: skip
+
+
+def load_run_data(version: DatasetVersion, spec: RunSpec, on_window: Callable[[str, int, int], None] | None = None) -> RunData:
+    """Decode the train and test splits and draw the labelled target windows."""
+    train, test = decode_splits(version, sorted({spec.source, spec.target}), spec.view, on_window)
+    return run_arrays(train, test, spec)
 
 
 def write_json(path: Path, doc: dict[str, Any]) -> None:

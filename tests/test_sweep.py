@@ -1,0 +1,58 @@
+"""saeda sweep on a tiny grid: cells, the mean/std table, the five columns, the curve."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from model_datasets import build_dataset
+from saeda_collect.cli.main import app
+from saeda_model.sweep import SweepGrid, aggregate, fused
+
+runner = CliRunner()
+
+
+def test_sweep_writes_table_columns_and_curve(tmp_path):
+    ds = build_dataset(tmp_path, sessions_per_class=3, seconds=20.0)
+    out = tmp_path / "sweep"
+    args = ["sweep", f"{ds}@1.0.0", "--methods", "target-only,coral", "--budgets", "1,2", "--seeds", "2",
+            "--epochs", "2", "--out", str(out)]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    cells = pd.read_csv(out / "cells.csv")
+    # 2 directions x 2 methods x 2 budgets x 2 seeds, then 2 sensors alone and fusion, 2 seeds each
+    assert len(cells) == 16 + 6
+    table = json.loads((out / "table.json").read_text())
+    assert table["metric"] == "accuracy" and table["version"] == "1.0.0"
+    row = next(r for r in table["rows"] if r["direction"] == "lidar -> radar" and r["method"] == "coral" and r["budget"] == 2)
+    seeds = cells[(cells.direction == "lidar -> radar") & (cells.method == "coral") & (cells.budget == 2)]["score"]
+    assert row["count"] == 2 and row["mean"] == pytest.approx(seeds.mean()) and row["std"] == pytest.approx(seeds.std())
+    columns = pd.read_csv(out / "columns.csv", keep_default_na=False)
+    assert list(columns.columns) == ["method", "radar alone", "lidar alone", "radar -> lidar", "lidar -> radar", "lidar + radar"]
+    assert columns["method"].tolist() == ["supervised (all labels)", "target-only", "coral"]
+    assert "±" in columns.loc[0, "lidar + radar"] and columns.loc[0, "radar -> lidar"] == ""
+    assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG"
+    assert "five columns" in result.output
+
+
+def test_grid_parsing_and_errors():
+    grid = SweepGrid.parse("x@1.0.0", "saeda,target-only", "10,1,5,2", 3, "lidar->radar")
+    assert grid.budgets == (1, 2, 5, 10) and grid.reference_budget == 5 and grid.sensors == ["lidar", "radar"]
+    assert SweepGrid.parse("x", "saeda", "1,2,20", 1, "lidar->radar").reference_budget == 2
+    with pytest.raises(Exception, match="--method 'nope'"):
+        SweepGrid.parse("x", "nope", "1", 1, "lidar->radar")
+    with pytest.raises(Exception, match="directions like"):
+        SweepGrid.parse("x", "saeda", "1", 1, "lidar-radar")
+
+
+def test_aggregate_and_fused_shapes():
+    import numpy as np
+
+    cells = pd.DataFrame({"direction": ["a"] * 3, "method": ["m"] * 3, "budget": [1] * 3, "seed": [0, 1, 2], "score": [0.5, 0.7, 0.9]})
+    row = aggregate(cells).iloc[0]
+    assert row["mean"] == pytest.approx(0.7) and row["std"] == pytest.approx(0.2) and row["count"] == 3
+    f = fused(np.zeros((3, 2, 8, 12), np.float32), np.ones((3, 2, 6, 10), np.float32))
+    assert f.shape == (3, 4, 8, 12) and np.allclose(f[:, 2:], 1.0)
