@@ -49,7 +49,7 @@ def test_all_zero_chunks_are_on_disk_and_close_sets_exact_shapes(tmp_path):
     writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
     t0 = writer.attrs["clock"]["start_monotonic_ns"]
     for i in range(12):  # two whole chunks of 5 and a partial one of 2
-        writer.add("lidar", Frame(np.zeros((3, 4), "uint16"), t0 + 1 + i, i))
+        writer.add("lidar", Frame(np.zeros((3, 4), "uint16"), t0 + 1 + i * 200_000_000, i))
     assert writer.frames_written("lidar") == 10
     assert writer.root["lidar/frames"].shape[0] == 40  # grown 8 chunks ahead while recording
     session = Session(writer.close())
@@ -72,6 +72,7 @@ def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, 
     infos = {"lidar": _info((2, 2), 4.0, "uint8")}
     writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
     t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    monkeypatch.setattr("saeda_collect.session.writer.BATCH_SPAN_NS", 0)  # flush every whole chunk
     frame = lambda i: Frame(np.full((2, 2), i, "uint8"), t0 + 1 + i, i)  # noqa: E731
     for i in range(8):
         writer.add("lidar", frame(i))
@@ -92,3 +93,19 @@ def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, 
     session = Session(writer.close())
     assert session.n_frames("lidar") == 8 and verify(session.path) == []
     np.testing.assert_array_equal(session.counter("lidar"), np.arange(8))
+
+
+def test_frames_far_faster_than_real_time_are_written_several_chunks_at_once(tmp_path):
+    from saeda_collect.session import writer as writer_module
+
+    infos = {"lidar": _info((2, 3), 10.0, "uint8")}
+    writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
+    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    batch = writer_module.MAX_BATCH_CHUNKS * 10
+    for i in range(batch - 1):  # 1 ms apart: 100x real time
+        writer.add("lidar", Frame(np.full((2, 3), i % 250, "uint8"), t0 + 1 + i * 1_000_000, i))
+    assert writer.frames_written("lidar") == 0  # buffered: spans 0.16 s, fewer than a batch
+    writer.add("lidar", Frame(np.zeros((2, 3), "uint8"), t0 + batch * 1_000_000, batch - 1))
+    assert writer.frames_written("lidar") == batch  # one flush of MAX_BATCH_CHUNKS chunks
+    session = Session(writer.close())
+    np.testing.assert_array_equal(session.counter("lidar"), np.arange(batch))

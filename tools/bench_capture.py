@@ -4,7 +4,10 @@
 
 1. Throughput: unthrottled simulated sensors (realtime=False) for N seconds of
    wall time. Prints sustained frames/s per sensor, the ratio to the rig's
-   nominal rate (target >= 200x), and queue/device drops (target 0).
+   nominal rate (target >= 200x), and queue/device drops (target 0). Side by
+   side, the same recorder fed by replay sensors (the simulator's frames
+   rendered once, then repeated unthrottled) shows what the recorder and
+   writer sustain when rendering costs nothing.
 2. Real time: the same sensors at their nominal rate, twice side by side in one
    run: the sensors alone (frames iterated, nothing stored) and through the
    recorder. The difference in process CPU seconds per recorded second is the
@@ -20,7 +23,7 @@ import os
 import tempfile
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 
 from rich.console import Console
 from rich.table import Table
@@ -28,7 +31,7 @@ from rich.table import Table
 from saeda_collect.capture.recorder import CaptureResult, Recorder
 from saeda_collect.capture.run import simulated_capture_rig
 from saeda_collect.config import RigConfig
-from saeda_collect.devices.base import Sensor
+from saeda_collect.devices.base import Frame, Sensor, SensorInfo
 from saeda_collect.devices.registry import make_sensor
 
 TASK, LABEL = "floor", "wet_tiles"
@@ -39,9 +42,46 @@ def build(realtime: bool, seed: int) -> tuple[RigConfig, dict[str, Sensor]]:
     return rig, {name: make_sensor(config) for name, config in rig.sensors.items()}
 
 
-def record_for(seconds: float, realtime: bool, seed: int) -> tuple[CaptureResult, float]:
+class ReplaySensor(Sensor):
+    """Repeats frames rendered once by a simulated sensor, as fast as they are taken."""
+
+    def __init__(self, source: Sensor, n: int = 64) -> None:
+        super().__init__(source.config)
+        source.open()
+        source.start()
+        stream = source.frames()
+        self._frames = [next(stream).data for _ in range(n)]
+        self._info = source.info()
+        source.stop()
+        source.close()
+        self._stop = threading.Event()
+
+    def open(self) -> None: ...
+
+    def start(self) -> None:
+        self._stop.clear()
+
+    def frames(self) -> Iterator[Frame]:
+        i = 0
+        while not self._stop.is_set():
+            yield Frame(self._frames[i % len(self._frames)], time.monotonic_ns(), i)
+            i += 1
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self._stop.set()
+
+    def info(self) -> SensorInfo:
+        return self._info
+
+
+def record_for(seconds: float, realtime: bool, seed: int, replay: bool = False) -> tuple[CaptureResult, float]:
     """One recording of `seconds`; returns its result and the process CPU seconds it took."""
     rig, sensors = build(realtime, seed)
+    if replay:
+        sensors = {name: ReplaySensor(s) for name, s in sensors.items()}
     with tempfile.TemporaryDirectory(prefix="saeda-bench-") as out:
         cpu0 = time.process_time()
         result = Recorder(sensors, out, rig=rig, task=TASK, label=LABEL, duration_s=seconds).run()
@@ -74,13 +114,15 @@ def sensors_alone(seconds: float, seed: int) -> float:
     return cpu
 
 
-def throughput_table(result: CaptureResult, nominal: Mapping[str, float]) -> Table:
-    table = Table(title=f"unthrottled: {result.elapsed_s:.1f} s wall, {result.bytes_written / 1e6:.0f} MB raw written")
-    for column in ("sensor", "frames", "frames/s", "x real time", "queue drops", "device drops"):
+def throughput_table(runs: Mapping[str, CaptureResult], nominal: Mapping[str, float]) -> Table:
+    table = Table(title="unthrottled sensors through the recorder and writer")
+    for column in ("sensors", "sensor", "frames", "frames/s", "x real time", "queue drops", "device drops", "MB/s raw"):
         table.add_column(column, justify="right")
-    for name, s in result.stats.items():
-        rate = s["frames"] / result.elapsed_s
-        table.add_row(name, str(s["frames"]), f"{rate:.0f}", f"{rate / nominal[name]:.0f}x", str(s["queue_drops"]), str(s["device_drops"]))
+    for run, result in runs.items():
+        for name, s in result.stats.items():
+            rate = s["frames"] / result.elapsed_s
+            mb_s = f"{result.bytes_written / 1e6 / result.elapsed_s:.1f}"
+            table.add_row(run, name, str(s["frames"]), f"{rate:.0f}", f"{rate / nominal[name]:.0f}x", str(s["queue_drops"]), str(s["device_drops"]), mb_s)
     return table
 
 
@@ -94,8 +136,11 @@ def main() -> None:
     console.print(f"{os.cpu_count()} CPU cores; sensors: simulated {TASK}/{LABEL}")
 
     nominal = {n: s.fps for n, s in simulated_capture_rig(TASK, LABEL).sensors.items()}
-    fast, _ = record_for(args.seconds, realtime=False, seed=args.seed)
-    console.print(throughput_table(fast, nominal))
+    runs = {
+        "simulated": record_for(args.seconds, realtime=False, seed=args.seed)[0],
+        "replay": record_for(args.seconds, realtime=False, seed=args.seed, replay=True)[0],
+    }
+    console.print(throughput_table(runs, nominal))
 
     alone = sensors_alone(args.realtime_seconds, args.seed)
     live, cpu = record_for(args.realtime_seconds, realtime=True, seed=args.seed)
@@ -108,7 +153,8 @@ def main() -> None:
     table.add_row("recorder + writer (difference)", f"{cpu - alone:.3f}", f"{per_s:.4f} ({per_s:.1%} of one core)")
     console.print(table)
     drops = {n: s["queue_drops"] + s["device_drops"] for n, s in live.stats.items()}
-    console.print(f"real-time frames: {', '.join(f'{n} {s['frames']}' for n, s in live.stats.items())}; drops {drops}")
+    frames = ", ".join(f"{n} {s['frames']}" for n, s in live.stats.items())
+    console.print(f"real-time frames: {frames}; drops {drops}")
 
 
 if __name__ == "__main__":

@@ -105,6 +105,7 @@ class SensorReader(threading.Thread):
                 put((FRAME, self.sensor_name, frame))
             else:
                 self.queue_drops += 1
+                time.sleep(0)  # hand the GIL to the writer that is behind, rather than spin on it
             if self.stop.is_set():
                 break
 

@@ -56,6 +56,11 @@ class ChunkWriteError(DiskError):
 # Every array is created with these, so a chunk on disk proves its frames were written.
 ARRAY_CONFIG = {"write_empty_chunks": True}
 GROW_CHUNKS = 8  # chunks the arrays are grown by at a time (about 8 s of frames)
+# At real time a chunk is flushed as soon as it is full (its frames span ~1 s). Frames
+# arriving much faster (an unthrottled simulator, a writer catching up) are written up
+# to MAX_BATCH_CHUNKS chunks per flush, which costs about what one chunk costs.
+MAX_BATCH_CHUNKS = 16
+BATCH_SPAN_NS = 500_000_000
 
 
 def new_session_id(task: str, label: str, now: datetime) -> str:
@@ -129,6 +134,9 @@ class SessionWriter:
     def add(self, sensor: str, frame: Frame) -> None:
         """Buffer one frame; a full second of frames is written as one chunk.
 
+        Several chunks are written at once when frames arrive far faster than
+        real time (see MAX_BATCH_CHUNKS); at most ~1 s of arrivals is buffered.
+
         Raises ChunkWriteError when that chunk cannot be written (and on every
         later call: a writer whose disk failed stores nothing more).
         """
@@ -138,33 +146,34 @@ class SessionWriter:
         buf.frames.append(frame.data)
         buf.stamps.append(frame.stamp_ns)
         buf.counters.append(frame.counter)
-        if len(buf.frames) >= buf.chunk_len:
-            self._flush(sensor)
+        n = len(buf.frames)
+        if n >= buf.chunk_len and (n >= MAX_BATCH_CHUNKS * buf.chunk_len or buf.stamps[-1] - buf.stamps[0] >= BATCH_SPAN_NS):
+            self._flush(sensor, n - n % buf.chunk_len)
 
-    def _flush(self, sensor: str) -> None:
+    def _flush(self, sensor: str, count: int | None = None) -> None:
+        """Write the first `count` buffered frames (default all): whole chunks, bar the last at close."""
         buf = self._buffers[sensor]
-        if not buf.frames:
+        count = len(buf.frames) if count is None else count
+        if not count:
             return
         arrays = self._arrays[sensor]
         start = self._stored[sensor]
-        stop = start + len(buf.frames)
+        stop = start + count
         columns = {
-            layout.FRAMES: np.stack(buf.frames),
-            layout.STAMPS: np.asarray(buf.stamps, dtype=np.int64),
-            layout.COUNTER: np.asarray(buf.counters, dtype=np.int64),
+            layout.FRAMES: np.stack(buf.frames[:count]),
+            layout.STAMPS: np.asarray(buf.stamps[:count], dtype=np.int64),
+            layout.COUNTER: np.asarray(buf.counters[:count], dtype=np.int64),
         }
         grow_to = None
         if stop > arrays[layout.STAMPS].shape[0]:
-            grow_to = start + GROW_CHUNKS * buf.chunk_len
+            grow_to = stop + (GROW_CHUNKS - 1) * buf.chunk_len
         try:
             # One hand-over to zarr's event loop per flush; the three arrays are written concurrently.
             sync(_write_chunk(arrays, columns, start, grow_to))
         except OSError as err:
             self._fail(sensor, start, err)
         finally:
-            buf.frames.clear()
-            buf.stamps.clear()
-            buf.counters.clear()
+            del buf.frames[:count], buf.stamps[:count], buf.counters[:count]
         self._stored[sensor] = stop
         self.attrs["stats"][sensor]["frames"] = stop
         self.bytes_written += sum(c.nbytes for c in columns.values())
