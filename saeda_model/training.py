@@ -29,10 +29,14 @@ class TrainConfig:
     min_delta: float = 1e-4
     val_fraction: float = 0.15  # share of the rows held out for stopping
     weight_decay: float = 0.0
+    # On tiny data (a few labelled target windows) one pass is one step, and
+    # `patience` epochs would stop a model that has barely moved: an epoch is one
+    # pass or at least this many steps, whichever is more.
+    min_steps: int = 10
 
     def __post_init__(self) -> None:
-        if self.lr <= 0 or self.batch_size < 1 or self.max_epochs < 1 or self.patience < 1:
-            raise ValueError(f"training settings {asdict(self)}: lr > 0, batch_size, max_epochs and patience >= 1")
+        if self.lr <= 0 or min(self.batch_size, self.max_epochs, self.patience, self.min_steps) < 1:
+            raise ValueError(f"training settings {asdict(self)}: need lr > 0 and batch_size, max_epochs, patience, min_steps >= 1")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction={self.val_fraction}: must be in [0, 1)")
 
@@ -82,7 +86,7 @@ def train(
     hist: dict[str, Any] = {"train": [], "val": [], "epochs": 0, "best_epoch": 0, "stopped": "max_epochs"}
     best, best_state, waited = float("inf"), _snapshot(modules), 0
     for epoch in range(1, cfg.max_epochs + 1):
-        train_loss = _epoch(modules, loss_fn, tensors, cfg.batch_size, opt, rng)
+        train_loss = _epoch(modules, loss_fn, tensors, cfg, opt, rng)
         val_loss = evaluate(modules, loss_fn, val_tensors, cfg.batch_size) if val_tensors else train_loss
         hist["train"].append(train_loss)
         hist["val"].append(val_loss)
@@ -100,20 +104,24 @@ def train(
     return hist
 
 
-def _epoch(modules, loss_fn: LossFn, tensors, batch_size: int, opt: torch.optim.Optimizer, rng) -> float:
+def _epoch(modules, loss_fn: LossFn, tensors, cfg: TrainConfig, opt: torch.optim.Optimizer, rng) -> float:
     for m in modules:
         m.train()
     n = len(tensors[0])
-    order = torch.from_numpy(rng.permutation(n))
+    size = min(cfg.batch_size, n)
+    order = rng.permutation(n)
+    while len(order) < cfg.min_steps * size:
+        order = np.concatenate([order, rng.permutation(n)])
+    order = torch.from_numpy(order)
     total = 0.0
-    for start in range(0, n, batch_size):
-        idx = order[start : start + batch_size]
+    for start in range(0, len(order), size):
+        idx = order[start : start + size]
         loss = loss_fn(tuple(t[idx] for t in tensors), True)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         total += float(loss.detach()) * len(idx)
-    return total / n
+    return total / len(order)
 
 
 @torch.no_grad()

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Self
@@ -164,11 +164,23 @@ class FitData:
 
 
 @contextlib.contextmanager
-def seeded(seed: int) -> Iterator[np.random.Generator]:
+def threads(n: int) -> Iterator[None]:
+    """Run torch on n intra-op threads, then restore. These nets are small: on a busy
+    2-core machine two threads ran a training step ~60x slower than one."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@contextlib.contextmanager
+def seeded(seed: int, n_threads: int = 1) -> Iterator[np.random.Generator]:
     """Seed torch (without touching the caller's global RNG state) and yield a numpy
     Generator for data order: same seed, same data, same machine -> same weights."""
     was_deterministic = torch.are_deterministic_algorithms_enabled()
-    with torch.random.fork_rng(devices=[]):
+    with torch.random.fork_rng(devices=[]), threads(n_threads):
         torch.manual_seed(seed)
         torch.use_deterministic_algorithms(True, warn_only=True)
         try:
@@ -214,6 +226,7 @@ class Method:
         val_fraction: float = 0.15,
         scaling: str = "minmax",
         device: str = "cpu",
+        n_threads: int = 1,
         progress: Progress | None = None,
     ) -> None:
         if task not in TASKS:
@@ -222,7 +235,7 @@ class Method:
             raise ModelError(f"bottleneck={bottleneck}: must be >= 1")
         self.config: dict[str, Any] = dict(
             task=task, bottleneck=bottleneck, seed=seed, lr=lr, batch_size=batch_size, max_epochs=max_epochs,
-            patience=patience, min_delta=min_delta, val_fraction=val_fraction, scaling=scaling, device=device,
+            patience=patience, min_delta=min_delta, val_fraction=val_fraction, scaling=scaling, device=device, n_threads=n_threads,
         )  # fmt: skip
         self.train_config(lr)  # validate the loop settings now, not mid-fit
         self.progress = progress
@@ -267,7 +280,7 @@ class Method:
         """Train on labelled source, labelled target and optional unlabelled target windows."""
         data = self._prepare(X_source, y_source, X_target_labelled, y_target_labelled, X_target_unlabelled)
         self.history = {}
-        with seeded(self.seed) as rng:
+        with seeded(self.seed, self.config["n_threads"]) as rng:
             self._build()
             self._fit(data, rng)
         return self
@@ -275,14 +288,14 @@ class Method:
     def predict(self, X_target: np.ndarray) -> np.ndarray:
         """Labels (the kind given to fit) or floats for target windows (N, C, H, W)."""
         x = self.scale("target", X_target)
-        with torch.no_grad():
+        with torch.no_grad(), threads(self.config["n_threads"]):
             self.nets.eval()
             return self.fitted.targets.decode(batched(self._target_outputs, x))
 
     def embed_target(self, X_target: np.ndarray) -> np.ndarray:
         """Bottleneck features (N, bottleneck) of target windows."""
         x = self.scale("target", X_target)
-        with torch.no_grad():
+        with torch.no_grad(), threads(self.config["n_threads"]):
             self.nets.eval()
             return batched(self._embed_target, x).cpu().numpy()
 
@@ -348,17 +361,27 @@ class Method:
         )  # fmt: skip
 
     def fit_supervised(
-        self, modules: list[nn.Module], forward, x: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, *, stage: str, lr: float | None = None
+        self,
+        modules: list[nn.Module],
+        forward: Callable[[torch.Tensor], torch.Tensor],
+        x: torch.Tensor,
+        y: torch.Tensor,
+        rng: np.random.Generator,
+        *,
+        stage: str,
+        lr: float | None = None,
+        **overrides: Any,
     ) -> dict[str, Any]:
         """Train `modules` so that forward(x) predicts y (cross-entropy or MSE); records
         the loss curve under history[stage] and the training-set score as
-        history[stage]["score"] (accuracy, or R^2 for regression)."""
+        history[stage]["score"] (accuracy, or R^2 for regression). `lr` and
+        `overrides` (TrainConfig fields) replace the constructor's settings."""
         targets = self.fitted.targets
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
             return targets.loss(forward(batch[0]), batch[1])
 
-        hist = train(modules, loss_fn, [x, y], self.train_config(lr), rng, stage=stage, progress=self.progress)
+        hist = train(modules, loss_fn, [x, y], self.train_config(lr, **overrides), rng, stage=stage, progress=self.progress)
         hist["score"] = self._score(batched(forward, x), y)
         self.history[stage] = hist
         return hist
