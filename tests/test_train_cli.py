@@ -90,3 +90,24 @@ def test_bad_requests_are_one_line_errors(trained):
     assert bad.exit_code == 2 and "--method 'magic'" in bad.output
     missing = runner.invoke(app, ["evaluate", str(run.parent / "nothing")])
     assert missing.exit_code == 2 and "not a run folder" in missing.output
+
+
+def test_predict_live_on_the_simulated_radar(trained, tmp_path):
+    root, ds, _, _ = trained
+    run = root / "runs" / "live"
+    train = ["train", f"{ds}@1.0.0", "--method", "target-only", "--epochs", "5", "--size", "8x8", "--out", str(run)]
+    assert runner.invoke(app, train).exit_code == 0
+    rrd = tmp_path / "live.rrd"
+    result = runner.invoke(app, ["predict", str(run), "--live", "--simulate", "--label", "wet_tiles", "--duration", "8.5", "--rrd", str(rrd)])
+    assert result.exit_code == 0, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 2  # windows 0-5 s and 3-8 s are complete within 8.5 s
+    assert lines[0].split()[:2] == ["0.0-", "5.0"] and lines[0].split()[-1] in LABELS
+    from rerun.chunk import RrdReader
+
+    assert RrdReader(str(rrd)).recordings(), "the .rrd holds the live recording"
+
+
+def test_predict_live_needs_one_source(trained):
+    result = runner.invoke(app, ["predict", str(trained[2]), "--live"])
+    assert result.exit_code == 2 and "exactly one of --rig" in result.output
