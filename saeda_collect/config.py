@@ -118,8 +118,9 @@ def simulated_rig(seed: int = 0) -> RigConfig:
         {
             "name": "simulated-rig",
             "sensors": {
-                "radar": {"driver": "simulated", "fps": 8, "profile": "sensor", "arena": DEFAULT_ARENA, "seed": seed},
-                "lidar": {"driver": "simulated", "fps": 17, "seed": seed + 1},
+                "radar": {"driver": "simulated", "fps": 8, "profile": "sensor", "arena": DEFAULT_ARENA, "seed": seed, "scene_seed": seed},
+                # One scene_seed for both: the simulated sensors observe the same scene.
+                "lidar": {"driver": "simulated", "fps": 17, "seed": seed + 1, "scene_seed": seed},
             },
         },
         "<simulated rig>",

@@ -42,7 +42,7 @@ def window_features(modality: str, frames: np.ndarray) -> np.ndarray:
         var = (depth**2).sum(axis=0) / np.maximum(count, 1) - mean**2
         fill = np.where(count > 0, mean, np.nan)
         fill = np.where(np.isnan(fill), np.nanmean(fill) if np.isfinite(fill).any() else 0.0, fill)
-        parts = [fill, np.sqrt(np.maximum(var, 0)), count / len(frames)]
+        parts = [fill, np.sqrt(np.maximum(var, 0)), 100.0 * count / len(frames)]  # mm, mm, % valid
     else:
         x = frames.astype(np.float64)
         parts = [x.mean(axis=0), x.std(axis=0)]
@@ -60,8 +60,9 @@ class SessionPlan:
 
 def session_features(modality: str, task: str, label: str, session: int, plan: SessionPlan) -> np.ndarray:
     """Feature matrix (windows, features) of one simulated session."""
-    seed = stable_hash("calibration", plan.seed, task, label, session) % 2**31
-    renderer = make_renderer(modality, label, task, SHAPE[modality], seed, scene_seed=seed)
+    # One rig (fixed device seed) records every session; each session is its own scene.
+    scene_seed = stable_hash("calibration", plan.seed, task, label, session) % 2**31
+    renderer = make_renderer(modality, label, task, SHAPE[modality], plan.seed, scene_seed=scene_seed)
     fps = FPS[modality]
     frames = np.stack([renderer.frame(k / fps) for k in range(int(plan.duration_s * fps))])
     per_window, step = int(plan.length_s * fps), plan.stride_s * fps
@@ -84,18 +85,23 @@ def dataset(modality: str, task: str, plan: SessionPlan, progress=None) -> tuple
     return np.concatenate(xs), np.array(ys), np.array(groups)
 
 
-def session_split_score(task: str, x: np.ndarray, y: np.ndarray, groups: np.ndarray, folds: int = 3) -> float:
+def session_split_score(
+    task: str, x: np.ndarray, y: np.ndarray, groups: np.ndarray, folds: int = 3, components: int = 20
+) -> float:
     """Accuracy (classification) or R^2 (regression) over folds that hold out whole sessions."""
-    from sklearn.linear_model import LogisticRegression, Ridge
+    from sklearn.decomposition import PCA
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+    from sklearn.linear_model import Ridge
     from sklearn.metrics import accuracy_score, r2_score
     from sklearn.model_selection import GroupKFold
     from sklearn.pipeline import make_pipeline
-    from sklearn.preprocessing import StandardScaler
 
     regression = get_task(task).kind == "regression"
     predictions = np.empty(len(y), dtype=y.dtype)
     for train, test in GroupKFold(n_splits=folds).split(x, y, groups):
-        head = Ridge(alpha=10.0) if regression else LogisticRegression(C=0.05, max_iter=2000)
-        model = make_pipeline(StandardScaler(), head).fit(x[train], y[train])
+        # PCA first: a few sessions per class cannot fit a linear model on ~1000 raw pixels.
+        # No per-feature standardising: it would blow pure-noise pixels up to the signal's size.
+        head = Ridge(alpha=1.0) if regression else LinearDiscriminantAnalysis()
+        model = make_pipeline(PCA(min(components, len(train) - 1)), head).fit(x[train], y[train])
         predictions[test] = model.predict(x[test])
     return float(r2_score(y, predictions) if regression else accuracy_score(y, predictions))

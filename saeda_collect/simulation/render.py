@@ -55,7 +55,7 @@ class LidarRenderer:
         bank = (rows + BANK_PAD[0], cols + BANK_PAD[1])
         self.noise = (rng.standard_normal(bank) * scene.surface.lidar.noise_mm + 0.5).astype(np.float32)
         self.uniform = rng.random(bank, dtype=np.float32)
-        self.salt = stable_hash("lidar", seed)
+        self.salt = stable_hash("lidar", seed, scene.session_key)  # sessions of one device differ
 
     def _geometry(self) -> None:
         """Range factor per pixel for a plane tilted by the scene angle, and the specular spot."""
@@ -104,9 +104,9 @@ class RadarRenderer:
         gain = S.RADAR_SCALE * scene.radar_gain
         stack = gain * np.stack([spec, diff, sub])[:, None] * beam[None]  # (3, T, P, R)
         self.templates = np.ascontiguousarray(stack.reshape(3, -1), dtype=np.float32)
-        self.clutter = (gain * beam * self._clutter(phi, r_cm)).astype(np.float32).reshape(self._out_shape)
+        self.clutter = (gain * beam * self._clutter(phi, r_cm, seed)).astype(np.float32).reshape(self._out_shape)
         self._banks(seed)
-        self.salt = stable_hash("radar", seed)
+        self.salt = stable_hash("radar", seed, scene.session_key)
 
     @property
     def _out_shape(self) -> tuple[int, ...]:
@@ -132,10 +132,11 @@ class RadarRenderer:
         sub = antenna * np.exp(-0.5 * (np.degrees(off) / (1.5 * width)) ** 2) * arc(delay_cm)
         return spec * look.specular, diff * look.diffuse, sub * look.subsurface
 
-    def _clutter(self, phi: np.ndarray, r_cm: np.ndarray) -> np.ndarray:
-        """Static echoes that are no floor: antenna coupling and a few multipath blobs per session."""
-        rng = np.random.default_rng(self.scene.radar_seed)
-        coupling = S.RADAR_COUPLING * np.exp(-(r_cm - r_cm.min()) / S.RADAR_COUPLING_CM) * (0.8 + 0.4 * rng.random(phi.shape))
+    def _clutter(self, phi: np.ndarray, r_cm: np.ndarray, seed: int) -> np.ndarray:
+        """Static echoes that are no floor: the device's antenna coupling, a few room blobs per session."""
+        device = np.random.default_rng([seed, stable_hash("coupling")])
+        coupling = S.RADAR_COUPLING * np.exp(-(r_cm - r_cm.min()) / S.RADAR_COUPLING_CM) * (0.8 + 0.4 * device.random(phi.shape))
+        rng = np.random.default_rng(self.scene.session_key)
         clutter = np.broadcast_to(coupling, np.broadcast_shapes(phi.shape, r_cm.shape))
         for _ in range(S.RADAR_CLUTTER_BLOBS):
             p0, r0 = rng.uniform(phi.min(), phi.max()), rng.uniform(60, r_cm.max())

@@ -42,12 +42,13 @@ def default_scene_seed(task: str, label: str, seed: int) -> int:
 def gaussian_field(rng: np.random.Generator, shape: tuple[int, ...], corr_px: tuple[float, ...]) -> np.ndarray:
     """Periodic Gaussian random field, unit variance, Gaussian correlation per axis (px)."""
     white = rng.standard_normal(shape)
-    spectrum = np.fft.fftn(white)
+    spectrum = np.fft.rfftn(white)  # real input: half the work of a complex FFT
+    last = len(shape) - 1
     for axis, (n, corr) in enumerate(zip(shape, corr_px)):
-        freq = np.fft.fftfreq(n)
+        freq = np.fft.rfftfreq(n) if axis == last else np.fft.fftfreq(n)
         kernel = np.exp(-2.0 * (math.pi * freq * max(corr, 1e-3)) ** 2)
         spectrum *= kernel.reshape([-1 if a == axis else 1 for a in range(len(shape))])
-    field = np.fft.ifftn(spectrum).real
+    field = np.fft.irfftn(spectrum, s=shape, axes=tuple(range(len(shape))))
     return (field - field.mean()) / (field.std() + 1e-12)
 
 
@@ -75,7 +76,7 @@ class Scene:
         self.pitch_mm = surface.distance_mm * 2 * math.tan(half_fov) / VIEW_COLS
         self.x0_mm = rng.uniform(0, FLOOR_LENGTH_PX * self.pitch_mm)
         self._phases = rng.uniform(0, 2 * math.pi, 4)
-        self.radar_seed = int(rng.integers(2**31))
+        self.session_key = int(rng.integers(2**31))
         self._build_maps(rng)
 
     # --- floor maps ------------------------------------------------------------------
@@ -106,7 +107,8 @@ class Scene:
         field = gaussian_field(rng, shape, (corr, corr))
         coverage = float(np.clip(water.coverage + rng.normal(0, self.surface.spread.coverage_sd), 0.1, 0.9))
         threshold = np.quantile(field, 1.0 - coverage)
-        return 1.0 / (1.0 + np.exp(-(field - threshold) * 4.0))  # soft patch edges
+        puddles = 1.0 / (1.0 + np.exp(-(field - threshold) * 4.0))  # soft puddle edges
+        return water.damp + (1.0 - water.damp) * puddles
 
     # --- trajectory ------------------------------------------------------------------
     def col(self, t: float) -> int:

@@ -42,14 +42,14 @@ LIDAR_SPOT_DEG = 6.0  # half-angle around the specular direction where gloss sat
 # --- radar device model (power image, 0..255) ------------------------------------------
 RADAR_RANGE_SIGMA_CM = 2.5  # range blur: the Walabot's few-cm range resolution
 RADAR_BEAM_DEG = 5.0  # angular blur of the array (adds to every lobe width)
-RADAR_SCALE = 560.0  # power -> uint8 counts (a tiles floor peaks near 170)
+RADAR_SCALE = 900.0  # power -> uint8 counts (a tiles floor peaks near 230)
 RADAR_NOISE_FLOOR = 5.0  # additive thermal noise, counts (1 sigma, clipped at 0)
 RADAR_SPECKLE = 0.85  # 0: no speckle, 1: fully developed (exponential) speckle
 RADAR_SPECKLE_CORR_BINS = (1.5, 1.0)  # speckle correlation, phi x R bins
 RADAR_COUPLING = 0.45  # direct antenna coupling at the nearest range bins (power)
 RADAR_COUPLING_CM = 3.0  # its decay length in range
-RADAR_CLUTTER_BLOBS = 3  # static multipath blobs per session (robot body, furniture)
-RADAR_CLUTTER_POWER = 0.02  # their mean power
+RADAR_CLUTTER_BLOBS = 0  # static multipath blobs per session (robot body, furniture)
+RADAR_CLUTTER_POWER = 0.01  # their mean power
 RADAR_FADING_SD = 0.12  # log-sd of slow multipath fading along the track
 
 
@@ -90,8 +90,9 @@ class RadarLook:
 class Wetness:
     """Water on the surface: patches that the lidar loses and the radar absorbs in."""
 
-    coverage: float = 0.45  # mean fraction of the floor under water
-    patch_mm: float = 70.0  # correlation length of the water patches
+    coverage: float = 0.45  # mean fraction of the floor under standing water (puddles)
+    damp: float = 0.3  # wetness of the film between the puddles (0 dry .. 1 like a puddle)
+    patch_mm: float = 40.0  # correlation length of the puddles
     loss: float = 0.65  # chance a lidar pixel over water returns nothing (specular film)
     smoothing: float = 0.7  # fraction of the relief the film fills in
     film_mm: float = 1.0  # film thickness (raises the surface)
