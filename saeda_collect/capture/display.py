@@ -49,7 +49,7 @@ class LiveDisplay:
 
 
 def summary_table(result: CaptureResult) -> Table:
-    table = Table(title=f"{result.path}  ({result.elapsed_s:.1f} s, stopped: {result.stop_reason})")
+    table = Table(title=f"captured {result.elapsed_s:.1f} s, stopped: {result.stop_reason}")
     for column in ("sensor", "frames", "device drops", "queue drops", "CRC errors", "gaps"):
         table.add_column(column, justify="left" if column == "sensor" else "right")
     for name, s in result.stats.items():
