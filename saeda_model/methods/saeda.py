@@ -1,0 +1,171 @@
+"""SAEDA: simultaneously learned autoencoders for domain adaptation (paper Algorithm 1).
+
+1. Match the per-class sample counts of source and labelled target by resampling
+   the smaller side (seeded), sort both by class, and pair them row by row, so any
+   minibatch of pairs holds every one of its classes in both domains.
+2. Train both autoencoders in one graph: L = L_s + L_t with L_s = BCE(source recon),
+   L_t = BCE(target recon) + beta * MMD of the bottlenecks, class-wise (eq. 4, the
+   default) or global (multi-bandwidth Gaussian, as in the public Keras script;
+   `mmd="global"`) or centroid (eq. 3, `mmd="linear"`). Adam at lr 1e-4 (the paper's),
+   to convergence of a held-out loss, capped at `max_epochs`.
+3. Freeze the source encoder; train the head (softmax classifier or linear
+   regression) on the source bottleneck features with the source labels.
+4. Put the frozen target encoder under that head; fine-tune the head on the labelled
+   target windows; predict target windows with target encoder + head.
+
+Regression groups the targets by their unique values (the sandpaper grits) for the
+matching and the class-wise MMD.
+
+Extension (not in the paper): `X_target_unlabelled`, if given, also enters the target
+reconstruction term of stage 2 (each training step adds an equal-sized batch of
+unlabelled windows); it never enters the MMD, which needs labels.
+
+Held-out rows of stage 2 are pairs; with few target labels their target halves are
+resampled copies of training windows, so that loss tracks convergence, not target
+generalisation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from saeda_model.losses import bce_reconstruction, classwise_mmd, gaussian_mmd, linear_mmd
+from saeda_model.methods.base import FitData, Method, ModelError, threads
+from saeda_model.nets import AutoEncoder
+from saeda_model.training import batched, train
+
+MMD_KINDS = ("classwise", "global", "linear")
+
+
+class SAEDA(Method):
+    """SAEDA for classification or regression; see the module docstring."""
+
+    def __init__(
+        self,
+        *,
+        beta: float = 0.25,
+        mmd: str = "classwise",
+        lr: float = 1e-4,
+        head_lr: float = 1e-3,
+        head_max_epochs: int = 500,
+        max_epochs: int = 300,
+        patience: int = 20,
+        **kwargs,
+    ) -> None:
+        if mmd not in MMD_KINDS:
+            raise ModelError(f"mmd={mmd!r}: use one of {', '.join(MMD_KINDS)}")
+        if beta < 0:
+            raise ModelError(f"beta={beta}: must be >= 0")
+        super().__init__(lr=lr, max_epochs=max_epochs, patience=patience, **kwargs)
+        self._add_config(beta=beta, mmd=mmd, head_lr=head_lr, head_max_epochs=head_max_epochs)
+        self.train_config(head_lr, max_epochs=head_max_epochs)
+
+    def _build(self) -> None:
+        self.nets["ae_source"] = AutoEncoder(self.net_config("source")).to(self.device)
+        self.nets["ae_target"] = AutoEncoder(self.net_config("target")).to(self.device)
+        self.nets["head"] = self.new_head()
+
+    def _fit(self, data: FitData, rng: np.random.Generator) -> None:
+        self._train_autoencoders(data, rng)
+        head = self.nets["head"]
+        enc_s, enc_t = self.nets["ae_source"].encoder.eval(), self.nets["ae_target"].encoder.eval()
+        zs, zt = batched(enc_s, data.xs), batched(enc_t, data.xt)  # frozen encoders
+        self.history["bottleneck_norm"] = {"source": _mean_norm(zs), "target": _mean_norm(zt)}
+        self._fit_head(zs, data.ys, rng, "head_source")
+        self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)
+        self._fit_head(zt, data.yt, rng, "head_target")
+
+    def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str) -> None:
+        """Steps 3 and 4: the head alone on frozen features, to convergence (class-wise
+        MMD shrinks the bottleneck norms, so a short schedule under-fits)."""
+        c, head = self.config, self.nets["head"]
+        self.fit_supervised([head], head, z, y, rng, stage=stage, lr=c["head_lr"], max_epochs=c["head_max_epochs"])
+
+    def _train_autoencoders(self, data: FitData, rng: np.random.Generator) -> None:
+        s_idx, t_idx, info = match_classes(data.gs.cpu().numpy(), data.gt.cpu().numpy(), rng)
+        ae_s, ae_t = self.nets["ae_source"], self.nets["ae_target"]
+        beta, kind, bs = self.config["beta"], self.config["mmd"], self.config["batch_size"]
+        xu = data.xu
+
+        def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
+            si, ti = batch
+            xs, xt = data.xs[si], data.xt[ti]
+            zs, rs = ae_s(xs)
+            zt, rt = ae_t(xt)
+            align = _mmd(kind, zs, data.gs[si], zt, data.gt[ti])
+            recon_t = bce_reconstruction(rt, xt)
+            if training and xu is not None:
+                xu_b = xu[torch.from_numpy(rng.integers(0, len(xu), size=bs))]
+                recon_t = 0.5 * (recon_t + bce_reconstruction(ae_t(xu_b)[1], xu_b))
+            return bce_reconstruction(rs, xs) + recon_t + beta * align
+
+        idx = [torch.from_numpy(s_idx), torch.from_numpy(t_idx)]
+        hist = train([ae_s, ae_t], loss_fn, idx, self.train_config(), rng, stage="autoencoders", progress=self.progress)
+        self.history["autoencoders"] = hist | {"matching": info} | self._stage1_parts(data, s_idx, t_idx)
+
+    @torch.no_grad()
+    def _stage1_parts(self, data: FitData, s_idx: np.ndarray, t_idx: np.ndarray) -> dict[str, float]:
+        """Final reconstruction and alignment losses on all pairs (for reports)."""
+        self.nets.eval()
+        si, ti = torch.from_numpy(s_idx), torch.from_numpy(t_idx)
+        zs, rs = self.nets["ae_source"](data.xs[si])
+        zt, rt = self.nets["ae_target"](data.xt[ti])
+        return {
+            "recon_source": float(bce_reconstruction(rs, data.xs[si])),
+            "recon_target": float(bce_reconstruction(rt, data.xt[ti])),
+            "mmd": float(_mmd(self.config["mmd"], zs, data.gs[si], zt, data.gt[ti])),
+        }
+
+    def _target_outputs(self, x: torch.Tensor) -> torch.Tensor:
+        return self.nets["head"](self._embed_target(x))
+
+    def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
+        return self.nets["ae_target"].encoder(x)
+
+    def embed_source(self, X_source: np.ndarray) -> np.ndarray:
+        """Bottleneck features of source windows (for t-SNE pictures of the alignment)."""
+        x = self.scale("source", X_source)
+        with torch.no_grad(), threads(self.config["n_threads"]):
+            self.nets.eval()
+            return batched(self.nets["ae_source"].encoder, x).cpu().numpy()
+
+
+def match_classes(gs: np.ndarray, gt: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Algorithm 1, step 1: per class, resample the smaller domain (with replacement)
+    up to the larger one's count; return row-aligned (source, target) indices sorted
+    by class. Classes missing from either domain cannot be paired and are left out
+    of stage 2 (listed in the returned info)."""
+    shared = np.intersect1d(gs, gt)
+    if len(shared) == 0:
+        raise ModelError("source and labelled target share no class: SAEDA aligns classes, give target labels of source classes")
+    s_parts, t_parts = [], []
+    for k in shared:
+        s, t = np.flatnonzero(gs == k), np.flatnonzero(gt == k)
+        n = max(len(s), len(t))
+        s_parts.append(_resample(s, n, rng))
+        t_parts.append(_resample(t, n, rng))
+    info = {
+        "pairs": int(sum(map(len, s_parts))),
+        "unpaired_groups": sorted(int(g) for g in np.setxor1d(np.unique(gs), np.unique(gt))),
+    }
+    return np.concatenate(s_parts), np.concatenate(t_parts), info
+
+
+def _resample(idx: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """All of idx plus random draws (with replacement) up to n rows."""
+    if len(idx) >= n:
+        return idx
+    return np.concatenate([idx, rng.choice(idx, size=n - len(idx), replace=True)])
+
+
+def _mmd(kind: str, zs: torch.Tensor, gs: torch.Tensor, zt: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    if kind == "classwise":
+        return classwise_mmd(zs, gs, zt, gt)
+    if kind == "global":
+        return gaussian_mmd(zs, zt)
+    return linear_mmd(zs, zt)
+
+
+def _mean_norm(z: torch.Tensor) -> float:
+    return float(z.norm(dim=1).mean())
