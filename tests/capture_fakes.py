@@ -1,17 +1,10 @@
-"""A small fake Sensor for recorder tests (no simulator, no hardware).
-
-Run as a script it records a capture of fake sensors until killed, so tests can
-SIGKILL / SIGINT / SIGTERM a real recording process:
-    python tests/capture_fakes.py OUT_DIR DURATION_S
-"""
+"""A small fake Sensor for recorder tests: exact timing and faults, no simulator, no hardware."""
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 
@@ -21,7 +14,7 @@ from saeda_collect.errors import DeviceError, DeviceNotFoundError
 
 
 class FakeSensor(Sensor):
-    """Frames of `shape` at `fps` (0 = as fast as possible), up to `n_frames`.
+    """Frames of `shape` at `fps` (as fast as possible with throttle=False), up to `n_frames`.
 
     `unplug_at_s` raises DeviceError that long after start; reopening fails
     until `unplug_for_s` has passed since the unplug.
@@ -91,17 +84,3 @@ def fake_rig(sensors: dict[str, FakeSensor]) -> RigConfig:
 
 def fake_pair(**kwargs) -> dict[str, FakeSensor]:
     return {"radar": FakeSensor("radar", 8, (5, 7), "uint8", **kwargs), "lidar": FakeSensor("lidar", 17, (6, 16), "uint16")}
-
-
-def main(out: str, duration_s: str) -> None:
-    from saeda_collect.capture.recorder import Recorder, stop_on_signals
-
-    sensors = fake_pair()
-    recorder = Recorder(sensors, Path(out), rig=fake_rig(sensors), task="floor", label="tiles", duration_s=float(duration_s))
-    with stop_on_signals(recorder):
-        result = recorder.run()
-    print(result.path, result.stop_reason, flush=True)
-
-
-if __name__ == "__main__":
-    main(*sys.argv[1:])

@@ -115,12 +115,15 @@ def test_session_commands_on_missing_paths_fail_in_one_line(tmp_path):
     assert result.exit_code == 2 and "not a session folder" in result.output
 
 
-def test_demo_records_and_describes_a_session(tmp_path, fake_drivers):
-    result = runner.invoke(app, ["demo", "--out", str(tmp_path), "--seconds", "1"])
+def test_demo_records_the_simulated_rig_and_describes_the_session(tmp_path):
+    result = runner.invoke(app, ["demo", "--out", str(tmp_path), "--seconds", "1.5"])
     assert result.exit_code == 0, result.output
     (folder,) = list(tmp_path.iterdir())
-    assert f"session: {folder}" in result.output.replace("\n", "") or str(folder) in result.output
-    assert "verify: ok" in result.output and "lidar:" in result.output
+    assert str(folder) in result.output.replace("\n", "")
+    assert "verify: ok" in result.output and "lidar: " in result.output and "[60, 160] uint16" in result.output
+    session = Session(folder)
+    assert session.label == "wet_tiles" and session.attrs["rig"]["sensors"]["radar"]["surface"] == "wet_tiles"
+    assert session.n_frames("lidar") >= 17 and session.info("lidar")["model"] != "fake"
 
 
 def test_live_table_shows_rates_drops_and_link_state():

@@ -136,3 +136,24 @@ def test_request_stop_finishes_a_complete_session(tmp_path):
     assert session.status == "complete" and session.events[-1]["detail"] == "SIGINT"
     assert session.n_frames("lidar") >= 10
     assert verify(result.path) == []
+
+
+def test_simulated_radar_unplug_leaves_a_gap_and_a_jump_in_its_counter(tmp_path):
+    import dataclasses
+
+    from saeda_collect.capture.run import simulated_capture_rig
+    from saeda_collect.devices.registry import make_sensor
+
+    rig = simulated_capture_rig("floor", "tiles")
+    radar = rig.sensors["radar"]
+    rig = dataclasses.replace(rig, sensors={**rig.sensors, "radar": dataclasses.replace(
+        radar, options={**radar.options, "unplug_at_s": 0.5, "unplug_for_s": 0.6, "reconnect_s": 3.0})})
+    sensors = {name: make_sensor(config) for name, config in rig.sensors.items()}
+    result = Recorder(sensors, tmp_path, rig=rig, task="floor", label="tiles", duration_s=2.2).run()
+    session = Session(result.path)
+    assert _kinds(session.events, "radar") == ["unplug", "reconnect"] and _kinds(session.events, "lidar") == []
+    (gap,) = session.stats["radar"]["gaps"]
+    assert gap["end_s"] - gap["start_s"] >= 0.55
+    assert np.max(np.diff(session.counter("radar"))) >= 4  # the frames lost in the outage
+    assert session.seconds("lidar")[-1] > 2.0 and np.max(np.diff(session.seconds("lidar"))) < 0.35
+    assert verify(result.path) == []

@@ -20,12 +20,14 @@ from saeda_collect.session.repair import repair
 from saeda_collect.session.verify import verify
 from saeda_collect.session.writer import SessionWriter
 
-FAKES = Path(__file__).with_name("capture_fakes.py")
 runner = CliRunner()
+SAEDA = [sys.executable, "-c", "from saeda_collect.cli.main import app; app()"]
 
 
 def _start_capture(out: Path, duration_s: float) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, str(FAKES), str(out), str(duration_s)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """A real `saeda capture --simulate` process (stdout is a pipe: no live display)."""
+    args = ["capture", "--simulate", "--task", "floor", "--label", "wet_tiles", "--duration", str(duration_s), "--out", str(out)]
+    return subprocess.Popen([*SAEDA, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def _wait_for_chunks(out: Path, proc: subprocess.Popen, timeout_s: float = 20.0) -> Path:
@@ -72,7 +74,7 @@ def test_sigint_and_sigterm_finish_the_session_cleanly(tmp_path, sig):
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=15)
     assert proc.returncode == 0, err
-    assert out.split() == [str(path), sig.name]
+    assert out.strip().splitlines()[-1] == str(path)
     session = Session(path)
     assert session.status == "complete"
     assert session.events[-1] == {**session.events[-1], "kind": "stop", "detail": sig.name}
