@@ -132,8 +132,8 @@ def main() -> None:
     parser.add_argument("--realtime-seconds", type=float, default=10.0, help="seconds of real-time capture")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    console = Console()
-    console.print(f"{os.cpu_count()} CPU cores; sensors: simulated {TASK}/{LABEL}")
+    console = Console(width=120)
+    console.print(f"{os.cpu_count()} CPU cores, load average {os.getloadavg()[0]:.1f}; sensors: simulated {TASK}/{LABEL}")
 
     nominal = {n: s.fps for n, s in simulated_capture_rig(TASK, LABEL).sensors.items()}
     runs = {
