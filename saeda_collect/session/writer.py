@@ -4,10 +4,11 @@ A single writer owns every array (Zarr loses data when two writers share a
 chunk). The arrays are grown ahead of the data, `GROW_CHUNKS` chunks at a time
 (one metadata write per array every few seconds instead of every second), and a
 chunk is only written inside the grown shape; `close()` sets the exact shape.
-So a process
-killed at any instant leaves every chunk either whole or absent (zarr's local
-store writes each file to a temporary name and renames it), and at most the
-buffered second per sensor is lost; `saeda session repair` trims the rest.
+So a process killed at any instant leaves every chunk either whole or absent
+(zarr's local store writes each file to a temporary name and renames it), and
+only the buffered frames are lost: at real time the last second per sensor,
+faster than that at most MAX_BATCH_CHUNKS chunks that arrived within ~1 s.
+`saeda session repair` trims the rest.
 
 Empty chunks are written too (zarr skips all-fill-value chunks by default), so a
 chunk file on disk is the proof that its frames were stored.
