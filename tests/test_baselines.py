@@ -12,7 +12,6 @@ import time
 
 import numpy as np
 import pytest
-import torch
 
 from saeda_model.baselines import APE, CORAL, DANN, VADA, SourceOnly, TargetOnly
 from saeda_model.methods.base import Method, ModelError
@@ -44,15 +43,6 @@ def problem() -> dict[str, np.ndarray]:
     rng = np.random.default_rng(0)
     (Xs, ks), (Xt, kt), (Xu, _), (Xe, ke) = (frames(rng, n, d) for n, d in ((120, "source"), (9, "t"), (90, "t"), (200, "t")))
     return dict(Xs=Xs, ys=CLASSES[ks], Xt=Xt, yt=CLASSES[kt], Xu=Xu, Xe=Xe, ye=CLASSES[ke])
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """Tiny convs run fastest on one thread (and do not fight other tests for cores)."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 @pytest.fixture(scope="module")

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from saeda_model.methods.base import FitData, Method
+from saeda_model.methods.base import FitData, Method, threads
 from saeda_model.training import split_indices, train
 
 
@@ -93,7 +93,7 @@ class AdaptationMethod(Method):
     def embed_source(self, X_source: np.ndarray) -> np.ndarray:
         """Bottleneck features of source windows (for pictures of the alignment)."""
         x = self.scale("source", X_source)
-        with torch.no_grad():
+        with torch.no_grad(), threads(self.config["n_threads"]):
             self.nets.eval()
             return self.nets["encoder_source"](x).cpu().numpy()
 
