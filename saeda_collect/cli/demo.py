@@ -1,39 +1,131 @@
-"""`saeda demo`: a short simulated floor capture, then what the session holds."""
+"""`saeda demo`: the whole loop on the simulated rig, in a few minutes.
+
+1. capture one simulated floor session per class (all 8 at once, each its own
+   `saeda capture --simulate` process, real-time paced as on the robot);
+2. dataset init / add / tag 1.0.0 (time-block splits: one session per class);
+3. a Rerun review recording (.rrd) of one session of the version;
+4. SAEDA lidar -> radar next to the baselines at 5 labelled radar windows per
+   class, each a run folder (metrics, pictures, checkpoint);
+5. the table, and where everything is. Every figure is on SIMULATED data.
+"""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
+from typing import Any, Optional
 
 import typer
 
-DEMO_TASK, DEMO_LABEL, DEMO_SECONDS = "floor", "wet_tiles", 6.0
+from saeda_collect.errors import DeviceError
+
+DEMO_TASK, DEMO_SECONDS = "floor", 90.0
+DEMO_METHODS = "saeda,target-only,source-only,coral,dann,vada,ape"
+CAPTURE = "from saeda_collect.cli.main import app; app()"
 
 
 def demo(
-    out: Path | None = typer.Option(None, "--out", help="folder for the demo session (default: a new temporary folder)"),
-    seconds: float = typer.Option(DEMO_SECONDS, "--seconds", help="length of the simulated capture"),
+    out: Optional[Path] = typer.Option(None, "--out", help="folder for everything the demo writes (default: a new temporary folder)"),
+    seconds: float = typer.Option(DEMO_SECONDS, "--seconds", help="length of each simulated session (one per class)"),
+    methods: str = typer.Option(DEMO_METHODS, "--methods", help="methods to compare, comma-separated"),
+    labelled_per_class: int = typer.Option(5, "--labelled-per-class", help="labelled radar windows per class"),
+    epochs: Optional[int] = typer.Option(None, "--epochs", help="cap on epochs per stage (default: train to convergence)"),
+    size: str = typer.Option("32x32", "--size", help="window images resized to HxW"),
+    seed: int = typer.Option(0, "--seed", help="seed of the labelled draw and of training"),
 ) -> None:
-    """Record a few seconds from the simulated rig and show where the session is and what it holds."""
+    """Capture, curate, review and train on the simulated rig: SAEDA lidar -> radar vs the baselines."""
     from rich.console import Console
 
-    from saeda_collect.capture.display import summary_table
-    from saeda_collect.capture.run import record, simulated_capture_rig
-    from saeda_collect.session.catalog import describe
-    from saeda_collect.session.verify import verify
-
     out = out or Path(tempfile.mkdtemp(prefix="saeda-demo-"))
+    out.mkdir(parents=True, exist_ok=True)
     console = Console()
-    console.print(f"recording {seconds:g} s of simulated {DEMO_TASK} ({DEMO_LABEL}) into {out} ...")
-    result = record(simulated_capture_rig(DEMO_TASK, DEMO_LABEL), out, task=DEMO_TASK, label=DEMO_LABEL, duration_s=seconds)
-    console.print(summary_table(result))
-    info = describe(result.path)
-    for name, s in info["sensors"].items():
-        console.print(f"  {name}: {s['frames']} frames of {s['shape']} {s['dtype']} at {s['fps_measured']} fps (nominal {s['fps_nominal']:g})")
-    problems = verify(result.path)
-    console.print("verify: ok" if not problems else f"verify: {len(problems)} problems: {problems}")
-    console.print(f"session: {result.path}")
-    console.print(f"next: saeda session info {result.path}")
+    began = time.perf_counter()
+    console.print(f"[bold]saeda demo[/bold] in {out}: SIMULATED sensors and surfaces; no figure here is a real-world measurement")
+    sessions = capture_all(console, out / "sessions", seconds)
+    dataset = build_version(console, out / "floor-ds", sessions)
+    review = write_review_file(console, dataset, out / "review.rrd")
+    rows = train_all(console, dataset, out / "runs", [m.strip() for m in methods.split(",") if m.strip()], labelled_per_class, epochs, size, seed)
+    print_results(console, rows, labelled_per_class)
+    console.print(f"sessions:  {out / 'sessions'} ({len(sessions)})")
+    console.print(f"dataset:   {dataset}   (saeda dataset info {dataset})")
+    console.print(f"review:    {review}   (rerun {review})")
+    console.print(f"runs:      {out / 'runs'}   (saeda evaluate {out / 'runs' / 'saeda'})")
+    console.print(f"radar-only robot: saeda predict {out / 'runs' / 'saeda'} --live --simulate --label wet_tiles --duration 20")
+    console.print(f"done in {time.perf_counter() - began:.0f} s. Figures are on simulated data.")
+
+
+def capture_all(console: Any, folder: Path, seconds: float) -> list[Path]:
+    """One `saeda capture --simulate` process per class, all at once; their session paths."""
+    from saeda_collect.session.verify import verify
+    from saeda_collect.tasks import get_task
+
+    labels = get_task(DEMO_TASK).labels
+    console.print(f"1/4 capturing {len(labels)} simulated {DEMO_TASK} sessions of {seconds:g} s in parallel ...")
+    procs = []
+    for i, label in enumerate(labels):
+        cmd = [sys.executable, "-c", CAPTURE, "capture", "--simulate", "--task", DEMO_TASK, "--label", label,
+               "--duration", str(seconds), "--out", str(folder), "--seed", str(i), "--quiet"]  # fmt: skip
+        procs.append((label, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
+    paths = []
+    for label, proc in procs:
+        stdout, stderr = proc.communicate()
+        if proc.returncode != 0:
+            raise DeviceError(f"simulated capture of {label!r} failed: {stderr.strip().splitlines()[-1] if stderr.strip() else proc.returncode}")
+        path = Path(stdout.strip().splitlines()[-1])
+        problems = verify(path)
+        console.print(f"    {label:<17} {path.name}  verify: {'ok' if not problems else problems}")
+        paths.append(path)
+    return paths
+
+
+def build_version(console: Any, path: Path, sessions: list[Path]) -> str:
+    from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
+
+    console.print(f"2/4 dataset {path}: init, add {len(sessions)} sessions, tag 1.0.0 ...")
+    init_dataset(path, DEMO_TASK)
+    add_sessions(path, sessions)
+    tag_version(path, "1.0.0", "saeda demo: simulated floor sessions")
+    target = f"{path}@1.0.0"
+    counts = open_version(target).window_table()["split"].value_counts().to_dict()
+    console.print("    windows per split: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    return target
+
+
+def write_review_file(console: Any, dataset: str, path: Path) -> Path:
+    from saeda_collect.review import open_review, write_review
+
+    console.print(f"3/4 review recording of one session of {dataset} ...")
+    return Path(write_review(open_review(dataset, label="wet_tiles"), path))
+
+
+def train_all(console: Any, dataset: str, runs: Path, methods: list[str], per_class: int, epochs: int | None, size: str, seed: int) -> list[dict[str, Any]]:
+    from saeda_model.data import ViewSpec, parse_size
+    from saeda_model.run import RunSpec, train_run
+
+    console.print(f"4/4 lidar -> radar with {per_class} labelled radar windows per class: {', '.join(methods)}")
+    rows = []
+    for method in methods:
+        spec = RunSpec(dataset, "lidar", "radar", method, per_class, seed, epochs, ViewSpec("meanstd", parse_size(size)))
+        with console.status(f"    training {method} ..."):
+            result = train_run(spec, runs / method)
+        m = result.metrics
+        console.print(f"    {method:<12} accuracy {m['accuracy']:.3f}  macro F1 {m['macro_f1']:.3f}  ({result.seconds:.0f} s)")
+        rows.append({"method": method, "accuracy": m["accuracy"], "macro_f1": m["macro_f1"], "seconds": result.seconds, "run": result.out})
+    return rows
+
+
+def print_results(console: Any, rows: list[dict[str, Any]], per_class: int) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"radar test windows, lidar -> radar, {per_class} labelled radar windows per class (SIMULATED data, one seed)")
+    for name in ("method", "accuracy", "macro F1", "train s", "run folder"):
+        table.add_column(name)
+    for r in rows:
+        table.add_row(r["method"], f"{r['accuracy']:.3f}", f"{r['macro_f1']:.3f}", f"{r['seconds']:.0f}", str(r["run"]))
+    console.print(table)
 
 
 def register(app: typer.Typer) -> None:
