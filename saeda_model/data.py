@@ -173,6 +173,7 @@ class WindowDataset(Dataset):
         self._y = self.labels()
         self._cache: dict[int, dict[str, np.ndarray]] = {}
         self._sessions: dict[str, Any] = {}
+        self._stack: dict[str, np.ndarray] | None = None  # every window stacked, built on first batch
 
     def _known(self) -> str:
         return ", ".join(sorted(c[: -len("_start")] for c in self.table.columns if c.endswith("_start")))
@@ -200,6 +201,17 @@ class WindowDataset(Dataset):
     def __getitem__(self, i: int) -> tuple[dict[str, torch.Tensor], Any]:
         return {s: torch.from_numpy(a) for s, a in self.images(i).items()}, self._y[i]
 
+    def __getitems__(self, rows: list[int]) -> tuple[dict[str, torch.Tensor], list[Any]]:
+        """A whole minibatch at once (torch's DataLoader calls this): one fancy-index
+        per sensor into the stacked cache instead of a tensor per window."""
+        stacked = self._stacked()
+        return {s: torch.from_numpy(a[rows]) for s, a in stacked.items()}, self._y[rows].tolist()
+
+    def _stacked(self) -> dict[str, np.ndarray]:
+        if self._stack is None:
+            self._stack = {s: self.arrays(s) for s in self.sensors}
+        return self._stack
+
     def arrays(self, sensor: str, rows: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
         """(N, C, H, W) float32 of `sensor` over `rows` (default: every window) for numpy APIs."""
         rows = range(len(self)) if rows is None else rows
@@ -216,7 +228,9 @@ class WindowDataset(Dataset):
                 on_window(i)
 
 
-def _collate(batch: list[tuple[dict[str, torch.Tensor], Any]]) -> tuple[dict[str, torch.Tensor], list[Any]]:
+def _collate(batch: Any) -> tuple[dict[str, torch.Tensor], list[Any]]:
+    if isinstance(batch, tuple):  # already a batch, from WindowDataset.__getitems__
+        return batch
     sensors = batch[0][0].keys()
     return {s: torch.stack([item[0][s] for item in batch]) for s in sensors}, [item[1] for item in batch]
 
