@@ -17,7 +17,7 @@ from saeda_model.baselines import APE, CORAL, DANN, VADA, SourceOnly, TargetOnly
 from saeda_model.methods.base import Method, ModelError
 
 CLASSES = np.array(["tiles", "carpet", "wet_tiles"])
-SETTINGS = dict(bottleneck=16, max_epochs=12, patience=100, seed=0)
+SETTINGS = dict(bottleneck=16, max_epochs=12, patience=100, seed=0, batch_size=16)
 METHODS = {m.__name__: m for m in (SourceOnly, TargetOnly, CORAL, DANN, VADA, APE)}
 ADAPTIVE = ("CORAL", "DANN", "VADA", "APE")
 # DANN's adversarial game slows its supervised fit (and its lambda ramps up with the

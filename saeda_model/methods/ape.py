@@ -29,6 +29,8 @@ values (grits); the prediction is the softmax-weighted mean of those values.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -63,7 +65,7 @@ class APE(AdaptationMethod):
         perturb_weight: float = 1.0,
         explore_threshold: float = 0.5,
         perturb_eps: float = 0.02,
-        **kwargs,
+        **kwargs: Any,
     ) -> None:
         settings = dict(
             temperature=temperature, attract_weight=attract_weight, explore_weight=explore_weight,

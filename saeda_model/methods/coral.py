@@ -8,6 +8,8 @@ at the end of training; lambda = 1 is its default and ours (`coral_weight`).
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 
 from saeda_model.adaptation_losses import coral
@@ -18,7 +20,7 @@ from saeda_model.methods.base import ModelError
 class CORAL(AdaptationMethod):
     """Deep CORAL; see the module docstring."""
 
-    def __init__(self, *, coral_weight: float = 1.0, **kwargs) -> None:
+    def __init__(self, *, coral_weight: float = 1.0, **kwargs: Any) -> None:
         if coral_weight < 0:
             raise ModelError(f"coral_weight={coral_weight}: must be >= 0")
         super().__init__(**kwargs)

@@ -8,14 +8,16 @@ gradient reversal layer R_lambda. One optimiser minimises
 
 so the discriminator learns to tell the domains apart while the reversed gradient
 drives both encoders to make them indistinguishable. lambda follows the paper's
-schedule 2 / (1 + exp(-10 p)) - 1 over training progress p (times `domain_weight`,
-1 by default). The target side is the labelled and the unlabelled target rows of the
+schedule 2 / (1 + exp(-10 p)) - 1 over training progress p = steps done / the
+steps of `max_epochs` epochs (times `domain_weight`, 1 by default). The target side is the labelled and the unlabelled target rows of the
 step. Deviation from the paper: Adam at a fixed lr like every method here, not SGD
 with the annealed lr. A softmax over one logit (as one well-known library ships)
 is constant 1 and never trains; the tests check this discriminator does.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import torch
 
@@ -28,7 +30,7 @@ from saeda_model.nets import make_head
 class DANN(AdaptationMethod):
     """Domain-adversarial neural network; see the module docstring."""
 
-    def __init__(self, *, domain_weight: float = 1.0, discriminator_hidden: int = 100, **kwargs) -> None:
+    def __init__(self, *, domain_weight: float = 1.0, discriminator_hidden: int = 100, **kwargs: Any) -> None:
         if domain_weight < 0 or discriminator_hidden < 1:
             raise ModelError(f"domain_weight={domain_weight}, discriminator_hidden={discriminator_hidden}: need >= 0 and >= 1")
         super().__init__(**kwargs)

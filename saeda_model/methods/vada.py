@@ -21,6 +21,9 @@ the outputs in place of the KL.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import torch
 
 from saeda_model.adaptation_losses import conditional_entropy, domain_accuracy, domain_bce, vat_loss
@@ -41,7 +44,7 @@ class VADA(AdaptationMethod):
         vat_eps: float = 0.05,
         vat_xi: float = 1e-6,
         discriminator_hidden: int = 100,
-        **kwargs,
+        **kwargs: Any,
     ) -> None:
         weights = dict(lambda_d=lambda_d, lambda_s=lambda_s, lambda_t=lambda_t, vat_eps=vat_eps)
         if min(weights.values()) < 0 or vat_xi <= 0 or discriminator_hidden < 1:
@@ -76,7 +79,7 @@ class VADA(AdaptationMethod):
             loss = loss + c["lambda_t"] * ent
         return loss
 
-    def _vat(self, fn, x: torch.Tensor) -> torch.Tensor:
+    def _vat(self, fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> torch.Tensor:
         return vat_loss(fn, x, rms_radius(self.config["vat_eps"], x), xi=self.config["vat_xi"], task=self.task)
 
     def _train_discriminator(self, zs: torch.Tensor, zt: torch.Tensor) -> None:
