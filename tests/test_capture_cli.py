@@ -1,4 +1,4 @@
-"""`saeda capture`, `saeda session ...` and `saeda demo` through typer's CliRunner.
+"""`saeda capture` and `saeda session ...` through typer's CliRunner (the demo has tests/test_demo.py).
 
 Drivers are swapped for the fake sensor where a test needs frames without the
 simulator; everything else (label checks, rig loading, disk checks, the
@@ -113,17 +113,6 @@ def test_session_commands_on_missing_paths_fail_in_one_line(tmp_path):
         assert result.exit_code == 2 and result.output.startswith("error: "), args
     result = runner.invoke(app, ["session", "verify", str(tmp_path)])
     assert result.exit_code == 2 and "not a session folder" in result.output
-
-
-def test_demo_records_the_simulated_rig_and_describes_the_session(tmp_path):
-    result = runner.invoke(app, ["demo", "--out", str(tmp_path), "--seconds", "1.5"])
-    assert result.exit_code == 0, result.output
-    (folder,) = list(tmp_path.iterdir())
-    assert str(folder) in result.output.replace("\n", "")
-    assert "verify: ok" in result.output and "lidar: " in result.output and "[60, 160] uint16" in result.output
-    session = Session(folder)
-    assert session.label == "wet_tiles" and session.attrs["rig"]["sensors"]["radar"]["surface"] == "wet_tiles"
-    assert session.n_frames("lidar") >= 17 and session.info("lidar")["model"] != "fake"
 
 
 def test_live_table_shows_rates_drops_and_link_state():
