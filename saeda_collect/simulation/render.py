@@ -16,7 +16,7 @@ import numpy as np
 from saeda_collect.config import DEFAULT_ARENA
 from saeda_collect.errors import ConfigError
 from saeda_collect.simulation import surfaces as S
-from saeda_collect.simulation.scene import Scene, default_scene_seed, gaussian_field, stable_hash
+from saeda_collect.simulation.scene import Scene, default_scene_seed, gaussian_field, shared_scene, stable_hash
 from saeda_collect.simulation.surfaces import get_surface
 
 BANK_PAD = (64, 1024)  # extra rows/columns of each noise bank: distinct views per frame
@@ -70,7 +70,7 @@ class LidarRenderer:
         # Angle between each ray and the surface normal: gloss saturates near zero.
         cos_normal = (math.cos(a) + math.sin(a) * tan_c) / norm
         spot = np.degrees(np.arccos(np.clip(cos_normal, -1, 1))) < S.LIDAR_SPOT_DEG
-        self.spot_loss = (spot * self.scene.surface.lidar.gloss).astype(np.float32)
+        self.spot_loss = (spot * self.scene.surface.lidar.gloss * self.scene.albedo_gain).astype(np.float32)
         self.codes = np.where(spot, S.LIDAR_SATURATED, S.LIDAR_LOW_AMPLITUDE).astype(np.uint16)
 
     def frame(self, t: float) -> np.ndarray:
@@ -176,7 +176,7 @@ def make_renderer(
 ) -> LidarRenderer | RadarRenderer:
     """Build the per-session renderer of one sensor (the costly part: do it once)."""
     model = get_surface(task, surface)
-    scene = Scene(model, default_scene_seed(task, surface, seed) if scene_seed is None else scene_seed)
+    scene = shared_scene(model, default_scene_seed(task, surface, seed) if scene_seed is None else scene_seed)
     if modality == "lidar":
         return LidarRenderer(scene, shape, seed)
     if modality == "radar":

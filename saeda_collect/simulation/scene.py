@@ -11,6 +11,7 @@ Radar and lidar read the same maps at the same t, so paired windows co-vary.
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 
@@ -34,6 +35,12 @@ def stable_hash(*parts: object) -> int:
     return zlib.crc32("/".join(str(p) for p in parts).encode())
 
 
+@functools.lru_cache(maxsize=4)  # ~3 MB per scene
+def shared_scene(surface: Surface, scene_seed: int) -> Scene:
+    """The scene of (surface, scene_seed), built once for both sensors of a session."""
+    return Scene(surface, scene_seed)
+
+
 def default_scene_seed(task: str, label: str, seed: int) -> int:
     """Scene seed used when none is given: derived from the surface and the seed."""
     return stable_hash("scene", task, label, seed)
@@ -41,7 +48,7 @@ def default_scene_seed(task: str, label: str, seed: int) -> int:
 
 def gaussian_field(rng: np.random.Generator, shape: tuple[int, ...], corr_px: tuple[float, ...]) -> np.ndarray:
     """Periodic Gaussian random field, unit variance, Gaussian correlation per axis (px)."""
-    white = rng.standard_normal(shape)
+    white = rng.standard_normal(shape, dtype=np.float32)  # single precision: half the FFT work
     spectrum = np.fft.rfftn(white)  # real input: half the work of a complex FFT
     last = len(shape) - 1
     for axis, (n, corr) in enumerate(zip(shape, corr_px)):
@@ -72,6 +79,7 @@ class Scene:
         self.radar_gain = math.exp(rng.normal(0.0, spread.radar_gain_sd))
         self.roughness_gain = math.exp(rng.normal(0.0, spread.roughness_sd))
         self.speed_mm_s = rng.uniform(*spread.speed_mm_s)
+        self.albedo_gain = math.exp(rng.normal(0.0, spread.albedo_sd))
         half_fov = math.radians(LIDAR_FOV_DEG[1] / 2)
         self.pitch_mm = surface.distance_mm * 2 * math.tan(half_fov) / VIEW_COLS
         self.x0_mm = rng.uniform(0, FLOOR_LENGTH_PX * self.pitch_mm)
@@ -85,7 +93,7 @@ class Scene:
         relief = self.texture_gain * relief_map(self.surface.lidar, shape, self.pitch_mm, rng)
         wet = self._water_map(rng, shape)
         look, water = self.surface.lidar, self.surface.wet
-        loss = np.full(shape, look.dropout)
+        loss = np.full(shape, look.dropout * self.albedo_gain)
         if water is not None:
             relief = relief * (1.0 - water.smoothing * wet) + water.film_mm * wet
             loss = loss + water.loss * wet
@@ -97,7 +105,8 @@ class Scene:
         self.rough_col = np.clip(rms / rms.mean(), 0.5, 2.0).astype(np.float32)
         corr = 200.0 / self.pitch_mm  # multipath fades over ~20 cm of travel
         fading = gaussian_field(rng, (FLOOR_LENGTH_PX,), (corr,))
-        self.fading = np.exp(RADAR_FADING_SD * fading).astype(np.float32)
+        fading_sd = 0.0 if self.surface.static else RADAR_FADING_SD  # multipath fades as the robot moves
+        self.fading = np.exp(fading_sd * fading).astype(np.float32)
 
     def _water_map(self, rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
         water = self.surface.wet
@@ -161,9 +170,10 @@ def boards(look: LidarLook, y: np.ndarray, x: np.ndarray, pitch_mm: float, rng: 
     board = np.floor(y / look.plank_mm).astype(int)
     uniq, index = np.unique(board, return_inverse=True)
     steps = rng.normal(0, look.step_mm, len(uniq))[index]
-    stagger = rng.uniform(0, look.plank_len_mm, len(uniq))[index]
+    stagger = rng.uniform(0, look.plank_len_mm, len(uniq))
     side = joint_cover(y, look.plank_mm, look.joint_mm, pitch_mm)[:, None]
-    ends = joint_cover(x[None, :] + stagger[:, None], look.plank_len_mm, look.joint_mm, pitch_mm)
+    # End joints once per board (a few), not once per row.
+    ends = joint_cover(x[None, :] + stagger[:, None], look.plank_len_mm, look.joint_mm, pitch_mm)[index]
     gap = np.maximum(side, ends)
     return steps[:, None] * (1 - gap) - look.joint_depth_mm * gap
 

@@ -104,15 +104,16 @@ class Wetness:
 class SessionSpread:
     """Session-to-session variation of one surface (drawn from the scene seed)."""
 
-    height_sd_mm: float = 5.0  # mounting height / floor level between sessions
+    height_sd_mm: float = 2.5  # mounting height / floor level between sessions
     speed_mm_s: tuple[float, float] = (180.0, 320.0)  # robot speed range
     texture_sd: float = 0.15  # log-sd of every relief amplitude (board batches, wear)
-    radar_gain_sd: float = 0.10  # log-sd of the radar's overall gain (temperature, mount)
+    radar_gain_sd: float = 0.20  # log-sd of the radar's overall gain (temperature, mount)
     coverage_sd: float = 0.12  # sd of the wet coverage
     angle_deg: float = 0.0  # sandpaper: the sheet's tilt, uniform in +-angle_deg
     jitter_mm: float = 1.0  # within-session height jitter (suspension, floor waves)
     tilt_deg: float = 0.4  # within-session roll jitter
     roughness_sd: float = 0.0  # sandpaper: log-sd of the effective roughness per sheet
+    albedo_sd: float = 0.1  # log-sd of the lidar return amplitude (dye, dust): scales its losses
 
 
 @dataclass(frozen=True)
@@ -134,27 +135,27 @@ _FLOOR_LOOKS: dict[str, tuple[LidarLook, RadarLook]] = {
         LidarLook(lift_mm=2.0, plank_mm=140.0, joint_mm=3.0, joint_depth_mm=3.0, step_mm=0.8,
                   rough_mm=0.35, rough_len_mm=(2.0, 40.0), wave_mm=0.3, wave_len_mm=300.0,
                   noise_mm=1.4, dropout=2e-4, gloss=0.02),
-        RadarLook(specular=0.12, diffuse=0.020, spec_width_deg=3.0, layer_mm=15.0, layer_eps=2.0, subsurface=0.035),
+        RadarLook(specular=0.12, diffuse=0.022, spec_width_deg=3.0, layer_mm=15.0, layer_eps=2.0, subsurface=0.035),
     ),
     "tiles": (
         LidarLook(lift_mm=1.0, tile_mm=300.0, joint_mm=6.0, joint_depth_mm=2.5, step_mm=0.5,
                   rough_mm=0.08, noise_mm=1.2, dropout=1e-4, gloss=0.05),
-        RadarLook(specular=0.26, diffuse=0.014, spec_width_deg=2.5, layer_mm=10.0, layer_eps=6.0, subsurface=0.02),
+        RadarLook(specular=0.17, diffuse=0.018, spec_width_deg=2.5, layer_mm=10.0, layer_eps=6.0, subsurface=0.02),
     ),
     "thin_carpet": (
         LidarLook(lift_mm=6.0, rough_mm=1.2, rough_len_mm=(2.5, 2.5), wave_mm=0.5, wave_len_mm=80.0,
                   noise_mm=2.0, dropout=8e-4),
-        RadarLook(specular=0.05, diffuse=0.050, spec_width_deg=8.0, layer_mm=6.0, layer_eps=1.5, subsurface=0.07),
+        RadarLook(specular=0.05, diffuse=0.055, spec_width_deg=8.0, layer_mm=6.0, layer_eps=1.5, subsurface=0.07),
     ),
     "thick_carpet": (
         LidarLook(lift_mm=20.0, rough_mm=4.0, rough_len_mm=(3.5, 3.5), wave_mm=1.5, wave_len_mm=60.0,
                   noise_mm=3.4, dropout=2e-3),
-        RadarLook(specular=0.03, diffuse=0.080, spec_width_deg=12.0, layer_mm=18.0, layer_eps=1.3, subsurface=0.05),
+        RadarLook(specular=0.045, diffuse=0.065, spec_width_deg=10.0, layer_mm=18.0, layer_eps=1.3, subsurface=0.05),
     ),
     "leather": (
         LidarLook(lift_mm=2.0, rough_mm=0.12, wave_mm=1.6, wave_len_mm=30.0, noise_mm=1.4,
                   dropout=2e-4, gloss=0.04),
-        RadarLook(specular=0.14, diffuse=0.024, spec_width_deg=4.0, layer_mm=2.0, layer_eps=3.0, subsurface=0.05),
+        RadarLook(specular=0.12, diffuse=0.024, spec_width_deg=4.0, layer_mm=2.0, layer_eps=3.0, subsurface=0.05),
     ),
 }
 _WET_OF = {"wet_wooden_floor": "wooden_floor", "wet_tiles": "tiles", "wet_leather": "leather"}
@@ -170,8 +171,8 @@ def _floor_surface(label: str) -> Surface:
 # --- sandpaper ---------------------------------------------------------------------------
 # Radar: diffuse backscatter grows with the grit's roughness (Rayleigh-like, linear over
 # 9-60 um once scaled by an effective gain); specular falls as the sheet gets rougher.
-SAND_RADAR_DIFFUSE_PER_UM = 0.0016
-SAND_RADAR_SPECULAR = 0.16  # PMMA + paper backing at normal incidence, fine grit
+SAND_RADAR_DIFFUSE_PER_UM = 0.003
+SAND_RADAR_SPECULAR = 0.08  # PMMA + paper backing at normal incidence, fine grit
 SAND_RADAR_SPECULAR_LOSS_PER_UM = 0.006  # relative specular loss per um of roughness
 # Lidar: ~1 cm precision cannot see microns; only amplitude statistics hint at them:
 # fine grit is glossier (more saturated and low-amplitude pixels), rough grit diffuse.
@@ -180,7 +181,8 @@ SAND_LIDAR_DROPOUT_UM = 30.0  # e-folding roughness of that chance
 SAND_LIDAR_GLOSS = 0.5  # saturation chance in the specular spot at zero roughness
 SAND_LIDAR_NOISE_MM = 2.0  # ranging noise (roughness changes it by a tiny amount)
 SAND_SPREAD = SessionSpread(height_sd_mm=3.0, speed_mm_s=(0.0, 0.0), texture_sd=0.1, radar_gain_sd=0.06,
-                            coverage_sd=0.0, angle_deg=8.0, jitter_mm=0.3, tilt_deg=0.1, roughness_sd=0.05)
+                            coverage_sd=0.0, angle_deg=8.0, jitter_mm=0.3, tilt_deg=0.1, roughness_sd=0.03,
+                            albedo_sd=0.12)
 
 
 def _sandpaper_surface(grit: str) -> Surface:
