@@ -1,0 +1,88 @@
+"""Fusion: both sensors at inference, the paper's "radar + lidar" column (upper bound).
+
+Two encoders (one per sensor, each the paper's encoder for its own image shape),
+their bottlenecks concatenated, one head; trained end to end on PAIRED labelled
+windows (row i of X_a and row i of X_b are the same window). It answers "how good
+would the robot be if it kept both sensors", the figure transfer tries to approach.
+
+    m = Fusion(task="classification", seed=0).fit(X_radar, y, X_lidar)
+    y_hat = m.predict(X_radar_new, X_lidar_new)
+    z = m.embed(X_radar_new, X_lidar_new)        # (N, 2 * bottleneck)
+
+Its fit takes one labelled paired set instead of the source/target signature, since
+no domain is unlabelled here.
+"""
+
+from __future__ import annotations
+
+from typing import Self
+
+import numpy as np
+import torch
+
+from saeda_model.methods.base import Fitted, Method, ModelError, Targets, check_images, check_pair, seeded, threads
+from saeda_model.nets import make_head
+from saeda_model.scaling import Scaler
+from saeda_model.training import batched
+
+
+class Fusion(Method):
+    """Encoder per sensor, concatenated bottlenecks, one head; needs both at inference."""
+
+    domains = ("a", "b")
+
+    def fit(self, X_a: np.ndarray, y: np.ndarray, X_b: np.ndarray) -> Self:  # type: ignore[override]
+        """Train on paired windows: X_a (N, Ca, Ha, Wa), X_b (N, Cb, Hb, Wb), labels y (N,)."""
+        X_a, y = check_pair(X_a, y, "a")
+        X_b = check_images(X_b, "X_b")
+        if len(X_b) != len(X_a):
+            raise ModelError(f"X_b has {len(X_b)} windows, X_a {len(X_a)}: fusion needs the same windows from both sensors")
+        targets = Targets.fit(self.task, y)
+        try:
+            scalers = {"a": Scaler.fit(X_a, self.config["scaling"]), "b": Scaler.fit(X_b, self.config["scaling"])}
+        except ValueError as e:
+            raise ModelError(str(e)) from None
+        self.fitted_ = Fitted({"a": tuple(X_a.shape[1:]), "b": tuple(X_b.shape[1:])}, scalers, targets)
+        x = torch.cat([self.scale("a", X_a).flatten(1), self.scale("b", X_b).flatten(1)], dim=1)
+        self.history = {}
+        with seeded(self.seed, self.config["n_threads"]) as rng:
+            self._build()
+            self.fit_supervised([self.nets], self._forward_flat, x, targets.encode(y).to(self.device), rng, stage="supervised")
+        return self
+
+    def predict(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:  # type: ignore[override]
+        """Labels (or floats) for paired windows of both sensors."""
+        with torch.no_grad(), threads(self.config["n_threads"]):
+            self.nets.eval()
+            return self.fitted.targets.decode(batched(self._forward_flat, self._flat(X_a, X_b)))
+
+    def embed(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
+        """Concatenated bottleneck features (N, 2 * bottleneck)."""
+        with torch.no_grad(), threads(self.config["n_threads"]):
+            self.nets.eval()
+            return batched(self._features_flat, self._flat(X_a, X_b)).cpu().numpy()
+
+    def embed_target(self, X_target: np.ndarray) -> np.ndarray:
+        raise ModelError("Fusion needs both sensors: call embed(X_a, X_b)")
+
+    def _build(self) -> None:
+        self.nets["encoder_a"] = self.new_encoder("a")
+        self.nets["encoder_b"] = self.new_encoder("b")
+        self.nets["head"] = make_head(2 * self.config["bottleneck"], self.fitted.targets.n_outputs).to(self.device)
+
+    def _flat(self, X_a: np.ndarray, X_b: np.ndarray) -> torch.Tensor:
+        """Both sensors' scaled windows side by side in one (N, D_a + D_b) tensor, so
+        the shared loops (which take row-aligned tensors) can batch them together."""
+        xa, xb = self.scale("a", X_a), self.scale("b", X_b)
+        if len(xa) != len(xb):
+            raise ModelError(f"X_a has {len(xa)} windows, X_b {len(xb)}: give the same windows from both sensors")
+        return torch.cat([xa.flatten(1), xb.flatten(1)], dim=1)
+
+    def _features_flat(self, x: torch.Tensor) -> torch.Tensor:
+        sa, sb = self.fitted.shapes["a"], self.fitted.shapes["b"]
+        na = int(np.prod(sa))
+        xa, xb = x[:, :na].reshape(-1, *sa), x[:, na:].reshape(-1, *sb)
+        return torch.cat([self.nets["encoder_a"](xa), self.nets["encoder_b"](xb)], dim=1)
+
+    def _forward_flat(self, x: torch.Tensor) -> torch.Tensor:
+        return self.nets["head"](self._features_flat(x))
