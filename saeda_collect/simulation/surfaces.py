@@ -93,8 +93,8 @@ class Wetness:
     coverage: float = 0.45  # mean fraction of the floor under standing water (puddles)
     damp: float = 0.3  # wetness of the film between the puddles (0 dry .. 1 like a puddle)
     patch_mm: float = 40.0  # correlation length of the puddles
-    loss: float = 0.65  # chance a lidar pixel over water returns nothing (specular film)
-    smoothing: float = 0.7  # fraction of the relief the film fills in
+    loss: float = 0.5  # chance a lidar pixel over water returns nothing (specular film)
+    smoothing: float = 0.5  # fraction of the relief the film fills in
     film_mm: float = 1.0  # film thickness (raises the surface)
     absorb: float = 0.90  # share of diffuse and sub-floor power the water absorbs
     spec_absorb: float = 0.85  # share of specular power lost (60 GHz absorption)
@@ -108,7 +108,7 @@ class SessionSpread:
     speed_mm_s: tuple[float, float] = (180.0, 320.0)  # robot speed range
     texture_sd: float = 0.15  # log-sd of every relief amplitude (board batches, wear)
     radar_gain_sd: float = 0.20  # log-sd of the radar's overall gain (temperature, mount)
-    coverage_sd: float = 0.12  # sd of the wet coverage
+    coverage_sd: float = 0.08  # sd of the wet coverage
     angle_deg: float = 0.0  # sandpaper: the sheet's tilt, uniform in +-angle_deg
     jitter_mm: float = 1.0  # within-session height jitter (suspension, floor waves)
     tilt_deg: float = 0.4  # within-session roll jitter
