@@ -37,14 +37,17 @@ def window_features(modality: str, frames: np.ndarray) -> np.ndarray:
     if modality == "lidar":
         valid = frames < INVALID_FROM
         count = valid.sum(axis=0)
-        depth = np.where(valid, frames, 0).astype(np.float64)
+        # Deviations from a per-window reference keep float32 sums exact enough (and fast).
+        ref = np.float32(np.median(frames[0][valid[0]])) if valid[0].any() else np.float32(0)
+        depth = np.where(valid, frames.astype(np.float32) - ref, 0)
         mean = depth.sum(axis=0) / np.maximum(count, 1)
         var = (depth**2).sum(axis=0) / np.maximum(count, 1) - mean**2
+        mean = mean + ref
         fill = np.where(count > 0, mean, np.nan)
         fill = np.where(np.isnan(fill), np.nanmean(fill) if np.isfinite(fill).any() else 0.0, fill)
         parts = [fill, np.sqrt(np.maximum(var, 0)), 100.0 * count / len(frames)]  # mm, mm, % valid
     else:
-        x = frames.astype(np.float64)
+        x = frames.astype(np.float32)
         parts = [x.mean(axis=0), x.std(axis=0)]
     return np.concatenate([block_mean(p, block).ravel() for p in parts])
 
