@@ -107,7 +107,7 @@ class SessionSpread:
     height_sd_mm: float = 2.5  # mounting height / floor level between sessions
     speed_mm_s: tuple[float, float] = (180.0, 320.0)  # robot speed range
     texture_sd: float = 0.15  # log-sd of every relief amplitude (board batches, wear)
-    radar_gain_sd: float = 0.20  # log-sd of the radar's overall gain (temperature, mount)
+    radar_gain_sd: float = 0.25  # log-sd of the radar's overall gain (temperature, mount)
     coverage_sd: float = 0.08  # sd of the wet coverage
     angle_deg: float = 0.0  # sandpaper: the sheet's tilt, uniform in +-angle_deg
     jitter_mm: float = 1.0  # within-session height jitter (suspension, floor waves)
