@@ -17,6 +17,7 @@ from saeda_collect.session.writer import SessionWriter
 LIDAR = SensorInfo("sim", "0", "0", (8, 12), "uint16", 17.0, "header")
 RADAR = SensorInfo("sim", "0", "0", (6, 10), "uint8", 8.0, "after_trigger")
 LABELS = ["tiles", "thick_carpet", "wet_tiles"]
+GRITS = ["120", "320", "1000"]  # sandpaper: a regression task (roughness in micrometres)
 
 
 def lidar_frame(rng: np.random.Generator, k: int, i: int) -> np.ndarray:
@@ -30,10 +31,10 @@ def radar_frame(rng: np.random.Generator, k: int) -> np.ndarray:
     return np.clip(60 + 40 * k + rng.normal(0, 25, RADAR.shape), 0, 255).astype(np.uint8)
 
 
-def make_session(out: Path, label: str, seconds: float, seed: int) -> Path:
-    writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task="floor", label=label)
+def make_session(out: Path, label: str, seconds: float, seed: int, task: str = "floor") -> Path:
+    writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task=task, label=label)
     t0 = writer.attrs["clock"]["start_monotonic_ns"]
-    rng, k = np.random.default_rng(seed), LABELS.index(label)
+    rng, k = np.random.default_rng(seed), (LABELS if task == "floor" else GRITS).index(label)
     for i in range(int(LIDAR.fps * seconds)):
         writer.add("lidar", Frame(lidar_frame(rng, k, i), t0 + int(i * 1e9 / LIDAR.fps), i))
     for i in range(int(RADAR.fps * seconds)):
@@ -41,17 +42,18 @@ def make_session(out: Path, label: str, seconds: float, seed: int) -> Path:
     return writer.close()
 
 
-def build_dataset(root: Path, *, sessions_per_class: int = 3, seconds: float = 20.0) -> Path:
-    """root/ds tagged 1.0.0: `sessions_per_class` sessions per label, split by session."""
+def build_dataset(root: Path, *, sessions_per_class: int = 3, seconds: float = 20.0, task: str = "floor") -> Path:
+    """root/ds tagged 1.0.0: `sessions_per_class` sessions per label, split by session
+    (floor: LABELS; sandpaper: GRITS)."""
     from saeda_collect.dataset import add_sessions, init_dataset, tag_version
 
     paths = [
-        make_session(root / "sessions", label, seconds, seed=10 * k + j)
-        for k, label in enumerate(LABELS)
+        make_session(root / "sessions", label, seconds, seed=10 * k + j, task=task)
+        for k, label in enumerate(LABELS if task == "floor" else GRITS)
         for j in range(sessions_per_class)
     ]
     path = root / "ds"
-    init_dataset(path, "floor")
+    init_dataset(path, task)
     add_sessions(path, paths)
     tag_version(path, "1.0.0", "test release")
     return path

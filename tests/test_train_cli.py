@@ -111,3 +111,17 @@ def test_predict_live_on_the_simulated_radar(trained, tmp_path):
 def test_predict_live_needs_one_source(trained):
     result = runner.invoke(app, ["predict", str(trained[2]), "--live"])
     assert result.exit_code == 2 and "exactly one of --rig" in result.output
+
+
+def test_regression_runs_report_r2_and_a_prediction_picture(tmp_path):
+    ds = build_dataset(tmp_path, sessions_per_class=3, seconds=14.0, task="sandpaper")
+    run = tmp_path / "run"
+    args = ["train", f"{ds}@1.0.0", "--method", "target-only", "--labelled-per-class", "0", "--epochs", "30", "--out", str(run)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["kind"] == "regression" and {"r2", "mse", "mae"} <= set(metrics) and "R^2" in result.output
+    assert (run / "predictions.png").is_file() and (run / "tsne.png").is_file()
+    predictions = pd.read_csv(run / "predictions.csv")
+    assert set(predictions["truth"]) <= {59.5, 23.1, 9.2}  # ISO 6344 roughness of grits 120, 320, 1000
+    assert metrics["mae"] == pytest.approx((predictions["truth"] - predictions["prediction"]).abs().mean())
