@@ -109,7 +109,7 @@ class Targets:
         codes = np.clip(codes, 0, len(levels) - 1)
         unknown = levels[codes] != y
         if np.any(unknown):
-            raise ModelError(f"label {y[unknown][0]!r}: not among the labels seen in training {list(self.levels)}")
+            raise ModelError(f"label {y[unknown][0].tolist()!r}: not among the labels seen in training {list(self.levels)}")
         return codes.astype(np.int64)
 
 

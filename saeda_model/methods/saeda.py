@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from torch import nn
 
 from saeda_model.losses import bce_reconstruction, classwise_mmd, gaussian_mmd, linear_mmd
 from saeda_model.methods.base import FitData, Method, ModelError, threads
@@ -64,7 +65,7 @@ class SAEDA(Method):
     def _build(self) -> None:
         self.nets["ae_source"] = AutoEncoder(self.net_config("source")).to(self.device)
         self.nets["ae_target"] = AutoEncoder(self.net_config("target")).to(self.device)
-        self.nets["head"] = self.new_head()
+        self.nets["head"] = nn.Sequential(FeatureNorm(self.config["bottleneck"]), self.new_head()).to(self.device)
 
     def _fit(self, data: FitData, rng: np.random.Generator) -> None:
         self._train_autoencoders(data, rng)
@@ -72,6 +73,7 @@ class SAEDA(Method):
         enc_s, enc_t = self.nets["ae_source"].encoder.eval(), self.nets["ae_target"].encoder.eval()
         zs, zt = batched(enc_s, data.xs), batched(enc_t, data.xt)  # frozen encoders
         self.history["bottleneck_norm"] = {"source": _mean_norm(zs), "target": _mean_norm(zt)}
+        head[0].fit(zs)
         self._fit_head(zs, data.ys, rng, "head_source")
         self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)
         self._fit_head(zt, data.yt, rng, "head_target")
@@ -129,6 +131,27 @@ class SAEDA(Method):
         with torch.no_grad(), threads(self.config["n_threads"]):
             self.nets.eval()
             return batched(self.nets["ae_source"].encoder, x).cpu().numpy()
+
+
+class FeatureNorm(nn.Module):
+    """Fixed per-feature standardisation of the bottleneck with SOURCE statistics,
+    applied alike to both domains (so the alignment is kept). Class-wise MMD shrinks
+    the bottleneck norms; unscaled, a softmax head on them under-fits (design note),
+    and a head that sits on collapsed features predicts one class."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("scale", torch.ones(dim))
+
+    def fit(self, z: torch.Tensor) -> None:
+        self.mean.copy_(z.mean(dim=0))
+        # Dead units (constant 0) keep scale 1 instead of dividing by 0.
+        std = z.std(dim=0) if len(z) > 1 else torch.zeros_like(self.scale)
+        self.scale.copy_(torch.where(std > 1e-8, std, torch.ones_like(std)))
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return (z - self.mean) / self.scale
 
 
 def match_classes(gs: np.ndarray, gt: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict]:
