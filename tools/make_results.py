@@ -13,6 +13,7 @@ timings, and the command) to --out.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -20,10 +21,20 @@ import pandas as pd
 from rich.console import Console
 
 from saeda_collect.cli.demo import build_version, capture_all
+from saeda_collect.cli.model import parse_params
 from saeda_model.data import ViewSpec, parse_size
 from saeda_model.sweep import SweepGrid, run_sweep
 
 METHODS = "saeda,target-only,source-only,coral,dann,vada,ape"
+
+
+def method_params(items: list[str]) -> dict[str, dict]:
+    """['saeda.lr=1e-3'] -> {'saeda': {'lr': 0.001}}."""
+    out: dict[str, dict] = {}
+    for item in items:
+        method, _, rest = item.partition(".")
+        out.setdefault(method, {}).update(parse_params([rest]))
+    return out
 
 
 def markdown(df: pd.DataFrame) -> str:
@@ -53,19 +64,21 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--budget", type=int, default=5)
     ap.add_argument("--size", default="32x32")
-    ap.add_argument("--epochs", type=int, default=None)
+    ap.add_argument("--epochs", type=int, default=None, help="cap on epochs per stage (default: to convergence)")
+    ap.add_argument("--param", action="append", default=[], help="METHOD.KEY=VALUE (JSON value), e.g. saeda.lr=1e-3; repeatable")
     args = ap.parse_args()
     console, began = Console(), time.perf_counter()
     args.out.mkdir(parents=True, exist_ok=True)
     dataset = args.dataset or build_version(console, args.out / "floor-ds", capture_all(console, args.out / "sessions", args.seconds))
     grid = SweepGrid.parse(dataset, args.methods, str(args.budget), args.seeds, "lidar->radar,radar->lidar",
-                           columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)))  # fmt: skip
+                           columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)),
+                           params=method_params(args.param))  # fmt: skip
     result = run_sweep(grid, args.out, console=console)
     total = time.perf_counter() - began
     text = [
         "# Measured on SIMULATED floor data (not real sensors)",
         f"dataset {dataset}; {args.seeds} seeds; {args.budget} labelled target windows per class; view meanstd {args.size}; 2 CPU cores",
-        f"command: python tools/make_results.py {'--dataset ' + args.dataset if args.dataset else f'--seconds {args.seconds:g}'} --out {args.out}",
+        f"command: python tools/make_results.py {' '.join(sys.argv[1:])}",
         f"total time: {total / 60:.1f} min (sweep {result.seconds / 60:.1f} min)",
         "", f"## accuracy at {args.budget} labelled target windows per class (mean ± std over seeds)", markdown(budget_table(result.table, args.budget)),
         "", "## the paper's five columns", markdown(result.columns) if result.columns is not None else "",

@@ -24,6 +24,9 @@ from saeda_collect.errors import DeviceError
 
 DEMO_TASK, DEMO_SECONDS = "floor", 90.0
 DEMO_METHODS = "saeda,target-only,source-only,coral,dann,vada,ape"
+# The paper's lr 1e-4 needs ~5x more epochs than 1e-3 to converge (design notes);
+# the demo caps epochs to stay within minutes, so SAEDA's autoencoders get 1e-3.
+DEMO_EPOCHS, DEMO_PARAMS = 60, {"saeda": {"lr": 1e-3}}
 CAPTURE = "from saeda_collect.cli.main import app; app()"
 
 
@@ -32,7 +35,7 @@ def demo(
     seconds: float = typer.Option(DEMO_SECONDS, "--seconds", help="length of each simulated session (one per class)"),
     methods: str = typer.Option(DEMO_METHODS, "--methods", help="methods to compare, comma-separated"),
     labelled_per_class: int = typer.Option(5, "--labelled-per-class", help="labelled radar windows per class"),
-    epochs: Optional[int] = typer.Option(None, "--epochs", help="cap on epochs per stage (default: train to convergence)"),
+    epochs: int = typer.Option(DEMO_EPOCHS, "--epochs", help="cap on epochs per stage (0: train every stage to convergence)"),
     size: str = typer.Option("32x32", "--size", help="window images resized to HxW"),
     seed: int = typer.Option(0, "--seed", help="seed of the labelled draw and of training"),
 ) -> None:
@@ -47,7 +50,7 @@ def demo(
     sessions = capture_all(console, out / "sessions", seconds)
     dataset = build_version(console, out / "floor-ds", sessions)
     review = write_review_file(console, dataset, out / "review.rrd")
-    rows = train_all(console, dataset, out / "runs", [m.strip() for m in methods.split(",") if m.strip()], labelled_per_class, epochs, size, seed)
+    rows = train_all(console, dataset, out / "runs", [m.strip() for m in methods.split(",") if m.strip()], labelled_per_class, epochs or None, size, seed)
     print_results(console, rows, labelled_per_class)
     console.print(f"sessions:  {out / 'sessions'} ({len(sessions)})")
     console.print(f"dataset:   {dataset}   (saeda dataset info {dataset})")
@@ -108,7 +111,8 @@ def train_all(console: Any, dataset: str, runs: Path, methods: list[str], per_cl
     console.print(f"4/4 lidar -> radar with {per_class} labelled radar windows per class: {', '.join(methods)}")
     rows = []
     for method in methods:
-        spec = RunSpec(dataset, "lidar", "radar", method, per_class, seed, epochs, ViewSpec("meanstd", parse_size(size)))
+        view = ViewSpec("meanstd", parse_size(size))
+        spec = RunSpec(dataset, "lidar", "radar", method, per_class, seed, epochs, view, DEMO_PARAMS.get(method, {}))
         with console.status(f"    training {method} ..."):
             result = train_run(spec, runs / method)
         m = result.metrics
