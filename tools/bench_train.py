@@ -7,6 +7,7 @@ Trains the paper's encoder + a classifier head (Adam, batch 32) on the train spl
 one in-memory float32 numpy array of the same windows, same seed, same steps. The
 first dataset epoch decodes every window (reported on its own); later epochs read
 the in-memory cache. Prints windows/s of both and their ratio (target >= 0.9).
+Both are timed twice, alternating, and the best of each is kept.
 """
 
 from __future__ import annotations
@@ -72,12 +73,14 @@ def main() -> None:
     loader = paired_loader(ds, batch_size=32, shuffle=True, seed=0)
     model, opt = make_model(tuple(ds.images(0)[args.sensor].shape), len(codes))
     cold = timed(lambda: epoch_from_loader(model, opt, loader, args.sensor, codes), 1)
-    warm = timed(lambda: epoch_from_loader(model, opt, loader, args.sensor, codes), args.epochs)
-
     x, y = ds.arrays(args.sensor), np.array([codes[v] for v in ds.labels()], dtype=np.int64)
-    model, opt = make_model(x.shape[1:], len(codes))
+    model_m, opt_m = make_model(x.shape[1:], len(codes))
     rng = np.random.default_rng(0)
-    memory = timed(lambda: epoch_from_memory(model, opt, x, y, rng), args.epochs)
+    # Alternate the two and keep the best of each: a shared machine's load comes and goes.
+    warm = memory = 0.0
+    for _ in range(2):
+        warm = max(warm, timed(lambda: epoch_from_loader(model, opt, loader, args.sensor, codes), args.epochs))
+        memory = max(memory, timed(lambda: epoch_from_memory(model_m, opt_m, x, y, rng), args.epochs))
     print(f"{len(ds)} train windows of {args.sensor} {tuple(x.shape[1:])}, {args.epochs} epochs, batch 32, 1 torch thread")
     print(f"dataset, first epoch (decodes every window): {cold:9.1f} windows/s")
     print(f"dataset, cached epochs:                      {warm:9.1f} windows/s")
