@@ -199,7 +199,8 @@ def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress
 
 def _grid_doc(grid: SweepGrid) -> dict[str, Any]:
     return {"dataset": grid.dataset, "methods": list(grid.methods), "budgets": list(grid.budgets), "seeds": grid.seeds,
-            "directions": [list(d) for d in grid.directions], "epochs": grid.epochs, "view": grid.view.to_dict()}  # fmt: skip
+            "directions": [list(d) for d in grid.directions], "epochs": grid.epochs, "view": grid.view.to_dict(),
+            "params": grid.params}  # fmt: skip
 
 
 def write_outputs(out: Path, cells: pd.DataFrame, table: pd.DataFrame, columns: pd.DataFrame | None, meta: dict[str, Any]) -> list[Path]:

@@ -19,7 +19,7 @@ def test_sweep_writes_table_columns_and_curve(tmp_path):
     ds = build_dataset(tmp_path, sessions_per_class=3, seconds=20.0)
     out = tmp_path / "sweep"
     args = ["sweep", f"{ds}@1.0.0", "--methods", "target-only,coral", "--budgets", "1,2", "--seeds", "2",
-            "--epochs", "2", "--out", str(out)]  # fmt: skip
+            "--epochs", "2", "--param", "coral.coral_weight=0.5", "--out", str(out)]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     cells = pd.read_csv(out / "cells.csv")
@@ -36,6 +36,7 @@ def test_sweep_writes_table_columns_and_curve(tmp_path):
     assert "±" in columns.loc[0, "lidar + radar"] and columns.loc[0, "radar -> lidar"] == ""
     assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG"
     assert "five columns" in result.output
+    assert table["grid"]["params"] == {"coral": {"coral_weight": 0.5}}
 
 
 def test_grid_parsing_and_errors():

@@ -21,20 +21,11 @@ import pandas as pd
 from rich.console import Console
 
 from saeda_collect.cli.demo import build_version, capture_all
-from saeda_collect.cli.model import parse_params
+from saeda_collect.cli.model import parse_method_params
 from saeda_model.data import ViewSpec, parse_size
 from saeda_model.sweep import SweepGrid, run_sweep
 
 METHODS = "saeda,target-only,source-only,coral,dann,vada,ape"
-
-
-def method_params(items: list[str]) -> dict[str, dict]:
-    """['saeda.lr=1e-3'] -> {'saeda': {'lr': 0.001}}."""
-    out: dict[str, dict] = {}
-    for item in items:
-        method, _, rest = item.partition(".")
-        out.setdefault(method, {}).update(parse_params([rest]))
-    return out
 
 
 def markdown(df: pd.DataFrame) -> str:
@@ -72,7 +63,7 @@ def main() -> None:
     dataset = args.dataset or build_version(console, args.out / "floor-ds", capture_all(console, args.out / "sessions", args.seconds))
     grid = SweepGrid.parse(dataset, args.methods, str(args.budget), args.seeds, "lidar->radar,radar->lidar",
                            columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)),
-                           params=method_params(args.param))  # fmt: skip
+                           params=parse_method_params(args.param))  # fmt: skip
     result = run_sweep(grid, args.out, console=console)
     total = time.perf_counter() - began
     text = [

@@ -47,6 +47,17 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     return params
 
 
+def parse_method_params(items: list[str]) -> dict[str, dict[str, Any]]:
+    """['saeda.lr=1e-3'] -> {'saeda': {'lr': 0.001}} (settings of one method in a sweep)."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        method, sep, rest = item.partition(".")
+        if not sep or not method:
+            raise ConfigError(f"--param {item!r}: write METHOD.KEY=VALUE, e.g. --param saeda.lr=1e-3")
+        out.setdefault(method, {}).update(parse_params([rest]))
+    return out
+
+
 def view_spec(view: str, size: str | None) -> Any:
     from saeda_model.data import ViewSpec, parse_size
 
@@ -154,9 +165,11 @@ def sweep_command(
     epochs: Optional[int] = EPOCHS,
     view: str = VIEW,
     size: Optional[str] = SIZE,
+    param: list[str] = typer.Option([], "--param", help="a method's setting METHOD.KEY=VALUE (VALUE as JSON), repeatable, e.g. saeda.lr=1e-3"),
 ) -> None:
     """The label-budget question: every method x budget x seed x direction, as a table and a curve."""
     from saeda_model.sweep import SweepGrid, run_sweep
 
-    grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size))
+    grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs,
+                           view=view_spec(view, size), params=parse_method_params(param))  # fmt: skip
     run_sweep(grid, out)
