@@ -22,7 +22,7 @@ import typer
 
 from saeda_collect.errors import DeviceError
 
-DEMO_TASK, DEMO_SECONDS = "floor", 90.0
+DEMO_TASK, DEMO_SECONDS = "floor", 60.0  # 60 s per class: ~12 windows, 8 of them train
 DEMO_METHODS = "saeda,target-only,source-only,coral,dann,vada,ape"
 # The paper's lr 1e-4 needs ~5x more epochs than 1e-3 to converge (design notes);
 # the demo caps epochs to stay within minutes, so SAEDA's autoencoders get 1e-3.
