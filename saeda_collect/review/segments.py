@@ -64,7 +64,8 @@ def _log_lane(rec: rr.RecordingStream, entity: str, lane: list[WindowView], colo
             states.append("")  # an empty state ends the segment
     rec.send_columns(entity, indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))], columns=rr.StateChange.columns(state=states))
     alpha = [_LOW_QUALITY_ALPHA if w.low_quality else 0xFF for w in lane]
-    rgba = [(colors[w.label] << 8) | a for w, a in zip(lane, alpha)]
+    # packed 0xRRGGBBAA as uint32: a plain list of three ints would read as one RGB colour
+    rgba = np.array([(colors[w.label] << 8) | a for w, a in zip(lane, alpha)], dtype=np.uint32)
     values = [window_state(w) for w in lane]
     rec.log(entity, rr.StateConfiguration(values=values, labels=values, colors=rgba), static=True)
 
