@@ -49,7 +49,8 @@ def timings(cells: pd.DataFrame) -> pd.DataFrame:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dataset", help="an existing version PATH@VER (default: capture a new simulated one under --out)")
-    ap.add_argument("--seconds", type=float, default=180.0, help="per-class session length when capturing")
+    ap.add_argument("--seconds", type=float, default=90.0, help="session length when capturing")
+    ap.add_argument("--sessions-per-class", type=int, default=3, help="sessions per class when capturing (3+: whole-session splits)")
     ap.add_argument("--out", type=Path, default=Path("results"))
     ap.add_argument("--methods", default=METHODS)
     ap.add_argument("--seeds", type=int, default=5)
@@ -60,7 +61,7 @@ def main() -> None:
     args = ap.parse_args()
     console, began = Console(), time.perf_counter()
     args.out.mkdir(parents=True, exist_ok=True)
-    dataset = args.dataset or build_version(console, args.out / "floor-ds", capture_all(console, args.out / "sessions", args.seconds))
+    dataset = args.dataset or build_version(console, args.out / "floor-ds", capture_all(console, args.out / "sessions", args.seconds, args.sessions_per_class))
     grid = SweepGrid.parse(dataset, args.methods, str(args.budget), args.seeds, "lidar->radar,radar->lidar",
                            columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)),
                            params=parse_method_params(args.param))  # fmt: skip

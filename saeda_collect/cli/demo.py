@@ -60,17 +60,22 @@ def demo(
     console.print(f"done in {time.perf_counter() - began:.0f} s. Figures are on simulated data.")
 
 
-def capture_all(console: Any, folder: Path, seconds: float) -> list[Path]:
-    """One `saeda capture --simulate` process per class, all at once; their session paths."""
+def capture_all(console: Any, folder: Path, seconds: float, sessions_per_class: int = 1) -> list[Path]:
+    """`sessions_per_class` `saeda capture --simulate` processes per class, all at once.
+
+    Each session has its own seed, hence its own scene; with 3 or more per class the
+    dataset splits whole sessions, so test windows come from scenes never trained on.
+    """
     from saeda_collect.session.verify import verify
     from saeda_collect.tasks import get_task
 
     labels = get_task(DEMO_TASK).labels
-    console.print(f"1/4 capturing {len(labels)} simulated {DEMO_TASK} sessions of {seconds:g} s in parallel ...")
+    runs = [(label, i + len(labels) * k) for k in range(sessions_per_class) for i, label in enumerate(labels)]
+    console.print(f"1/4 capturing {len(runs)} simulated {DEMO_TASK} sessions of {seconds:g} s in parallel ...")
     procs = []
-    for i, label in enumerate(labels):
+    for label, seed in runs:
         cmd = [sys.executable, "-c", CAPTURE, "capture", "--simulate", "--task", DEMO_TASK, "--label", label,
-               "--duration", str(seconds), "--out", str(folder), "--seed", str(i), "--quiet"]  # fmt: skip
+               "--duration", str(seconds), "--out", str(folder), "--seed", str(seed), "--quiet"]  # fmt: skip
         procs.append((label, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
     paths = []
     for label, proc in procs:
