@@ -39,6 +39,7 @@ from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.errors import DiskError
 from saeda_collect.session import layout
+from saeda_collect.session.chunks import COLUMN_COMPRESSORS, FRAME_COMPRESSORS, ChunkEncoder, store_all
 from saeda_collect.validation import schema_version, validate
 
 
@@ -111,6 +112,7 @@ class SessionWriter:
         self.root = zarr.open_group(self.path, mode="w-", attributes=copy.deepcopy(self.attrs))
         self._buffers: dict[str, _Buffer] = {}
         self._arrays: dict[str, dict[str, zarr.Array]] = {}
+        self._encoders: dict[str, dict[str, ChunkEncoder]] = {}
         self._stored: dict[str, int] = {}  # frames whose chunks are on disk, per sensor
         self.bytes_written = 0  # raw (uncompressed) bytes of frames, stamps and counters stored
         self.failed: OSError | None = None
@@ -121,14 +123,17 @@ class SessionWriter:
         chunk_len = layout.chunk_length(info.fps)
         group = self.root.create_group(name, attributes={"info": info.to_dict()})
 
-        def make(key: str, shape: tuple[int, ...], dtype: str) -> zarr.Array:
-            return group.create_array(key, shape=(0, *shape), chunks=(chunk_len, *shape), dtype=dtype, config=ARRAY_CONFIG)
+        def make(key: str, shape: tuple[int, ...], dtype: str, compressors: tuple) -> zarr.Array:
+            return group.create_array(
+                key, shape=(0, *shape), chunks=(chunk_len, *shape), dtype=dtype, compressors=compressors, config=ARRAY_CONFIG
+            )
 
         self._arrays[name] = {
-            layout.FRAMES: make(layout.FRAMES, tuple(info.shape), info.dtype),
-            layout.STAMPS: make(layout.STAMPS, (), "int64"),
-            layout.COUNTER: make(layout.COUNTER, (), "int64"),
+            layout.FRAMES: make(layout.FRAMES, tuple(info.shape), info.dtype, FRAME_COMPRESSORS),
+            layout.STAMPS: make(layout.STAMPS, (), "int64", COLUMN_COMPRESSORS),
+            layout.COUNTER: make(layout.COUNTER, (), "int64", COLUMN_COMPRESSORS),
         }
+        self._encoders[name] = {key: ChunkEncoder(array) for key, array in self._arrays[name].items()}
         self._buffers[name] = _Buffer(chunk_len)
         self._stored[name] = 0
 
@@ -167,10 +172,13 @@ class SessionWriter:
         }
         grow_to = None
         if stop > arrays[layout.STAMPS].shape[0]:
-            grow_to = stop + (GROW_CHUNKS - 1) * buf.chunk_len
+            # GROW_CHUNKS flushes ahead: flushes of many chunks (far above real time) grow as rarely as single ones.
+            grow_to = stop + (GROW_CHUNKS * -(-count // buf.chunk_len) - 1) * buf.chunk_len
+        first = start // buf.chunk_len
+        items = [item for key, enc in self._encoders[sensor].items() for item in enc.items(columns[key], first)]
         try:
-            # One hand-over to zarr's event loop per flush; the three arrays are written concurrently.
-            sync(_write_chunk(arrays, columns, start, grow_to))
+            # One hand-over to zarr's event loop per flush: grow, then store every encoded chunk concurrently.
+            sync(_write_chunks(arrays, items, grow_to))
         except OSError as err:
             self._fail(sensor, start, err)
         finally:
@@ -241,13 +249,12 @@ class SessionWriter:
         self.root.attrs.put(copy.deepcopy(self.attrs))
 
 
-async def _write_chunk(arrays: dict[str, zarr.Array], columns: dict[str, np.ndarray], start: int, grow_to: int | None) -> None:
-    """Grow the arrays (when `grow_to` is given) and only then write the chunk's columns."""
-    targets = {key: array.async_array for key, array in arrays.items()}
+async def _write_chunks(arrays: dict[str, zarr.Array], items: list[tuple[str, bytes]], grow_to: int | None) -> None:
+    """Grow the arrays (when `grow_to` is given) and only then store the encoded chunks."""
     if grow_to is not None:
-        await _all(a.resize((grow_to, *a.shape[1:])) for a in targets.values())
-    stop = start + len(columns[layout.STAMPS])
-    await _all(a.setitem(slice(start, stop), columns[key]) for key, a in targets.items())
+        targets = [array.async_array for array in arrays.values()]
+        await _all(a.resize((grow_to, *a.shape[1:])) for a in targets)
+    await store_all(next(iter(arrays.values())).async_array.store_path.store, items)
 
 
 async def _all(steps: Any) -> None:

@@ -1,0 +1,76 @@
+"""Whole chunks encoded by the writer and handed to the store in one call.
+
+zarr's `Array.setitem` costs about 1 ms per chunk even uncompressed (selection,
+indexers, a thread hop per codec); the writer only ever writes whole chunks
+along the first axis, so it encodes them itself with the array's own codecs
+(bytes, little-endian, then the compressor zarr would run) and stores every
+encoded chunk of a flush through the array's store in one event-loop call.
+The files are the ones zarr would write: any zarr reader decodes them with the
+codecs in the array metadata, and the store still writes each one to a
+temporary name and renames it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+import numpy as np
+import zarr
+from zarr.codecs import BloscCodec, BytesCodec, ZstdCodec
+from zarr.core.buffer import default_buffer_prototype
+
+# Frames: zstd on a byte stream; measured in tools/bench_capture.py against blosc variants.
+FRAME_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=1),)
+# Stamps and counters are 8 bytes a frame: compressing them saves less than the call costs.
+COLUMN_COMPRESSORS: tuple[Any, ...] = ()
+
+
+class ChunkEncoder:
+    """Encodes whole first-axis chunks of one array exactly as its codecs would."""
+
+    def __init__(self, array: zarr.Array) -> None:
+        if not isinstance(array.serializer, BytesCodec) or array.filters:
+            raise ValueError(f"{array.path}: the writer encodes only bytes-serialised arrays without filters")
+        self.array = array
+        self.dtype = array.dtype.newbyteorder("<") if array.dtype.itemsize > 1 else array.dtype
+        self.chunk_len = array.chunks[0]
+        self.steps = [_encoder(codec, array) for codec in array.compressors]
+        store_path = array.async_array.store_path
+        self.store, self.prefix = store_path.store, store_path.path
+        self.tail = (0,) * (array.ndim - 1)
+
+    def items(self, data: np.ndarray, first_chunk: int) -> list[tuple[str, bytes]]:
+        """(store key, encoded bytes) of each chunk of `data`, which starts at chunk `first_chunk`.
+
+        The last chunk may be short (only at close): it is padded with zeros, as zarr pads it.
+        """
+        out = []
+        for k, lo in enumerate(range(0, len(data), self.chunk_len)):
+            block = data[lo : lo + self.chunk_len]
+            if len(block) < self.chunk_len:
+                block = np.concatenate([block, np.zeros((self.chunk_len - len(block), *block.shape[1:]), block.dtype)])
+            raw: Any = np.ascontiguousarray(block, dtype=self.dtype).tobytes()
+            for step in self.steps:
+                raw = step(raw)
+            key = self.array.metadata.encode_chunk_key((first_chunk + k, *self.tail))
+            out.append((f"{self.prefix}/{key}", bytes(raw)))
+        return out
+
+
+def _encoder(codec: Any, array: zarr.Array) -> Any:
+    """The numcodecs encode function of one zarr bytes-to-bytes codec."""
+    if isinstance(codec, ZstdCodec):
+        return codec._zstd_codec.encode
+    if isinstance(codec, BloscCodec):
+        return codec._blosc_codec.encode
+    raise ValueError(f"{array.path}: compressor {codec!r} is not one the writer encodes (zstd or blosc)")
+
+
+async def store_all(store: Any, items: list[tuple[str, bytes]]) -> None:
+    """Write every (key, bytes) to `store` concurrently; the first failure is raised once all have ended."""
+    prototype = default_buffer_prototype()
+    steps = [store.set(key, prototype.buffer.from_bytes(data)) for key, data in items]
+    for outcome in await asyncio.gather(*steps, return_exceptions=True):
+        if isinstance(outcome, BaseException):
+            raise outcome
