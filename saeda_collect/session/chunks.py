@@ -20,10 +20,18 @@ import zarr
 from zarr.codecs import BloscCodec, BytesCodec, ZstdCodec
 from zarr.core.buffer import default_buffer_prototype
 
-# Frames: zstd on a byte stream; measured in tools/bench_capture.py against blosc variants.
-FRAME_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=1),)
+# Frames, by bytes per sample. uint8 radar power: plain zstd (ratio ~4, ~0.15 ms a chunk).
+# uint16 lidar depth: its noisy low bits make zstd slow (~1.4 ms a chunk, holding the GIL),
+# so blosc (which releases it) with bit-shuffle: ~0.3 ms a chunk. Figures in the module's report.
+BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=3),)
+WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle"),)
 # Stamps and counters are 8 bytes a frame: compressing them saves less than the call costs.
 COLUMN_COMPRESSORS: tuple[Any, ...] = ()
+
+
+def frame_compressors(dtype: str) -> tuple[Any, ...]:
+    """The compressors of a frames array of `dtype`."""
+    return BYTE_COMPRESSORS if np.dtype(dtype).itemsize == 1 else WIDE_COMPRESSORS
 
 
 class ChunkEncoder:
@@ -50,11 +58,13 @@ class ChunkEncoder:
             block = data[lo : lo + self.chunk_len]
             if len(block) < self.chunk_len:
                 block = np.concatenate([block, np.zeros((self.chunk_len - len(block), *block.shape[1:]), block.dtype)])
-            raw: Any = np.ascontiguousarray(block, dtype=self.dtype).tobytes()
+            # zarr hands its compressors the bytes codec's output as flat uint8: so do we.
+            raw: Any = np.ascontiguousarray(block, dtype=self.dtype).reshape(-1).view(np.uint8)
             for step in self.steps:
                 raw = step(raw)
+            raw = raw.tobytes() if isinstance(raw, np.ndarray) else raw  # no compressor: the bytes codec's output
             key = self.array.metadata.encode_chunk_key((first_chunk + k, *self.tail))
-            out.append((f"{self.prefix}/{key}", bytes(raw)))
+            out.append((f"{self.prefix}/{key}", raw))
         return out
 
 

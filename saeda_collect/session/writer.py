@@ -39,7 +39,7 @@ from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.errors import DiskError
 from saeda_collect.session import layout
-from saeda_collect.session.chunks import COLUMN_COMPRESSORS, FRAME_COMPRESSORS, ChunkEncoder, store_all
+from saeda_collect.session.chunks import COLUMN_COMPRESSORS, ChunkEncoder, frame_compressors, store_all
 from saeda_collect.validation import schema_version, validate
 
 
@@ -129,7 +129,7 @@ class SessionWriter:
             )
 
         self._arrays[name] = {
-            layout.FRAMES: make(layout.FRAMES, tuple(info.shape), info.dtype, FRAME_COMPRESSORS),
+            layout.FRAMES: make(layout.FRAMES, tuple(info.shape), info.dtype, frame_compressors(info.dtype)),
             layout.STAMPS: make(layout.STAMPS, (), "int64", COLUMN_COMPRESSORS),
             layout.COUNTER: make(layout.COUNTER, (), "int64", COLUMN_COMPRESSORS),
         }
