@@ -21,10 +21,11 @@ from zarr.codecs import BloscCodec, BytesCodec, ZstdCodec
 from zarr.core.buffer import default_buffer_prototype
 
 # Frames, by bytes per sample. uint8 radar power: plain zstd (ratio ~4, ~0.15 ms a chunk).
-# uint16 lidar depth: its noisy low bits make zstd slow (~1.4 ms a chunk, holding the GIL),
-# so blosc (which releases it) with bit-shuffle: ~0.3 ms a chunk. Figures in the module's report.
+# uint16 lidar depth: zstd-3 (ratio 2.9) costs ~1.5 ms a 17-frame chunk, too much for the
+# writer thread at 200x real time; blosc zstd-1 on bit-shuffled 256 KiB blocks: ratio 2.2 at
+# ~0.5 ms (lz4 would be 0.2 ms, ratio 1.85). Measured on simulated lidar frames.
 BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=3),)
-WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle"),)
+WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle", blocksize=1 << 18),)
 # Stamps and counters are 8 bytes a frame: compressing them saves less than the call costs.
 COLUMN_COMPRESSORS: tuple[Any, ...] = ()
 
