@@ -79,9 +79,14 @@ def _encoder(codec: Any, array: zarr.Array) -> Any:
 
 
 async def store_all(store: Any, items: list[tuple[str, bytes]]) -> None:
-    """Write every (key, bytes) to `store` concurrently; the first failure is raised once all have ended."""
+    """Write every (key, bytes) to `store` concurrently."""
     prototype = default_buffer_prototype()
-    steps = [store.set(key, prototype.buffer.from_bytes(data)) for key, data in items]
+    await run_all(store.set(key, prototype.buffer.from_bytes(data)) for key, data in items)
+
+
+async def run_all(steps: Any) -> None:
+    """Run the steps concurrently; raise the first failure only once all have ended
+    (so nothing is still writing when the caller rolls back)."""
     for outcome in await asyncio.gather(*steps, return_exceptions=True):
         if isinstance(outcome, BaseException):
             raise outcome

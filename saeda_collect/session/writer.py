@@ -11,7 +11,10 @@ faster than that at most MAX_BATCH_CHUNKS chunks that arrived within ~1 s.
 `saeda session repair` trims the rest.
 
 Empty chunks are written too (zarr skips all-fill-value chunks by default), so a
-chunk file on disk is the proof that its frames were stored.
+chunk file on disk is the proof that its frames were stored. The writer encodes
+the chunks itself with each array's own codecs (session/chunks.py: zarr's
+per-chunk `setitem` cost more than the compression) and stores a flush's chunks
+of all three arrays in one event-loop call.
 
 A failed chunk write (ENOSPC, say) shrinks the arrays back to the frames stored
 before it and raises `ChunkWriteError`; the writer then accepts no more frames,
@@ -20,7 +23,6 @@ and `close()` still writes the final attributes.
 
 from __future__ import annotations
 
-import asyncio
 import copy
 import getpass
 import time
@@ -39,7 +41,7 @@ from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.errors import DiskError
 from saeda_collect.session import layout
-from saeda_collect.session.chunks import COLUMN_COMPRESSORS, ChunkEncoder, frame_compressors, store_all
+from saeda_collect.session.chunks import COLUMN_COMPRESSORS, ChunkEncoder, frame_compressors, run_all, store_all
 from saeda_collect.validation import schema_version, validate
 
 
@@ -253,16 +255,8 @@ async def _write_chunks(arrays: dict[str, zarr.Array], items: list[tuple[str, by
     """Grow the arrays (when `grow_to` is given) and only then store the encoded chunks."""
     if grow_to is not None:
         targets = [array.async_array for array in arrays.values()]
-        await _all(a.resize((grow_to, *a.shape[1:])) for a in targets)
+        await run_all(a.resize((grow_to, *a.shape[1:])) for a in targets)
     await store_all(next(iter(arrays.values())).async_array.store_path.store, items)
-
-
-async def _all(steps: Any) -> None:
-    """Run the steps concurrently; raise the first failure only once all have ended
-    (so nothing is still writing when the caller rolls back)."""
-    for outcome in await asyncio.gather(*steps, return_exceptions=True):
-        if isinstance(outcome, BaseException):
-            raise outcome
 
 
 def empty_stats() -> dict[str, Any]:
