@@ -153,3 +153,15 @@ def test_bad_settings_are_refused() -> None:
         SAEDA(mmd="kernel")
     with pytest.raises(ModelError, match="beta=-1"):
         SAEDA(beta=-1)
+    with pytest.raises(ModelError, match="head_select='test'"):
+        SAEDA(head_select="test")
+
+
+def test_head_select_target_stops_stage_three_on_the_labelled_target() -> None:
+    """With head_select="target" stage 3 has no source split: its held-out rows are the
+    labelled target windows, so the history's held-out curve is scored on those."""
+    Xs, ys, Xt, yt = tiny_problem()
+    m = SAEDA(head_select="target", **TINY).fit(Xs, ys, Xt, yt)
+    h = m.history["head_source"]
+    assert 0.0 <= h["target_score_before_finetune"] <= 1.0
+    assert len(h["val"]) == h["epochs"] and h["val"] != h["train"]

@@ -370,18 +370,21 @@ class Method:
         *,
         stage: str,
         lr: float | None = None,
+        val_tensors: list[torch.Tensor] | None = None,
         **overrides: Any,
     ) -> dict[str, Any]:
         """Train `modules` so that forward(x) predicts y (cross-entropy or MSE); records
         the loss curve under history[stage] and the training-set score as
         history[stage]["score"] (accuracy, or R^2 for regression). `lr` and
-        `overrides` (TrainConfig fields) replace the constructor's settings."""
+        `overrides` (TrainConfig fields) replace the constructor's settings;
+        `val_tensors` ([x, y]) replace the held-out split for stopping."""
         targets = self.fitted.targets
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
             return targets.loss(forward(batch[0]), batch[1])
 
-        hist = train(modules, loss_fn, [x, y], self.train_config(lr, **overrides), rng, stage=stage, progress=self.progress)
+        cfg = self.train_config(lr, **overrides)
+        hist = train(modules, loss_fn, [x, y], cfg, rng, stage=stage, progress=self.progress, val_tensors=val_tensors)
         hist["score"] = self._score(batched(forward, x), y)
         self.history[stage] = hist
         return hist

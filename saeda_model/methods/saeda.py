@@ -6,8 +6,8 @@
 2. Train both autoencoders in one graph: L = L_s + L_t with L_s = BCE(source recon),
    L_t = BCE(target recon) + beta * MMD of the bottlenecks, class-wise (eq. 4, the
    default) or global (multi-bandwidth Gaussian, as in the public Keras script;
-   `mmd="global"`) or centroid (eq. 3, `mmd="linear"`). Adam at lr 1e-4 (the paper's),
-   to convergence of a held-out loss, capped at `max_epochs`.
+   `mmd="global"`) or centroid (eq. 3, `mmd="linear"`). Adam (default lr 1e-3, not the paper's
+   1e-4: see `SAEDA.__init__`), to convergence of a held-out loss, capped at `max_epochs`.
 3. Freeze the source encoder; train the head (softmax classifier or linear
    regression) on the source bottleneck features with the source labels.
 4. Put the frozen target encoder under that head; fine-tune the head on the labelled
@@ -37,6 +37,7 @@ from saeda_model.nets import AutoEncoder
 from saeda_model.training import batched, train
 
 MMD_KINDS = ("classwise", "global", "linear")
+HEAD_SELECT = ("target", "source")
 
 
 class SAEDA(Method):
@@ -47,19 +48,31 @@ class SAEDA(Method):
         *,
         beta: float = 0.25,
         mmd: str = "classwise",
-        lr: float = 1e-4,
+        lr: float = 1e-3,
         head_lr: float = 1e-3,
         head_max_epochs: int = 500,
-        max_epochs: int = 300,
-        patience: int = 20,
+        finetune_lr: float = 1e-3,
+        head_select: str = "source",
+        max_epochs: int = 60,
+        patience: int = 10,
+        min_delta: float = 1e-3,
         **kwargs,
     ) -> None:
+        # Defaults that depart from the paper (lr 1e-4, no stated schedule), measured on
+        # the simulated floor dataset (464 source windows, 2 cores): at 1e-4 the
+        # autoencoders had not converged after 4 min of one fit; at 1e-3 the held-out
+        # loss flattens by ~40 epochs. The paper says it tuned lr. min_delta 1e-3 on a
+        # held-out loss of ~0.5-1 stops at the plateau instead of creeping for 100 more
+        # epochs of 1e-4 gains. Heads: lr 1e-3 (at 1e-2 the source head fit the source
+        # to 0.95 but transferred worse, 0.61 vs 0.65 test, and the fine-tune diverged).
         if mmd not in MMD_KINDS:
             raise ModelError(f"mmd={mmd!r}: use one of {', '.join(MMD_KINDS)}")
         if beta < 0:
             raise ModelError(f"beta={beta}: must be >= 0")
-        super().__init__(lr=lr, max_epochs=max_epochs, patience=patience, **kwargs)
-        self._add_config(beta=beta, mmd=mmd, head_lr=head_lr, head_max_epochs=head_max_epochs)
+        if head_select not in HEAD_SELECT:
+            raise ModelError(f"head_select={head_select!r}: use one of {', '.join(HEAD_SELECT)}")
+        super().__init__(lr=lr, max_epochs=max_epochs, patience=patience, min_delta=min_delta, **kwargs)
+        self._add_config(beta=beta, mmd=mmd, head_lr=head_lr, head_max_epochs=head_max_epochs, finetune_lr=finetune_lr, head_select=head_select)
         self.train_config(head_lr, max_epochs=head_max_epochs)
 
     def _build(self) -> None:
@@ -69,20 +82,25 @@ class SAEDA(Method):
 
     def _fit(self, data: FitData, rng: np.random.Generator) -> None:
         self._train_autoencoders(data, rng)
-        head = self.nets["head"]
+        c, head = self.config, self.nets["head"]
         enc_s, enc_t = self.nets["ae_source"].encoder.eval(), self.nets["ae_target"].encoder.eval()
         zs, zt = batched(enc_s, data.xs), batched(enc_t, data.xt)  # frozen encoders
         self.history["bottleneck_norm"] = {"source": _mean_norm(zs), "target": _mean_norm(zt)}
         head[0].fit(zs)
-        self._fit_head(zs, data.ys, rng, "head_source")
+        # Stage 3 stops on a held-out split of the source (head_select="source", the
+        # paper's), or on the labelled target windows seen through the frozen target
+        # encoder ("target"); on the simulated floor data "target" stopped after 2
+        # epochs and scored 0.35 (lidar -> radar, 5 labels/class) against 0.65.
+        val = [zt, data.yt] if c["head_select"] == "target" else None
+        self._fit_head(zs, data.ys, rng, "head_source", c["head_lr"], val)
         self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)
-        self._fit_head(zt, data.yt, rng, "head_target")
+        self._fit_head(zt, data.yt, rng, "head_target", c["finetune_lr"])
 
-    def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str) -> None:
+    def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str, lr: float, val: list | None = None) -> None:
         """Steps 3 and 4: the head alone on frozen features, to convergence (class-wise
         MMD shrinks the bottleneck norms, so a short schedule under-fits)."""
-        c, head = self.config, self.nets["head"]
-        self.fit_supervised([head], head, z, y, rng, stage=stage, lr=c["head_lr"], max_epochs=c["head_max_epochs"])
+        head = self.nets["head"]
+        self.fit_supervised([head], head, z, y, rng, stage=stage, lr=lr, max_epochs=self.config["head_max_epochs"], val_tensors=val)
 
     def _train_autoencoders(self, data: FitData, rng: np.random.Generator) -> None:
         s_idx, t_idx, info = match_classes(data.gs.cpu().numpy(), data.gt.cpu().numpy(), rng)
