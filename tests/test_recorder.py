@@ -50,13 +50,17 @@ def test_unplug_and_reconnect_leave_a_gap_while_the_other_sensor_records(tmp_pat
 
 def test_a_sensor_that_does_not_come_back_is_lost_and_the_other_keeps_recording(tmp_path):
     sensors = fake_pair(unplug_at_s=0.4, unplug_for_s=60.0, reconnect_s=0.5)
-    result = _record(tmp_path, sensors, 1.8)
+    # Radar is lost at ~0.9 s (0.4 s + 0.5 s of retries); 2.5 s leaves the lidar a wide
+    # margin to show it kept recording even when a loaded machine delays the start.
+    result = _record(tmp_path, sensors, 2.5)
     session = Session(result.path)
     assert _kinds(session.events, "radar") == ["unplug", "lost"]
     (gap,) = session.stats["radar"]["gaps"]
     assert gap["end_s"] == pytest.approx(result.elapsed_s)  # open until the session ended
-    assert session.seconds("radar")[-1] < 0.6
-    assert session.seconds("lidar")[-1] > 1.6
+    (unplug,) = [e for e in session.events if e["sensor"] == "radar" and e["kind"] == "unplug"]
+    # the fake unplugs 0.4 s after ITS start, which a loaded machine puts later in the session
+    assert session.seconds("radar")[-1] <= unplug["t_s"] < 1.0
+    assert session.seconds("lidar")[-1] > 2.0
     assert verify(result.path) == []
 
 
