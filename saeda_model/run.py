@@ -223,6 +223,8 @@ def train_run(
     """Train `spec` and write its run folder under `out` (created; must not hold a run)."""
     from saeda_model.evaluate import score, write_predictions
 
+    if spec.method == "fusion":  # fit(X_a, y, X_b): there is no source/target split to fit on
+        raise ConfigError("--method fusion needs both sensors at inference: it is the 'radar + lidar' column of `saeda sweep`")
     out = Path(out)
     if (out / CONFIG).exists():
         raise ConfigError(f"--out {out}: already holds a run; pick a new folder")

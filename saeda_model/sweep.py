@@ -7,9 +7,9 @@ The five columns of the paper's tables, for any dataset version:
 - "<sensor> alone": TargetOnly on that sensor with ALL train-split labels;
 - "<a> -> <b>": each method's transfer at the reference budget (5 per class, or the
   nearest budget in the grid);
-- "<a> + <b>": both sensors at inference, early fusion: TargetOnly on the two
-  sensors' window images stacked as channels (the second resized bilinearly to the
-  first's H x W), all labels: the upper bound transfer tries to approach.
+- "<a> + <b>": both sensors at inference: the Fusion method (an encoder per sensor,
+  concatenated bottlenecks, one head) on paired windows with all labels: the upper
+  bound transfer tries to approach.
 
 Outputs in --out: cells.csv (every fit), table.csv / table.json (mean, std over
 seeds), columns.csv / columns.json (the five columns), curve.png.
@@ -20,20 +20,17 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
-import torch
-import torch.nn.functional as F
 
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError
 from saeda_model.data import ViewSpec, WindowDataset
 from saeda_model.evaluate import headline, score
-from saeda_model.run import RunData, RunSpec, decode_splits, fit_method, method_class, run_arrays, write_json
+from saeda_model.run import RunSpec, decode_splits, fit_method, method_class, run_arrays, write_json
 
 REFERENCE_BUDGET = 5
 
@@ -85,21 +82,6 @@ class SweepResult:
     seconds: float
 
 
-def fused(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Channels of a and b stacked, b resized (bilinear) to a's H x W first."""
-    tb = torch.from_numpy(b)
-    if b.shape[2:] != a.shape[2:]:
-        tb = F.interpolate(tb, size=a.shape[2:], mode="bilinear", align_corners=False)
-    return np.concatenate([a, tb.numpy()], axis=1)
-
-
-def fusion_data(train: WindowDataset, test: WindowDataset, a: str, b: str) -> RunData:
-    """All train labels of both sensors fused as one 'target' domain (early fusion)."""
-    xa, xb = fused(train.arrays(a), train.arrays(b)), fused(test.arrays(a), test.arrays(b))
-    y = train.labels()
-    return RunData(xa, y, xa, y, None, xb, test.labels(), test.table, list(range(len(y))))
-
-
 class Sweeper:
     """Runs the cells of a grid over splits decoded once."""
 
@@ -107,11 +89,23 @@ class Sweeper:
         self.grid, self.train, self.test, self.kind, self.on_cell = grid, train, test, kind, on_cell
         self.rows: list[dict[str, Any]] = []
 
-    def cell(self, column: str, spec: RunSpec, data: RunData | None = None) -> None:
+    def cell(self, column: str, spec: RunSpec) -> None:
         began = time.perf_counter()
-        data = data or run_arrays(self.train, self.test, spec)
+        data = run_arrays(self.train, self.test, spec)
         model = fit_method(spec, self.kind, data)
-        value = headline(score(self.kind, data.y_test, model.predict(data.x_test)))
+        self.record(column, spec, score(self.kind, data.y_test, model.predict(data.x_test)), began)
+
+    def fusion_cell(self, a: str, b: str, seed: int) -> None:
+        """Both sensors at inference: Fusion on the paired train windows, all labels."""
+        began = time.perf_counter()
+        spec = self.grid.spec((a, b), "fusion", None, seed)
+        cls = method_class("fusion")
+        model = cls(**spec.method_settings(cls, self.kind)).fit(self.train.arrays(a), self.train.labels(), self.train.arrays(b))
+        y_pred = model.predict(self.test.arrays(a), self.test.arrays(b))
+        self.record(f"{a} + {b}", spec, score(self.kind, self.test.labels(), y_pred), began)
+
+    def record(self, column: str, spec: RunSpec, metrics: dict[str, Any], began: float) -> None:
+        value = headline(metrics)
         budget = spec.labelled_per_class or 0
         self.rows.append({"direction": column, "method": spec.method, "budget": budget, "seed": spec.seed,
                           "score": value, "seconds": round(time.perf_counter() - began, 2)})  # fmt: skip
@@ -131,10 +125,9 @@ class Sweeper:
         for sensor in g.sensors:
             for seed in range(g.seeds):
                 self.cell(f"{sensor} alone", g.spec((sensor, sensor), "target-only", None, seed))
-        a, b = g.sensors[:2]
-        data = fusion_data(self.train, self.test, a, b) if len(g.sensors) >= 2 else None
-        for seed in range(g.seeds if data is not None else 0):
-            self.cell(f"{a} + {b}", replace(g.spec((a, b), "target-only", None, seed), source=a, target=a), data)
+        if len(g.sensors) >= 2:
+            for seed in range(g.seeds):
+                self.fusion_cell(g.sensors[0], g.sensors[1], seed)
 
     def n_cells(self) -> int:
         g = self.grid
@@ -155,7 +148,8 @@ def five_columns(table: pd.DataFrame, grid: SweepGrid) -> pd.DataFrame:
     fusion = [f"{grid.sensors[0]} + {grid.sensors[1]}"] if len(grid.sensors) >= 2 else []
     transfers = [f"{d[0]} -> {d[1]}" for d in grid.directions]
     names = a_b + sorted(transfers, reverse=True) + fusion
-    rows = [{"method": "supervised (all labels)"} | {c: _cell(table, c, "target-only", 0) for c in a_b + fusion}]
+    supervised = {c: _cell(table, c, "target-only", 0) for c in a_b} | {c: _cell(table, c, "fusion", 0) for c in fusion}
+    rows = [{"method": "supervised (all labels)"} | supervised]
     for method in grid.methods:
         rows.append({"method": method} | {c: _cell(table, c, method, grid.reference_budget) for c in transfers})
     return pd.DataFrame(rows, columns=["method", *names]).fillna("")

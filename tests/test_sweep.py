@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from model_datasets import build_dataset
 from saeda_collect.cli.main import app
-from saeda_model.sweep import SweepGrid, aggregate, fused
+from saeda_model.sweep import SweepGrid, aggregate
 
 runner = CliRunner()
 
@@ -25,6 +25,7 @@ def test_sweep_writes_table_columns_and_curve(tmp_path):
     cells = pd.read_csv(out / "cells.csv")
     # 2 directions x 2 methods x 2 budgets x 2 seeds, then 2 sensors alone and fusion, 2 seeds each
     assert len(cells) == 16 + 6
+    assert set(cells[cells.direction == "lidar + radar"].method) == {"fusion"}  # the two-encoder Fusion method
     table = json.loads((out / "table.json").read_text())
     assert table["metric"] == "accuracy" and table["version"] == "1.0.0"
     row = next(r for r in table["rows"] if r["direction"] == "lidar -> radar" and r["method"] == "coral" and r["budget"] == 2)
@@ -39,6 +40,11 @@ def test_sweep_writes_table_columns_and_curve(tmp_path):
     assert table["grid"]["params"] == {"coral": {"coral_weight": 0.5}}
 
 
+def test_train_refuses_fusion_and_points_to_the_sweep(tmp_path):
+    result = runner.invoke(app, ["train", "unused@1.0.0", "--method", "fusion", "--out", str(tmp_path / "run")])
+    assert result.exit_code == 2 and "saeda sweep" in result.output
+
+
 def test_grid_parsing_and_errors():
     grid = SweepGrid.parse("x@1.0.0", "saeda,target-only", "10,1,5,2", 3, "lidar->radar")
     assert grid.budgets == (1, 2, 5, 10) and grid.reference_budget == 5 and grid.sensors == ["lidar", "radar"]
@@ -49,11 +55,7 @@ def test_grid_parsing_and_errors():
         SweepGrid.parse("x", "saeda", "1", 1, "lidar-radar")
 
 
-def test_aggregate_and_fused_shapes():
-    import numpy as np
-
+def test_aggregate_gives_mean_and_std_over_seeds():
     cells = pd.DataFrame({"direction": ["a"] * 3, "method": ["m"] * 3, "budget": [1] * 3, "seed": [0, 1, 2], "score": [0.5, 0.7, 0.9]})
     row = aggregate(cells).iloc[0]
     assert row["mean"] == pytest.approx(0.7) and row["std"] == pytest.approx(0.2) and row["count"] == 3
-    f = fused(np.zeros((3, 2, 8, 12), np.float32), np.ones((3, 2, 6, 10), np.float32))
-    assert f.shape == (3, 4, 8, 12) and np.allclose(f[:, 2:], 1.0)
