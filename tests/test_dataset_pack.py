@@ -19,9 +19,10 @@ PROJECT = Path(__file__).resolve().parents[1]
 # Runs isolated (-I: no user site, no PYTHONPATH) with the project's paths stripped, so only
 # zarr-python (and its dependencies) can be imported.
 PLAIN_READER = """
-import json, sys
-project = sys.argv[3]
-sys.path = [p for p in sys.path if p and not p.startswith(project)]
+import json, os, sys
+project = os.path.realpath(sys.argv[3])
+# Only the source tree itself: a venv inside it (.venv/, as CI makes) must keep its site-packages.
+sys.path = [p for p in sys.path if p and os.path.realpath(p) != project]
 # The editable install finds saeda_collect through a meta-path finder: take it out too.
 sys.meta_path = [f for f in sys.meta_path if "editable" not in (getattr(f, "__module__", "") + type(f).__module__).lower()]
 sys.path_hooks = [h for h in sys.path_hooks if "editable" not in getattr(h, "__module__", "").lower()]
