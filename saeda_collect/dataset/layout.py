@@ -14,6 +14,8 @@ attributes names it. The same hierarchy is what a pack (.zarr.zip) holds.
 
 from __future__ import annotations
 
+from saeda_collect.devices.hps3d.protocol import INVALID_MIN
+
 SCHEMA_ID = "saeda.dataset"
 SESSION_SCHEMA_ID = "saeda.dataset.session"
 SCHEMA_NAME = "dataset"
@@ -24,7 +26,7 @@ DROPPED = "dropped"  # a window straddling a block boundary between two splits
 VERSION_PATTERN = r"^[0-9]+\.[0-9]+\.[0-9]+$"
 PACK_SUFFIX = ".zarr.zip"
 # HPS-3D codes at or above this value mark invalid pixels (no return, saturation, ...).
-LIDAR_INVALID_MIN = 65300
+LIDAR_INVALID_MIN = INVALID_MIN
 
 
 def session_group(session_id: str) -> str:

@@ -16,7 +16,7 @@ import numpy as np
 import rerun as rr
 from rich.progress import Progress
 
-from saeda_collect.devices.hps3d.protocol import INVALID_CODES
+from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.review import paths
 from saeda_collect.review.blueprint import review_blueprint
 from saeda_collect.review.capture_stats import log_capture_stats, log_summary
@@ -25,9 +25,6 @@ from saeda_collect.review.segments import log_windows
 from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
-# HPS-3D depth codes at or above the lowest invalid code mark invalid pixels; 0 is what
-# DepthImage shows as "no depth".
-LIDAR_INVALID_MIN = min(INVALID_CODES)
 RADAR_COLORMAP = "inferno"
 
 
@@ -103,7 +100,7 @@ def _static_image(width: int, height: int, depth: bool) -> rr.DepthImage | rr.Im
 def mask_invalid_depth(depth_mm: np.ndarray) -> np.ndarray:
     """A copy with the invalid-pixel codes (>= 65300) set to 0, which DepthImage treats as invalid."""
     out = np.array(depth_mm, dtype=np.uint16, copy=True)
-    out[out >= LIDAR_INVALID_MIN] = 0
+    out[out >= INVALID_MIN] = 0  # 0 is what DepthImage shows as no depth
     return out
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.simulation.render import make_renderer
 from saeda_collect.simulation.scene import stable_hash
 from saeda_collect.tasks import get_task
@@ -21,7 +22,6 @@ from saeda_collect.tasks import get_task
 FPS = {"lidar": 17.0, "radar": 8.0}
 SHAPE = {"lidar": (60, 160), "radar": (61, 96)}
 BLOCK = {"lidar": (4, 8), "radar": (3, 4)}
-INVALID_FROM = 65300  # HPS-3D codes 65300 and above are no distance
 
 
 def block_mean(image: np.ndarray, block: tuple[int, int]) -> np.ndarray:
@@ -35,7 +35,7 @@ def window_features(modality: str, frames: np.ndarray) -> np.ndarray:
     """One window (N, H, W) of raw frames -> a flat feature vector."""
     block = BLOCK[modality]
     if modality == "lidar":
-        valid = frames < INVALID_FROM
+        valid = frames < INVALID_MIN
         count = valid.sum(axis=0)
         # Deviations from a per-window reference keep float32 sums exact enough (and fast).
         ref = np.float32(np.median(frames[0][valid[0]])) if valid[0].any() else np.float32(0)

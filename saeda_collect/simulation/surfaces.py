@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from saeda_collect.devices.hps3d.protocol import INVALID_LOW_AMPLITUDE, INVALID_SATURATED
 from saeda_collect.errors import LabelError
 from saeda_collect.tasks import FLOOR, SANDPAPER, get_task
 
@@ -35,8 +36,8 @@ FLOOR_LENGTH_PX = 4096  # along-track length of the latent floor map before it w
 VIEW_COLS = 160  # columns of the lidar view the shared summaries (wetness, roughness) use
 
 # --- lidar device model ---------------------------------------------------------------
-LIDAR_LOW_AMPLITUDE = 65300  # HPS-3D invalid code: return too weak (water, dark pile)
-LIDAR_SATURATED = 65400  # HPS-3D invalid code: return too strong (specular spot)
+LIDAR_LOW_AMPLITUDE = INVALID_LOW_AMPLITUDE  # HPS-3D invalid code: return too weak (water, dark pile)
+LIDAR_SATURATED = INVALID_SATURATED  # HPS-3D invalid code: return too strong (specular spot)
 LIDAR_SPOT_DEG = 6.0  # half-angle around the specular direction where gloss saturates
 
 # --- radar device model (power image, 0..255) ------------------------------------------
