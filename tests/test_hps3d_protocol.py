@@ -152,11 +152,14 @@ def test_split_header_across_chunks() -> None:
     assert counts(got) == [9] and got[0].stamp == 1
 
 
-def test_framer_is_linear_in_frame_size() -> None:
-    """Small reads of many frames stay cheap: no quadratic buffer copies."""
-    stream = b"".join(depth_packet(i) for i in range(50))
-    t0 = time.perf_counter()
-    got = feed_all(p.PacketFramer(), stream, 512)
-    elapsed = time.perf_counter() - t0
-    assert len(got) == 50
-    assert elapsed < 0.5, f"framing 50 frames in 512-byte reads took {elapsed:.3f} s"
+def test_framer_is_linear_in_stream_length() -> None:
+    """Small reads of many frames stay cheap: 4x the frames costs about 4x, not 16x (no quadratic buffer copies)."""
+
+    def seconds(n: int) -> float:
+        stream = b"".join(depth_packet(i) for i in range(n))
+        t0 = time.perf_counter()
+        assert len(feed_all(p.PacketFramer(), stream, 512)) == n
+        return time.perf_counter() - t0
+
+    short, long = (min(seconds(n) for _ in range(3)) for n in (25, 100))
+    assert long / short < 8, f"4x the frames took {long / short:.1f}x the time"

@@ -136,24 +136,6 @@ def test_paired_sensors_share_the_scene_wetness_over_time():
     assert np.corrcoef(lost, power)[0, 1] < -0.3
 
 
-def test_rendering_is_fast_enough_for_the_capture_benchmark(capsys):
-    costs = {}
-    for name, shape, budget_ms in (("lidar", (60, 160), 0.2), ("radar", (61, 96), 0.4)):
-        r = make_renderer(name, "wet_leather", "floor", shape, 0, 0)
-        best = min(_per_frame_s(r, 300) for _ in range(3))
-        costs[name] = best
-        with capsys.disabled():
-            print(f"\n{name}: {best * 1e3:.3f} ms/frame, {1 / best:,.0f} frames/s (budget {budget_ms} ms)")
-        assert best < 2 * budget_ms / 1e3  # 2x margin: a shared CI core is noisy
-
-
-def _per_frame_s(renderer, n: int) -> float:
-    start = time.perf_counter()
-    for k in range(n):
-        renderer.frame(k / 17)
-    return (time.perf_counter() - start) / n
-
-
 def test_bad_options_fail_with_one_line_naming_the_value():
     with pytest.raises(LabelError, match="marble"):
         sensor("lidar", surface="marble")

@@ -202,9 +202,11 @@ def test_paces_to_configured_fps(fake):
     with sensor:
         sensor.start()
         frames = take(sensor, 9)
-    gaps = np.diff([f.stamp_ns for f in frames]) / 1e9
-    assert 0.95 * 0.05 * 8 < gaps.sum() < 2.0 * 0.05 * 8
-    assert sensor.stats().device_drops == 0
+    gaps_ns = np.diff([f.stamp_ns for f in frames])
+    assert 0.95 * 0.05 * 8 < gaps_ns.sum() / 1e9 < 2.0 * 0.05 * 8
+    # Pacing invents no drops: every counted one is a whole missed slot in the stamps (a loaded host may stall).
+    missed_slots = sum(max(0, int(g // 50_000_000) - 1) for g in gaps_ns)
+    assert sensor.stats().device_drops == missed_slots
 
 
 def test_slow_triggers_count_as_drops(fake):

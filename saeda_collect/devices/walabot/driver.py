@@ -6,8 +6,9 @@ the answer, and while streaming it runs the Trigger + GetRawImage* loop and
 hands Frames to `frames()` through a bounded queue. Each frame is stamped with
 `time.monotonic_ns()` right after Trigger() returns ("after_trigger"); the
 counter is this sensor's trigger count (kept across reopen). The device has no
-frame counter, so a drop is a heuristic: an inter-frame interval above
-DROP_FACTOR x the nominal period.
+frame counter, so a drop is a missed frame slot: an inter-frame interval of k
+whole nominal periods (k >= 2) counts k - 1. Lateness under one period is host
+scheduling jitter, not a lost frame.
 """
 
 from __future__ import annotations
@@ -41,7 +42,6 @@ CARTESIAN = (("x", "SetArenaX"), ("y", "SetArenaY"), ("z", "SetArenaZ"))
 DEFAULT_THRESHOLD = 15.0
 DEFAULT_TIMEOUT_S = 5.0
 CALIBRATION_TIMEOUT_S = 60.0
-DROP_FACTOR = 1.5
 QUEUE_SIZE = 64  # ~8 s at 8 FPS: a slow consumer stalls the trigger loop (and shows as drops) before memory grows
 _POLL_S = 0.05
 _END = object()
@@ -350,9 +350,7 @@ class WalabotSensor(Sensor):
     def _count_drops(self, stamp_ns: int, period_s: float) -> None:
         period_ns = period_s * 1e9
         if self._last_stamp is not None:
-            gap = stamp_ns - self._last_stamp
-            if gap > DROP_FACTOR * period_ns:
-                self._drops += max(1, round(gap / period_ns) - 1)
+            self._drops += max(0, int((stamp_ns - self._last_stamp) // period_ns) - 1)
         self._last_stamp = stamp_ns
 
     def _put(self, item: Any) -> None:
