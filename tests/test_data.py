@@ -24,14 +24,20 @@ def test_grid_picks_the_nearest_frame_and_fills_drops():
     assert idx.tolist() == [0, 1, 2, 2, 3, 3, 4]
 
 
-def test_meanstd_masks_invalid_pixels_and_normalises():
+def test_meanstd_masks_invalid_pixels_normalises_and_keeps_the_valid_fraction():
     frames = np.array([[[100, 65300]], [[300, 65400]], [[200, 1000]]], dtype=np.uint16).reshape(3, 1, 2)
     frames = np.tile(frames, (1, 4, 2))  # (3, 4, 4): H, W >= 4 like real frames
     image = frames_to_image(frames, Norm(200.0, 100.0, 65300), ViewSpec("meanstd"))
-    assert image.shape == (2, 4, 4) and image.dtype == np.float32
+    assert image.shape == (3, 4, 4) and image.dtype == np.float32
     assert image[0, 0, 0] == pytest.approx(0.0) and image[1, 0, 0] == pytest.approx(np.std([-1, 1, 0]))
-    # column 1: only the valid 1000 counts -> (1000 - 200) / 100 = 8, std 0
+    # column 1: only the valid 1000 counts -> (1000 - 200) / 100 = 8, std 0; 1 of 3 frames valid
     assert image[0, 0, 1] == pytest.approx(8.0) and image[1, 0, 1] == pytest.approx(0.0)
+    assert image[2, 0, 0] == pytest.approx(1.0) and image[2, 0, 1] == pytest.approx(1 / 3)
+
+
+def test_meanstd_of_a_sensor_without_invalid_codes_has_two_channels():
+    frames = np.arange(3 * 4 * 4, dtype=np.uint8).reshape(3, 4, 4)
+    assert frames_to_image(frames, Norm(10.0, 2.0), ViewSpec("meanstd")).shape == (2, 4, 4)
 
 
 def test_stack_view_fills_masked_pixels_with_the_mean():
@@ -43,7 +49,7 @@ def test_stack_view_fills_masked_pixels_with_the_mean():
 def test_window_shapes_per_view_and_size(version):
     meanstd = WindowDataset(version, ["lidar", "radar"], split="train")
     x, y = meanstd[0]
-    assert x["lidar"].shape == (2, *LIDAR.shape) and x["radar"].shape == (2, *RADAR.shape)
+    assert x["lidar"].shape == (3, *LIDAR.shape) and x["radar"].shape == (2, *RADAR.shape)
     assert x["lidar"].dtype == torch.float32 and y in LABELS
     stack = WindowDataset(version, ["lidar", "radar"], split="test", spec=ViewSpec("stack", (4, 6)))
     x, _ = stack[0]

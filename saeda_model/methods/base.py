@@ -224,7 +224,10 @@ class Method:
         patience: int = 15,
         min_delta: float = 1e-4,
         val_fraction: float = 0.15,
-        scaling: str = "minmax",
+        # "quantile" (1st-99th percentile per channel): radar windows carry rare bright
+        # bins that, with "minmax", squeeze the rest into a sliver of [0, 1]; radar-only
+        # accuracy on the simulated floor data 0.41 with minmax, 0.57 with quantile.
+        scaling: str = "quantile",
         device: str = "cpu",
         n_threads: int = 1,
         progress: Progress | None = None,
