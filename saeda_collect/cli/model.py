@@ -20,7 +20,7 @@ SOURCE = typer.Option("lidar", "--source", help="the sensor whose labels are all
 TARGET = typer.Option("radar", "--target", help="the sensor the model will run on (few labels)")
 SEED = typer.Option(0, "--seed", help="seed of the labelled draw and of training")
 EPOCHS = typer.Option(None, "--epochs", help="cap on epochs per training stage (default: the method's; stages stop at convergence)")
-VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal mean + std, 2 channels) or stack (frames as channels)")
+VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal mean + std, + valid-return fraction for the lidar) or stack (frames as channels)")
 SIZE = typer.Option(None, "--size", help="resize window images to HxW, e.g. 32x32")
 PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
 

@@ -20,11 +20,13 @@ Extension (not in the paper): `X_target_unlabelled`, if given, also enters the t
 reconstruction term of stage 2 (each training step adds an equal-sized batch of
 unlabelled windows); it never enters the MMD, which needs labels.
 
-Known failure (simulated floor data, lidar -> radar, 5 labels/class, seed 2): the
-class-wise MMD drove both ReLU bottlenecks towards 0 and the target one died (mean
-norm 0.0) while its reconstruction loss stayed low (radar windows are near their
-mean image), so every target window got one class. beta 0.05 avoided it on that
-seed but scored 0.05 on seed 1; no default fixed it (see history["bottleneck_norm"]).
+Measured weakness (simulated floor data, 5 labels/class, 5 seeds; README): SAEDA is
+below TargetOnly in both directions. The class-wise MMD shrinks both ReLU bottlenecks
+(mean norm 0.5-1), units die, and the stage-3 head reaches only 0.5-0.7 held-out
+source accuracy on most seeds; see history["bottleneck_norm"] and
+history["head_source"]["score"]. Neither beta 0.05-1, a hidden layer in the head, a
+scale-invariant MMD, nor leaving out the unlabelled target lifted it above TargetOnly
+in trials.
 
 Held-out rows of stage 2 are pairs; with few target labels their target halves are
 resampled copies of training windows, so that loss tracks convergence, not target
