@@ -1,7 +1,8 @@
 """The paper's networks (section IV-B): conv encoder, mirrored decoder, heads.
 
 Encoder: conv 16@2x2 -> maxpool 2 -> conv 32@3x3 -> maxpool 2 -> conv 32@3x3
--> dense to a ReLU bottleneck (100 units by default). The decoder mirrors it with
+-> dense to a ReLU bottleneck (100 units by default; `bottleneck_activation=
+"leaky_relu"` keeps units from dying, see SAEDA). The decoder mirrors it with
 2x2 upsampling; its last conv has as many filters as the input has channels and
 returns logits (apply a sigmoid for the reconstruction in [0, 1]). Pooling rounds
 up, so any H, W >= 4 works and the decoder crops back to the input size.
@@ -15,16 +16,22 @@ import torch
 from torch import nn
 
 
+BOTTLENECK_ACTIVATIONS = {"relu": nn.ReLU, "leaky_relu": lambda: nn.LeakyReLU(0.1)}
+
+
 @dataclass(frozen=True)
 class NetConfig:
     in_shape: tuple[int, int, int]  # (C, H, W) of one input image
     bottleneck: int = 100
     third_filters: int = 32  # the paper names a third conv layer but not its width
+    bottleneck_activation: str = "relu"  # the paper's; "leaky_relu" (slope 0.1) cannot die
 
     def __post_init__(self) -> None:
         c, h, w = self.in_shape
         if c < 1 or h < 4 or w < 4:
             raise ValueError(f"input shape (C, H, W) = {self.in_shape}: need C >= 1 and H, W >= 4")
+        if self.bottleneck_activation not in BOTTLENECK_ACTIVATIONS:
+            raise ValueError(f"bottleneck_activation={self.bottleneck_activation!r}: use one of {', '.join(BOTTLENECK_ACTIVATIONS)}")
 
     @property
     def pooled_hw(self) -> tuple[int, int]:
@@ -54,7 +61,8 @@ class Encoder(nn.Module):
             nn.ReLU(),
             nn.Flatten(),
         )
-        self.dense = nn.Sequential(nn.Linear(cfg.third_filters * ph * pw, cfg.bottleneck), nn.ReLU())
+        activation = BOTTLENECK_ACTIVATIONS[cfg.bottleneck_activation]()
+        self.dense = nn.Sequential(nn.Linear(cfg.third_filters * ph * pw, cfg.bottleneck), activation)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(N, C, H, W) in [0, 1] -> (N, bottleneck) features."""

@@ -23,6 +23,14 @@ def test_too_small_images_are_refused_with_the_shape() -> None:
         NetConfig(in_shape=(1, 3, 8))
 
 
+def test_leaky_bottleneck_passes_negative_features_and_unknown_activations_are_refused() -> None:
+    cfg = NetConfig(in_shape=(1, 8, 8), bottleneck=64, bottleneck_activation="leaky_relu")
+    z = Encoder(cfg)(torch.rand(16, 1, 8, 8))
+    assert (z < 0).any() and (z > 0).any()  # a ReLU would have zeroed every negative unit
+    with pytest.raises(ValueError, match="bottleneck_activation='tanh'"):
+        NetConfig(in_shape=(1, 8, 8), bottleneck_activation="tanh")
+
+
 def test_heads() -> None:
     assert make_head(10, 4)(torch.rand(5, 10)).shape == (5, 4)
     assert make_head(10, 1, hidden=8)(torch.rand(5, 10)).shape == (5, 1)

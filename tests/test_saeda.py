@@ -139,11 +139,11 @@ def test_match_classes_pairs_every_class_in_both_domains() -> None:
 def test_checkpoint_round_trip_with_weights_only(tmp_path: Path) -> None:
     Xs, ys, Xt, yt = tiny_problem()
     labels = np.array(["wood", "tiles", "carpet"])
-    m = SAEDA(beta=0.5, **TINY).fit(Xs, labels[ys], Xt, labels[yt])
+    m = SAEDA(beta=0.5, bottleneck_activation="leaky_relu", **TINY).fit(Xs, labels[ys], Xt, labels[yt])
     m.save(tmp_path / "saeda.pt")
     doc = torch.load(tmp_path / "saeda.pt", weights_only=True)
     back = Method.from_checkpoint(doc)
-    assert isinstance(back, SAEDA) and back.config["beta"] == 0.5
+    assert isinstance(back, SAEDA) and back.config["beta"] == 0.5 and back.config["bottleneck_activation"] == "leaky_relu"
     assert np.array_equal(back.predict(Xt), m.predict(Xt)) and back.predict(Xt).dtype.kind == "U"
     assert back.history["head_source"]["score"] == m.history["head_source"]["score"]
 
@@ -155,6 +155,8 @@ def test_bad_settings_are_refused() -> None:
         SAEDA(beta=-1)
     with pytest.raises(ModelError, match="head_select='test'"):
         SAEDA(head_select="test")
+    with pytest.raises(ModelError, match="bottleneck_activation='tanh'"):
+        SAEDA(bottleneck_activation="tanh")
 
 
 def test_head_select_target_stops_stage_three_on_the_labelled_target() -> None:

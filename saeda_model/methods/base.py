@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from saeda_collect.errors import SaedaError
-from saeda_model.nets import Encoder, NetConfig, make_head
+from saeda_model.nets import BOTTLENECK_ACTIVATIONS, Encoder, NetConfig, make_head
 from saeda_model.scaling import Scaler
 from saeda_model.training import Progress, TrainConfig, batched, train
 
@@ -217,6 +217,7 @@ class Method:
         *,
         task: str = "classification",
         bottleneck: int = 100,
+        bottleneck_activation: str = "relu",
         seed: int = 0,
         lr: float = 1e-3,
         batch_size: int = 32,
@@ -236,8 +237,10 @@ class Method:
             raise ModelError(f"task {task!r}: use one of {', '.join(TASKS)}")
         if bottleneck < 1:
             raise ModelError(f"bottleneck={bottleneck}: must be >= 1")
+        if bottleneck_activation not in BOTTLENECK_ACTIVATIONS:
+            raise ModelError(f"bottleneck_activation={bottleneck_activation!r}: use one of {', '.join(BOTTLENECK_ACTIVATIONS)}")
         self.config: dict[str, Any] = dict(
-            task=task, bottleneck=bottleneck, seed=seed, lr=lr, batch_size=batch_size, max_epochs=max_epochs,
+            task=task, bottleneck=bottleneck, bottleneck_activation=bottleneck_activation, seed=seed, lr=lr, batch_size=batch_size, max_epochs=max_epochs,
             patience=patience, min_delta=min_delta, val_fraction=val_fraction, scaling=scaling, device=device, n_threads=n_threads,
         )  # fmt: skip
         self.train_config(lr)  # validate the loop settings now, not mid-fit
@@ -327,7 +330,8 @@ class Method:
         return self.fitted_
 
     def net_config(self, domain: str) -> NetConfig:
-        return NetConfig(in_shape=self.fitted.shapes[domain], bottleneck=self.config["bottleneck"])
+        c = self.config
+        return NetConfig(in_shape=self.fitted.shapes[domain], bottleneck=c["bottleneck"], bottleneck_activation=c["bottleneck_activation"])
 
     def new_encoder(self, domain: str) -> Encoder:
         return Encoder(self.net_config(domain)).to(self.device)

@@ -24,9 +24,11 @@ Measured weakness (simulated floor data, 5 labels/class, 5 seeds; README): SAEDA
 below TargetOnly in both directions. The class-wise MMD shrinks both ReLU bottlenecks
 (mean norm 0.5-1), units die, and the stage-3 head reaches only 0.5-0.7 held-out
 source accuracy on most seeds; see history["bottleneck_norm"] and
-history["head_source"]["score"]. Neither beta 0.05-1, a hidden layer in the head, a
-scale-invariant MMD, nor leaving out the unlabelled target lifted it above TargetOnly
-in trials.
+history["head_source"]["score"]. `bottleneck_activation="leaky_relu"` (not the
+paper's) keeps the units alive: source head 0.98-0.99, accuracy lidar -> radar
+0.32 -> 0.43 (equal to TargetOnly, half its spread), radar -> lidar 0.68 -> 0.78
+(TargetOnly 0.90). beta 0.05-1, a hidden layer in the head, a scale-invariant MMD or
+leaving out the unlabelled target did not help in trials.
 
 Held-out rows of stage 2 are pairs; with few target labels their target halves are
 resampled copies of training windows, so that loss tracks convergence, not target
