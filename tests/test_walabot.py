@@ -41,12 +41,15 @@ def radar(**options) -> WalabotSensor:
 
 
 def take(sensor: WalabotSensor, n: int) -> list:
+    """The first n frames, then stop() and drain the stream to its end: the device thread
+    may queue a frame or two more before stop() reaches it (a loaded host), and those are
+    drained (the recorder keeps them) but not returned."""
     frames = []
     for frame in sensor.frames():
         frames.append(frame)
         if len(frames) == n:
             sensor.stop()
-    return frames
+    return frames[:n]
 
 
 def names(fake) -> list[str]:
