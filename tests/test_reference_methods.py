@@ -73,6 +73,8 @@ def test_fusion_uses_both_sensors_and_round_trips(tmp_path: Path) -> None:
     assert isinstance(back, Fusion) and np.array_equal(back.predict(Xa, Xb), m.predict(Xa, Xb))
     with pytest.raises(ModelError, match="X_b has 5 windows"):
         Fusion(**TINY).fit(Xa, y, Xb[:5])
+    with pytest.raises(ModelError, match="X_b has 5 windows, X_a 60"):
+        m.predict(Xa, Xb[:5])
 
 
 def test_checkpoint_loads_with_weights_only_and_predicts_the_same(tmp_path: Path) -> None:

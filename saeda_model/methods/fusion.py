@@ -35,15 +35,14 @@ class Fusion(Method):
         """Train on paired windows: X_a (N, Ca, Ha, Wa), X_b (N, Cb, Hb, Wb), labels y (N,)."""
         X_a, y = check_pair(X_a, y, "a")
         X_b = check_images(X_b, "X_b")
-        if len(X_b) != len(X_a):
-            raise ModelError(f"X_b has {len(X_b)} windows, X_a {len(X_a)}: fusion needs the same windows from both sensors")
+        _check_same_windows(X_a, X_b)  # before any state changes
         targets = Targets.fit(self.task, y)
         try:
             scalers = {"a": Scaler.fit(X_a, self.config["scaling"]), "b": Scaler.fit(X_b, self.config["scaling"])}
         except ValueError as e:
             raise ModelError(str(e)) from None
         self.fitted_ = Fitted({"a": tuple(X_a.shape[1:]), "b": tuple(X_b.shape[1:])}, scalers, targets)
-        x = torch.cat([self.scale("a", X_a).flatten(1), self.scale("b", X_b).flatten(1)], dim=1)
+        x = self._flat(X_a, X_b)
         self.history = {}
         with seeded(self.seed, self.config["n_threads"]) as rng:
             self._build()
@@ -73,10 +72,8 @@ class Fusion(Method):
     def _flat(self, X_a: np.ndarray, X_b: np.ndarray) -> torch.Tensor:
         """Both sensors' scaled windows side by side in one (N, D_a + D_b) tensor, so
         the shared loops (which take row-aligned tensors) can batch them together."""
-        xa, xb = self.scale("a", X_a), self.scale("b", X_b)
-        if len(xa) != len(xb):
-            raise ModelError(f"X_a has {len(xa)} windows, X_b {len(xb)}: give the same windows from both sensors")
-        return torch.cat([xa.flatten(1), xb.flatten(1)], dim=1)
+        _check_same_windows(X_a, X_b)
+        return torch.cat([self.scale("a", X_a).flatten(1), self.scale("b", X_b).flatten(1)], dim=1)
 
     def _features_flat(self, x: torch.Tensor) -> torch.Tensor:
         sa, sb = self.fitted.shapes["a"], self.fitted.shapes["b"]
@@ -86,3 +83,8 @@ class Fusion(Method):
 
     def _forward_flat(self, x: torch.Tensor) -> torch.Tensor:
         return self.nets["head"](self._features_flat(x))
+
+
+def _check_same_windows(X_a: np.ndarray, X_b: np.ndarray) -> None:
+    if len(X_b) != len(X_a):
+        raise ModelError(f"X_b has {len(X_b)} windows, X_a {len(X_a)}: fusion needs the same windows from both sensors")
