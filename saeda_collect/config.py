@@ -112,6 +112,23 @@ def load_rig(path: str | Path) -> RigConfig:
     return rig_from_dict(data, str(path))
 
 
+def simulation_settings(rig: dict[str, Any]) -> dict[str, Any] | None:
+    """What the simulated sensors of a stored rig config (session attrs "rig") rendered.
+
+    {"seed": the seed `saeda capture --simulate --seed` took (every sensor's scene_seed),
+    "surface": the surface or grit rendered}; a value the sensors disagree on is None.
+    None where no sensor is simulated.
+    """
+    simulated = [s for s in rig.get("sensors", {}).values() if s.get("driver") == "simulated"]
+    if not simulated:
+        return None
+    settings = {}
+    for key, option in (("seed", "scene_seed"), ("surface", "surface")):
+        values = {s.get(option) for s in simulated}
+        settings[key] = values.pop() if len(values) == 1 else None
+    return settings
+
+
 def simulated_rig(seed: int = 0) -> RigConfig:
     """The embedded default rig: the design's radar and lidar, both simulated."""
     return rig_from_dict(

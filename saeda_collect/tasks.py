@@ -10,6 +10,13 @@ from dataclasses import dataclass
 
 from saeda_collect.errors import LabelError
 
+UNLABELLED = "unlabelled"  # how a missing label (None: a session captured --unlabelled) is shown; no task's class
+
+
+def label_text(label: str | None) -> str:
+    """A label as people read it: "unlabelled" for None."""
+    return UNLABELLED if label is None else label
+
 
 @dataclass(frozen=True)
 class Task:

@@ -13,6 +13,7 @@ import numpy as np
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
+from saeda_collect.windows import WindowParams
 
 LIDAR = SensorInfo("sim", "0", "0", (8, 12), "uint16", 17.0, "header")
 RADAR = SensorInfo("sim", "0", "0", (6, 10), "uint8", 8.0, "after_trigger")
@@ -31,8 +32,9 @@ def radar_frame(rng: np.random.Generator, k: int) -> np.ndarray:
     return np.clip(60 + 40 * k + rng.normal(0, 25, RADAR.shape), 0, 255).astype(np.uint8)
 
 
-def make_session(out: Path, label: str, seconds: float, seed: int, task: str = "floor") -> Path:
-    writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task=task, label=label)
+def make_session(out: Path, label: str, seconds: float, seed: int, task: str = "floor", *, unlabelled: bool = False) -> Path:
+    """Frames of class `label`; `unlabelled` stores no label (a session captured --unlabelled)."""
+    writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task=task, label=None if unlabelled else label)
     t0 = writer.attrs["clock"]["start_monotonic_ns"]
     rng, k = np.random.default_rng(seed), (LABELS if task == "floor" else GRITS).index(label)
     for i in range(int(LIDAR.fps * seconds)):
@@ -42,18 +44,22 @@ def make_session(out: Path, label: str, seconds: float, seed: int, task: str = "
     return writer.close()
 
 
-def build_dataset(root: Path, *, sessions_per_class: int = 3, seconds: float = 20.0, task: str = "floor") -> Path:
+def build_dataset(
+    root: Path, *, sessions_per_class: int = 3, seconds: float = 20.0, task: str = "floor", unlabelled_per_class: int = 0,
+    window_params: WindowParams = WindowParams(),
+) -> Path:
     """root/ds tagged 1.0.0: `sessions_per_class` sessions per label, split by session
-    (floor: LABELS; sandpaper: GRITS)."""
+    (floor: LABELS; sandpaper: GRITS), plus `unlabelled_per_class` sessions per label
+    stored without a label (their windows are train-split pairs)."""
     from saeda_collect.dataset import add_sessions, init_dataset, tag_version
 
     paths = [
-        make_session(root / "sessions", label, seconds, seed=10 * k + j, task=task)
+        make_session(root / "sessions", label, seconds, seed=10 * k + j, task=task, unlabelled=j >= sessions_per_class)
         for k, label in enumerate(LABELS if task == "floor" else GRITS)
-        for j in range(sessions_per_class)
+        for j in range(sessions_per_class + unlabelled_per_class)
     ]
     path = root / "ds"
-    init_dataset(path, task)
+    init_dataset(path, task, window_params=window_params)
     add_sessions(path, paths)
     tag_version(path, "1.0.0", "test release")
     return path

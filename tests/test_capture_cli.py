@@ -7,6 +7,7 @@ recorder, the writer, Zarr on disk) is the real code.
 
 import json
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -83,6 +84,30 @@ def test_bad_options_fail_in_one_line_without_a_session(tmp_path, fake_drivers, 
     assert result.exit_code == 2
     assert message in result.output and len(result.output.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists() and fake_drivers == []
+
+
+def _simulated_capture(out, *extra):
+    """A real simulated capture (no fakes) of half a second."""
+    result = runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "tiles", "--duration", "0.5", "--out", str(out), "--quiet", *extra])
+    assert result.exit_code == 0, result.output
+    return Session(result.output.strip())
+
+
+def _first_frames(session):
+    return {s: session.frames(s)[:3] for s in session.sensors}
+
+
+def test_each_simulated_capture_draws_its_own_seed_and_records_it(tmp_path):
+    a, b = (_simulated_capture(tmp_path / name) for name in "ab")
+    seeds = [json.loads(runner.invoke(app, ["session", "info", str(s.path), "--json"]).output)["simulation"]["seed"] for s in (a, b)]
+    assert all(isinstance(seed, int) for seed in seeds) and seeds[0] != seeds[1]
+    assert {s["scene_seed"] for s in a.attrs["rig"]["sensors"].values()} == {seeds[0]}
+    assert all(not np.array_equal(_first_frames(a)[s], _first_frames(b)[s]) for s in a.sensors)
+
+    c, d = (_simulated_capture(tmp_path / name, "--seed", "7") for name in "cd")
+    assert c.attrs["rig"] == d.attrs["rig"] and c.attrs["rig"]["sensors"]["lidar"]["scene_seed"] == 7
+    assert all(np.array_equal(_first_frames(c)[s], _first_frames(d)[s]) for s in c.sensors)
+    assert "simulated surface tiles  seed 7" in runner.invoke(app, ["session", "info", str(c.path)]).output
 
 
 def test_bad_rig_toml_names_the_file_and_field(tmp_path):

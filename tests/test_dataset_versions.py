@@ -67,7 +67,7 @@ def test_provenance_and_newer_schema_refused(tmp_path):
     entry = v.attrs["sessions"][v.sessions()[0]]
     assert entry["content_hash"].startswith("sha256:") and entry["capture_stats"]["lidar"]["frames"] == 170
     assert v.attrs["window_params"] == {"length_s": 5.0, "stride_s": 3.0, "min_coverage": 0.9}
-    assert v.attrs["saeda_version"] and v.attrs["schema_version"] == "1.0"
+    assert v.attrs["saeda_version"] and v.attrs["schema_version"] == "1.1"
 
     session = open_repository(ds).writable_session("main")
     root = zarr.open_group(session.store, mode="r+")

@@ -81,7 +81,7 @@ class Recorder:
         *,
         rig: RigConfig,
         task: str,
-        label: str,
+        label: str | None,
         duration_s: float | None,
         operator: str | None = None,
         note: str = "",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import secrets
 from collections.abc import Callable
 from pathlib import Path
 
@@ -13,11 +14,19 @@ from saeda_collect.errors import ConfigError
 from saeda_collect.tasks import get_task
 
 
-def simulated_capture_rig(task: str, label: str, *, seed: int = 0, realtime: bool = True) -> RigConfig:
-    """The embedded simulated rig, each sensor told what surface (or grit) it looks at."""
-    rig = simulated_rig(seed)
+SEED_RANGE = 2**31  # drawn seeds lie in [0, SEED_RANGE)
+
+
+def simulated_capture_rig(task: str, surface: str, *, seed: int | None = 0, realtime: bool = True) -> RigConfig:
+    """The embedded simulated rig, each sensor told what surface (or grit) it looks at.
+
+    `seed` None draws a fresh one, so that two captures of one surface are two scenes.
+    The seed used stays in the rig config the session stores (`config.simulation_settings`).
+    """
+    get_task(task).check_label(surface)
+    rig = simulated_rig(secrets.randbelow(SEED_RANGE) if seed is None else seed)
     sensors = {
-        name: dataclasses.replace(s, options={**s.options, "surface": label, "task": task, "realtime": realtime})
+        name: dataclasses.replace(s, options={**s.options, "surface": surface, "task": task, "realtime": realtime})
         for name, s in rig.sensors.items()
     }
     return dataclasses.replace(rig, sensors=sensors)
@@ -28,7 +37,7 @@ def record(
     out_dir: str | Path,
     *,
     task: str,
-    label: str,
+    label: str | None,
     duration_s: float,
     operator: str | None = None,
     note: str = "",
@@ -36,9 +45,12 @@ def record(
 ) -> CaptureResult:
     """Record `duration_s` seconds of every sensor of `rig` into one new session under `out_dir`.
 
-    SIGINT and SIGTERM finish the session early (status "complete").
+    SIGINT and SIGTERM finish the session early (status "complete"). `label` None
+    records a session without a label (its windows are labelled later, or used as pairs).
     """
-    get_task(task).check_label(label)
+    known_task = get_task(task)  # an unknown task is refused, labelled or not
+    if label is not None:
+        known_task.check_label(label)
     if duration_s <= 0:
         raise ConfigError(f"--duration {duration_s}: must be > 0 seconds")
     sensors = {name: make_sensor(config) for name, config in rig.sensors.items()}

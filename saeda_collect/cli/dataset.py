@@ -15,6 +15,7 @@ from rich.table import Table
 
 from saeda_collect.cli.common import make_app
 from saeda_collect.errors import DatasetError
+from saeda_collect.tasks import label_text
 
 app = make_app("dataset commands: init, add, tag, list, info, diff, verify, pack, export, import")
 TARGET = typer.Argument(..., help="PATH@VERSION, PATH (main's head) or a .zarr.zip pack")
@@ -110,9 +111,10 @@ def info_cmd(target: str = TARGET, as_json: bool = JSON) -> None:
     console.print(f"[bold]{target}[/]  task {info['task']}  version {release['version']}  {release['message']}")
     sessions = Table("session", "label", "windows", "content hash")
     for sid, s in info["sessions"].items():
-        sessions.add_row(sid, s["label"], str(s["windows"]), s["content_hash"][:19])
+        sessions.add_row(sid, label_text(s["label"]), str(s["windows"]), s["content_hash"][:19])
     console.print(sessions)
     console.print(_class_table("windows per class and split", info["windows_per_class"]))
+    console.print(f"{info['unlabelled_windows']} unlabelled window(s): train-split pairs only, no label")
     splits = info["splits"]
     console.print(f"split modes {splits['modes']}; {splits['dropped_windows']} window(s) dropped at block boundaries")
     stats = Table("modality", "frames", "pixels", "invalid", "mean", "std", "min", "max", "q01", "q50", "q99", title="train statistics")
@@ -133,7 +135,7 @@ def diff_cmd(a: str = TARGET, b: str = TARGET) -> None:
     console.print(f"sessions removed: {', '.join(d.removed) or '-'}")
     console.print(f"label changes: {len(d.label_changes)}")
     for c in d.label_changes:
-        console.print(f"  {c.session_id} window {c.window}: {c.old} -> {c.new} by {c.annotator} at {c.at} {c.note}")
+        console.print(f"  {c.session_id} window {c.window}: {label_text(c.old)} -> {c.new} by {c.annotator} at {c.at} {c.note}")
     console.print(_class_table(f"windows in {a}", d.windows_before.to_dict(orient="index")))
     console.print(_class_table(f"windows in {b}", d.windows_after.to_dict(orient="index")))
 

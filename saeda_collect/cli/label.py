@@ -16,6 +16,7 @@ import typer
 from saeda_collect.errors import LabelError
 from saeda_collect.labels import LabelChange, LabelRequest, LabelTarget, open_label_target, read_label_csv, set_labels
 from saeda_collect.cli.common import make_app
+from saeda_collect.tasks import label_text
 
 app = make_app("label windows of a session or dataset (by window id or time range), with history")
 
@@ -68,7 +69,7 @@ def _label(target: LabelTarget, requests: list[LabelRequest], annotator: Optiona
         typer.echo("nothing changed: the windows already have these labels")
         return
     for change in (c for per_session in changes.values() for c in per_session):
-        typer.echo(f"{change.session_id} window {change.window}: {change.old} -> {change.new}")
+        typer.echo(f"{change.session_id} window {change.window}: {label_text(change.old)} -> {change.new}")
     typer.echo(f"{sum(len(c) for c in changes.values())} window(s) relabelled")
 
 
@@ -106,13 +107,13 @@ def _change_doc(change: LabelChange) -> dict[str, Any]:
 
 def _print_session(doc: dict[str, Any], history: bool) -> None:
     changed = sum(w["changed"] for w in doc["windows"])
-    typer.echo(f"{doc['session_id']}: captured as {doc['default']}, {len(doc['windows'])} windows, {changed} relabelled")
+    typer.echo(f"{doc['session_id']}: captured as {label_text(doc['default'])}, {len(doc['windows'])} windows, {changed} relabelled")
     for w in doc["windows"]:
         marks = ("*" if w["changed"] else " ") + ("!" if w["low_quality"] else " ")
-        typer.echo(f"  {w['id']:>4} {w['start_s']:>9.3f} {w['end_s']:>9.3f} {marks} {w['label']}")
+        typer.echo(f"  {w['id']:>4} {w['start_s']:>9.3f} {w['end_s']:>9.3f} {marks} {label_text(w['label'])}")
     if history:
         typer.echo(f"  history ({len(doc['history'])} changes):")
         for c in doc["history"]:
             note = f"  ({c['note']})" if c["note"] else ""
-            typer.echo(f"    {c['at']}  {c['annotator']}  window {c['window']}: {c['old']} -> {c['new']}  [{c['source']}]{note}")
+            typer.echo(f"    {c['at']}  {c['annotator']}  window {c['window']}: {label_text(c['old'])} -> {c['new']}  [{c['source']}]{note}")
     typer.echo("  (* relabelled, ! low quality: left out of training by default)")

@@ -12,6 +12,7 @@ from typing import Optional
 import typer
 
 from saeda_collect.cli.label import ANNOTATOR, default_annotator
+from saeda_collect.tasks import label_text
 
 
 def register(app: typer.Typer) -> None:
@@ -39,4 +40,4 @@ def here_command(
     if done.change is None:
         typer.echo(f"{where}: already {label}, nothing changed")
     else:
-        typer.echo(f"{where}: {done.change.old} -> {done.change.new}")
+        typer.echo(f"{where}: {label_text(done.change.old)} -> {done.change.new}")

@@ -11,6 +11,7 @@ from rich.table import Table
 
 from saeda_collect.cli.common import EXIT_ERROR, make_app
 from saeda_collect.errors import SessionError
+from saeda_collect.tasks import label_text
 
 app = make_app("session commands: list, info, verify, repair, windows")
 
@@ -25,7 +26,8 @@ def list_cmd(directory: Path = typer.Argument(..., help="folder holding session 
     table = Table("session", "status", "task", "label", "frames", "started")
     for row in list_sessions(directory):
         frames = ", ".join(f"{s} {n}" for s, n in row.get("frames", {}).items()) or row["error"]
-        table.add_row(row["session_id"], row["status"], row.get("task", ""), row.get("label", ""), frames, row.get("started", ""))
+        label = label_text(row["label"]) if "label" in row else ""
+        table.add_row(row["session_id"], row["status"], row.get("task", ""), label, frames, row.get("started", ""))
     Console(width=200).print(table)
 
 
@@ -39,8 +41,10 @@ def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: b
         typer.echo(json.dumps(info, indent=2))
         return
     console = Console(width=200)
-    console.print(f"[bold]{info['session_id']}[/]  status {info['status']}  task {info['task']}  label {info['label']}")
+    console.print(f"[bold]{info['session_id']}[/]  status {info['status']}  task {info['task']}  label {label_text(info['label'])}")
     console.print(f"started {info['started']}  duration {info['duration_s']} s  operator {info['operator']}  rig {info['rig']}")
+    if info["simulation"] is not None:
+        console.print(f"simulated surface {info['simulation']['surface']}  seed {info['simulation']['seed']}")
     table = Table("sensor", "frames", "fps nominal", "fps measured", "max interval s", "device drops", "queue drops", "CRC errors", "gaps")
     for name, s in info["sensors"].items():
         gaps = ", ".join(f"{g['start_s']:.2f}-{g['end_s']:.2f} s" for g in s["gaps"] or []) or "-"

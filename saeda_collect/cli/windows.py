@@ -11,6 +11,7 @@ import typer
 from saeda_collect.labels import load_session_labels
 from saeda_collect.labels.model import LabelState
 from saeda_collect.session.reader import Session
+from saeda_collect.tasks import label_text
 from saeda_collect.windows import Window, WindowParams, compute_windows
 
 UNKNOWN_LABEL = "?"
@@ -49,26 +50,26 @@ def _params(stored: WindowParams, length: float | None, stride: float | None, mi
     return replace(stored, **{k: v for k, v in given.items() if v is not None})
 
 
-def window_labels(state: LabelState, params: WindowParams, windows: list[Window]) -> list[str]:
-    """Current label per window. Window ids only match the labels' own windowing (length and
-    stride); under another one a window's label is known only while nothing was overridden."""
+def window_labels(state: LabelState, params: WindowParams, windows: list[Window]) -> list[str | None]:
+    """Current label per window (None: no label). Window ids only match the labels' own windowing
+    (length and stride); under another one a window's label is known only while nothing was overridden."""
     same = (params.length_s, params.stride_s) == (state.window_params.length_s, state.window_params.stride_s)
     if same or not state.overrides:
         return [state.label(w.id) if same else state.default for w in windows]
     return [UNKNOWN_LABEL] * len(windows)
 
 
-def _document(session: Session, params: WindowParams, windows: list[Window], labels: list[str]) -> dict[str, Any]:
+def _document(session: Session, params: WindowParams, windows: list[Window], labels: list[str | None]) -> dict[str, Any]:
     rows = [{**w.to_dict(), "label": label} for w, label in zip(windows, labels)]
     return {"session_id": session.session_id, "window_params": params.to_dict(), "windows": rows}
 
 
-def _print_table(session: Session, params: WindowParams, windows: list[Window], labels: list[str]) -> None:
+def _print_table(session: Session, params: WindowParams, windows: list[Window], labels: list[str | None]) -> None:
     sensors = session.sensors
     typer.echo(f"{session.session_id}: {len(windows)} windows of {params.length_s} s every {params.stride_s} s")
     header = ["id", "start_s", "end_s", *[f"{s}_cov" for s in sensors], "label", "quality"]
     typer.echo("  ".join(f"{h:>9}" for h in header[:-1]) + "  quality")
     for w, label in zip(windows, labels):
         quality = "low: " + "; ".join(w.reasons) if w.low_quality else "ok"
-        cells = [w.id, f"{w.start_s:.3f}", f"{w.end_s:.3f}", *[f"{w.spans[s].coverage:.2f}" for s in sensors], label]
+        cells = [w.id, f"{w.start_s:.3f}", f"{w.end_s:.3f}", *[f"{w.spans[s].coverage:.2f}" for s in sensors], label_text(label)]
         typer.echo("  ".join(f"{c:>9}" for c in cells) + f"  {quality}")

@@ -36,8 +36,15 @@ def diff_versions(a: DatasetVersion, b: DatasetVersion) -> VersionDiff:
     return VersionDiff(sorted(new - old), sorted(old - new), changes, windows_per_class(a), windows_per_class(b))
 
 
+def unlabelled_windows(version: DatasetVersion) -> int:
+    """Windows with no label (train-split pairs only), counted as `windows_per_class` counts the labelled."""
+    table = version.window_table(include_unlabelled=True)
+    return int((~table["labelled"].astype(bool)).sum())
+
+
 def describe(version: DatasetVersion) -> dict[str, Any]:
-    """What `saeda dataset info` shows: sessions, windows per class and split, splits, stats."""
+    """What `saeda dataset info` shows: sessions (label None: captured unlabelled), windows per
+    class and split, the unlabelled (pairs-only) windows, splits, stats."""
     sessions = {sid: {"label": e["label"], "windows": e["n_windows"], "content_hash": e["content_hash"]}
                 for sid, e in sorted(version.attrs["sessions"].items())}
     return {
@@ -46,6 +53,7 @@ def describe(version: DatasetVersion) -> dict[str, Any]:
         "release": version.attrs["release"],
         "sessions": sessions,
         "windows_per_class": windows_per_class(version).to_dict(orient="index"),
+        "unlabelled_windows": unlabelled_windows(version),
         "splits": version.attrs["splits"],
         "window_params": version.attrs["window_params"],
         "stats": version.stats,

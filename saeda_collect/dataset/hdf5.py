@@ -4,8 +4,8 @@
       sessions/<session_id>/           attribute "saeda_dataset_session": the session group's as JSON
         <sensor>/frames, stamps_ns, counter    the arrays, chunked as in the dataset, gzip
         windows/id, start_s, end_s, low_quality, label, split, <sensor>_start, <sensor>_stop
-                                       the window table as plain columns (for MATLAB); the JSON is
-                                       what `import` reads back
+                                       the window table as plain columns (for MATLAB; label "" where a
+                                       window has none); the JSON is what `import` reads back
 
 Import writes a new dataset repository in one commit, checks every chunk against
 the hashes written with the version, and tags it with the version it was
@@ -42,7 +42,7 @@ def _write_windows(group: h5py.Group, version: DatasetVersion, session_id: str) 
     windows["start_s"] = np.array([r["start_s"] for r in records], dtype=np.float64)
     windows["end_s"] = np.array([r["end_s"] for r in records], dtype=np.float64)
     windows["low_quality"] = np.array([r["low_quality"] for r in records], dtype=bool)
-    windows["label"] = np.array([state.label(r["id"]).encode() for r in records], dtype="S")
+    windows["label"] = np.array([(state.label(r["id"]) or "").encode() for r in records], dtype="S")
     windows["split"] = np.array([s.encode() for s in doc["splits"]], dtype="S")
     for sensor in sorted(records[0]["spans"]) if records else []:
         windows[f"{sensor}_start"] = np.array([r["spans"][sensor]["start"] for r in records], dtype=np.int64)

@@ -1,7 +1,8 @@
 """Read one dataset version: the API trainers and the review use.
 
     v = open_version("floor-ds@1.0.0")     # or "floor-ds" (main's head) or "floor-1.0.0.zarr.zip"
-    table = v.window_table()                # one row per window, with label, target and split
+    table = v.window_table()                # one row per labelled window, with label, target and split
+    pairs = v.window_table(include_unlabelled=True)   # also the windows with no label (label None)
     frames = v.window_frames(sid, window)   # {"lidar": (n, 60, 160) uint16, "radar": (m, 61, 96) uint8}
 
 Array handles are cached, and a window reads only its slice of frames.
@@ -89,29 +90,37 @@ class DatasetVersion:
         record = self.session_doc(session_id)["windows"][window]
         return {s: self.array(session_id, s)[span["start"] : span["stop"]] for s, span in record["spans"].items()}
 
-    def window_table(self, include_low_quality: bool = False) -> pd.DataFrame:
-        """One row per window in a split (dropped windows are left out), sessions in id order."""
+    def window_table(self, include_low_quality: bool = False, include_unlabelled: bool = False) -> pd.DataFrame:
+        """One row per window in a split (dropped windows are left out), sessions in id order.
+
+        Windows with no label (of a session captured --unlabelled, not labelled since) are
+        train-split pairs: left out unless `include_unlabelled`, then with label None and
+        target NaN. Column `labelled` tells them apart.
+        """
         rows = []
         for sid in self.sessions():
             doc = self.session_doc(sid)
             state = self.labels(sid)
             for record, split in zip(doc["windows"], doc["splits"]):
+                label = state.label(record["id"])
                 if split == layout.DROPPED or (record["low_quality"] and not include_low_quality):
                     continue
-                rows.append(self._row(sid, record, split, state.label(record["id"])))
+                if label is None and not include_unlabelled:
+                    continue
+                rows.append(self._row(sid, record, split, label))
         return pd.DataFrame(rows, columns=self._columns())
 
-    def _row(self, sid: str, record: dict[str, Any], split: str, label: str) -> dict[str, Any]:
-        target = self.task.target(label) if self.task.kind == "regression" else math.nan
+    def _row(self, sid: str, record: dict[str, Any], split: str, label: str | None) -> dict[str, Any]:
+        target = self.task.target(label) if self.task.kind == "regression" and label is not None else math.nan
         row = {"session_id": sid, "window": record["id"], "start_s": record["start_s"], "end_s": record["end_s"],
-               "label": label, "target": target, "split": split, "low_quality": record["low_quality"]}
+               "label": label, "target": target, "labelled": label is not None, "split": split, "low_quality": record["low_quality"]}
         for sensor, span in sorted(record["spans"].items()):
             row.update({f"{sensor}_start": span["start"], f"{sensor}_stop": span["stop"], f"{sensor}_coverage": span["coverage"]})
         return row
 
     def _columns(self) -> list[str]:
         sensors = sorted({s for entry in self.attrs["sessions"].values() for s in entry["sensors"]})
-        base = ["session_id", "window", "start_s", "end_s", "label", "target", "split", "low_quality"]
+        base = ["session_id", "window", "start_s", "end_s", "label", "target", "labelled", "split", "low_quality"]
         return base + [f"{s}_{c}" for s in sensors for c in ("start", "stop", "coverage")]
 
     def session(self, session_id: str) -> DatasetSession:

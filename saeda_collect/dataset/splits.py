@@ -9,6 +9,11 @@ blocks of two different splits is dropped (windows straddling a boundary
 between two blocks of the same split share no frame with another split and are
 kept). Windows wholly inside different blocks cover disjoint time, hence
 disjoint frames.
+
+A session captured without a label (label None) takes no part in the
+stratification: all its windows are train-split pairs, and stay train windows
+when an annotator labels some of them later (so no label ever moves a session
+between splits).
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ MODE_BLOCK = "block"
 @dataclass(frozen=True)
 class SplitInput:
     session_id: str
-    label: str  # the class the session is stratified by (its capture label)
+    label: str | None  # the class the session is stratified by (its capture label); None: unlabelled, all train
     windows: list[Window]
 
 
@@ -73,9 +78,12 @@ def _block_splits(item: SplitInput, params: SplitParams) -> list[str]:
 def assign_splits(items: list[SplitInput], params: SplitParams) -> tuple[dict[str, list[str]], dict[str, Any]]:
     """Split name per window of every session, and a summary (modes per class, counts, dropped)."""
     by_class: dict[str, list[SplitInput]] = {}
-    for item in sorted(items, key=lambda i: i.session_id):
-        by_class.setdefault(item.label, []).append(item)
     splits: dict[str, list[str]] = {}
+    for item in sorted(items, key=lambda i: i.session_id):
+        if item.label is None:
+            splits[item.session_id] = ["train"] * len(item.windows)
+        else:
+            by_class.setdefault(item.label, []).append(item)
     modes: dict[str, str] = {}
     for label, group in sorted(by_class.items()):
         if len(group) >= params.min_sessions:

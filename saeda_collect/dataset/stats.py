@@ -2,7 +2,9 @@
 
 Frames are integers (lidar uint16 mm, radar uint8 power), so a histogram of
 every valid pixel gives exact mean, std, min, max and quantiles in one pass.
-Lidar codes >= 65300 mark invalid pixels and are left out.
+Values at or above a sensor's `invalid_min` (session/semantics.py; the HPS-3D's
+codes >= 65300) mark invalid pixels and are left out. Every train window counts,
+labelled or not: the statistics describe the frames a model is trained on.
 """
 
 from __future__ import annotations
@@ -15,14 +17,15 @@ import zarr
 
 from saeda_collect.dataset import layout
 from saeda_collect.session import layout as session_layout
+from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.windows import Window
 
 QUANTILES = {"q01": 0.01, "q50": 0.50, "q99": 0.99}
 
 
 def modality(session_attrs: dict[str, Any], sensor: str) -> str:
-    """The rig's modality of a sensor (defaults to the sensor name)."""
-    return session_attrs.get("rig", {}).get("sensors", {}).get(sensor, {}).get("modality", sensor)
+    """The modality of a sensor (kept for callers that predate `sensor_semantics`)."""
+    return sensor_semantics(session_attrs, sensor).modality
 
 
 def frame_ranges(windows: list[Window], splits: list[str], sensor: str, split: str = "train") -> list[tuple[int, int]]:
@@ -85,13 +88,12 @@ def train_stats(
     hists: dict[str, _Histogram] = {}
     for _, (group, attrs, windows, splits) in sorted(sessions.items()):
         for sensor in sorted(attrs["sensors"]):
-            kind = modality(attrs, sensor)
-            invalid_min = layout.LIDAR_INVALID_MIN if kind == "lidar" else None
+            semantics = sensor_semantics(attrs, sensor)
             frames = group[layout.array_key(sensor, session_layout.FRAMES)]
             for lo, hi in frame_ranges(windows, splits, sensor):
                 for start in range(lo, hi, 512):
                     block = frames[start : min(start + 512, hi)]
-                    hists.setdefault(kind, _Histogram()).add(block, invalid_min)
+                    hists.setdefault(semantics.modality, _Histogram()).add(block, semantics.invalid_min)
                     if on_frames is not None:
                         on_frames(len(block))
     return {kind: h.summary() for kind, h in sorted(hists.items())}

@@ -33,8 +33,21 @@ class Frame:
     counter: int
 
 
+# What the frame values mean; stored with the session so that readers need not guess from driver names.
+SEMANTICS_FIELDS = ("modality", "units", "invalid_min")
+
+
 @dataclass(frozen=True)
 class SensorInfo:
+    """What a driver reports about its sensor, stored in the session's `sensors` attributes.
+
+    modality ("lidar" | "radar" | ...), units of the frame values ("mm", "power")
+    and invalid_min (values >= it are invalid codes, e.g. the HPS-3D's >= 65300;
+    None: every value is valid) say how to read the frames. A driver that leaves
+    modality None declares none of the three, and readers derive them from the
+    rig config, as for sessions recorded before (session/semantics.py).
+    """
+
     model: str
     serial: str
     firmware: str
@@ -42,10 +55,16 @@ class SensorInfo:
     dtype: str
     fps: float
     stamp_point: str  # which instant the host stamp marks, e.g. "header" or "after_trigger"
+    modality: str | None = None
+    units: str | None = None
+    invalid_min: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["shape"] = list(self.shape)
+        if self.modality is None:
+            for key in SEMANTICS_FIELDS:
+                del d[key]
         return d
 
 

@@ -21,18 +21,20 @@ from collections.abc import Iterator
 
 from saeda_collect.config import DEFAULT_ARENA, SensorConfig
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
+from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError
 from saeda_collect.simulation.render import make_renderer
 from saeda_collect.tasks import get_task
 
-DTYPES = {"lidar": "uint16", "radar": "uint8"}
+# modality -> (dtype, units, invalid_min): the simulator renders HPS-3D-like lidar and Walabot-like radar frames.
+FRAME_SEMANTICS = {"lidar": ("uint16", "mm", INVALID_MIN), "radar": ("uint8", "power", None)}
 
 
 class SimulatedSensor(Sensor):
     def __init__(self, config: SensorConfig) -> None:
         super().__init__(config)
         self.modality = config.modality
-        if self.modality not in DTYPES:
+        if self.modality not in FRAME_SEMANTICS:
             raise ConfigError(f"sensors.{config.name}.modality: {self.modality!r}; the simulator renders 'lidar' or 'radar'")
         self.task = str(config.get("task", "floor"))
         self.surface = str(config.get("surface", get_task(self.task).labels[0]))
@@ -125,14 +127,18 @@ class SimulatedSensor(Sensor):
         self._opened = False
 
     def info(self) -> SensorInfo:
+        dtype, units, invalid_min = FRAME_SEMANTICS[self.modality]
         return SensorInfo(
             model=f"simulated-{self.modality}",
             serial=f"SIM-{self.modality[0].upper()}{self.seed:08d}",
             firmware="sim-1",
             shape=self.shape,
-            dtype=DTYPES[self.modality],
+            dtype=dtype,
             fps=float(self.config.fps),
             stamp_point="arrival",
+            modality=self.modality,
+            units=units,
+            invalid_min=invalid_min,
         )
 
     def stats(self) -> StreamStats:

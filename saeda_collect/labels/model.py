@@ -1,6 +1,7 @@
 """The labels of a session's windows, and how a change to them is planned.
 
-A session is captured under one label (its `default`); an annotator later
+A session is captured under one label (its `default`), or under none (default
+None: captured --unlabelled, its windows have no label); an annotator later
 changes the label of single windows (`overrides`). Every change is kept in
 `history` with who, when, the old and the new value. Window ids only mean
 something under one windowing, so the state keeps its `window_params`.
@@ -36,7 +37,7 @@ class LabelChange:
 
     session_id: str
     window: int
-    old: str
+    old: str | None  # None: the window had no label
     new: str
     annotator: str
     at: str  # ISO-8601 UTC
@@ -48,12 +49,13 @@ class LabelChange:
 class LabelState:
     """The labels of ONE session."""
 
-    default: str  # the label given at capture
+    default: str | None  # the label given at capture; None: captured --unlabelled
     overrides: dict[int, str] = field(default_factory=dict)  # window id -> label, where changed
     history: list[LabelChange] = field(default_factory=list)
     window_params: WindowParams = field(default_factory=WindowParams)
 
-    def label(self, window: int) -> str:
+    def label(self, window: int) -> str | None:
+        """The window's current label; None where it has none."""
         return self.overrides.get(window, self.default)
 
     def to_dict(self) -> dict[str, Any]:

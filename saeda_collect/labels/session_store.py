@@ -30,7 +30,7 @@ def _labels_path(session_path: Path) -> Path:
 
 
 def load_session_labels(session: Session) -> LabelState:
-    """The stored state, or the capture label on every window when nothing is stored yet."""
+    """The stored state, or the capture label (None: unlabelled) on every window when nothing is stored yet."""
     if not (_labels_path(session.path) / "zarr.json").is_file():
         return LabelState(default=session.label)
     store = zarr.storage.LocalStore(session.path, read_only=True)

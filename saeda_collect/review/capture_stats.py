@@ -17,6 +17,7 @@ import rerun as rr
 from saeda_collect.review import paths
 from saeda_collect.review.pairing import Pairing
 from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
+from saeda_collect.tasks import label_text
 
 RATE_BIN_S = 1.0
 _WARN_KINDS = {"unplug", "gap", "disk_full", "error", "timeout"}
@@ -82,7 +83,7 @@ def _log_events(rec: rr.RecordingStream, events: list[dict[str, Any]]) -> None:
 def summary_text(item: ReviewItem, pairing: Pairing | None) -> str:
     """Markdown: which session, from where, and its capture totals per sensor."""
     s = item.session
-    lines = [f"## {s.session_id}", f"task **{s.task}**, captured as **{s.label}**, from {item.origin}", ""]
+    lines = [f"## {s.session_id}", f"task **{s.task}**, captured as **{label_text(s.label)}**, from {item.origin}", ""]
     lines += ["| sensor | frames | fps | device drops | queue drops | CRC errors | gaps |", "|---|---|---|---|---|---|---|"]
     for sensor in s.sensors:
         st = s.stats.get(sensor, {})

@@ -14,6 +14,7 @@ import rerun as rr
 
 from saeda_collect.review import paths
 from saeda_collect.review.source import WindowView
+from saeda_collect.tasks import label_text
 
 # Qualitative palette (matplotlib tab10), one colour per label in sorted order.
 _PALETTE = [0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x7F7F7F, 0xBCBD22, 0x17BECF]
@@ -100,7 +101,7 @@ def window_table(windows: list[WindowView]) -> str:
     """Markdown: one row per window with its bounds, label, quality and every change of its label."""
     lines = ["| window | start s | end s | label | quality | history |", "|---|---|---|---|---|---|"]
     for w in windows:
-        history = "; ".join(f"{c.old} -> {c.new} by {c.annotator} at {c.at}" + (f" ({c.note})" if c.note else "") for c in w.history)
+        history = "; ".join(f"{label_text(c.old)} -> {c.new} by {c.annotator} at {c.at}" + (f" ({c.note})" if c.note else "") for c in w.history)
         quality = f"{LOW}: {'; '.join(w.reasons)}" if w.low_quality else "ok"
         lines.append(f"| {w.id} | {w.start_s:.3f} | {w.end_s:.3f} | {w.label} | {quality} | {history or '-'} |")
     return "\n".join(lines)

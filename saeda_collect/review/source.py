@@ -16,6 +16,7 @@ import numpy as np
 from saeda_collect.errors import LabelError, SessionError
 from saeda_collect.labels import LabelChange, LabelState, load_session_labels
 from saeda_collect.session.reader import Session
+from saeda_collect.tasks import label_text
 from saeda_collect.windows import Window, compute_windows
 
 PACK_SUFFIX = ".zarr.zip"
@@ -29,7 +30,7 @@ class SessionLike(Protocol):
     @property
     def task(self) -> str: ...
     @property
-    def label(self) -> str: ...
+    def label(self) -> str | None: ...
     @property
     def sensors(self) -> list[str]: ...
     @property
@@ -48,7 +49,7 @@ class SessionLike(Protocol):
 
 @dataclass(frozen=True)
 class WindowView:
-    """One window as the annotator sees it: bounds, current label, quality, label history."""
+    """One window as the annotator sees it: bounds, current label ("unlabelled" where none), quality, label history."""
 
     id: int
     start_s: float
@@ -80,7 +81,7 @@ def window_views(windows: list[Window], state: LabelState) -> list[WindowView]:
     for change in state.history:
         history.setdefault(change.window, []).append(change)
     return [
-        WindowView(w.id, w.start_s, w.end_s, state.label(w.id), w.low_quality, w.reasons, tuple(history.get(w.id, ())))
+        WindowView(w.id, w.start_s, w.end_s, label_text(state.label(w.id)), w.low_quality, w.reasons, tuple(history.get(w.id, ())))
         for w in windows
     ]
 
@@ -102,7 +103,7 @@ def _from_session_folder(path: Path, session_id: str | None, label: str | None) 
         raise SessionError(f"{path}: holds session {session.session_id}, not {session_id!r}; drop --session or pick another folder")
     state = load_session_labels(session)
     if label is not None and label != session.label:
-        raise SessionError(f"{path}: session {session.session_id} was captured as {session.label!r}, not {label!r}; drop --label")
+        raise SessionError(f"{path}: session {session.session_id} was captured as {label_text(session.label)!r}, not {label!r}; drop --label")
     windows = compute_windows(session, state.window_params)
     return ReviewItem(session, window_views(windows, state), origin=f"session folder {path}")
 
@@ -114,7 +115,7 @@ def _from_dataset(target: str, session_id: str | None, label: str | None) -> Rev
     version = open_version(target)
     ids = list(version.sessions())
     chosen = _pick_session(target, ids, version, session_id, label)
-    others = [f"{sid} ({version.session(sid).label})" for sid in ids if sid != chosen]
+    others = [f"{sid} ({label_text(version.session(sid).label)})" for sid in ids if sid != chosen]
     windows = version.windows(chosen)
     state = version.labels(chosen)
     return ReviewItem(version.session(chosen), window_views(windows, state), origin=f"dataset {target}", others=others)
@@ -131,7 +132,7 @@ def _pick_session(target: str, ids: list[str], version: Any, session_id: str | N
         return session_id
     if label is not None:
         # A session matches when any of its windows carries the class (overrides included).
-        present = {sid: {version.labels(sid).default, *version.labels(sid).overrides.values()} for sid in ids}
+        present = {sid: {version.labels(sid).default, *version.labels(sid).overrides.values()} - {None} for sid in ids}
         matching = [sid for sid in ids if label in present[sid]]
         if not matching:
             labels = sorted(set().union(*present.values()))

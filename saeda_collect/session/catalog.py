@@ -7,14 +7,17 @@ from typing import Any
 
 import numpy as np
 
+from saeda_collect.config import simulation_settings
 from saeda_collect.errors import SaedaError
 from saeda_collect.session.reader import Session
+from saeda_collect.session.semantics import sensor_semantics
 
 
 def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
     t = session.seconds(sensor)
     span = float(t[-1] - t[0]) if t.size > 1 else 0.0
     stats = session.stats.get(sensor, {})
+    semantics = sensor_semantics(session.attrs, sensor)
     return {
         "frames": session.n_frames(sensor),
         "fps_nominal": session.fps(sensor),
@@ -26,12 +29,19 @@ def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
         "dtype": session.info(sensor)["dtype"],
         "model": session.info(sensor)["model"],
         "serial": session.info(sensor)["serial"],
+        "modality": semantics.modality,
+        "units": semantics.units,
+        "invalid_min": semantics.invalid_min,
         **{k: stats.get(k) for k in ("device_drops", "queue_drops", "crc_errors", "gaps")},
     }
 
 
 def describe(path: str | Path) -> dict[str, Any]:
-    """Everything `saeda session info` shows, as plain JSON-able data."""
+    """Everything `saeda session info` shows, as plain JSON-able data.
+
+    `label` is None for a session captured --unlabelled; `simulation` holds the
+    simulator's seed and surface (None for a real rig).
+    """
     session = Session(path)
     a = session.attrs
     clock = a["clock"]
@@ -45,6 +55,7 @@ def describe(path: str | Path) -> dict[str, Any]:
         "operator": a["operator"],
         "note": a["note"],
         "rig": a["rig"]["name"],
+        "simulation": simulation_settings(a["rig"]),
         "started": clock["start_iso"],
         "duration_s": round((stop - clock["start_monotonic_ns"]) / 1e9, 3) if stop else None,
         "planned_duration_s": a.get("planned_duration_s"),

@@ -48,7 +48,8 @@ class Session:
         return self.attrs["task"]
 
     @property
-    def label(self) -> str:
+    def label(self) -> str | None:
+        """The label given at capture; None for a session captured --unlabelled."""
         return self.attrs["label"]
 
     @property

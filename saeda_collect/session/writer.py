@@ -42,6 +42,7 @@ from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.errors import DiskError
 from saeda_collect.session import layout
 from saeda_collect.session.chunks import COLUMN_COMPRESSORS, ChunkEncoder, frame_compressors, run_all, store_all
+from saeda_collect.tasks import label_text
 from saeda_collect.validation import schema_version, validate
 
 
@@ -67,12 +68,15 @@ MAX_BATCH_CHUNKS = 16
 BATCH_SPAN_NS = 500_000_000
 
 
-def new_session_id(task: str, label: str, now: datetime) -> str:
-    return f"{task}-{label}-{now.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:6]}"
+def new_session_id(task: str, label: str | None, now: datetime) -> str:
+    return f"{task}-{label_text(label)}-{now.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:6]}"
 
 
 class SessionWriter:
-    """Create a session folder under `out_dir`, then `add()` frames, then `close()`."""
+    """Create a session folder under `out_dir`, then `add()` frames, then `close()`.
+
+    `label` None records a session without a label (its windows wait for an annotator).
+    """
 
     def __init__(
         self,
@@ -81,7 +85,7 @@ class SessionWriter:
         rig: RigConfig,
         sensors: dict[str, SensorInfo],
         task: str,
-        label: str,
+        label: str | None,
         operator: str | None = None,
         note: str = "",
         planned_duration_s: float | None = None,

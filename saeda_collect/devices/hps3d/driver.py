@@ -115,6 +115,9 @@ class HPS3DSensor(Sensor):
             dtype="uint16",
             fps=self.config.fps,
             stamp_point="header",
+            modality="lidar",
+            units="mm",
+            invalid_min=p.INVALID_MIN,
         )
 
     def stats(self) -> StreamStats:

@@ -219,6 +219,9 @@ class WalabotSensor(Sensor):
             dtype="uint8",
             fps=self.options.fps,
             stamp_point="after_trigger",
+            modality="radar",
+            units="power",
+            invalid_min=None,
         )
 
     def stats(self) -> StreamStats:
