@@ -108,13 +108,15 @@ def compute_windows(session: Session, params: WindowParams = WindowParams()) -> 
         end = start + params.length_s
         spans, reasons = {}, []
         for sensor, t in seconds.items():
-            spans[sensor] = _span(t, start, end, params.length_s * fps[sensor])
+            spans[sensor] = frame_span(t, start, end, params.length_s * fps[sensor])
             reasons += _problems(sensor, spans[sensor], gaps[sensor], start, end, params.min_coverage)
         windows.append(Window(i, round(float(start), 6), round(float(end), 6), spans, bool(reasons), tuple(reasons)))
     return windows
 
 
-def _span(t: np.ndarray, start: float, end: float, expected: float) -> SensorSpan:
+def frame_span(t: np.ndarray, start: float, end: float, expected: float) -> SensorSpan:
+    """The frames (stamps `t` in seconds, sorted) that arrived in [start, end), and their
+    coverage against `expected` frames (used by curation and by the live robot alike)."""
     lo, hi = np.searchsorted(t, [start, end], side="left")
     return SensorSpan(int(lo), int(hi), round(float((hi - lo) / expected), 4))
 

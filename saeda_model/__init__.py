@@ -7,10 +7,11 @@
 """
 
 from saeda_model.methods.base import Method, ModelError
+from saeda_model.methods.distill import Distill
 from saeda_model.methods.fusion import Fusion
 from saeda_model.methods.saeda import SAEDA
 from saeda_model.methods.source_only import SourceOnly
 from saeda_model.methods.target_only import TargetOnly
 from saeda_model.training import TrainConfig
 
-__all__ = ["SAEDA", "Fusion", "Method", "ModelError", "SourceOnly", "TargetOnly", "TrainConfig"]
+__all__ = ["SAEDA", "Distill", "Fusion", "Method", "ModelError", "SourceOnly", "TargetOnly", "TrainConfig"]

@@ -14,6 +14,9 @@ Papers:
   "Virtual adversarial training", TPAMI 2018).
 - APE: T. Kim, C. Kim, "Attract, perturb, and explore: learning a feature alignment
   network for semi-supervised domain adaptation", ECCV 2020.
+- Distillation: G. Hinton, O. Vinyals, J. Dean, "Distilling the knowledge in a neural
+  network", 2015; across modalities S. Gupta, J. Hoffman, J. Malik, "Cross modal
+  distillation for supervision transfer", CVPR 2016.
 """
 
 from __future__ import annotations
@@ -186,3 +189,23 @@ def ape_perturbation(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor
     clean = fn(x).detach()
     r = adversarial_direction(fn, x, conditional_entropy, xi)
     return prediction_divergence(clean, fn(x.detach() + eps * r))
+
+
+# ---- cross-modal distillation ------------------------------------------------------
+
+
+def distillation_kl(student_logits: torch.Tensor, teacher_logits: torch.Tensor, temperature: float) -> torch.Tensor:
+    """Hinton et al.: T^2 * KL(softmax(teacher / T) || softmax(student / T)), mean over rows.
+
+    The T^2 keeps the gradient's size independent of T (their section 2)."""
+    t = float(temperature)
+    student, teacher = F.log_softmax(student_logits / t, dim=1), F.log_softmax(teacher_logits / t, dim=1)
+    return F.kl_div(student, teacher, log_target=True, reduction="batchmean") * t * t
+
+
+def distillation_loss(student_outputs: torch.Tensor, teacher_outputs: torch.Tensor, *, task: str, temperature: float) -> torch.Tensor:
+    """The student's term on paired windows: softened KL (classification), or the squared
+    error to the teacher's (standardised) predictions (regression)."""
+    if task == "classification":
+        return distillation_kl(student_outputs, teacher_outputs, temperature)
+    return F.mse_loss(student_outputs, teacher_outputs)

@@ -16,9 +16,10 @@ from sklearn import metrics as skm
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError
 from saeda_collect.session.reader import Session
-from saeda_collect.windows import WindowParams, compute_windows
-from saeda_model.data import Norm, ViewSpec, WindowDataset, decode_window
+from saeda_collect.windows import compute_windows
+from saeda_model.data import WindowDataset
 from saeda_model.run import CHECKPOINT, RunSpec, read_config
+from saeda_model.transform import WindowTransform
 
 
 def score(kind: str, y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, Any]:
@@ -52,48 +53,54 @@ def write_predictions(path: Path, table: pd.DataFrame, y_true: np.ndarray, y_pre
     out.to_csv(path, index=False)
 
 
-def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any]]:
-    """The fitted method of a run folder and its config.json."""
+def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any], WindowTransform]:
+    """The fitted method of a run folder, its config.json, and the transform its inputs need."""
     config = read_config(run_dir)
     from saeda_model.run import method_class
 
-    cls = method_class(config["spec"]["method"])
-    return cls.from_checkpoint(Path(run_dir) / CHECKPOINT), config
+    model = method_class(config["spec"]["method"]).from_checkpoint(Path(run_dir) / CHECKPOINT)
+    if not model.inputs:
+        raise ConfigError(f"{run_dir}: its model.pt holds no window transform (made by an older saeda); train it again")
+    return model, config, WindowTransform.from_dict(model.inputs)
 
 
 def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, Any]:
-    """Scores of a run on the test split of its dataset version (or of `dataset`)."""
-    model, config = load_model(run_dir)
+    """Scores of a run on the test split of its dataset version (or of `dataset`, whose
+    windows, sensors and frame shapes must be the run's)."""
+    model, config, transform = load_model(run_dir)
     spec = RunSpec.from_dict(config["spec"])
     version = open_version(dataset or spec.dataset)
-    test = WindowDataset(version, [spec.target], split="test", spec=spec.view)
+    if version.task.name != config["dataset"]["task"]:
+        raise ConfigError(f"{version.source} is a {version.task.name} dataset; the run {run_dir} predicts {config['dataset']['task']}")
+    robot = transform.restricted([spec.target])
+    robot.check_applies_to(WindowTransform.for_version(version, [spec.target], robot.view))
+    test = WindowDataset(version, robot, split="test")
     if len(test) == 0:
         raise ConfigError(f"{version.source}: the test split has no windows to evaluate on")
-    test.norms = run_norms(config, [spec.target])  # the run's normalisation, not the new version's
-    return score(version.task.kind, test.labels(), model.predict(test.arrays(spec.target)))
+    metrics = score(version.task.kind, test.labels(), model.predict(test.arrays(spec.target)))
+    return metrics | {"dataset": str(version.source), "direction": f"{spec.source} -> {spec.target}", "method": spec.method}
 
 
-def run_norms(config: dict[str, Any], sensors: list[str]) -> dict[str, Norm]:
-    return {s: Norm(**config["norms"][s]) for s in sensors}
-
-
-def session_images(session: Session, sensor: str, norm: Norm, view: ViewSpec, params: WindowParams) -> tuple[pd.DataFrame, np.ndarray]:
-    """Every window of a session folder (low quality flagged, not dropped) and its images."""
+def session_images(session: Session, sensor: str, transform: WindowTransform) -> tuple[pd.DataFrame, np.ndarray]:
+    """Every window of a session folder (low quality flagged, not dropped) and its images,
+    windowed by the same code as curation with the run's window parameters."""
     if sensor not in session.sensors:
         raise ConfigError(f"{session.path}: no sensor {sensor!r} (has {', '.join(session.sensors)})")
-    windows = compute_windows(session, params)
+    windows = compute_windows(session, transform.window)
     if not windows:
-        raise ConfigError(f"{session.path}: shorter than one {params.length_s:g} s window; record a longer session")
-    images = [decode_window(session, sensor, w.spans[sensor].start, w.spans[sensor].stop, w.start_s, norm, view) for w in windows]
+        raise ConfigError(f"{session.path}: shorter than one {transform.window.length_s:g} s window; record a longer session")
+    images = [transform.window_image(session, sensor, w.spans[sensor].start, w.spans[sensor].stop, w.start_s) for w in windows]
     rows = [{"window": w.id, "start_s": w.start_s, "end_s": w.end_s, "low_quality": w.low_quality} for w in windows]
     return pd.DataFrame(rows), np.stack(images)
 
 
 def predict_session(run_dir: str | Path, session_path: str | Path) -> pd.DataFrame:
     """One prediction per window of a session folder, from the run's target sensor alone."""
-    model, config = load_model(run_dir)
+    model, config, transform = load_model(run_dir)
     spec = RunSpec.from_dict(config["spec"])
-    params = WindowParams.from_dict(config["dataset"]["window_params"]) if config["dataset"].get("window_params") else WindowParams()
-    table, images = session_images(Session(session_path), spec.target, run_norms(config, [spec.target])[spec.target], spec.view, params)
+    session = Session(session_path)
+    if session.task != config["dataset"]["task"]:
+        raise ConfigError(f"{session.path} is a {session.task} session; the run {run_dir} predicts {config['dataset']['task']}")
+    table, images = session_images(session, spec.target, transform.restricted([spec.target]))
     table["prediction"] = model.predict(images)
     return table

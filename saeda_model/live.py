@@ -4,9 +4,9 @@
         print(p.start_s, p.prediction)
 
 Frames of the run's target sensor are kept in a rolling buffer; each time a window
-(the run's dataset windowing: 5 s, 3 s stride by default) is complete it is decoded
-exactly as in training (nominal-rate grid, masking, the run's normalisation, view)
-and predicted. Optionally frames and predictions go to a Rerun .rrd file.
+(cut by the curation's windowing code with the run's window parameters) is complete,
+the run's `WindowTransform` (saved in model.pt) makes its image, exactly as in
+training, and the model predicts it. Optionally frames and predictions go to a Rerun .rrd file.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ import numpy as np
 from saeda_collect.config import SensorConfig, load_rig
 from saeda_collect.devices.registry import make_sensor
 from saeda_collect.errors import ConfigError
-from saeda_collect.windows import WindowParams
-from saeda_model.data import Norm, ViewSpec, frames_to_image, grid_indices
-from saeda_model.evaluate import load_model, run_norms
+from saeda_collect.windows import WindowParams, frame_span, window_starts
+from saeda_model.evaluate import load_model
 from saeda_model.run import RunSpec
+from saeda_model.transform import WindowTransform
 
 
 @dataclass(frozen=True)
@@ -38,30 +38,36 @@ class LivePrediction:
 
 
 class WindowBuffer:
-    """Frames with their stream times; emits (start_s, frames, seconds) per complete window."""
+    """One sensor's frames as they arrive, cut into the windows curation would cut
+    (`saeda_collect.windows`: window_starts from the first frame, frame_span per window)."""
 
-    def __init__(self, params: WindowParams) -> None:
-        self.params = params
+    def __init__(self, params: WindowParams, fps: float) -> None:
+        self.params, self.expected = params, params.length_s * fps
         self.frames: deque[np.ndarray] = deque()
         self.seconds: deque[float] = deque()
-        self.next_start = 0.0
+        self.first: float | None = None
+        self.emitted = 0  # windows handed out so far
 
     def add(self, data: np.ndarray, t_s: float) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """Add one frame; return (start_s, frames, seconds) of every window it completes."""
+        self.first = t_s if self.first is None else self.first
         self.frames.append(data)
         self.seconds.append(t_s)
         ready = []
-        while t_s >= self.next_start + self.params.length_s:
-            start = self.next_start
+        starts = window_starts(self.first, t_s, self.params)
+        for start in starts[self.emitted :]:
             t = np.fromiter(self.seconds, float)
-            inside = (t >= start) & (t < start + self.params.length_s)
-            if inside.any():
-                stack = np.stack([f for f, keep in zip(self.frames, inside) if keep])
-                ready.append((start, stack, t[inside]))
-            self.next_start += self.params.stride_s
-            while self.seconds and self.seconds[0] < self.next_start:
-                self.seconds.popleft()
-                self.frames.popleft()
+            span = frame_span(t, float(start), float(start) + self.params.length_s, self.expected)
+            if span.stop > span.start:
+                ready.append((float(start), np.stack(list(self.frames)[span.start : span.stop]), t[span.start : span.stop]))
+        self.emitted = max(self.emitted, len(starts))
+        self._forget_before(self.first + self.emitted * self.params.stride_s)
         return ready
+
+    def _forget_before(self, t_s: float) -> None:
+        while self.seconds and self.seconds[0] < t_s:
+            self.seconds.popleft()
+            self.frames.popleft()
 
 
 def live_sensor_config(spec: RunSpec, task: str, rig: Path | None, simulate_label: str | None) -> SensorConfig:
@@ -87,25 +93,24 @@ def run_live(
     """Yield one prediction per complete window of the live target stream for `duration_s`."""
     if duration_s <= 0:
         raise ConfigError(f"--duration {duration_s}: must be > 0 seconds")
-    model, config = load_model(run_dir)
+    model, config, transform = load_model(run_dir)
     spec = RunSpec.from_dict(config["spec"])
-    params = WindowParams.from_dict(config["dataset"]["window_params"]) if config["dataset"].get("window_params") else WindowParams()
-    norm = run_norms(config, [spec.target])[spec.target]
+    robot = transform.restricted([spec.target])
     sensor_config = live_sensor_config(spec, config["dataset"]["task"], rig, simulate_label)
     log = _rerun_log(rrd, spec.target) if rrd is not None else None
-    buffer, fps = WindowBuffer(params), float(sensor_config.fps)
+    buffer = WindowBuffer(robot.window, robot.sensors[spec.target].fps)
     sensor = make_sensor(sensor_config)
     with sensor:
         sensor.start()
         try:
-            yield from _stream(sensor, buffer, model, norm, spec.view, fps, duration_s, log)
+            yield from _stream(sensor, spec.target, buffer, model, robot, duration_s, log)
         finally:
             sensor.stop()
     if log is not None:
         log.close()
 
 
-def _stream(sensor: Any, buffer: WindowBuffer, model: Any, norm: Norm, view: ViewSpec, fps: float, duration_s: float, log: Any) -> Iterator[LivePrediction]:
+def _stream(sensor: Any, name: str, buffer: WindowBuffer, model: Any, transform: WindowTransform, duration_s: float, log: Any) -> Iterator[LivePrediction]:
     t0_ns, deadline = None, time.monotonic() + duration_s + 5.0  # a stalled device must not hang the robot
     for frame in sensor.frames():
         t0_ns = frame.stamp_ns if t0_ns is None else t0_ns
@@ -115,7 +120,7 @@ def _stream(sensor: Any, buffer: WindowBuffer, model: Any, norm: Norm, view: Vie
         if log is not None:
             log.frame(frame.data, t_s)
         for start, frames, seconds in buffer.add(np.asarray(frame.data), t_s):
-            image = frames_to_image(frames[grid_indices(seconds, start, fps, view.length_s)], norm, view)
+            image = transform.image(name, frames, seconds, start)
             p = LivePrediction(start, start + buffer.params.length_s, model.predict(image[None])[0], len(frames))
             if log is not None:
                 log.prediction(p)

@@ -48,21 +48,44 @@ def regression_picture(path: Path, y_true: np.ndarray, y_pred: np.ndarray, metri
     _save(fig, path)
 
 
+MIN_DISTINCT = 4  # t-SNE of fewer distinct points says nothing (and its PCA start divides by 0)
+
+
+def degenerate(features: np.ndarray) -> str | None:
+    """Why (N, D) features cannot be embedded (constant, too few distinct rows), or None."""
+    x = np.asarray(features, dtype=np.float64).reshape(len(features), -1)
+    if not np.all(np.isfinite(x)):
+        return "features hold NaN or inf"
+    distinct = len(np.unique(np.round(x, 9), axis=0)) if len(x) else 0
+    if distinct < MIN_DISTINCT:
+        return f"only {distinct} distinct feature vector(s) among {len(x)} windows (a collapsed model or constant inputs)"
+    return None
+
+
 def embed_2d(features: np.ndarray, seed: int = 0) -> np.ndarray:
-    """2-D t-SNE of (N, D) features (perplexity kept below N)."""
-    n = len(features)
-    if n < 3:
-        return np.zeros((n, 2))
+    """2-D t-SNE of (N, D) features that `degenerate` accepts (perplexity kept below N)."""
+    x = np.asarray(features, dtype=np.float64).reshape(len(features), -1)
+    n = len(x)
     tsne = TSNE(n_components=2, perplexity=float(min(30, max(2, (n - 1) // 3))), init="pca", random_state=seed)
-    return tsne.fit_transform(np.asarray(features, dtype=np.float64))
+    return tsne.fit_transform(x)
 
 
-def tsne_picture(path: Path, before: np.ndarray, after: np.ndarray, labels: np.ndarray, titles: tuple[str, str], seed: int = 0) -> None:
-    """Side by side t-SNE of the same windows' features before and after adaptation."""
+def tsne_picture(
+    path: Path, before: np.ndarray, after: np.ndarray, labels: np.ndarray, titles: tuple[str, str], seed: int = 0, suptitle: str = ""
+) -> None:
+    """Side by side t-SNE of the same windows' features before and after adaptation;
+    a degenerate panel (see `degenerate`) is drawn as a note instead."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
     numeric = np.issubdtype(np.asarray(labels).dtype, np.number)
     for ax, feats, title in zip(axes, (before, after), titles):
-        xy = embed_2d(feats.reshape(len(feats), -1), seed)
+        ax.set_title(title, fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        why = degenerate(feats)
+        if why is not None:
+            ax.text(0.5, 0.5, f"no t-SNE: {why}", ha="center", va="center", wrap=True, fontsize=8, transform=ax.transAxes)
+            continue
+        xy = embed_2d(feats, seed)
         if numeric:
             points = ax.scatter(xy[:, 0], xy[:, 1], c=labels, s=10, cmap="viridis")
             fig.colorbar(points, ax=ax)
@@ -70,23 +93,23 @@ def tsne_picture(path: Path, before: np.ndarray, after: np.ndarray, labels: np.n
             for lab in sorted(set(labels.tolist())):
                 sel = labels == lab
                 ax.scatter(xy[sel, 0], xy[sel, 1], s=10, label=lab)
-        ax.set_title(title)
-        ax.set_xticks([])
-        ax.set_yticks([])
-    if not numeric:
+    if not numeric and axes[1].get_legend_handles_labels()[0]:
         axes[1].legend(fontsize=7, loc="best")
+    if suptitle:
+        fig.suptitle(suptitle, fontsize=10)
     _save(fig, path)
 
 
-def run_pictures(out: Path, kind: str, model: Any, data: Any, metrics: dict[str, Any]) -> None:
-    """The pictures of one run folder (see the module docstring)."""
+def run_pictures(out: Path, kind: str, model: Any, data: Any, metrics: dict[str, Any], context: str = "") -> None:
+    """The pictures of one run folder (see the module docstring); `context` names the
+    method, direction and dataset version in their titles."""
     if kind == "classification":
-        confusion_picture(out / CONFUSION, metrics)
+        confusion_picture(out / CONFUSION, metrics, f"{context}\naccuracy {metrics['accuracy']:.3f}, macro F1 {metrics['macro_f1']:.3f}" if context else "")
     else:
         regression_picture(out / REGRESSION, data.y_test, model.predict(data.x_test), metrics)
     name = type(model).__name__
     titles = ("target test windows before adaptation (inputs)", f"after: {name} target features")
-    tsne_picture(out / TSNE_FILE, data.x_test, model.embed_target(data.x_test), np.asarray(data.y_test), titles)
+    tsne_picture(out / TSNE_FILE, data.x_test, model.embed_target(data.x_test), np.asarray(data.y_test), titles, suptitle=context)
 
 
 def curve_picture(path: Path, rows: list[dict[str, Any]], metric_name: str, title: str) -> None:
@@ -100,9 +123,10 @@ def curve_picture(path: Path, rows: list[dict[str, Any]], metric_name: str, titl
             b, m, s = (np.array(v, dtype=float) for v in zip(*pts))
             ax.plot(b, m, marker="o", label=method)
             ax.fill_between(b, m - s, m + s, alpha=0.2)
-        ax.set_xscale("log")
         budgets = sorted({r["budget"] for r in rows if r["direction"] == direction})
-        ax.set_xticks(budgets, [str(b) for b in budgets])
+        if min(budgets) > 0:  # budget 0 is "every label": no place on a log axis
+            ax.set_xscale("log")
+        ax.set_xticks(budgets, [str(b) if b else "all" for b in budgets])
         ax.minorticks_off()
         ax.set_xlabel("labelled target windows per class")
         ax.set_ylabel(metric_name)

@@ -32,7 +32,9 @@ import pandas as pd
 from saeda_collect import __version__
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import ConfigError, DatasetError
-from saeda_model.data import ViewSpec, WindowDataset, sensor_norms
+from saeda_model.data import WindowDataset
+from saeda_model.diagnostics import collapse_warnings
+from saeda_model.transform import ViewSpec, WindowTransform
 
 CONFIG, METRICS, PREDICTIONS, CHECKPOINT = "config.json", "metrics.json", "predictions.csv", "model.pt"
 RUN_FORMAT = "saeda-run/1"
@@ -48,6 +50,7 @@ METHODS: dict[str, str] = {
     "dann": "saeda_model.baselines:DANN",
     "vada": "saeda_model.baselines:VADA",
     "ape": "saeda_model.baselines:APE",
+    "distill": "saeda_model.methods.distill:Distill",
     "fusion": "saeda_model.methods.fusion:Fusion",
 }
 
@@ -64,9 +67,21 @@ def method_class(name: str) -> type:
         raise ConfigError(f"--method {name!r}: {module}.{cls} is not available in this install ({e})") from None
 
 
+PROTOCOLS = ("paper", "rig")
+
+
 @dataclass(frozen=True)
 class RunSpec:
-    """Everything that decides a run (written to config.json)."""
+    """Everything that decides a run (written to config.json).
+
+    protocol "paper": every source label; `labelled_per_class` target labels per class
+    drawn from the train split; the rest of the train split (and any unlabelled window)
+    are the pairs, target labels hidden. "rig": the labelled sessions give the source
+    labels and up to `labelled_per_class` target labels per class (None: all); only the
+    unlabelled windows are pairs, plus the windows of `hidden_sessions` labelled train
+    sessions per class whose labels are hidden (to measure what pairs are worth
+    against labels on data that has both).
+    """
 
     dataset: str
     source: str = "lidar"
@@ -77,12 +92,18 @@ class RunSpec:
     epochs: int | None = None  # cap on epochs per stage (None: the method's default)
     view: ViewSpec = ViewSpec()
     params: dict[str, Any] = field(default_factory=dict)  # extra method settings
+    protocol: str = "paper"
+    hidden_sessions: int = 0
 
     def __post_init__(self) -> None:
         if self.labelled_per_class is not None and self.labelled_per_class < 1:
             raise ConfigError(f"--labelled-per-class {self.labelled_per_class}: must be >= 1")
         if self.source == self.target and self.method not in ("target-only",):
             raise ConfigError(f"--source and --target are both {self.source!r}: name two different sensors")
+        if self.protocol not in PROTOCOLS:
+            raise ConfigError(f"--protocol {self.protocol!r}: use one of {', '.join(PROTOCOLS)}")
+        if self.hidden_sessions < 0 or (self.hidden_sessions and self.protocol != "rig"):
+            raise ConfigError(f"--hide-sessions {self.hidden_sessions}: a count >= 0, with --protocol rig only")
 
     def method_settings(self, cls: type, task_kind: str) -> dict[str, Any]:
         """Constructor arguments of `cls`; `epochs` caps every stage the class knows of."""
@@ -100,19 +121,31 @@ class RunSpec:
         return cls(**(d | {"view": ViewSpec.from_dict(d["view"])}))
 
 
+def new_method(spec: RunSpec, kind: str, progress: Any = None) -> Any:
+    """The unfitted method of `spec`: bad settings fail here, before any window is decoded."""
+    cls = method_class(spec.method)
+    settings = spec.method_settings(cls, kind)
+    try:
+        return cls(**settings, progress=progress)
+    except TypeError as e:  # an unknown keyword (Python names it)
+        raise ConfigError(f"--param for {spec.method}: {e}") from None
+
+
 @dataclass
 class RunData:
-    """The arrays of one run: source (all train labels), target labelled / pool / test."""
+    """The arrays of one run: source, labelled target, pairs (target + source views), test."""
 
     xs: np.ndarray
     ys: np.ndarray
     xt: np.ndarray
     yt: np.ndarray
-    xu: np.ndarray | None
+    xu: np.ndarray | None  # target view of the pairs (unlabelled for the method)
+    xsp: np.ndarray | None  # source view of the same moments
     x_test: np.ndarray
     y_test: np.ndarray
     test_table: pd.DataFrame
     labelled_rows: list[int]
+    notes: dict[str, Any] = field(default_factory=dict)
 
 
 def draw_labelled(labels: np.ndarray, per_class: int | None, seed: int) -> list[int]:
@@ -126,36 +159,70 @@ def draw_labelled(labels: np.ndarray, per_class: int | None, seed: int) -> list[
     return sorted(rows)
 
 
+def hidden_session_rows(train: WindowDataset, rows: np.ndarray, per_class: int, seed: int) -> np.ndarray:
+    """Rows (of `rows`, labelled) of `per_class` seeded train sessions per class whose labels the rig protocol hides."""
+    if per_class == 0:
+        return np.zeros(0, int)
+    table, rng = train.table.iloc[rows], np.random.default_rng([seed, 7])
+    hidden: list[str] = []
+    for label, group in sorted(table.groupby("label")["session_id"], key=lambda kv: str(kv[0])):
+        sessions = sorted(set(group))
+        if len(sessions) <= per_class:
+            raise ConfigError(f"--hide-sessions {per_class}: class {label!r} has {len(sessions)} labelled train session(s); keep at least one labelled")
+        hidden += rng.choice(sessions, size=per_class, replace=False).tolist()
+    return rows[table["session_id"].isin(hidden).to_numpy()]
+
+
+def protocol_rows(train: WindowDataset, spec: RunSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(source rows, labelled target rows, pair rows) of the train split under spec's protocol."""
+    labelled, unlabelled = np.flatnonzero(train.labelled), np.flatnonzero(~train.labelled)
+    if spec.protocol == "rig":
+        hidden = hidden_session_rows(train, labelled, spec.hidden_sessions, spec.seed)
+        labelled = np.setdiff1d(labelled, hidden)
+        unlabelled = np.union1d(unlabelled, hidden)
+        if len(unlabelled) == 0:
+            raise ConfigError(f"{spec.dataset}: --protocol rig needs unlabelled windows (sessions captured with --unlabelled) or --hide-sessions K")
+    drawn = labelled[draw_labelled(train.labels(labelled), spec.labelled_per_class, spec.seed)]
+    pairs = np.union1d(np.setdiff1d(labelled, drawn), unlabelled) if spec.protocol == "paper" else unlabelled
+    return labelled, drawn, pairs
+
+
+def budget_notes(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> dict[str, Any]:
+    """What was asked for and what the train split had: fewer labels than asked is said, not hidden."""
+    counts = pd.Series(train.labels(drawn)).astype(str).value_counts()
+    notes: dict[str, Any] = {"labelled_per_class_requested": spec.labelled_per_class, "labelled_per_class_drawn": {k: int(v) for k, v in sorted(counts.items())}}
+    short = {k: int(v) for k, v in counts.items() if spec.labelled_per_class is not None and v < spec.labelled_per_class}
+    if short:
+        notes["warnings"] = [f"--labelled-per-class {spec.labelled_per_class}: only {min(short.values())} available for {', '.join(sorted(short))}"]
+    return notes
+
+
 def decode_splits(
-    version: DatasetVersion, sensors: list[str], view: ViewSpec, on_window: Callable[[str, int, int], None] | None = None
+    version: DatasetVersion, transform: WindowTransform, on_window: Callable[[str, int, int], None] | None = None
 ) -> tuple[WindowDataset, WindowDataset]:
-    """The train and test splits of `sensors`, every window decoded (cached)."""
+    """The train split (with its unlabelled pairs) and the test split, every window decoded."""
     splits = []
     for name in ("train", "test"):
-        ds = WindowDataset(version, sensors, split=name, spec=view)
-        if len(ds) == 0:
-            raise DatasetError(f"{version.source}: the {name} split has no windows; add sessions or check the splits (saeda dataset info)")
-        ds.preload(None if on_window is None else lambda i, n=name, d=ds: on_window(n, i + 1, len(d)))
+        ds = WindowDataset(version, transform, split=name, include_unlabelled=name == "train")
+        if not ds.labelled.any():
+            raise DatasetError(f"{version.source}: the {name} split has no labelled windows; add sessions or check the splits (saeda dataset info)")
+        ds.decode(None if on_window is None else lambda done, n=name, d=ds: on_window(n, done, len(d)))
         splits.append(ds)
     return splits[0], splits[1]
 
 
 def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec) -> RunData:
-    """Arrays of one run from decoded splits: the seeded labelled draw, the pool, the test set."""
-    y = train.labels()
-    labelled = draw_labelled(y, spec.labelled_per_class, spec.seed)
-    chosen = set(labelled)
-    pool = [i for i in range(len(train)) if i not in chosen]
+    """Arrays of one run from decoded splits, under spec's protocol (see RunSpec)."""
+    source, drawn, pairs = protocol_rows(train, spec)
     return RunData(
-        train.arrays(spec.source), y, train.arrays(spec.target, labelled), y[labelled],
-        train.arrays(spec.target, pool) if pool else None, test.arrays(spec.target), test.labels(), test.table, labelled,
+        train.arrays(spec.source, source), train.labels(source), train.arrays(spec.target, drawn), train.labels(drawn),
+        train.arrays(spec.target, pairs) if len(pairs) else None, train.arrays(spec.source, pairs) if len(pairs) else None,
+        test.arrays(spec.target), test.labels(), test.table, [int(i) for i in drawn], budget_notes(train, drawn, spec),
     )  # fmt: skip
 
 
-def load_run_data(version: DatasetVersion, spec: RunSpec, on_window: Callable[[str, int, int], None] | None = None) -> RunData:
-    """Decode the train and test splits and draw the labelled target windows."""
-    train, test = decode_splits(version, sorted({spec.source, spec.target}), spec.view, on_window)
-    return run_arrays(train, test, spec)
+def run_transform(version: DatasetVersion, spec: RunSpec) -> WindowTransform:
+    return WindowTransform.for_version(version, sorted({spec.source, spec.target}), spec.view)
 
 
 def write_json(path: Path, doc: dict[str, Any]) -> None:
@@ -180,7 +247,7 @@ def read_config(run_dir: str | Path) -> dict[str, Any]:
     return doc
 
 
-def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData, norms: dict[str, Any]) -> dict[str, Any]:
+def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData, transform: WindowTransform) -> dict[str, Any]:
     return {
         "format": RUN_FORMAT,
         "saeda_version": __version__,
@@ -190,11 +257,11 @@ def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData
                     "kind": version.task.kind, "window_params": version.attrs.get("window_params")},
         "method_class": type(model).__name__,
         "hyper_parameters": dict(model.config),
-        "norms": {s: n.to_dict() for s, n in norms.items()},
+        "transform": transform.to_dict(),
         "counts": {"source": len(data.ys), "target_labelled": len(data.yt),
                    "target_unlabelled": 0 if data.xu is None else len(data.xu), "test": len(data.y_test)},
         "labelled_windows": [int(i) for i in data.labelled_rows],
-    }  # fmt: skip
+    } | data.notes  # fmt: skip
 
 
 @dataclass
@@ -205,11 +272,9 @@ class RunResult:
     files: list[str]
 
 
-def fit_method(spec: RunSpec, kind: str, data: RunData, progress: Any = None) -> Any:
-    """Build the method of `spec` and fit it on the run's arrays."""
-    cls = method_class(spec.method)
-    model = cls(**spec.method_settings(cls, kind), progress=progress)
-    return model.fit(data.xs, data.ys, data.xt, data.yt, data.xu)
+def fit_method(model: Any, data: RunData) -> Any:
+    """Fit an unfitted method (`new_method`) on the run's arrays, pairs included."""
+    return model.fit(data.xs, data.ys, data.xt, data.yt, data.xu, X_source_paired=data.xsp)
 
 
 def train_run(
@@ -230,19 +295,23 @@ def train_run(
         raise ConfigError(f"--out {out}: already holds a run; pick a new folder")
     started = time.perf_counter()
     version = open_version(spec.dataset)
-    data = load_run_data(version, spec, on_window)
-    model = fit_method(spec, version.task.kind, data, progress)
+    model = new_method(spec, version.task.kind, progress)
+    transform = run_transform(version, spec)
+    train, test = decode_splits(version, transform, on_window)
+    data = run_arrays(train, test, spec)
+    fit_method(model, data)
+    model.inputs = transform.to_dict()
     y_pred = model.predict(data.x_test)
     metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
+    metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, model.embed_target(data.x_test))
     out.mkdir(parents=True, exist_ok=True)
-    norms = sensor_norms(version, sorted({spec.source, spec.target}))
-    write_json(out / CONFIG, run_config(version, spec, model, data, norms))
+    write_json(out / CONFIG, run_config(version, spec, model, data, transform))
     write_json(out / METRICS, metrics)
     write_predictions(out / PREDICTIONS, data.test_table, data.y_test, y_pred)
     model.save(out / CHECKPOINT)
     if pictures:
         from saeda_model.pictures import run_pictures
 
-        run_pictures(out, version.task.kind, model, data, metrics)
+        run_pictures(out, version.task.kind, model, data, metrics, f"{spec.method} {spec.source} -> {spec.target}, {version.source}")
     files = sorted(p.name for p in out.iterdir())
     return RunResult(out, metrics, time.perf_counter() - started, files)

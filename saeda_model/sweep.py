@@ -26,11 +26,14 @@ from typing import Any
 
 import pandas as pd
 
+import numpy as np
+
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError
-from saeda_model.data import ViewSpec, WindowDataset
+from saeda_model.data import WindowDataset
 from saeda_model.evaluate import headline, score
-from saeda_model.run import RunSpec, decode_splits, fit_method, method_class, run_arrays, write_json
+from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
+from saeda_model.transform import ViewSpec, WindowTransform
 
 REFERENCE_BUDGET = 5
 
@@ -46,19 +49,26 @@ class SweepGrid:
     epochs: int | None = None
     view: ViewSpec = ViewSpec()
     params: dict[str, dict[str, Any]] = field(default_factory=dict)  # method -> extra settings
+    protocol: str = "paper"
+    hidden_sessions: int = 0
 
     @classmethod
     def parse(cls, dataset: str, methods: str, budgets: str, seeds: int, directions: str, **kw: Any) -> SweepGrid:
         names = tuple(m.strip() for m in methods.split(",") if m.strip())
         for name in names:
             method_class(name)  # unknown or missing methods fail before hours of training
+        for name in kw.get("params", {}):
+            if name not in names:
+                raise ConfigError(f"--param {name}.*: method {name!r} is not in this sweep (--methods {','.join(names)})")
         try:
             sizes = tuple(sorted({int(b) for b in budgets.split(",") if b.strip()}))
         except ValueError:
-            raise ConfigError(f"--budgets {budgets!r}: write whole numbers, e.g. 1,2,5,10,20") from None
+            raise ConfigError(f"--budgets {budgets!r}: write whole numbers, e.g. 1,2,5,10,20 (0: every label)") from None
         pairs = tuple(tuple(p.strip() for p in d.split("->")) for d in directions.split(",") if d.strip())
-        if not names or not sizes or min(sizes) < 1 or seeds < 1 or any(len(p) != 2 or p[0] == p[1] for p in pairs):
-            raise ConfigError(f"sweep grid: need methods, budgets >= 1, --seeds >= 1 and directions like lidar->radar (got {directions!r})")
+        if not names or not sizes or min(sizes) < 0 or seeds < 1 or any(len(p) != 2 or p[0] == p[1] for p in pairs):
+            raise ConfigError(f"sweep grid: need methods, budgets >= 0, --seeds >= 1 and directions like lidar->radar (got {directions!r})")
+        if kw.get("protocol", "paper") not in PROTOCOLS:
+            raise ConfigError(f"--protocol {kw['protocol']!r}: use one of {', '.join(PROTOCOLS)}")
         return cls(dataset, names, sizes, seeds, pairs, **kw)  # type: ignore[arg-type]
 
     @property
@@ -69,8 +79,12 @@ class SweepGrid:
     def reference_budget(self) -> int:
         return min(self.budgets, key=lambda b: (abs(b - REFERENCE_BUDGET), b))
 
-    def spec(self, direction: tuple[str, str], method: str, budget: int | None, seed: int) -> RunSpec:
-        return RunSpec(self.dataset, direction[0], direction[1], method, budget, seed, self.epochs, self.view, self.params.get(method, {}))
+    def spec(self, direction: tuple[str, str], method: str, budget: int | None, seed: int, *, protocol: str | None = None) -> RunSpec:
+        """One cell's run; budget 0 or None: every label. The supervised columns use the paper protocol."""
+        protocol = protocol or self.protocol
+        hidden = self.hidden_sessions if protocol == "rig" else 0
+        return RunSpec(self.dataset, direction[0], direction[1], method, budget or None, seed, self.epochs, self.view,
+                       self.params.get(method, {}), protocol, hidden)  # fmt: skip
 
 
 @dataclass
@@ -92,15 +106,15 @@ class Sweeper:
     def cell(self, column: str, spec: RunSpec) -> None:
         began = time.perf_counter()
         data = run_arrays(self.train, self.test, spec)
-        model = fit_method(spec, self.kind, data)
+        model = fit_method(new_method(spec, self.kind), data)
         self.record(column, spec, score(self.kind, data.y_test, model.predict(data.x_test)), began)
 
     def fusion_cell(self, a: str, b: str, seed: int) -> None:
         """Both sensors at inference: Fusion on the paired train windows, all labels."""
         began = time.perf_counter()
-        spec = self.grid.spec((a, b), "fusion", None, seed)
-        cls = method_class("fusion")
-        model = cls(**spec.method_settings(cls, self.kind)).fit(self.train.arrays(a), self.train.labels(), self.train.arrays(b))
+        spec = self.grid.spec((a, b), "fusion", None, seed, protocol="paper")
+        rows = np.flatnonzero(self.train.labelled)
+        model = new_method(spec, self.kind).fit(self.train.arrays(a, rows), self.train.labels(rows), self.train.arrays(b, rows))
         y_pred = model.predict(self.test.arrays(a), self.test.arrays(b))
         self.record(f"{a} + {b}", spec, score(self.kind, self.test.labels(), y_pred), began)
 
@@ -124,7 +138,7 @@ class Sweeper:
         g = self.grid
         for sensor in g.sensors:
             for seed in range(g.seeds):
-                self.cell(f"{sensor} alone", g.spec((sensor, sensor), "target-only", None, seed))
+                self.cell(f"{sensor} alone", g.spec((sensor, sensor), "target-only", None, seed, protocol="paper"))
         if len(g.sensors) >= 2:
             for seed in range(g.seeds):
                 self.fusion_cell(g.sensors[0], g.sensors[1], seed)
@@ -168,17 +182,22 @@ def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress
 
     console = console or Console()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and any(out.iterdir()):
+        raise ConfigError(f"--out {out}: already exists and is not empty; pick a new folder")
     began = time.perf_counter()
     version = open_version(grid.dataset)
     kind = version.task.kind
+    for method in grid.methods:  # bad settings fail before any window is decoded
+        new_method(grid.spec(grid.directions[0], method, None, 0), kind)
+    transform = WindowTransform.for_version(version, grid.sensors, grid.view)
     with sweep_bars(console, enabled=progress) as (on_window, on_cell_factory):
-        train, test = decode_splits(version, grid.sensors, grid.view, on_window)
+        train, test = decode_splits(version, transform, on_window)
         sweeper = Sweeper(grid, train, test, kind)
         sweeper.on_cell = on_cell_factory(sweeper.n_cells())
         sweeper.budget_cells()
         if grid.columns:
             sweeper.column_cells()
+    out.mkdir(parents=True, exist_ok=True)
     cells = pd.DataFrame(sweeper.rows)
     table = aggregate(cells)
     columns = five_columns(table, grid) if grid.columns else None
@@ -194,7 +213,7 @@ def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress
 def _grid_doc(grid: SweepGrid) -> dict[str, Any]:
     return {"dataset": grid.dataset, "methods": list(grid.methods), "budgets": list(grid.budgets), "seeds": grid.seeds,
             "directions": [list(d) for d in grid.directions], "epochs": grid.epochs, "view": grid.view.to_dict(),
-            "params": grid.params}  # fmt: skip
+            "params": grid.params, "protocol": grid.protocol, "hidden_sessions": grid.hidden_sessions}  # fmt: skip
 
 
 def write_outputs(out: Path, cells: pd.DataFrame, table: pd.DataFrame, columns: pd.DataFrame | None, meta: dict[str, Any]) -> list[Path]:

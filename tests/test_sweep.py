@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
 from model_datasets import build_dataset
 from saeda_collect.cli.main import app
+from saeda_collect.dataset import open_version
+from saeda_collect.errors import ConfigError
+from saeda_model.data import WindowDataset
+from saeda_model.run import RunSpec, protocol_rows
 from saeda_model.sweep import SweepGrid, aggregate
+from saeda_model.transform import ViewSpec, WindowTransform
 
 runner = CliRunner()
 
@@ -59,3 +65,40 @@ def test_aggregate_gives_mean_and_std_over_seeds():
     cells = pd.DataFrame({"direction": ["a"] * 3, "method": ["m"] * 3, "budget": [1] * 3, "seed": [0, 1, 2], "score": [0.5, 0.7, 0.9]})
     row = aggregate(cells).iloc[0]
     assert row["mean"] == pytest.approx(0.7) and row["std"] == pytest.approx(0.2) and row["count"] == 3
+
+
+@pytest.fixture(scope="module")
+def with_pairs(tmp_path_factory):
+    """3 labelled sessions per class (whole-session splits) and 1 unlabelled one."""
+    root = tmp_path_factory.mktemp("pairs")
+    return open_version(f"{build_dataset(root, sessions_per_class=3, seconds=14.0, unlabelled_per_class=1)}@1.0.0")
+
+
+def test_protocols_decide_labels_and_pairs(with_pairs):
+    transform = WindowTransform.for_version(with_pairs, ["lidar", "radar"], ViewSpec("meanstd", (4, 4)))
+    train = WindowDataset(with_pairs, transform, split="train", include_unlabelled=True)
+    unlabelled = set(np.flatnonzero(~train.labelled).tolist())
+    source, drawn, pairs = protocol_rows(train, RunSpec("x", labelled_per_class=1))
+    assert len(drawn) == 3 and unlabelled < set(pairs.tolist()) and not set(drawn) & set(pairs) and not unlabelled & set(source)
+    source, drawn, pairs = protocol_rows(train, RunSpec("x", labelled_per_class=None, protocol="rig"))
+    assert set(pairs.tolist()) == unlabelled and set(drawn) == set(source) == set(np.flatnonzero(train.labelled).tolist())
+    with pytest.raises(ConfigError, match="keep at least one labelled"):
+        protocol_rows(train, RunSpec("x", protocol="rig", hidden_sessions=1))  # one labelled train session per class
+
+
+def test_rig_sweep_trains_distill_on_the_unlabelled_sessions(with_pairs, tmp_path):
+    out = tmp_path / "rig"
+    args = ["sweep", with_pairs.source, "--protocol", "rig", "--methods", "target-only,distill", "--budgets", "0", "--seeds", "1",
+            "--epochs", "2", "--directions", "lidar->radar", "--size", "4x4", "--out", str(out)]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    cells = pd.read_csv(out / "cells.csv")
+    assert set(cells[cells.direction == "lidar -> radar"].method) == {"target-only", "distill"} and set(cells.budget) == {0}
+    assert json.loads((out / "table.json").read_text())["grid"]["protocol"] == "rig"
+    again = runner.invoke(app, args)
+    assert again.exit_code == 2 and "already exists" in again.output
+
+
+def test_sweep_refuses_settings_of_a_method_it_does_not_run(with_pairs, tmp_path):
+    result = runner.invoke(app, ["sweep", with_pairs.source, "--methods", "target-only", "--param", "saeda.beta=1", "--out", str(tmp_path / "s")])
+    assert result.exit_code == 2 and "method 'saeda' is not in this sweep" in result.output

@@ -9,10 +9,10 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from model_datasets import LABELS, build_dataset
+from model_datasets import LABELS, build_dataset, make_session
 from saeda_collect.cli.main import app
 from saeda_collect.session.reader import Session
-from saeda_collect.windows import compute_windows
+from saeda_collect.windows import WindowParams, compute_windows
 
 runner = CliRunner()
 
@@ -77,7 +77,8 @@ def test_target_only_with_all_labels_and_a_resized_stack_view(trained):
     assert result.exit_code == 0, result.output
     config = json.loads((run / "config.json").read_text())
     assert config["counts"]["target_labelled"] == 15 and config["counts"]["target_unlabelled"] == 0
-    assert config["spec"]["view"] == {"view": "stack", "size": [4, 6], "length_s": 5.0}
+    assert config["spec"]["view"] == {"view": "stack", "size": [4, 6]}
+    assert config["transform"]["window"]["length_s"] == 5.0
     # radar levels separate the classes well: a supervised model must learn them
     assert json.loads((run / "metrics.json").read_text())["accuracy"] >= 0.8
 
@@ -90,6 +91,61 @@ def test_bad_requests_are_one_line_errors(trained):
     assert bad.exit_code == 2 and "--method 'magic'" in bad.output
     missing = runner.invoke(app, ["evaluate", str(run.parent / "nothing")])
     assert missing.exit_code == 2 and "not a run folder" in missing.output
+
+
+def test_non_default_windows_set_the_frames_a_window_holds(trained, tmp_path):
+    """A 3 s window at 8 fps is 24 radar frames: the stack view takes the version's
+    window length (it took 5 s, 40 channels, whatever the version said)."""
+    ds = build_dataset(tmp_path, seconds=14.0, window_params=WindowParams(3.0, 2.0))
+    run = tmp_path / "stack3"
+    args = ["train", f"{ds}@1.0.0", "--method", "target-only", "--epochs", "3", "--view", "stack", "--size", "4x6", "--out", str(run)]
+    assert runner.invoke(app, args).exit_code == 0
+    model = torch.load(run / "model.pt", weights_only=True)
+    assert model["fitted"]["shapes"]["target"] == [24, 4, 6] and model["inputs"]["window"]["length_s"] == 3.0
+    # a run of 5 s windows is not scored on a version of 3 s windows
+    refused = runner.invoke(app, ["evaluate", str(trained[2]), "--dataset", f"{ds}@1.0.0"])
+    assert refused.exit_code == 2 and refused.output.count("\n") == 1
+    assert "3 s long every 2 s" in refused.output and "5 s long every 3 s" in refused.output
+
+
+def test_predict_refuses_a_session_of_another_task(trained, tmp_path):
+    session = make_session(tmp_path, "320", 6.0, seed=1, task="sandpaper")
+    result = runner.invoke(app, ["predict", str(trained[2]), str(session)])
+    assert result.exit_code == 2 and "is a sandpaper session" in result.output and "predicts floor" in result.output
+
+
+def test_settings_are_checked_before_any_window_is_decoded(trained, monkeypatch):
+    _, ds, run, _ = trained
+    import saeda_model.run
+
+    monkeypatch.setattr(saeda_model.run, "decode_splits", lambda *a, **k: pytest.fail("decoded before checking --param"))
+    unknown = runner.invoke(app, ["train", f"{ds}@1.0.0", "--param", "foo=1", "--out", str(run.parent / "p1")])
+    assert unknown.exit_code == 2 and unknown.output.strip().count("\n") == 0 and "'foo'" in unknown.output
+    bad = runner.invoke(app, ["train", f"{ds}@1.0.0", "--param", "beta=-1", "--out", str(run.parent / "p2")])
+    assert bad.exit_code == 2 and "beta=-1" in bad.output
+    assert "fusion" not in runner.invoke(app, ["train", "--help"]).output
+
+
+def test_fewer_labels_than_asked_is_said_and_recorded(trained):
+    root, ds, _, _ = trained
+    run = root / "runs" / "short"
+    result = runner.invoke(app, ["train", f"{ds}@1.0.0", "--method", "target-only", "--labelled-per-class", "50", "--epochs", "2", "--out", str(run)])
+    assert result.exit_code == 0, result.output
+    assert "warning: --labelled-per-class 50: only 5 available" in result.output
+    config = json.loads((run / "config.json").read_text())
+    assert config["labelled_per_class_requested"] == 50 and set(config["labelled_per_class_drawn"].values()) == {5}
+    assert json.loads((run / "metrics.json").read_text())["warnings"]
+
+
+def test_distill_trains_from_pairs_and_its_checkpoint_predicts(trained):
+    root, ds, _, _ = trained
+    run = root / "runs" / "distill"
+    result = runner.invoke(app, ["train", f"{ds}@1.0.0", "--method", "distill", "--labelled-per-class", "1", "--epochs", "5", "--out", str(run)])
+    assert result.exit_code == 0, result.output
+    doc = torch.load(run / "model.pt", weights_only=True)
+    assert doc["method"] == "Distill" and doc["history"]["student"]["epochs"] >= 1
+    again = runner.invoke(app, ["evaluate", str(run), "--json"])
+    assert json.loads(again.output)["accuracy"] == json.loads((run / "metrics.json").read_text())["accuracy"]
 
 
 def test_predict_live_on_the_simulated_radar(trained, tmp_path):

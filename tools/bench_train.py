@@ -1,13 +1,13 @@
-"""Training throughput from a dataset version vs the same model fed from memory.
+"""What training's data path costs: decoding a split through the DataLoader vs training on it.
 
     python tools/bench_train.py DEMO/floor-ds@1.0.0 [--sensor radar] [--epochs 5] [--size 32x32]
 
-Trains the paper's encoder + a classifier head (Adam, batch 32) on the train split
-(a) through `saeda_model.data.paired_loader` over a `WindowDataset` and (b) from
-one in-memory float32 numpy array of the same windows, same seed, same steps. The
-first dataset epoch decodes every window (reported on its own); later epochs read
-the in-memory cache. Prints windows/s of both and their ratio (target >= 0.9).
-Both are timed twice, alternating, and the best of each is kept.
+`saeda train` and `saeda sweep` decode each split once through `saeda_model.data`'s
+DataLoader over a `WindowDataset` (the version's `WindowTransform` makes every image)
+and then train the methods on the decoded arrays. This times (a) that decode, in
+windows/s, and (b) training epochs of the paper's encoder + a classifier head (Adam,
+batch 32, one torch thread) on the decoded arrays, and prints their ratio: how many
+training epochs one decode costs.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ import time
 import numpy as np
 import torch
 
-from saeda_model.data import ViewSpec, WindowDataset, paired_loader, parse_size
+from saeda_collect.dataset import open_version
+from saeda_model.data import WindowDataset
+from saeda_model.transform import ViewSpec, WindowTransform, parse_size
 from saeda_model.nets import Encoder, NetConfig, make_head
 
 
@@ -33,14 +35,6 @@ def step(model: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y:
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()
-
-
-def epoch_from_loader(model, opt, loader, sensor: str, codes: dict) -> int:
-    n = 0
-    for batch, labels in loader:
-        step(model, opt, batch[sensor], torch.tensor([codes[v] for v in labels]))
-        n += len(labels)
-    return n
 
 
 def epoch_from_memory(model, opt, x: np.ndarray, y: np.ndarray, rng: np.random.Generator, batch: int = 32) -> int:
@@ -68,24 +62,22 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)  # as the methods train: one thread is fastest on a busy 2-core box
 
-    ds = WindowDataset(args.dataset, [args.sensor], split="train", spec=ViewSpec(args.view, parse_size(args.size)))
-    codes = {v: i for i, v in enumerate(sorted(set(ds.labels().tolist())))}
-    loader = paired_loader(ds, batch_size=32, shuffle=True, seed=0)
-    model, opt = make_model(tuple(ds.images(0)[args.sensor].shape), len(codes))
-    cold = timed(lambda: epoch_from_loader(model, opt, loader, args.sensor, codes), 1)
-    x, y = ds.arrays(args.sensor), np.array([codes[v] for v in ds.labels()], dtype=np.int64)
-    model_m, opt_m = make_model(x.shape[1:], len(codes))
+    version = open_version(args.dataset)
+    ds = WindowDataset(version, WindowTransform.for_version(version, [args.sensor], ViewSpec(args.view, parse_size(args.size))), split="train")
+    began = time.perf_counter()
+    ds.decode()
+    decode = len(ds) / (time.perf_counter() - began)
+    labelled = np.flatnonzero(ds.labelled)
+    labels = ds.labels(labelled)
+    codes = {v: i for i, v in enumerate(sorted(set(labels.tolist())))}
+    x, y = ds.arrays(args.sensor, labelled), np.array([codes[v] for v in labels], dtype=np.int64)
+    model, opt = make_model(x.shape[1:], len(codes))
     rng = np.random.default_rng(0)
-    # Alternate the two and keep the best of each: a shared machine's load comes and goes.
-    warm = memory = 0.0
-    for _ in range(2):
-        warm = max(warm, timed(lambda: epoch_from_loader(model, opt, loader, args.sensor, codes), args.epochs))
-        memory = max(memory, timed(lambda: epoch_from_memory(model_m, opt_m, x, y, rng), args.epochs))
+    train = timed(lambda: epoch_from_memory(model, opt, x, y, rng), args.epochs)
     print(f"{len(ds)} train windows of {args.sensor} {tuple(x.shape[1:])}, {args.epochs} epochs, batch 32, 1 torch thread")
-    print(f"dataset, first epoch (decodes every window): {cold:9.1f} windows/s")
-    print(f"dataset, cached epochs:                      {warm:9.1f} windows/s")
-    print(f"in-memory numpy array:                       {memory:9.1f} windows/s")
-    print(f"ratio dataset / memory: {warm / memory:.2f} (target >= 0.9)")
+    print(f"decode through the DataLoader (once per run): {decode:9.1f} windows/s")
+    print(f"training epochs on the decoded arrays:        {train:9.1f} windows/s")
+    print(f"one decode costs {train / decode:.1f} training epochs")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ from rich.console import Console
 
 from saeda_collect.cli.demo import build_version, capture_all
 from saeda_collect.cli.model import parse_method_params
-from saeda_model.data import ViewSpec, parse_size
+from saeda_model.transform import ViewSpec, parse_size
 from saeda_model.sweep import SweepGrid, run_sweep
 
 METHODS = "saeda,target-only,source-only,coral,dann,vada,ape"

@@ -23,7 +23,7 @@ import typer
 from saeda_collect.errors import DeviceError
 
 DEMO_TASK, DEMO_SECONDS = "floor", 60.0  # 60 s per class: ~12 windows, 8 of them train
-DEMO_METHODS = "saeda,target-only,source-only,coral,dann,vada,ape"
+DEMO_METHODS = "saeda,distill,target-only,source-only,coral,dann,vada,ape"
 # The paper's lr 1e-4 needs ~5x more epochs than 1e-3 to converge (design notes);
 # the demo caps epochs to stay within minutes, so SAEDA's autoencoders get 1e-3.
 DEMO_EPOCHS, DEMO_PARAMS = 60, {"saeda": {"lr": 1e-3}}
@@ -110,7 +110,7 @@ def write_review_file(console: Any, dataset: str, path: Path) -> Path:
 
 
 def train_all(console: Any, dataset: str, runs: Path, methods: list[str], per_class: int, epochs: int | None, size: str, seed: int) -> list[dict[str, Any]]:
-    from saeda_model.data import ViewSpec, parse_size
+    from saeda_model.transform import ViewSpec, parse_size
     from saeda_model.run import RunSpec, train_run
 
     console.print(f"4/4 lidar -> radar with {per_class} labelled radar windows per class: {', '.join(methods)}")

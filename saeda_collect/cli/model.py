@@ -23,6 +23,8 @@ EPOCHS = typer.Option(None, "--epochs", help="cap on epochs per training stage (
 VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal mean + std, + valid-return fraction for the lidar) or stack (frames as channels)")
 SIZE = typer.Option(None, "--size", help="resize window images to HxW, e.g. 32x32")
 PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
+PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, the rest of the train split as pairs; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")
+HIDE = typer.Option(0, "--hide-sessions", help="--protocol rig: treat this many labelled train sessions per class as unlabelled (their labels hidden), to compare pairs with labels")
 
 
 def register(app: typer.Typer) -> None:
@@ -59,7 +61,7 @@ def parse_method_params(items: list[str]) -> dict[str, dict[str, Any]]:
 
 
 def view_spec(view: str, size: str | None) -> Any:
-    from saeda_model.data import ViewSpec, parse_size
+    from saeda_model.transform import ViewSpec, parse_size
 
     return ViewSpec(view, parse_size(size))
 
@@ -87,20 +89,25 @@ def train_command(
     out: Path = typer.Option(..., "--out", help="the new run folder"),
     source: str = SOURCE,
     target: str = TARGET,
-    method: str = typer.Option("saeda", "--method", help="saeda, target-only, source-only, coral, dann, vada, ape, fusion"),
+    method: str = typer.Option("saeda", "--method", help="saeda, distill, target-only, source-only, coral, dann, vada, ape"),
     labelled_per_class: int = typer.Option(5, "--labelled-per-class", help="labelled target windows per class (0: all of the train split)"),
     seed: int = SEED,
     epochs: Optional[int] = EPOCHS,
     view: str = VIEW,
     size: Optional[str] = SIZE,
     param: list[str] = PARAM,
+    protocol: str = PROTOCOL,
+    hide_sessions: int = HIDE,
 ) -> None:
     """Train one method and write a run folder (config, metrics, pictures, checkpoint)."""
     from saeda_model.run import RunSpec, train_run
 
-    spec = RunSpec(dataset, source, target, method, labelled_per_class or None, seed, epochs, view_spec(view, size), parse_params(param))
+    spec = RunSpec(dataset, source, target, method, labelled_per_class or None, seed, epochs, view_spec(view, size), parse_params(param),
+                   protocol, hide_sessions)  # fmt: skip
     with training_progress() as (progress, on_window):
         result = train_run(spec, out, progress=progress, on_window=on_window)
+    for warning in result.metrics.get("warnings", []):
+        typer.echo(f"warning: {warning}", err=True)
     typer.echo(f"{method} {source} -> {target}: {_summary(result.metrics)} in {result.seconds:.1f} s")
     typer.echo(f"run folder: {result.out} ({', '.join(result.files)})")
 
@@ -120,7 +127,7 @@ def evaluate_command(
     from saeda_model.evaluate import evaluate_run
 
     metrics = evaluate_run(run, dataset)
-    typer.echo(json.dumps(metrics, indent=2) if as_json else _summary(metrics))
+    typer.echo(json.dumps(metrics, indent=2) if as_json else f"{metrics['method']} {metrics['direction']} on {metrics['dataset']}: {_summary(metrics)}")
 
 
 def predict_command(
@@ -157,8 +164,8 @@ def predict_command(
 def sweep_command(
     dataset: str = typer.Argument(..., help="dataset version PATH@1.0.0"),
     out: Path = typer.Option(..., "--out", help="folder for the table (JSON, CSV) and the curve picture"),
-    methods: str = typer.Option("saeda,target-only,coral,dann,vada,ape", "--methods", help="comma-separated methods"),
-    budgets: str = typer.Option("1,2,5,10,20", "--budgets", help="labelled target windows per class, comma-separated"),
+    methods: str = typer.Option("saeda,distill,target-only,coral,dann,vada,ape", "--methods", help="comma-separated methods"),
+    budgets: str = typer.Option("1,2,5,10,20", "--budgets", help="labelled target windows per class, comma-separated (0: every label)"),
     seeds: int = typer.Option(5, "--seeds", help="seeds per cell (mean and std over them)"),
     directions: str = typer.Option("lidar->radar,radar->lidar", "--directions", help="source->target pairs"),
     columns: bool = typer.Option(True, "--columns/--no-columns", help="also the paper's five columns (alone, transfer, fusion)"),
@@ -166,10 +173,12 @@ def sweep_command(
     view: str = VIEW,
     size: Optional[str] = SIZE,
     param: list[str] = typer.Option([], "--param", help="a method's setting METHOD.KEY=VALUE (VALUE as JSON), repeatable, e.g. saeda.lr=1e-3"),
+    protocol: str = PROTOCOL,
+    hide_sessions: int = HIDE,
 ) -> None:
     """The label-budget question: every method x budget x seed x direction, as a table and a curve."""
     from saeda_model.sweep import SweepGrid, run_sweep
 
-    grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs,
-                           view=view_spec(view, size), params=parse_method_params(param))  # fmt: skip
+    grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size),
+                           params=parse_method_params(param), protocol=protocol, hidden_sessions=hide_sessions)  # fmt: skip
     run_sweep(grid, out)

@@ -1,7 +1,9 @@
 """The common method API: every method (SAEDA, the references, the baselines) is one.
 
 A method is scikit-learn shaped: `fit(X_source, y_source, X_target_labelled,
-y_target_labelled, X_target_unlabelled=None)` returns the method, `predict(X_target)`
+y_target_labelled, X_target_unlabelled=None, *, X_source_paired=None)` returns the
+method (`X_source_paired[i]` is the source sensor's view of the same moment as
+`X_target_unlabelled[i]`: the rig's pairs; methods that cannot use pairs ignore them), `predict(X_target)`
 gives labels of the kind given (or floats), `embed_target(X_target)` gives the
 (N, bottleneck) features. Images are numpy (N, C, H, W), any C and H, W >= 4, and
 the two domains may differ in C, H and W.
@@ -161,6 +163,7 @@ class FitData:
     yt: torch.Tensor
     gt: torch.Tensor
     xu: torch.Tensor | None = None  # unlabelled target windows, if given
+    xsp: torch.Tensor | None = None  # the source's view of the same moments as xu, if given
 
 
 @contextlib.contextmanager
@@ -197,6 +200,17 @@ def check_images(X: np.ndarray, name: str) -> np.ndarray:
     if not np.issubdtype(X.dtype, np.number):
         raise ModelError(f"{name} has dtype {X.dtype}: expected numbers")
     return X
+
+
+def _same_shape(X: np.ndarray, like: np.ndarray, like_name: str) -> np.ndarray:
+    if X.shape[1:] != like.shape[1:]:
+        raise ModelError(f"{like_name} images are {like.shape[1:]} but these are {X.shape[1:]}: same sensor, same shape")
+    return X
+
+
+def _joined(X: np.ndarray, more: np.ndarray | None) -> np.ndarray:
+    """The images a domain's scaler is fitted on: labelled and unlabelled alike."""
+    return X if more is None else np.concatenate([X, more])
 
 
 def check_pair(X: np.ndarray, y: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -249,6 +263,9 @@ class Method:
         self.history: dict[str, Any] = {}
         self.nets = nn.ModuleDict()
         self.fitted_: Fitted | None = None
+        # How raw data became this model's images (a run sets its WindowTransform's
+        # dict here); JSON-able, kept in the checkpoint so it rebuilds the input path.
+        self.inputs: dict[str, Any] | None = None
 
     def _add_config(self, **extra: Any) -> None:
         """Subclasses record their own JSON-able settings (restored by from_checkpoint)."""
@@ -282,9 +299,13 @@ class Method:
         X_target_labelled: np.ndarray,
         y_target_labelled: np.ndarray,
         X_target_unlabelled: np.ndarray | None = None,
+        *,
+        X_source_paired: np.ndarray | None = None,
     ) -> Self:
-        """Train on labelled source, labelled target and optional unlabelled target windows."""
-        data = self._prepare(X_source, y_source, X_target_labelled, y_target_labelled, X_target_unlabelled)
+        """Train on labelled source, labelled target and optional unlabelled target
+        windows; `X_source_paired[i]`, if given, is the source's view of the moment of
+        `X_target_unlabelled[i]`."""
+        data = self._prepare(X_source, y_source, X_target_labelled, y_target_labelled, X_target_unlabelled, X_source_paired)
         self.history = {}
         with seeded(self.seed, self.config["n_threads"]) as rng:
             self._build()
@@ -347,24 +368,25 @@ class Method:
             raise ModelError(f"X_{domain} images are {tuple(X.shape[1:])}: this model was trained on {tuple(want)}")
         return torch.from_numpy(self.fitted.scalers[domain].transform(X)).to(self.device)
 
-    def _prepare(self, Xs, ys, Xt, yt, Xu) -> FitData:
+    def _prepare(self, Xs, ys, Xt, yt, Xu, Xsp=None) -> FitData:
         Xs, ys = check_pair(Xs, ys, "source")
         Xt, yt = check_pair(Xt, yt, "target_labelled")
-        if Xu is not None:
-            Xu = check_images(Xu, "X_target_unlabelled")
-            if Xu.shape[1:] != Xt.shape[1:]:
-                raise ModelError(f"X_target_unlabelled is {Xu.shape[1:]}, X_target_labelled {Xt.shape[1:]}: same sensor, same shape")
+        Xu = None if Xu is None else _same_shape(check_images(Xu, "X_target_unlabelled"), Xt, "X_target_labelled")
+        Xsp = None if Xsp is None else _same_shape(check_images(Xsp, "X_source_paired"), Xs, "X_source")
+        if Xsp is not None and (Xu is None or len(Xu) != len(Xsp)):
+            n_u = 0 if Xu is None else len(Xu)
+            raise ModelError(f"X_source_paired has {len(Xsp)} windows, X_target_unlabelled {n_u}: give one source view per unlabelled target window")
         targets = Targets.fit(self.task, ys, yt)
         method = self.config["scaling"]
         try:
-            scalers = {"source": Scaler.fit(Xs, method), "target": Scaler.fit(Xt if Xu is None else np.concatenate([Xt, Xu]), method)}
+            scalers = {"source": Scaler.fit(_joined(Xs, Xsp), method), "target": Scaler.fit(_joined(Xt, Xu), method)}
         except ValueError as e:
             raise ModelError(str(e)) from None
         self.fitted_ = Fitted({"source": tuple(Xs.shape[1:]), "target": tuple(Xt.shape[1:])}, scalers, targets)
         return FitData(
             self.scale("source", Xs), targets.encode(ys).to(self.device), targets.groups(ys).to(self.device),
             self.scale("target", Xt), targets.encode(yt).to(self.device), targets.groups(yt).to(self.device),
-            None if Xu is None else self.scale("target", Xu),
+            None if Xu is None else self.scale("target", Xu), None if Xsp is None else self.scale("source", Xsp),
         )  # fmt: skip
 
     def fit_supervised(
@@ -413,6 +435,7 @@ class Method:
             "config": dict(self.config),
             "fitted": self.fitted.to_dict(),
             "history": self.history,
+            "inputs": self.inputs,
         }
         try:
             json.dumps(doc)
@@ -436,6 +459,7 @@ class Method:
         model = klass(**doc["config"], progress=progress)
         model.fitted_ = Fitted.from_dict(doc["fitted"])
         model.history = doc.get("history", {})
+        model.inputs = doc.get("inputs")
         with seeded(model.seed):
             model._build()
         model.nets.load_state_dict(doc["weights"])

@@ -1,0 +1,89 @@
+"""Distill: cross-modal knowledge distillation over the rig's paired windows.
+
+The rig's own product is pairs: both sensors at the same moments. A teacher (encoder
++ head on the source sensor) learns from the labelled source windows; the student
+(encoder + head on the target sensor, the one the robot keeps) learns from
+
+    loss = CE(student(x_target_labelled), y) + distill_weight * T^2 * KL(teacher(x_source_paired) / T || student(x_target_unlabelled) / T)
+
+where row i of `X_source_paired` and of `X_target_unlabelled` are the same moment
+(Hinton, Vinyals, Dean 2015; across modalities Gupta, Hoffman, Malik 2016 and
+Lopez-Paz et al. 2016, generalized distillation). Regression: the student fits the
+teacher's predictions on the pairs (squared error, standardised units) plus the
+labelled targets. Every training step takes a minibatch of pairs (an epoch runs over
+the pairs) and an equal-sized draw of labelled target windows; stopping is on a
+held-out share of the pairs (the combined loss), as every stage here stops.
+
+Without pairs there is nothing to distil: `fit` says so.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from saeda_model.adaptation_losses import distillation_loss
+from saeda_model.methods.base import FitData, Method, ModelError
+from saeda_model.training import batched, train
+
+
+class Distill(Method):
+    """Teacher on the source, student on the target, taught on paired windows."""
+
+    def __init__(self, *, temperature: float = 4.0, distill_weight: float = 1.0, **kwargs: Any) -> None:
+        if temperature <= 0:
+            raise ModelError(f"temperature={temperature}: must be > 0")
+        if distill_weight < 0:
+            raise ModelError(f"distill_weight={distill_weight}: must be >= 0")
+        super().__init__(**kwargs)
+        self._add_config(temperature=temperature, distill_weight=distill_weight)
+
+    def _build(self) -> None:
+        self.nets["teacher_encoder"] = self.new_encoder("source")
+        self.nets["teacher_head"] = self.new_head()
+        self.nets["encoder"] = self.new_encoder("target")
+        self.nets["head"] = self.new_head()
+
+    def _teacher(self, x: torch.Tensor) -> torch.Tensor:
+        return self.nets["teacher_head"](self.nets["teacher_encoder"](x))
+
+    def _fit(self, data: FitData, rng: np.random.Generator) -> None:
+        if data.xsp is None or data.xu is None or len(data.xu) == 0:
+            raise ModelError("Distill needs paired windows: X_target_unlabelled and X_source_paired (the source's view of the same moments)")
+        teacher_modules = [self.nets["teacher_encoder"], self.nets["teacher_head"]]
+        self.fit_supervised(teacher_modules, self._teacher, data.xs, data.ys, rng, stage="teacher")
+        for m in teacher_modules:
+            m.eval()
+        taught = batched(self._teacher, data.xsp)  # fixed: the teacher is frozen from here on
+        self._fit_student(data, taught, rng)
+
+    def _fit_student(self, data: FitData, taught: torch.Tensor, rng: np.random.Generator) -> None:
+        c, targets = self.config, self.fitted.targets
+        cfg = self.train_config()
+
+        def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
+            (rows,) = batch
+            paired = distillation_loss(self._target_outputs(data.xu[rows]), taught[rows], task=self.task, temperature=c["temperature"])
+            ti = torch.from_numpy(rng.integers(0, len(data.xt), size=cfg.batch_size)) if training else torch.arange(len(data.xt))
+            labelled = targets.loss(self._target_outputs(data.xt[ti]), data.yt[ti])
+            return labelled + c["distill_weight"] * paired
+
+        modules = [self.nets["encoder"], self.nets["head"]]
+        hist = train(modules, loss_fn, [torch.arange(len(data.xu))], cfg, rng, stage="student", progress=self.progress)
+        hist["score"] = self._score(batched(self._target_outputs, data.xt), data.yt)
+        hist["teacher_agreement"] = self._agreement(batched(self._target_outputs, data.xu), taught)
+        self.history["student"] = hist
+
+    def _agreement(self, student: torch.Tensor, teacher: torch.Tensor) -> float:
+        """How often the student's class on the pairs is the teacher's (R^2 to the teacher's predictions)."""
+        if self.task == "classification":
+            return float((student.argmax(dim=1) == teacher.argmax(dim=1)).double().mean())
+        return self._score(student, teacher)
+
+    def _target_outputs(self, x: torch.Tensor) -> torch.Tensor:
+        return self.nets["head"](self._embed_target(x))
+
+    def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
+        return self.nets["encoder"](x)

@@ -1,0 +1,236 @@
+"""The one path from a dataset version's window to a method's input image.
+
+A `WindowTransform` is made from a dataset version and is then the only thing that
+turns frames into model inputs, in `train`, `evaluate`, `predict`, `predict --live`
+and `sweep`; it is saved inside `model.pt`. One window of one sensor becomes a
+(C, H, W) float32 image:
+
+1. its frames are resampled on a uniform grid at the sensor's nominal rate (the
+   nearest frame by host stamp) over the version's window length, so every window
+   has the same number of frames whatever the drops;
+2. invalid pixels (the codes the session recorded for that sensor) are masked;
+3. values are normalised with the version's train-split statistics of that
+   sensor's modality over every session (z = (x - mean) / std; a masked pixel
+   becomes 0, the modality's mean);
+4. the view: "meanstd" (default) gives the temporal mean and std image (masked
+   frames left out of both) and, for a sensor with invalid codes, a third channel:
+   the fraction of frames with a valid return per pixel (lost returns are what water
+   and specular surfaces do to a lidar; masking alone would erase that cue);
+   "stack" gives the frames as channels;
+5. an optional bilinear resize to (H, W).
+
+A method then scales these images with its own training statistics (its `Scaler`,
+in the same checkpoint).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from saeda_collect.errors import DatasetError
+from saeda_collect.session.semantics import sensor_semantics
+from saeda_collect.windows import WindowParams
+
+VIEWS = ("meanstd", "stack")
+TRANSFORM_FORMAT = "saeda-window-transform/1"
+
+
+class SessionFrames(Protocol):
+    """What decoding needs of a session: a session folder or a session in a dataset."""
+
+    def frames(self, sensor: str) -> Any: ...
+    def seconds(self, sensor: str) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class ViewSpec:
+    """The trainer's choice of window image: view and output size (None: the sensor's)."""
+
+    view: str = "meanstd"
+    size: tuple[int, int] | None = None
+
+    def __post_init__(self) -> None:
+        if self.view not in VIEWS:
+            raise DatasetError(f"--view {self.view!r}: use one of {', '.join(VIEWS)}")
+        if self.size is not None and min(self.size) < 4:
+            raise DatasetError(f"--size {self.size[0]}x{self.size[1]}: both sides must be >= 4")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"view": self.view, "size": list(self.size) if self.size else None}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ViewSpec:
+        return cls(d["view"], tuple(d["size"]) if d.get("size") else None)
+
+
+def parse_size(text: str | None) -> tuple[int, int] | None:
+    """'32x32' -> (32, 32); None or '' -> None (keep the sensor's size)."""
+    if not text:
+        return None
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not m:
+        raise DatasetError(f"--size {text!r}: write HxW, e.g. 32x32")
+    return int(m.group(1)), int(m.group(2))
+
+
+@dataclass(frozen=True)
+class SensorInput:
+    """One sensor's frames as the version holds them, and their normalisation."""
+
+    modality: str
+    fps: float  # the nominal rate: the grid a window is resampled on
+    frame_shape: tuple[int, int]
+    dtype: str
+    invalid_min: int | None  # values >= this are invalid codes (None: none are)
+    mean: float
+    std: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self) | {"frame_shape": list(self.frame_shape)}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> SensorInput:
+        invalid = d["invalid_min"]
+        return cls(str(d["modality"]), float(d["fps"]), tuple(int(v) for v in d["frame_shape"]), str(d["dtype"]),
+                   None if invalid is None else int(invalid), float(d["mean"]), float(d["std"]))  # fmt: skip
+
+
+def grid_indices(seconds: np.ndarray, start_s: float, fps: float, length_s: float) -> np.ndarray:
+    """Index of the frame nearest (by stamp) to each point of the uniform grid
+    start_s + k / fps, k = 0 .. round(length_s * fps) - 1; `seconds` sorted, non-empty.
+    A dropped frame is filled by its nearest neighbour."""
+    n = max(1, int(round(length_s * fps)))
+    grid = start_s + np.arange(n) / fps
+    if len(seconds) == 1:
+        return np.zeros(n, int)
+    right = np.clip(np.searchsorted(seconds, grid), 1, len(seconds) - 1)
+    left = right - 1
+    return np.where(np.abs(seconds[left] - grid) <= np.abs(seconds[right] - grid), left, right)
+
+
+def frames_to_image(frames: np.ndarray, sensor: SensorInput, view: ViewSpec) -> np.ndarray:
+    """(T, H, W) raw frames on the grid -> (C, H', W') float32, normalised, masked, resized."""
+    x = frames.astype(np.float32)
+    has_codes = sensor.invalid_min is not None
+    valid = frames < sensor.invalid_min if has_codes else np.ones(frames.shape, bool)
+    z = np.where(valid, (x - sensor.mean) / sensor.std, np.nan).astype(np.float32)
+    if view.view == "stack":
+        image = np.nan_to_num(z, nan=0.0)
+    else:
+        count = valid.sum(axis=0)
+        mean = np.where(count > 0, np.nansum(z, axis=0) / np.maximum(count, 1), 0.0)
+        var = np.where(count > 0, np.nansum((z - mean) ** 2, axis=0) / np.maximum(count, 1), 0.0)
+        channels = [mean, np.sqrt(var)] + ([count / len(frames)] if has_codes else [])
+        image = np.stack(channels).astype(np.float32)
+    if view.size is not None and tuple(image.shape[1:]) != tuple(view.size):
+        t = F.interpolate(torch.from_numpy(image)[None], size=view.size, mode="bilinear", antialias=True, align_corners=False)
+        image = t[0].numpy()
+    return np.ascontiguousarray(image, dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class WindowTransform:
+    """Window parameters, view and per-sensor inputs of one dataset version."""
+
+    window: WindowParams
+    view: ViewSpec
+    sensors: dict[str, SensorInput]
+    origin: str = ""  # the version it was made from, for messages
+
+    @classmethod
+    def for_version(cls, version: Any, sensors: Sequence[str], view: ViewSpec = ViewSpec()) -> WindowTransform:
+        """The transform of `sensors` in a dataset version: its windowing, every session's
+        recorded sensor semantics, and its train-split statistics per modality."""
+        window = WindowParams.from_dict(version.attrs["window_params"])
+        return cls(window, view, {s: _sensor_input(version, s) for s in sensors}, str(version.source))
+
+    def image(self, sensor: str, frames: np.ndarray, seconds: np.ndarray, start_s: float) -> np.ndarray:
+        """The (C, H, W) image of a window starting at `start_s` from the frames that
+        arrived in it (`seconds`: their stamps, sorted)."""
+        spec = self.sensors[sensor]
+        if len(frames) == 0:
+            raise DatasetError(f"sensor {sensor!r} has no frames in the window at {start_s:.1f} s")
+        if self.view.size is None and tuple(frames.shape[1:]) != spec.frame_shape:  # a resize makes any frame fit
+            raise DatasetError(f"sensor {sensor!r}: frames are {tuple(frames.shape[1:])}, {self.origin} holds {spec.frame_shape}")
+        idx = grid_indices(np.asarray(seconds), start_s, spec.fps, self.window.length_s)
+        return frames_to_image(np.asarray(frames)[idx], spec, self.view)
+
+    def window_image(self, session: SessionFrames, sensor: str, start: int, stop: int, start_s: float) -> np.ndarray:
+        """One window (frames [start, stop) of `sensor`) of a session as an image."""
+        if stop <= start:
+            raise DatasetError(f"session {getattr(session, 'path', '?')}: sensor {sensor!r} has no frames in the window at {start_s:.1f} s")
+        return self.image(sensor, np.asarray(session.frames(sensor)[start:stop]), session.seconds(sensor)[start:stop], start_s)
+
+    def input_shape(self, sensor: str) -> tuple[int, int, int]:
+        """(C, H, W) of `sensor`'s images."""
+        spec = self.sensors[sensor]
+        channels = round(self.window.length_s * spec.fps) if self.view.view == "stack" else 2 + (spec.invalid_min is not None)
+        return (max(1, channels), *(self.view.size or spec.frame_shape))
+
+    def check_applies_to(self, other: WindowTransform) -> None:
+        """Refuse data windowed or shaped otherwise than this transform's (one line naming both)."""
+        mine, theirs = self.window.to_dict(), other.window.to_dict()
+        if (mine["length_s"], mine["stride_s"]) != (theirs["length_s"], theirs["stride_s"]):
+            raise DatasetError(f"{other.origin} has windows {_windows(theirs)}, the run was trained on {self.origin} with {_windows(mine)}")
+        for name, spec in self.sensors.items():
+            got = other.sensors.get(name)
+            if got is None:
+                raise DatasetError(f"{other.origin} has no sensor {name!r}, which the run (trained on {self.origin}) needs")
+            shape_matters = self.view.size is None
+            if (got.dtype, got.invalid_min) != (spec.dtype, spec.invalid_min) or (shape_matters and got.frame_shape != spec.frame_shape):
+                raise DatasetError(f"sensor {name!r}: {other.origin} holds {_frames(got)}, the run was trained on {self.origin} with {_frames(spec)}")
+
+    def restricted(self, sensors: Sequence[str]) -> WindowTransform:
+        """The same transform for a subset of its sensors (e.g. the robot's one)."""
+        return WindowTransform(self.window, self.view, {s: self.sensors[s] for s in sensors}, self.origin)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": TRANSFORM_FORMAT, "window": self.window.to_dict(), "view": self.view.to_dict(),
+                "sensors": {s: v.to_dict() for s, v in self.sensors.items()}, "origin": self.origin}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> WindowTransform:
+        if d.get("format") != TRANSFORM_FORMAT:
+            raise DatasetError(f"window transform format {d.get('format')!r}: expected {TRANSFORM_FORMAT!r}")
+        sensors = {str(s): SensorInput.from_dict(v) for s, v in d["sensors"].items()}
+        return cls(WindowParams.from_dict(d["window"]), ViewSpec.from_dict(d["view"]), sensors, str(d.get("origin", "")))
+
+
+def _windows(d: Mapping[str, float]) -> str:
+    return f"{d['length_s']:g} s long every {d['stride_s']:g} s"
+
+
+def _frames(s: SensorInput) -> str:
+    codes = "no invalid codes" if s.invalid_min is None else f"invalid codes >= {s.invalid_min}"
+    return f"{s.dtype} frames of {s.frame_shape[0]}x{s.frame_shape[1]} with {codes}"
+
+
+def _sensor_input(version: Any, sensor: str) -> SensorInput:
+    """One sensor's input spec: every session must record the same frames for it."""
+    seen: dict[tuple[Any, ...], list[str]] = {}
+    rates = []
+    for sid in version.sessions():
+        attrs = version.session_doc(sid)["session"]
+        if sensor not in attrs["sensors"]:
+            raise DatasetError(f"{version.source}: session {sid} has no sensor {sensor!r}")
+        sem, info = sensor_semantics(attrs, sensor), attrs["sensors"][sensor]
+        seen.setdefault((sem.modality, tuple(info["shape"][-2:]), sem.dtype, sem.invalid_min), []).append(sid)
+        rates.append(float(info["fps"]))
+    if not seen:
+        raise DatasetError(f"{version.source}: no sessions; add sessions and tag a version")
+    if len(seen) > 1:
+        (a, sa), (b, sb) = list(seen.items())[:2]
+        raise DatasetError(f"{version.source}: sensor {sensor!r} differs between sessions {sa[0]} ({a}) and {sb[0]} ({b}); one version must hold one kind of frames per sensor")
+    (modality, shape, dtype, invalid_min), _ = next(iter(seen.items()))
+    stats = version.stats.get(modality)
+    if not stats or "mean" not in stats:
+        raise DatasetError(f"{version.source}: no statistics for modality {modality!r} (train split empty?); add train sessions and tag a new version")
+    # Sessions of one sensor may differ slightly in nominal rate (firmware); the median is the grid.
+    return SensorInput(modality, float(np.median(rates)), shape, dtype, invalid_min, float(stats["mean"]), float(stats["std"]) or 1.0)
