@@ -17,7 +17,7 @@ def collapse_warnings(kind: str, y_pred: np.ndarray, features: np.ndarray) -> li
     warnings = []
     y_pred = np.asarray(y_pred)
     if kind == "classification" and len(y_pred) > 1 and len(set(y_pred.tolist())) == 1:
-        warnings.append(f"collapsed: the model predicts {y_pred[0]!r} for every one of {len(y_pred)} test windows")
+        warnings.append(f"collapsed: the model predicts {str(y_pred[0])!r} for every one of {len(y_pred)} test windows")
     if kind == "regression" and len(y_pred) > 1 and np.ptp(y_pred.astype(float)) < 1e-9:
         warnings.append(f"collapsed: the model predicts {float(y_pred[0]):.4g} for every one of {len(y_pred)} test windows")
     feats = np.asarray(features, dtype=np.float64).reshape(len(features), -1)

@@ -146,6 +146,7 @@ class RunData:
     test_table: pd.DataFrame
     labelled_rows: list[int]
     notes: dict[str, Any] = field(default_factory=dict)
+    validation: tuple[np.ndarray, np.ndarray] | None = None  # target windows + labels of the val split
 
 
 def draw_labelled(labels: np.ndarray, per_class: int | None, seed: int) -> list[int]:
@@ -211,13 +212,27 @@ def decode_splits(
     return splits[0], splits[1]
 
 
-def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec) -> RunData:
-    """Arrays of one run from decoded splits, under spec's protocol (see RunSpec)."""
+def decode_val(version: DatasetVersion, transform: WindowTransform, on_window: Callable[[str, int, int], None] | None = None) -> WindowDataset | None:
+    """The val split (held-out sessions), decoded; None where it has no labelled window."""
+    ds = WindowDataset(version, transform, split="val")
+    if not ds.labelled.any():
+        return None
+    ds.decode(None if on_window is None else lambda done: on_window("val", done, len(ds)))
+    return ds
+
+
+def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec, val: WindowDataset | None = None) -> RunData:
+    """Arrays of one run from decoded splits, under spec's protocol (see RunSpec). With
+    every train label (labelled_per_class None) the val split's target windows decide
+    when training stops; with a label budget they are not used (they would be more
+    labels than the budget)."""
     source, drawn, pairs = protocol_rows(train, spec)
+    rows = np.flatnonzero(val.labelled) if val is not None and spec.labelled_per_class is None else np.array([], int)
+    validation = (val.arrays(spec.target, rows), val.labels(rows)) if len(rows) else None
     return RunData(
         train.arrays(spec.source, source), train.labels(source), train.arrays(spec.target, drawn), train.labels(drawn),
         train.arrays(spec.target, pairs) if len(pairs) else None, train.arrays(spec.source, pairs) if len(pairs) else None,
-        test.arrays(spec.target), test.labels(), test.table, [int(i) for i in drawn], budget_notes(train, drawn, spec),
+        test.arrays(spec.target), test.labels(), test.table, [int(i) for i in drawn], budget_notes(train, drawn, spec), validation,
     )  # fmt: skip
 
 
@@ -274,7 +289,7 @@ class RunResult:
 
 def fit_method(model: Any, data: RunData) -> Any:
     """Fit an unfitted method (`new_method`) on the run's arrays, pairs included."""
-    return model.fit(data.xs, data.ys, data.xt, data.yt, data.xu, X_source_paired=data.xsp)
+    return model.fit(data.xs, data.ys, data.xt, data.yt, data.xu, X_source_paired=data.xsp, validation=data.validation)
 
 
 def train_run(
@@ -298,7 +313,7 @@ def train_run(
     model = new_method(spec, version.task.kind, progress)
     transform = run_transform(version, spec)
     train, test = decode_splits(version, transform, on_window)
-    data = run_arrays(train, test, spec)
+    data = run_arrays(train, test, spec, decode_val(version, transform, on_window) if spec.labelled_per_class is None else None)
     fit_method(model, data)
     model.inputs = transform.to_dict()
     y_pred = model.predict(data.x_test)

@@ -11,7 +11,7 @@ The five columns of the paper's tables, for any dataset version:
   concatenated bottlenecks, one head) on paired windows with all labels: the upper
   bound transfer tries to approach.
 
-Outputs in --out: cells.csv (every fit), table.csv / table.json (mean, std over
+Outputs in --out: cells.csv (every fit, with macro F1 or MSE beside the score), table.csv / table.json (mean, std over
 seeds), columns.csv / columns.json (the five columns), curve.png.
 """
 
@@ -32,7 +32,7 @@ from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError
 from saeda_model.data import WindowDataset
 from saeda_model.evaluate import headline, score
-from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
+from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, decode_val, fit_method, method_class, new_method, run_arrays, write_json
 from saeda_model.transform import ViewSpec, WindowTransform
 
 REFERENCE_BUDGET = 5
@@ -99,13 +99,13 @@ class SweepResult:
 class Sweeper:
     """Runs the cells of a grid over splits decoded once."""
 
-    def __init__(self, grid: SweepGrid, train: WindowDataset, test: WindowDataset, kind: str, on_cell: Any = None) -> None:
-        self.grid, self.train, self.test, self.kind, self.on_cell = grid, train, test, kind, on_cell
+    def __init__(self, grid: SweepGrid, train: WindowDataset, test: WindowDataset, kind: str, on_cell: Any = None, val: WindowDataset | None = None) -> None:
+        self.grid, self.train, self.test, self.kind, self.on_cell, self.val = grid, train, test, kind, on_cell, val
         self.rows: list[dict[str, Any]] = []
 
     def cell(self, column: str, spec: RunSpec) -> None:
         began = time.perf_counter()
-        data = run_arrays(self.train, self.test, spec)
+        data = run_arrays(self.train, self.test, spec, self.val)
         model = fit_method(new_method(spec, self.kind), data)
         self.record(column, spec, score(self.kind, data.y_test, model.predict(data.x_test)), began)
 
@@ -121,8 +121,9 @@ class Sweeper:
     def record(self, column: str, spec: RunSpec, metrics: dict[str, Any], began: float) -> None:
         value = headline(metrics)
         budget = spec.labelled_per_class or 0
+        extra = {"mse": metrics["mse"]} if metrics["kind"] == "regression" else {"macro_f1": metrics["macro_f1"]}
         self.rows.append({"direction": column, "method": spec.method, "budget": budget, "seed": spec.seed,
-                          "score": value, "seconds": round(time.perf_counter() - began, 2)})  # fmt: skip
+                          "score": value, **extra, "seconds": round(time.perf_counter() - began, 2)})  # fmt: skip
         if self.on_cell is not None:
             self.on_cell(self.rows[-1])
 
@@ -192,7 +193,7 @@ def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress
     transform = WindowTransform.for_version(version, grid.sensors, grid.view)
     with sweep_bars(console, enabled=progress) as (on_window, on_cell_factory):
         train, test = decode_splits(version, transform, on_window)
-        sweeper = Sweeper(grid, train, test, kind)
+        sweeper = Sweeper(grid, train, test, kind, val=decode_val(version, transform, on_window))
         sweeper.on_cell = on_cell_factory(sweeper.n_cells())
         sweeper.budget_cells()
         if grid.columns:

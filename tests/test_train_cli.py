@@ -79,6 +79,8 @@ def test_target_only_with_all_labels_and_a_resized_stack_view(trained):
     assert config["counts"]["target_labelled"] == 15 and config["counts"]["target_unlabelled"] == 0
     assert config["spec"]["view"] == {"view": "stack", "size": [4, 6]}
     assert config["transform"]["window"]["length_s"] == 5.0
+    # with every label, the val split's held-out sessions decide when to stop
+    assert torch.load(run / "model.pt", weights_only=True)["history"]["supervised"]["held_out"] == "validation windows"
     # radar levels separate the classes well: a supervised model must learn them
     assert json.loads((run / "metrics.json").read_text())["accuracy"] >= 0.8
 

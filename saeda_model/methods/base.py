@@ -164,6 +164,11 @@ class FitData:
     gt: torch.Tensor
     xu: torch.Tensor | None = None  # unlabelled target windows, if given
     xsp: torch.Tensor | None = None  # the source's view of the same moments as xu, if given
+    # Labelled target windows of held-out SESSIONS (the dataset's val split), for stopping:
+    # windows of one session overlap in time, so a random share of the training rows is
+    # a leaky held-out set (docs/decisions.md).
+    xv: torch.Tensor | None = None
+    yv: torch.Tensor | None = None
 
 
 @contextlib.contextmanager
@@ -301,11 +306,14 @@ class Method:
         X_target_unlabelled: np.ndarray | None = None,
         *,
         X_source_paired: np.ndarray | None = None,
+        validation: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> Self:
         """Train on labelled source, labelled target and optional unlabelled target
         windows; `X_source_paired[i]`, if given, is the source's view of the moment of
-        `X_target_unlabelled[i]`."""
-        data = self._prepare(X_source, y_source, X_target_labelled, y_target_labelled, X_target_unlabelled, X_source_paired)
+        `X_target_unlabelled[i]`. `validation` = (X, y): labelled target windows of
+        sessions not in the training data, used (where a method supports it) to decide
+        when to stop instead of a random share of the training rows."""
+        data = self._prepare(X_source, y_source, X_target_labelled, y_target_labelled, X_target_unlabelled, X_source_paired, validation)
         self.history = {}
         with seeded(self.seed, self.config["n_threads"]) as rng:
             self._build()
@@ -368,7 +376,7 @@ class Method:
             raise ModelError(f"X_{domain} images are {tuple(X.shape[1:])}: this model was trained on {tuple(want)}")
         return torch.from_numpy(self.fitted.scalers[domain].transform(X)).to(self.device)
 
-    def _prepare(self, Xs, ys, Xt, yt, Xu, Xsp=None) -> FitData:
+    def _prepare(self, Xs, ys, Xt, yt, Xu, Xsp=None, validation=None) -> FitData:
         Xs, ys = check_pair(Xs, ys, "source")
         Xt, yt = check_pair(Xt, yt, "target_labelled")
         Xu = None if Xu is None else _same_shape(check_images(Xu, "X_target_unlabelled"), Xt, "X_target_labelled")
@@ -377,6 +385,10 @@ class Method:
             n_u = 0 if Xu is None else len(Xu)
             raise ModelError(f"X_source_paired has {len(Xsp)} windows, X_target_unlabelled {n_u}: give one source view per unlabelled target window")
         targets = Targets.fit(self.task, ys, yt)
+        if validation is not None:
+            Xv, yv = check_pair(*validation, "validation")
+            _same_shape(Xv, Xt, "X_target_labelled")
+            targets.encode(yv)  # a class never seen in training is refused here, by name
         method = self.config["scaling"]
         try:
             scalers = {"source": Scaler.fit(_joined(Xs, Xsp), method), "target": Scaler.fit(_joined(Xt, Xu), method)}
@@ -387,6 +399,7 @@ class Method:
             self.scale("source", Xs), targets.encode(ys).to(self.device), targets.groups(ys).to(self.device),
             self.scale("target", Xt), targets.encode(yt).to(self.device), targets.groups(yt).to(self.device),
             None if Xu is None else self.scale("target", Xu), None if Xsp is None else self.scale("source", Xsp),
+            None if validation is None else self.scale("target", Xv), None if validation is None else targets.encode(yv).to(self.device),
         )  # fmt: skip
 
     def fit_supervised(

@@ -32,12 +32,16 @@ from saeda_model.training import batched, train
 class Distill(Method):
     """Teacher on the source, student on the target, taught on paired windows."""
 
-    def __init__(self, *, temperature: float = 4.0, distill_weight: float = 1.0, **kwargs: Any) -> None:
+    def __init__(
+        self, *, temperature: float = 4.0, distill_weight: float = 1.0, max_epochs: int = 60, patience: int = 10, min_delta: float = 1e-3, **kwargs: Any
+    ) -> None:
+        # Stage length as SAEDA's (docs/decisions.md): on ~900 pairs the student's held-out
+        # loss creeps down by 1e-4 for 100+ epochs without changing the accuracy.
         if temperature <= 0:
             raise ModelError(f"temperature={temperature}: must be > 0")
         if distill_weight < 0:
             raise ModelError(f"distill_weight={distill_weight}: must be >= 0")
-        super().__init__(**kwargs)
+        super().__init__(max_epochs=max_epochs, patience=patience, min_delta=min_delta, **kwargs)
         self._add_config(temperature=temperature, distill_weight=distill_weight)
 
     def _build(self) -> None:

@@ -28,7 +28,10 @@ class OneDomainMethod(Method):
     def _fit(self, data: FitData, rng: np.random.Generator) -> None:
         x, y = (data.xs, data.ys) if self.trained_on == "source" else (data.xt, data.yt)
         enc, head = self.nets["encoder"], self.nets["head"]
-        self.fit_supervised([enc, head], lambda b: head(enc(b)), x, y, rng, stage="supervised")
+        # Held-out sessions of the trained domain decide when to stop, where given.
+        val = [data.xv, data.yv] if self.trained_on == "target" and data.xv is not None else None
+        hist = self.fit_supervised([enc, head], lambda b: head(enc(b)), x, y, rng, stage="supervised", val_tensors=val)
+        hist["held_out"] = "validation windows" if val else "a share of the training rows"
 
     def _to_model_input(self, x: torch.Tensor) -> torch.Tensor:
         return x
