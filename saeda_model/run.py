@@ -75,8 +75,8 @@ class RunSpec:
     """Everything that decides a run (written to config.json).
 
     protocol "paper": every source label; `labelled_per_class` target labels per class
-    drawn from the train split; the rest of the train split (and any unlabelled window)
-    are the pairs, target labels hidden. "rig": the labelled sessions give the source
+    drawn from the train split; every train-split window (unlabelled ones too) is a
+    pair, its target label hidden. "rig": the labelled sessions give the source
     labels and up to `labelled_per_class` target labels per class (None: all); only the
     unlabelled windows are pairs, plus the windows of `hidden_sessions` labelled train
     sessions per class whose labels are hidden (to measure what pairs are worth
@@ -184,7 +184,7 @@ def protocol_rows(train: WindowDataset, spec: RunSpec) -> tuple[np.ndarray, np.n
         if len(unlabelled) == 0:
             raise ConfigError(f"{spec.dataset}: --protocol rig needs unlabelled windows (sessions captured with --unlabelled) or --hide-sessions K")
     drawn = labelled[draw_labelled(train.labels(labelled), spec.labelled_per_class, spec.seed)]
-    pairs = np.union1d(np.setdiff1d(labelled, drawn), unlabelled) if spec.protocol == "paper" else unlabelled
+    pairs = np.arange(len(train)) if spec.protocol == "paper" else unlabelled  # paper: every train window is a pair
     return labelled, drawn, pairs
 
 

@@ -71,8 +71,8 @@ class ViewSpec:
 
 
 def parse_size(text: str | None) -> tuple[int, int] | None:
-    """'32x32' -> (32, 32); None or '' -> None (keep the sensor's size)."""
-    if not text:
+    """'32x32' -> (32, 32); None, '' or 'native' -> None (keep the sensor's size)."""
+    if not text or text.strip().lower() == "native":
         return None
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
     if not m:

@@ -15,14 +15,14 @@ runner = CliRunner()
 
 def test_demo_runs_the_whole_loop(tmp_path):
     out = tmp_path / "demo"
-    args = ["demo", "--out", str(out), "--seconds", "20", "--methods", "saeda,target-only", "--epochs", "2", "--size", "8x8"]
+    args = ["demo", "--out", str(out), "--seconds", "20", "--methods", "saeda,distill,target-only", "--epochs", "2", "--size", "8x8"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     assert len(list((out / "sessions").iterdir())) == len(FLOOR.labels)
     version = open_version(f"{out / 'floor-ds'}@1.0.0")
     assert version.version == "1.0.0" and set(version.window_table()["label"]) == set(FLOOR.labels)
     assert (out / "review.rrd").stat().st_size > 0
-    for method in ("saeda", "target-only"):
+    for method in ("saeda", "distill", "target-only"):
         metrics = json.loads((out / "runs" / method / "metrics.json").read_text())
         assert metrics["labels"] and 0.0 <= metrics["accuracy"] <= 1.0
         assert (out / "runs" / method / "model.pt").is_file()

@@ -79,7 +79,7 @@ def test_protocols_decide_labels_and_pairs(with_pairs):
     train = WindowDataset(with_pairs, transform, split="train", include_unlabelled=True)
     unlabelled = set(np.flatnonzero(~train.labelled).tolist())
     source, drawn, pairs = protocol_rows(train, RunSpec("x", labelled_per_class=1))
-    assert len(drawn) == 3 and unlabelled < set(pairs.tolist()) and not set(drawn) & set(pairs) and not unlabelled & set(source)
+    assert len(drawn) == 3 and set(pairs.tolist()) == set(range(len(train))) and not unlabelled & set(source)
     source, drawn, pairs = protocol_rows(train, RunSpec("x", labelled_per_class=None, protocol="rig"))
     assert set(pairs.tolist()) == unlabelled and set(drawn) == set(source) == set(np.flatnonzero(train.labelled).tolist())
     with pytest.raises(ConfigError, match="keep at least one labelled"):

@@ -36,7 +36,7 @@ def test_train_writes_the_run_folder(trained):
     config = json.loads((run / "config.json").read_text())
     assert config["dataset"]["version"] == "1.0.0" and config["spec"]["method"] == "saeda"
     assert config["spec"]["seed"] == 0 and config["hyper_parameters"]["beta"] == 0.25
-    assert config["counts"]["target_labelled"] == 2 * len(LABELS) and config["counts"]["target_unlabelled"] == 15 - 6
+    assert config["counts"]["target_labelled"] == 2 * len(LABELS) and config["counts"]["target_unlabelled"] == 15  # every train window is a pair
     assert config["saeda_version"]
     metrics = json.loads((run / "metrics.json").read_text())
     assert set(metrics["per_class"]) == set(LABELS) and 0.0 <= metrics["macro_f1"] <= 1.0
@@ -76,7 +76,7 @@ def test_target_only_with_all_labels_and_a_resized_stack_view(trained):
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     config = json.loads((run / "config.json").read_text())
-    assert config["counts"]["target_labelled"] == 15 and config["counts"]["target_unlabelled"] == 0
+    assert config["counts"]["target_labelled"] == 15 and config["counts"]["target_unlabelled"] == 15
     assert config["spec"]["view"] == {"view": "stack", "size": [4, 6]}
     assert config["transform"]["window"]["length_s"] == 5.0
     # with every label, the val split's held-out sessions decide when to stop

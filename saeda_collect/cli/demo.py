@@ -4,8 +4,9 @@
    `saeda capture --simulate` process, real-time paced as on the robot);
 2. dataset init / add / tag 1.0.0 (time-block splits: one session per class);
 3. a Rerun review recording (.rrd) of one session of the version;
-4. SAEDA lidar -> radar next to the baselines at 5 labelled radar windows per
-   class, each a run folder (metrics, pictures, checkpoint);
+4. SAEDA and Distill (which learns from the sessions' paired lidar + radar windows)
+   lidar -> radar next to the baselines at 5 labelled radar windows per class, each a
+   run folder (metrics, pictures, checkpoint);
 5. the table, and where everything is. Every figure is on SIMULATED data.
 """
 
@@ -23,7 +24,7 @@ import typer
 from saeda_collect.errors import DeviceError
 
 DEMO_TASK, DEMO_SECONDS = "floor", 60.0  # 60 s per class: ~12 windows, 8 of them train
-DEMO_METHODS = "saeda,distill,target-only,source-only,coral,dann,vada,ape"
+DEMO_METHODS = "saeda,distill,target-only,source-only,coral,dann"  # VADA and APE: in `saeda sweep` (the slowest fits)
 # The paper's lr 1e-4 needs ~5x more epochs than 1e-3 to converge (design notes);
 # the demo caps epochs to stay within minutes, so SAEDA's autoencoders get 1e-3.
 DEMO_EPOCHS, DEMO_PARAMS = 60, {"saeda": {"lr": 1e-3}}

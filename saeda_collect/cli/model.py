@@ -21,7 +21,9 @@ TARGET = typer.Option("radar", "--target", help="the sensor the model will run o
 SEED = typer.Option(0, "--seed", help="seed of the labelled draw and of training")
 EPOCHS = typer.Option(None, "--epochs", help="cap on epochs per training stage (default: the method's; stages stop at convergence)")
 VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal mean + std, + valid-return fraction for the lidar) or stack (frames as channels)")
-SIZE = typer.Option(None, "--size", help="resize window images to HxW, e.g. 32x32")
+# 32x32 by default: on native lidar frames (60x160) one small-data SAEDA fit took 4x
+# as long (docs/decisions.md); "native" keeps each sensor's size.
+SIZE = typer.Option("32x32", "--size", help="resize window images to HxW, or 'native' to keep each sensor's size")
 PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
 PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, the rest of the train split as pairs; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")
 HIDE = typer.Option(0, "--hide-sessions", help="--protocol rig: treat this many labelled train sessions per class as unlabelled (their labels hidden), to compare pairs with labels")
