@@ -3,11 +3,14 @@
     result = train_run(RunSpec("floor-ds@1.0.0", source="lidar", target="radar", method="saeda",
                                labelled_per_class=5), out="runs/saeda-5")
 
-The labelled target windows are drawn (seeded) per class from the train split; the
-rest of the train split's target windows are the unlabelled pool; the source uses
-every train-split label; scores are on the test split. The run folder holds:
+Where labels and pairs come from is the spec's protocol (see RunSpec): under "paper"
+the labelled target windows are drawn (seeded) per class from the train split, every
+train-split window is a pair (target view unlabelled, source view beside it) and the
+source uses every train-split label; under "rig" the unlabelled sessions give the
+pairs. With every label, the val split's held-out sessions decide when TargetOnly
+stops. Scores are on the test split. The run folder holds:
 
-    config.json             dataset version, package version, seed, method, settings, data view
+    config.json             dataset version, package version, seed, method, settings, window transform
     metrics.json            accuracy, macro F1, per-class scores, confusion matrix (or R^2, MSE, MAE)
     predictions.csv         one row per test window: session, window, truth, prediction
     confusion_matrix.png    (classification) or predictions.png (regression)
@@ -199,26 +202,21 @@ def budget_notes(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> dict
 
 
 def decode_splits(
-    version: DatasetVersion, transform: WindowTransform, on_window: Callable[[str, int, int], None] | None = None
-) -> tuple[WindowDataset, WindowDataset]:
-    """The train split (with its unlabelled pairs) and the test split, every window decoded."""
-    splits = []
-    for name in ("train", "test"):
+    version: DatasetVersion, transform: WindowTransform, on_window: Callable[[str, int, int], None] | None = None, *, with_val: bool = True
+) -> tuple[WindowDataset, WindowDataset | None, WindowDataset]:
+    """(train with its unlabelled pairs, val or None, test), every window decoded through
+    the DataLoader; val is None when not asked for or without labelled windows."""
+    decoded: dict[str, WindowDataset | None] = {}
+    for name in ("train", "val", "test") if with_val else ("train", "test"):
         ds = WindowDataset(version, transform, split=name, include_unlabelled=name == "train")
         if not ds.labelled.any():
-            raise DatasetError(f"{version.source}: the {name} split has no labelled windows; add sessions or check the splits (saeda dataset info)")
+            if name != "val":
+                raise DatasetError(f"{version.source}: the {name} split has no labelled windows; add sessions or check the splits (saeda dataset info)")
+            decoded[name] = None
+            continue
         ds.decode(None if on_window is None else lambda done, n=name, d=ds: on_window(n, done, len(d)))
-        splits.append(ds)
-    return splits[0], splits[1]
-
-
-def decode_val(version: DatasetVersion, transform: WindowTransform, on_window: Callable[[str, int, int], None] | None = None) -> WindowDataset | None:
-    """The val split (held-out sessions), decoded; None where it has no labelled window."""
-    ds = WindowDataset(version, transform, split="val")
-    if not ds.labelled.any():
-        return None
-    ds.decode(None if on_window is None else lambda done: on_window("val", done, len(ds)))
-    return ds
+        decoded[name] = ds
+    return decoded["train"], decoded.get("val"), decoded["test"]  # type: ignore[return-value]
 
 
 def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec, val: WindowDataset | None = None) -> RunData:
@@ -312,8 +310,8 @@ def train_run(
     version = open_version(spec.dataset)
     model = new_method(spec, version.task.kind, progress)
     transform = run_transform(version, spec)
-    train, test = decode_splits(version, transform, on_window)
-    data = run_arrays(train, test, spec, decode_val(version, transform, on_window) if spec.labelled_per_class is None else None)
+    train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None)
+    data = run_arrays(train, test, spec, val)
     fit_method(model, data)
     model.inputs = transform.to_dict()
     y_pred = model.predict(data.x_test)

@@ -32,7 +32,7 @@ from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError
 from saeda_model.data import WindowDataset
 from saeda_model.evaluate import headline, score
-from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, decode_val, fit_method, method_class, new_method, run_arrays, write_json
+from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
 from saeda_model.transform import ViewSpec, WindowTransform
 
 REFERENCE_BUDGET = 5
@@ -192,8 +192,8 @@ def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress
         new_method(grid.spec(grid.directions[0], method, None, 0), kind)
     transform = WindowTransform.for_version(version, grid.sensors, grid.view)
     with sweep_bars(console, enabled=progress) as (on_window, on_cell_factory):
-        train, test = decode_splits(version, transform, on_window)
-        sweeper = Sweeper(grid, train, test, kind, val=decode_val(version, transform, on_window))
+        train, val, test = decode_splits(version, transform, on_window)
+        sweeper = Sweeper(grid, train, test, kind, val=val)
         sweeper.on_cell = on_cell_factory(sweeper.n_cells())
         sweeper.budget_cells()
         if grid.columns:
