@@ -5,12 +5,19 @@ SAME window of every requested sensor (the rig's pairs), made into images by the
 version's `WindowTransform` (saeda_model/transform.py). Windows without a label
 (sessions captured with `--unlabelled`) are in the train split as pairs only:
 ask for them with `include_unlabelled=True`; their label is None.
-Decoded windows are kept in memory after their first read.
+Decoded windows are kept in memory after their first read; with `cache=FOLDER` a
+decoded split is also written there as one .npy per sensor, under the version's
+content key (Icechunk snapshot id or pack sha256) and the transform, and later runs
+map it instead of decoding again (a new snapshot is a new key).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,6 +29,7 @@ from saeda_collect.errors import DatasetError
 from saeda_model.transform import WindowTransform
 
 DECODE_BATCH = 64  # windows per DataLoader batch when decoding a split
+CACHE_LAYOUT = 1  # bump when what a cache folder holds changes
 
 
 class WindowDataset(Dataset):
@@ -39,6 +47,7 @@ class WindowDataset(Dataset):
         split: str | None = "train",
         include_unlabelled: bool = False,
         include_low_quality: bool = False,
+        cache: Path | None = None,
     ) -> None:
         self.version = open_version(version) if isinstance(version, str) else version
         self.transform, self.sensors = transform, list(transform.sensors)
@@ -51,6 +60,11 @@ class WindowDataset(Dataset):
         self._y = self._labels()
         self._cache: dict[int, dict[str, np.ndarray]] = {}
         self._sessions: dict[str, Any] = {}
+        self._mapped: dict[str, np.ndarray] = {}  # sensor -> (N, C, H, W) from the cache folder
+        key = {"layout": CACHE_LAYOUT, "split": split, "unlabelled": include_unlabelled, "low_quality": include_low_quality,
+               "transform": transform.to_dict() | {"origin": ""}}  # fmt: skip
+        digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
+        self.cache_folder = None if cache is None else Path(cache) / self.version.content_key / digest
 
     def _known(self) -> str:
         return ", ".join(sorted(c[: -len("_start")] for c in self.table.columns if c.endswith("_start")))
@@ -79,6 +93,8 @@ class WindowDataset(Dataset):
 
     def images(self, i: int) -> dict[str, np.ndarray]:
         """The (C, H, W) float32 image of window i for every sensor (cached)."""
+        if self._mapped:
+            return {s: np.array(a[i]) for s, a in self._mapped.items()}  # a writable copy, as torch wants
         if i not in self._cache:
             row = self.table.iloc[i]
             sid = row["session_id"]
@@ -95,16 +111,51 @@ class WindowDataset(Dataset):
     def arrays(self, sensor: str, rows: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
         """(N, C, H, W) float32 of `sensor` over `rows` (default: every window) for numpy APIs."""
         rows = range(len(self)) if rows is None else rows
+        if self._mapped:
+            return np.array(self._mapped[sensor][np.asarray(rows, dtype=int)])
         images = [self.images(int(i))[sensor] for i in rows]
         if not images:
             raise DatasetError(f"{self.version.source}: no windows to stack for sensor {sensor!r}")
         return np.stack(images)
 
     def decode(self, on_batch: Callable[[int], None] | None = None) -> None:
-        """Decode every window now through the DataLoader (the path training reads by)."""
+        """Decode every window now through the DataLoader (the path training reads by),
+        or map them from the cache folder where an earlier decode left them."""
+        if self.cache_folder is not None and self._map_cached():
+            if on_batch is not None:
+                on_batch(len(self))
+            return
         for done, _ in enumerate(paired_loader(self, batch_size=DECODE_BATCH, shuffle=False), start=1):
             if on_batch is not None:
                 on_batch(min(done * DECODE_BATCH, len(self)))
+        if self.cache_folder is not None and len(self):
+            self._write_cache()
+
+    def _cache_file(self, sensor: str) -> Path:
+        return self.cache_folder / f"{sensor}.npy"  # type: ignore[operator]
+
+    def _map_cached(self) -> bool:
+        """Map the cached images if every sensor's file is there with the expected shape."""
+        mapped = {}
+        for s in self.sensors:
+            try:
+                a = np.load(self._cache_file(s), mmap_mode="r", allow_pickle=False)
+            except (OSError, ValueError):
+                return False
+            if a.dtype != np.float32 or a.shape != (len(self), *self.transform.input_shape(s)):
+                return False
+            mapped[s] = a
+        self._mapped = mapped
+        return True
+
+    def _write_cache(self) -> None:
+        """One .npy per sensor, written under a temporary name and renamed when complete."""
+        self.cache_folder.mkdir(parents=True, exist_ok=True)  # type: ignore[union-attr]
+        for s in self.sensors:
+            tmp = self._cache_file(s).with_suffix(f".{os.getpid()}.tmp")
+            with open(tmp, "wb") as f:
+                np.save(f, self.arrays(s))
+            os.replace(tmp, self._cache_file(s))
 
 
 def _collate(batch: list[tuple[dict[str, torch.Tensor], Any]]) -> tuple[dict[str, torch.Tensor], list[Any]]:

@@ -202,13 +202,19 @@ def budget_notes(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> dict
 
 
 def decode_splits(
-    version: DatasetVersion, transform: WindowTransform, on_window: Callable[[str, int, int], None] | None = None, *, with_val: bool = True
+    version: DatasetVersion,
+    transform: WindowTransform,
+    on_window: Callable[[str, int, int], None] | None = None,
+    *,
+    with_val: bool = True,
+    cache: Path | None = None,
 ) -> tuple[WindowDataset, WindowDataset | None, WindowDataset]:
     """(train with its unlabelled pairs, val or None, test), every window decoded through
-    the DataLoader; val is None when not asked for or without labelled windows."""
+    the DataLoader (or mapped from `cache`); val is None when not asked for or without
+    labelled windows."""
     decoded: dict[str, WindowDataset | None] = {}
     for name in ("train", "val", "test") if with_val else ("train", "test"):
-        ds = WindowDataset(version, transform, split=name, include_unlabelled=name == "train")
+        ds = WindowDataset(version, transform, split=name, include_unlabelled=name == "train", cache=cache)
         if not ds.labelled.any():
             if name != "val":
                 raise DatasetError(f"{version.source}: the {name} split has no labelled windows; add sessions or check the splits (saeda dataset info)")
@@ -297,8 +303,10 @@ def train_run(
     progress: Any = None,
     on_window: Callable[[str, int, int], None] | None = None,
     pictures: bool = True,
+    cache: Path | None = None,
 ) -> RunResult:
-    """Train `spec` and write its run folder under `out` (created; must not hold a run)."""
+    """Train `spec` and write its run folder under `out` (created; must not hold a run);
+    `cache`: a folder for decoded windows (see `WindowDataset`)."""
     from saeda_model.evaluate import score, write_predictions
 
     if spec.method == "fusion":  # fit(X_a, y, X_b): there is no source/target split to fit on
@@ -310,7 +318,7 @@ def train_run(
     version = open_version(spec.dataset)
     model = new_method(spec, version.task.kind, progress)
     transform = run_transform(version, spec)
-    train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None)
+    train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None, cache=cache)
     data = run_arrays(train, test, spec, val)
     fit_method(model, data)
     model.inputs = transform.to_dict()

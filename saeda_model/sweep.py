@@ -175,8 +175,9 @@ def _cell(table: pd.DataFrame, direction: str, method: str, budget: int) -> str:
     return "" if hit.empty else f"{hit['mean'].iloc[0]:.3f} ± {hit['std'].iloc[0]:.3f}"
 
 
-def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress: bool = True) -> SweepResult:
-    """Run every cell of `grid`, write the tables and the curve to `out`, print them."""
+def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress: bool = True, cache: Path | None = None) -> SweepResult:
+    """Run every cell of `grid`, write the tables and the curve to `out`, print them;
+    `cache`: a folder for decoded windows (see `WindowDataset`)."""
     from rich.console import Console
 
     from saeda_model.pictures import curve_picture
@@ -192,7 +193,7 @@ def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress
         new_method(grid.spec(grid.directions[0], method, None, 0), kind)
     transform = WindowTransform.for_version(version, grid.sensors, grid.view)
     with sweep_bars(console, enabled=progress) as (on_window, on_cell_factory):
-        train, val, test = decode_splits(version, transform, on_window)
+        train, val, test = decode_splits(version, transform, on_window, cache=cache)
         sweeper = Sweeper(grid, train, test, kind, val=val)
         sweeper.on_cell = on_cell_factory(sweeper.n_cells())
         sweeper.budget_cells()

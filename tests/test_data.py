@@ -127,3 +127,19 @@ def test_unlabelled_windows_are_pairs_in_the_train_split_only(tmp_path):
     with pytest.raises(DatasetError, match="unlabelled"):
         ds.labels(pairs)
     assert len(dataset(v, ["radar"])) == int(ds.labelled.sum())  # without asking, only labelled windows
+
+
+def test_a_decoded_split_is_cached_under_the_versions_snapshot(version, tmp_path, monkeypatch):
+    view = ViewSpec("meanstd", (8, 8))
+    first = dataset(version, ["lidar", "radar"], "train", view, cache=tmp_path / "cache")
+    first.decode()
+    assert first.cache_folder.parent.name == version.snapshot_id and (first.cache_folder / "radar.npy").is_file()
+    monkeypatch.setattr(WindowTransform, "window_image", lambda *a: pytest.fail("decoded again"))
+    again = dataset(version, ["lidar", "radar"], "train", view, cache=tmp_path / "cache")
+    again.decode()
+    assert np.array_equal(again.arrays("radar", [2, 0]), first.arrays("radar", [2, 0]))
+    assert again[1][1] == first[1][1] and torch.equal(again[1][0]["lidar"], first[1][0]["lidar"])
+    other_view = dataset(version, ["radar"], "train", ViewSpec("meanstd", (6, 6)), cache=tmp_path / "cache")
+    assert other_view.cache_folder != first.cache_folder  # another transform, another entry
+    with pytest.raises(pytest.fail.Exception, match="decoded again"):
+        other_view.decode()

@@ -26,6 +26,7 @@ VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal m
 SIZE = typer.Option("32x32", "--size", help="resize window images to HxW, or 'native' to keep each sensor's size")
 PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
 PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, the rest of the train split as pairs; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")
+CACHE = typer.Option(None, "--cache", help="folder for decoded windows, keyed by the version's snapshot: later runs on the same version skip decoding")
 HIDE = typer.Option(0, "--hide-sessions", help="--protocol rig: treat this many labelled train sessions per class as unlabelled (their labels hidden), to compare pairs with labels")
 
 
@@ -100,6 +101,7 @@ def train_command(
     param: list[str] = PARAM,
     protocol: str = PROTOCOL,
     hide_sessions: int = HIDE,
+    cache: Optional[Path] = CACHE,
 ) -> None:
     """Train one method and write a run folder (config, metrics, pictures, checkpoint)."""
     from saeda_model.run import RunSpec, train_run
@@ -107,7 +109,7 @@ def train_command(
     spec = RunSpec(dataset, source, target, method, labelled_per_class or None, seed, epochs, view_spec(view, size), parse_params(param),
                    protocol, hide_sessions)  # fmt: skip
     with training_progress() as (progress, on_window):
-        result = train_run(spec, out, progress=progress, on_window=on_window)
+        result = train_run(spec, out, progress=progress, on_window=on_window, cache=cache)
     for warning in result.metrics.get("warnings", []):
         typer.echo(f"warning: {warning}", err=True)
     typer.echo(f"{method} {source} -> {target}: {_summary(result.metrics)} in {result.seconds:.1f} s")
@@ -177,10 +179,11 @@ def sweep_command(
     param: list[str] = typer.Option([], "--param", help="a method's setting METHOD.KEY=VALUE (VALUE as JSON), repeatable, e.g. saeda.lr=1e-3"),
     protocol: str = PROTOCOL,
     hide_sessions: int = HIDE,
+    cache: Optional[Path] = CACHE,
 ) -> None:
     """The label-budget question: every method x budget x seed x direction, as a table and a curve."""
     from saeda_model.sweep import SweepGrid, run_sweep
 
     grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size),
                            params=parse_method_params(param), protocol=protocol, hidden_sessions=hide_sessions)  # fmt: skip
-    run_sweep(grid, out)
+    run_sweep(grid, out, cache=cache)

@@ -12,6 +12,7 @@ import hashlib
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import zarr
@@ -109,3 +110,12 @@ def verify_root(root: zarr.Group, source: str) -> list[Problem]:
         doc = read_attrs(group, f"{source} session {session_id}")
         problems += verify_session(group, session_id, doc["chunk_hashes"])
     return problems
+
+
+def sha256_file(path: Path) -> str:
+    """Hex sha256 of a file's bytes, read 1 MiB at a time."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

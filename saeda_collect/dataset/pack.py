@@ -7,7 +7,6 @@ chunk hashes written with the version still verify inside the pack.
 from __future__ import annotations
 
 import asyncio
-import hashlib
 from pathlib import Path
 
 import zarr
@@ -15,6 +14,7 @@ from rich.progress import Progress
 from zarr.core.buffer import default_buffer_prototype
 
 from saeda_collect.dataset import layout
+from saeda_collect.dataset.integrity import sha256_file
 from saeda_collect.dataset.reader import open_root_of
 from saeda_collect.errors import DatasetError
 
@@ -28,14 +28,6 @@ async def _copy_keys(source: zarr.abc.store.Store, target: zarr.abc.store.Store,
         await target.set(key, value)
         progress.advance(bar)
     return len(keys)
-
-
-def sha256_file(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -> Path:

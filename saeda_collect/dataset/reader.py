@@ -20,7 +20,8 @@ import pandas as pd
 import zarr
 
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.repo import open_root, parse_target, read_attrs
+from saeda_collect.dataset.integrity import sha256_file
+from saeda_collect.dataset.repo import open_root, open_snapshot, parse_target, read_attrs
 from saeda_collect.dataset.sessions import windows_from_records
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import LabelState
@@ -32,25 +33,31 @@ from saeda_collect.windows import Window
 def open_root_of(target: str) -> tuple[zarr.Group, str | None]:
     """The root group of a target, and the version it names (None for main's head)."""
     if str(target).endswith(layout.PACK_SUFFIX):
-        if not Path(target).is_file():
-            raise DatasetError(f"{target}: no such pack file")
-        store = zarr.storage.ZipStore(target, mode="r")
-        return zarr.open_group(store, mode="r"), None
+        return _open_pack(target), None
     path, version = parse_target(target)
     return open_root(path, version), version
 
 
+def _open_pack(target: str) -> zarr.Group:
+    if not Path(target).is_file():
+        raise DatasetError(f"{target}: no such pack file")
+    return zarr.open_group(zarr.storage.ZipStore(target, mode="r"), mode="r")
+
+
 def open_version(target: str) -> DatasetVersion:
     """"PATH@1.0.0", "PATH" (main branch head), or a .zarr.zip pack."""
-    root, version = open_root_of(target)
-    return DatasetVersion(root, str(target), version)
+    if str(target).endswith(layout.PACK_SUFFIX):
+        return DatasetVersion(_open_pack(target), str(target))
+    path, version = parse_target(target)
+    root, snapshot = open_snapshot(path, version)
+    return DatasetVersion(root, str(target), version, snapshot)
 
 
 class DatasetVersion:
     """One version of a dataset, read only."""
 
-    def __init__(self, root: zarr.Group, source: str, version: str | None = None) -> None:
-        self.root, self.source = root, source
+    def __init__(self, root: zarr.Group, source: str, version: str | None = None, snapshot_id: str | None = None) -> None:
+        self.root, self.source, self.snapshot_id = root, source, snapshot_id
         self.attrs: dict[str, Any] = read_attrs(root, source)
         self.task: Task = get_task(self.attrs["task"])
         release = self.attrs["release"]
@@ -58,6 +65,12 @@ class DatasetVersion:
         self.stats: dict[str, Any] = self.attrs["stats"]
         self._docs: dict[str, dict[str, Any]] = {}
         self._arrays: dict[tuple[str, str], zarr.Array] = {}
+
+    @cached_property
+    def content_key(self) -> str:
+        """What names this version's content (its Icechunk snapshot id, or a pack's sha256,
+        hashed on first use): anything derived from it can be cached under it."""
+        return self.snapshot_id or f"sha256-{sha256_file(Path(self.source))}"
 
     def sessions(self) -> list[str]:
         return sorted(self.attrs["sessions"])

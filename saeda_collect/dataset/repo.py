@@ -120,12 +120,18 @@ def writing(path: str | Path, message: str) -> Iterator[zarr.Group]:
 
 def open_root(path: str | Path, version: str | None = None) -> zarr.Group:
     """The root group of `version` (a tag), or of main's head, read only."""
+    return open_snapshot(path, version)[0]
+
+
+def open_snapshot(path: str | Path, version: str | None = None) -> tuple[zarr.Group, str]:
+    """The root group of `version` (a tag) or of main's head, read only, and its snapshot id
+    (what a cache of anything derived from it is keyed by)."""
     repo = open_repository(path)
     if version is not None and version not in repo.list_tags():
         known = ", ".join(sorted(repo.list_tags())) or "none yet"
         raise DatasetError(f"{path}: no version {version!r}; versions: {known}")
     session = repo.readonly_session(tag=version) if version else repo.readonly_session(branch=layout.BRANCH)
-    return zarr.open_group(session.store, mode="r")
+    return zarr.open_group(session.store, mode="r"), str(session.snapshot_id)
 
 
 def read_attrs(group: zarr.Group, source: str) -> dict[str, Any]:
