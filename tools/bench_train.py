@@ -7,13 +7,15 @@ DataLoader over a `WindowDataset` (the version's `WindowTransform` makes every i
 and then train the methods on the decoded arrays. This times (a) that decode, in
 windows/s, and (b) training epochs of the paper's encoder + a classifier head (Adam,
 batch 32, one torch thread) on the decoded arrays, and prints their ratio: how many
-training epochs one decode costs.
+training epochs one decode costs. Memory: training holds the decoded images, never the
+raw frames; it prints both sizes and the peak memory traced (tracemalloc) while decoding.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+import tracemalloc
 
 import numpy as np
 import torch
@@ -45,6 +47,18 @@ def epoch_from_memory(model, opt, x: np.ndarray, y: np.ndarray, rng: np.random.G
     return len(x)
 
 
+def raw_bytes(ds: WindowDataset, sensor: str) -> int:
+    """Bytes of the distinct raw frames the split's windows span (windows overlap)."""
+    total = 0
+    for sid, rows in ds.table.groupby("session_id"):
+        frames = ds.version.session(sid).frames(sensor)
+        covered = set()
+        for start, stop in zip(rows[f"{sensor}_start"], rows[f"{sensor}_stop"]):
+            covered.update(range(int(start), int(stop)))
+        total += len(covered) * int(np.prod(frames.shape[1:])) * frames.dtype.itemsize
+    return total
+
+
 def timed(fn, epochs: int) -> float:
     began, n = time.perf_counter(), 0
     for _ in range(epochs):
@@ -63,10 +77,16 @@ def main() -> None:
     torch.set_num_threads(1)  # as the methods train: one thread is fastest on a busy 2-core box
 
     version = open_version(args.dataset)
-    ds = WindowDataset(version, WindowTransform.for_version(version, [args.sensor], ViewSpec(args.view, parse_size(args.size))), split="train")
+    transform = WindowTransform.for_version(version, [args.sensor], ViewSpec(args.view, parse_size(args.size)))
+    ds = WindowDataset(version, transform, split="train")
     began = time.perf_counter()
     ds.decode()
     decode = len(ds) / (time.perf_counter() - began)
+    traced = WindowDataset(version, transform, split="train")
+    tracemalloc.start()
+    traced.decode()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
     labelled = np.flatnonzero(ds.labelled)
     labels = ds.labels(labelled)
     codes = {v: i for i, v in enumerate(sorted(set(labels.tolist())))}
@@ -78,6 +98,10 @@ def main() -> None:
     print(f"decode through the DataLoader (once per run): {decode:9.1f} windows/s")
     print(f"training epochs on the decoded arrays:        {train:9.1f} windows/s")
     print(f"one decode costs {train / decode:.1f} training epochs")
+    raw = raw_bytes(ds, args.sensor)
+    decoded = ds.arrays(args.sensor).nbytes
+    print(f"memory: raw frames of these windows {raw / 1e6:.1f} MB, decoded images {decoded / 1e6:.2f} MB ({raw / decoded:.0f}x smaller), "
+          f"peak traced while decoding {peak / 1e6:.2f} MB")
 
 
 if __name__ == "__main__":
