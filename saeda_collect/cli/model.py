@@ -25,7 +25,7 @@ VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal m
 # as long (docs/decisions.md); "native" keeps each sensor's size.
 SIZE = typer.Option("32x32", "--size", help="resize window images to HxW, or 'native' to keep each sensor's size")
 PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
-PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, the rest of the train split as pairs; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")
+PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, every train window a pair; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")
 CACHE = typer.Option(None, "--cache", help="folder for decoded windows, keyed by the version's snapshot: later runs on the same version skip decoding")
 HIDE = typer.Option(0, "--hide-sessions", help="--protocol rig: treat this many labelled train sessions per class as unlabelled (their labels hidden), to compare pairs with labels")
 
