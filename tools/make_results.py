@@ -6,7 +6,7 @@
 SAEDA with 5 labelled target windows per class vs TargetOnly with the same labels
 and vs each baseline, mean and std over 5 seeds, both directions (lidar -> radar,
 radar -> lidar), plus the paper's five columns. Writes the sweep outputs
-(cells.csv, table.*, columns.*, curve.png) and results.md (markdown tables, the
+(cells.csv, table.*, columns.*, curve.png, in OUT/sweep) and results.md (markdown tables, the
 timings, and the command) to --out.
 """
 
@@ -25,7 +25,7 @@ from saeda_collect.cli.model import parse_method_params
 from saeda_model.transform import ViewSpec, parse_size
 from saeda_model.sweep import SweepGrid, run_sweep
 
-METHODS = "saeda,target-only,source-only,coral,dann,vada,ape"
+METHODS = "saeda,distill,target-only,source-only,coral,dann,vada,ape"
 
 
 def markdown(df: pd.DataFrame) -> str:
@@ -65,7 +65,7 @@ def main() -> None:
     grid = SweepGrid.parse(dataset, args.methods, str(args.budget), args.seeds, "lidar->radar,radar->lidar",
                            columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)),
                            params=parse_method_params(args.param))  # fmt: skip
-    result = run_sweep(grid, args.out, console=console)
+    result = run_sweep(grid, args.out / "sweep", console=console)  # a new folder: the sweep refuses a used one
     total = time.perf_counter() - began
     text = [
         "# Measured on SIMULATED floor data (not real sensors)",
