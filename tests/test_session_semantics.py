@@ -8,8 +8,6 @@ import zarr
 
 from saeda_collect.config import DEFAULT_ARENA, SensorConfig, simulated_rig
 from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
-from saeda_collect.dataset.layout import LIDAR_INVALID_MIN
-from saeda_collect.dataset.stats import modality
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.devices.hps3d.driver import HPS3DSensor
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
@@ -68,7 +66,6 @@ def test_recorded_semantics_are_read_back(tmp_path):
     assert session.info("depth")["invalid_min"] == INVALID_MIN and session.info("rf")["invalid_min"] is None
     assert sensor_semantics(session.attrs, "depth") == SensorSemantics("lidar", "mm", "uint16", INVALID_MIN)
     assert sensor_semantics(session.attrs, "rf") == SensorSemantics("radar", "power", "uint8", None)
-    assert modality(session.attrs, "depth") == "lidar"  # the older helper reads the same
     info = describe(session.path)["sensors"]["depth"]
     assert (info["modality"], info["units"], info["invalid_min"]) == ("lidar", "mm", INVALID_MIN)
 
@@ -78,7 +75,7 @@ def test_a_session_in_the_old_format_still_reads_and_its_semantics_are_derived(t
     _to_old_format(path)
     session = Session(path)
     assert session.attrs["schema_version"] == "1.0" and "modality" not in session.info("lidar")
-    assert sensor_semantics(session.attrs, "lidar") == SensorSemantics("lidar", "mm", "uint16", LIDAR_INVALID_MIN)
+    assert sensor_semantics(session.attrs, "lidar") == SensorSemantics("lidar", "mm", "uint16", INVALID_MIN)
     assert sensor_semantics(session.attrs, "radar") == SensorSemantics("radar", "power", "uint8", None)
     assert describe(path)["label"] == "tiles"
 

@@ -14,7 +14,6 @@ attributes names it. The same hierarchy is what a pack (.zarr.zip) holds.
 
 from __future__ import annotations
 
-from saeda_collect.session.semantics import HPS3D_INVALID_MIN
 
 SCHEMA_ID = "saeda.dataset"
 SESSION_SCHEMA_ID = "saeda.dataset.session"
@@ -25,9 +24,6 @@ SPLITS = ("train", "val", "test")
 DROPPED = "dropped"  # a window straddling a block boundary between two splits
 VERSION_PATTERN = r"^[0-9]+\.[0-9]+\.[0-9]+$"
 PACK_SUFFIX = ".zarr.zip"
-# HPS-3D codes at or above this value mark invalid pixels. Kept importable for saeda_model.data
-# until it reads `saeda_collect.session.semantics.sensor_semantics`, which is what saeda_collect uses.
-LIDAR_INVALID_MIN = HPS3D_INVALID_MIN
 
 
 def session_group(session_id: str) -> str:

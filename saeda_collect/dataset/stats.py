@@ -23,11 +23,6 @@ from saeda_collect.windows import Window
 QUANTILES = {"q01": 0.01, "q50": 0.50, "q99": 0.99}
 
 
-def modality(session_attrs: dict[str, Any], sensor: str) -> str:
-    """The modality of a sensor (kept for callers that predate `sensor_semantics`)."""
-    return sensor_semantics(session_attrs, sensor).modality
-
-
 def frame_ranges(windows: list[Window], splits: list[str], sensor: str, split: str = "train") -> list[tuple[int, int]]:
     """Merged [start, stop) frame ranges of `sensor` covered by the windows of `split`."""
     spans = sorted((w.spans[sensor].start, w.spans[sensor].stop) for w, s in zip(windows, splits) if s == split)
