@@ -61,10 +61,14 @@ class WindowDataset(Dataset):
         self._cache: dict[int, dict[str, np.ndarray]] = {}
         self._sessions: dict[str, Any] = {}
         self._mapped: dict[str, np.ndarray] = {}  # sensor -> (N, C, H, W) from the cache folder
-        key = {"layout": CACHE_LAYOUT, "split": split, "unlabelled": include_unlabelled, "low_quality": include_low_quality,
-               "transform": transform.to_dict() | {"origin": ""}}  # fmt: skip
-        digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
-        self.cache_folder = None if cache is None else Path(cache) / self.version.content_key / digest
+        selection = {"split": split, "unlabelled": include_unlabelled, "low_quality": include_low_quality}
+        self.cache_folder = None if cache is None else self._cache_entry(Path(cache), selection)
+
+    def _cache_entry(self, cache: Path, selection: dict[str, Any]) -> Path:
+        """cache / content key of the version / digest of the transform and the windows chosen
+        (the origin left out: one version reached by two paths is one entry)."""
+        key = {"layout": CACHE_LAYOUT, **selection, "transform": self.transform.to_dict() | {"origin": ""}}
+        return cache / self.version.content_key / hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
 
     def _known(self) -> str:
         return ", ".join(sorted(c[: -len("_start")] for c in self.table.columns if c.endswith("_start")))
@@ -73,11 +77,9 @@ class WindowDataset(Dataset):
         return len(self.table)
 
     def _labels(self) -> np.ndarray:
-        col = "target" if self.is_regression else "label"
-        values = self.table[col].to_numpy(dtype=object)
-        if self.is_regression:
-            return np.array([None if not labelled else float(v) for v, labelled in zip(values, self.labelled)], dtype=object)
-        return np.array([v if labelled else None for v, labelled in zip(values, self.labelled)], dtype=object)
+        values = self.table["target" if self.is_regression else "label"].to_numpy(dtype=object)
+        kind = float if self.is_regression else str
+        return np.array([kind(v) if labelled else None for v, labelled in zip(values, self.labelled)], dtype=object)
 
     @property
     def labelled(self) -> np.ndarray:

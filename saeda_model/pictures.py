@@ -23,7 +23,12 @@ from sklearn.manifold import TSNE  # noqa: E402
 CONFUSION, REGRESSION, TSNE_FILE = "confusion_matrix.png", "predictions.png", "tsne.png"
 
 
-def confusion_picture(path: Path, metrics: dict[str, Any], title: str = "") -> None:
+def _titled(context: str, line: str) -> str:
+    """A picture's title: what it shows (method, direction, version), then its figures."""
+    return f"{context}\n{line}" if context else line
+
+
+def confusion_picture(path: Path, metrics: dict[str, Any], context: str = "") -> None:
     cm, labels = np.asarray(metrics["confusion_matrix"]), metrics["labels"]
     fig, ax = plt.subplots(figsize=(1.0 + 0.7 * len(labels), 0.8 + 0.6 * len(labels)))
     ax.imshow(cm, cmap="Blues")
@@ -33,18 +38,18 @@ def confusion_picture(path: Path, metrics: dict[str, Any], title: str = "") -> N
         ax.text(j, i, str(v), ha="center", va="center", color="white" if v > cm.max() / 2 else "black")
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
-    ax.set_title(title or f"accuracy {metrics['accuracy']:.3f}, macro F1 {metrics['macro_f1']:.3f}")
+    ax.set_title(_titled(context, f"accuracy {metrics['accuracy']:.3f}, macro F1 {metrics['macro_f1']:.3f}"))
     _save(fig, path)
 
 
-def regression_picture(path: Path, y_true: np.ndarray, y_pred: np.ndarray, metrics: dict[str, Any]) -> None:
+def regression_picture(path: Path, y_true: np.ndarray, y_pred: np.ndarray, metrics: dict[str, Any], context: str = "") -> None:
     fig, ax = plt.subplots(figsize=(4.5, 4.5))
     ax.scatter(y_true, y_pred, s=12, alpha=0.6)
     lo, hi = float(np.min(y_true)), float(np.max(y_true))
     ax.plot([lo, hi], [lo, hi], "k--", lw=1)
     ax.set_xlabel("true")
     ax.set_ylabel("predicted")
-    ax.set_title(f"R^2 {metrics['r2']:.3f}, MAE {metrics['mae']:.2f}")
+    ax.set_title(_titled(context, f"R^2 {metrics['r2']:.3f}, MAE {metrics['mae']:.2f}"))
     _save(fig, path)
 
 
@@ -100,16 +105,15 @@ def tsne_picture(
     _save(fig, path)
 
 
-def run_pictures(out: Path, kind: str, model: Any, data: Any, metrics: dict[str, Any], context: str = "") -> None:
-    """The pictures of one run folder (see the module docstring); `context` names the
-    method, direction and dataset version in their titles."""
+def run_pictures(out: Path, kind: str, name: str, data: Any, y_pred: np.ndarray, features: np.ndarray, metrics: dict[str, Any], context: str = "") -> None:
+    """The pictures of one run folder (see the module docstring) from its test predictions
+    and target features; `context` names the method, direction and dataset version."""
     if kind == "classification":
-        confusion_picture(out / CONFUSION, metrics, f"{context}\naccuracy {metrics['accuracy']:.3f}, macro F1 {metrics['macro_f1']:.3f}" if context else "")
+        confusion_picture(out / CONFUSION, metrics, context)
     else:
-        regression_picture(out / REGRESSION, data.y_test, model.predict(data.x_test), metrics)
-    name = type(model).__name__
+        regression_picture(out / REGRESSION, data.y_test, y_pred, metrics, context)
     titles = ("target test windows before adaptation (inputs)", f"after: {name} target features")
-    tsne_picture(out / TSNE_FILE, data.x_test, model.embed_target(data.x_test), np.asarray(data.y_test), titles, suptitle=context)
+    tsne_picture(out / TSNE_FILE, data.x_test, features, np.asarray(data.y_test), titles, suptitle=context)
 
 
 def curve_picture(path: Path, rows: list[dict[str, Any]], metric_name: str, title: str) -> None:

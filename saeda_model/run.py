@@ -324,7 +324,8 @@ def train_run(
     model.inputs = transform.to_dict()
     y_pred = model.predict(data.x_test)
     metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
-    metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, model.embed_target(data.x_test))
+    features = model.embed_target(data.x_test)
+    metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, features)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / CONFIG, run_config(version, spec, model, data, transform))
     write_json(out / METRICS, metrics)
@@ -333,6 +334,7 @@ def train_run(
     if pictures:
         from saeda_model.pictures import run_pictures
 
-        run_pictures(out, version.task.kind, model, data, metrics, f"{spec.method} {spec.source} -> {spec.target}, {version.source}")
+        context = f"{spec.method} {spec.source} -> {spec.target}, {version.source}"
+        run_pictures(out, version.task.kind, type(model).__name__, data, y_pred, features, metrics, context)
     files = sorted(p.name for p in out.iterdir())
     return RunResult(out, metrics, time.perf_counter() - started, files)

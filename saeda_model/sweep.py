@@ -11,8 +11,9 @@ The five columns of the paper's tables, for any dataset version:
   concatenated bottlenecks, one head) on paired windows with all labels: the upper
   bound transfer tries to approach.
 
-Outputs in --out: cells.csv (every fit, with macro F1 or MSE beside the score), table.csv / table.json (mean, std over
-seeds), columns.csv / columns.json (the five columns), curve.png.
+Outputs in --out: cells.csv (every fit, with macro F1 or MSE beside the score),
+table.csv / table.json (mean, std over seeds), columns.csv / columns.json (the five
+columns), curve.png.
 """
 
 from __future__ import annotations
@@ -24,9 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
-
 import numpy as np
+import pandas as pd
 
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError

@@ -388,7 +388,7 @@ class Method:
         if validation is not None:
             Xv, yv = check_pair(*validation, "validation")
             _same_shape(Xv, Xt, "X_target_labelled")
-            targets.encode(yv)  # a class never seen in training is refused here, by name
+            yv_encoded = targets.encode(yv)  # a class never seen in training is refused here, by name
         method = self.config["scaling"]
         try:
             scalers = {"source": Scaler.fit(_joined(Xs, Xsp), method), "target": Scaler.fit(_joined(Xt, Xu), method)}
@@ -399,7 +399,7 @@ class Method:
             self.scale("source", Xs), targets.encode(ys).to(self.device), targets.groups(ys).to(self.device),
             self.scale("target", Xt), targets.encode(yt).to(self.device), targets.groups(yt).to(self.device),
             None if Xu is None else self.scale("target", Xu), None if Xsp is None else self.scale("source", Xsp),
-            None if validation is None else self.scale("target", Xv), None if validation is None else targets.encode(yv).to(self.device),
+            None if validation is None else self.scale("target", Xv), None if validation is None else yv_encoded.to(self.device),
         )  # fmt: skip
 
     def fit_supervised(
