@@ -21,8 +21,11 @@ class VersionDiff:
 
 
 def windows_per_class(version: DatasetVersion) -> pd.DataFrame:
-    """Counts of windows in a split, per label (rows) and split (columns)."""
-    table = version.window_table()
+    """Counts of labelled windows in a split, per label (rows) and split (columns)."""
+    return _per_class(version.window_table())
+
+
+def _per_class(table: pd.DataFrame) -> pd.DataFrame:
     counts = pd.crosstab(table["label"], table["split"]) if len(table) else pd.DataFrame()
     return counts.reindex(columns=[c for c in ("train", "val", "test") if c in counts.columns])
 
@@ -36,24 +39,20 @@ def diff_versions(a: DatasetVersion, b: DatasetVersion) -> VersionDiff:
     return VersionDiff(sorted(new - old), sorted(old - new), changes, windows_per_class(a), windows_per_class(b))
 
 
-def unlabelled_windows(version: DatasetVersion) -> int:
-    """Windows with no label (train-split pairs only), counted as `windows_per_class` counts the labelled."""
-    table = version.window_table(include_unlabelled=True)
-    return int((~table["labelled"].astype(bool)).sum())
-
-
 def describe(version: DatasetVersion) -> dict[str, Any]:
     """What `saeda dataset info` shows: sessions (label None: captured unlabelled), windows per
     class and split, the unlabelled (pairs-only) windows, splits, stats."""
     sessions = {sid: {"label": e["label"], "windows": e["n_windows"], "content_hash": e["content_hash"]}
                 for sid, e in sorted(version.attrs["sessions"].items())}
+    table = version.window_table(include_unlabelled=True)
+    labelled = table["labelled"].astype(bool)
     return {
         "task": version.task.name,
         "version": version.version,
         "release": version.attrs["release"],
         "sessions": sessions,
-        "windows_per_class": windows_per_class(version).to_dict(orient="index"),
-        "unlabelled_windows": unlabelled_windows(version),
+        "windows_per_class": _per_class(table[labelled]).to_dict(orient="index"),
+        "unlabelled_windows": int((~labelled).sum()),  # train-split pairs only
         "splits": version.attrs["splits"],
         "window_params": version.attrs["window_params"],
         "stats": version.stats,
