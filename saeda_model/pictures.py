@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -88,7 +89,7 @@ def tsne_picture(
         ax.set_yticks([])
         why = degenerate(feats)
         if why is not None:
-            ax.text(0.5, 0.5, f"no t-SNE: {why}", ha="center", va="center", wrap=True, fontsize=8, transform=ax.transAxes)
+            ax.text(0.5, 0.5, textwrap.fill(f"no t-SNE: {why}", 40), ha="center", va="center", fontsize=9, transform=ax.transAxes)
             continue
         xy = embed_2d(feats, seed)
         if numeric:
@@ -98,8 +99,9 @@ def tsne_picture(
             for lab in sorted(set(labels.tolist())):
                 sel = labels == lab
                 ax.scatter(xy[sel, 0], xy[sel, 1], s=10, label=lab)
-    if not numeric and axes[1].get_legend_handles_labels()[0]:
-        axes[1].legend(fontsize=7, loc="best")
+    drawn = [ax for ax in axes[::-1] if ax.get_legend_handles_labels()[0]]  # the "after" panel, else "before"
+    if not numeric and drawn:
+        drawn[0].legend(fontsize=7, loc="best")
     if suptitle:
         fig.suptitle(suptitle, fontsize=10)
     _save(fig, path)
