@@ -26,7 +26,7 @@ CONFUSION, REGRESSION, TSNE_FILE = "confusion_matrix.png", "predictions.png", "t
 
 def _titled(context: str, line: str) -> str:
     """A picture's title: what it shows (method, direction, version), then its figures."""
-    return f"{context}\n{line}" if context else line
+    return f"{textwrap.fill(context, 48)}\n{line}" if context else line  # a long dataset path wraps, not clips
 
 
 def confusion_picture(path: Path, metrics: dict[str, Any], context: str = "") -> None:
@@ -39,7 +39,7 @@ def confusion_picture(path: Path, metrics: dict[str, Any], context: str = "") ->
         ax.text(j, i, str(v), ha="center", va="center", color="white" if v > cm.max() / 2 else "black")
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
-    ax.set_title(_titled(context, f"accuracy {metrics['accuracy']:.3f}, macro F1 {metrics['macro_f1']:.3f}"))
+    ax.set_title(_titled(context, f"accuracy {metrics['accuracy']:.3f}, macro F1 {metrics['macro_f1']:.3f}"), fontsize=10)
     _save(fig, path)
 
 
@@ -50,7 +50,7 @@ def regression_picture(path: Path, y_true: np.ndarray, y_pred: np.ndarray, metri
     ax.plot([lo, hi], [lo, hi], "k--", lw=1)
     ax.set_xlabel("true")
     ax.set_ylabel("predicted")
-    ax.set_title(_titled(context, f"R^2 {metrics['r2']:.3f}, MAE {metrics['mae']:.2f}"))
+    ax.set_title(_titled(context, f"R^2 {metrics['r2']:.3f}, MAE {metrics['mae']:.2f}"), fontsize=10)
     _save(fig, path)
 
 
