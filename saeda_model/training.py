@@ -29,14 +29,19 @@ class TrainConfig:
     min_delta: float = 1e-4
     val_fraction: float = 0.15  # share of the rows held out for stopping
     weight_decay: float = 0.0
-    # On tiny data (a few labelled target windows) one pass is one step, and
-    # `patience` epochs would stop a model that has barely moved: an epoch is one
-    # pass or at least this many steps, whichever is more.
+    # On tiny data one pass is one step, and `patience` epochs would stop a model that
+    # has barely moved: an epoch is one pass or at least `min_steps` steps, repeating
+    # the rows at most `max_repeats` times (None: no bound) so that the cost of a
+    # stage over the source or the pairs grows with the data; stages on the labelled
+    # target windows (a few per class by design) pass None (docs/decisions.md).
     min_steps: int = 10
+    max_repeats: int | None = 3
 
     def __post_init__(self) -> None:
         if self.lr <= 0 or min(self.batch_size, self.max_epochs, self.patience, self.min_steps) < 1:
             raise ValueError(f"training settings {asdict(self)}: need lr > 0 and batch_size, max_epochs, patience, min_steps >= 1")
+        if self.max_repeats is not None and self.max_repeats < 1:
+            raise ValueError(f"max_repeats={self.max_repeats}: must be >= 1 or None")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction={self.val_fraction}: must be in [0, 1)")
 
@@ -75,7 +80,8 @@ def train(
 
     The held-out rows are `val_tensors` if given, else a `cfg.val_fraction` split
     of `tensors`; with no held-out rows the training loss decides convergence.
-    History: {"train": [...], "val": [...], "epochs": n, "best_epoch": k, "stopped": why}.
+    History: {"train": [...], "val": [...], "epochs": n, "steps": optimiser steps,
+    "best_epoch": k, "stopped": why}.
     """
     if val_tensors is None:
         tr, va = split_indices(len(tensors[0]), cfg.val_fraction, rng)
@@ -83,10 +89,11 @@ def train(
         tensors = [t[tr] for t in tensors]
     params = [p for m in modules for p in m.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    hist: dict[str, Any] = {"train": [], "val": [], "epochs": 0, "best_epoch": 0, "stopped": "max_epochs"}
+    hist: dict[str, Any] = {"train": [], "val": [], "epochs": 0, "steps": 0, "best_epoch": 0, "stopped": "max_epochs"}
     best, best_state, waited = float("inf"), _snapshot(modules), 0
     for epoch in range(1, cfg.max_epochs + 1):
-        train_loss = _epoch(modules, loss_fn, tensors, cfg, opt, rng)
+        train_loss, steps = _epoch(modules, loss_fn, tensors, cfg, opt, rng)
+        hist["steps"] += steps
         val_loss = evaluate(modules, loss_fn, val_tensors, cfg.batch_size) if val_tensors else train_loss
         hist["train"].append(train_loss)
         hist["val"].append(val_loss)
@@ -104,24 +111,27 @@ def train(
     return hist
 
 
-def _epoch(modules, loss_fn: LossFn, tensors, cfg: TrainConfig, opt: torch.optim.Optimizer, rng) -> float:
+def _epoch(modules, loss_fn: LossFn, tensors, cfg: TrainConfig, opt: torch.optim.Optimizer, rng) -> tuple[float, int]:
+    """One epoch (see TrainConfig.min_steps); returns the mean training loss and the steps taken."""
     for m in modules:
         m.train()
     n = len(tensors[0])
     size = min(cfg.batch_size, n)
     order = rng.permutation(n)
-    while len(order) < cfg.min_steps * size:
+    wanted = cfg.min_steps * size if cfg.max_repeats is None else min(cfg.min_steps * size, cfg.max_repeats * n)
+    while len(order) < wanted:
         order = np.concatenate([order, rng.permutation(n)])
     order = torch.from_numpy(order)
     total = 0.0
-    for start in range(0, len(order), size):
+    starts = range(0, len(order), size)
+    for start in starts:
         idx = order[start : start + size]
         loss = loss_fn(tuple(t[idx] for t in tensors), True)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         total += float(loss.detach()) * len(idx)
-    return total / len(order)
+    return total / len(order), len(starts)
 
 
 @torch.no_grad()
