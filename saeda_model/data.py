@@ -6,9 +6,11 @@ version's `WindowTransform` (saeda_model/transform.py). Windows without a label
 (sessions captured with `--unlabelled`) are in the train split as pairs only:
 ask for them with `include_unlabelled=True`; their label is None.
 Decoded windows are kept in memory after their first read; with `cache=FOLDER` a
-decoded split is also written there as one .npy per sensor, under the version's
-content key (Icechunk snapshot id or pack sha256) and the transform, and later runs
-map it instead of decoding again (a new snapshot is a new key).
+decoded split is written there instead, streamed into one .npy per sensor under the
+version's content key (Icechunk snapshot id or pack sha256) and the transform, and
+memory-mapped: `arrays` then returns `Rows` that training reads a minibatch at a time,
+so a split whose images exceed RAM trains; later runs map it instead of decoding
+again (a new snapshot is a new key).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import DatasetError
+from saeda_model.rows import Rows
 from saeda_model.transform import WindowTransform
 
 DECODE_BATCH = 64  # windows per DataLoader batch when decoding a split
@@ -97,24 +100,28 @@ class WindowDataset(Dataset):
         """The (C, H, W) float32 image of window i for every sensor (cached)."""
         if self._mapped:
             return {s: np.array(a[i]) for s, a in self._mapped.items()}  # a writable copy, as torch wants
-        if i not in self._cache:
-            row = self.table.iloc[i]
-            sid = row["session_id"]
-            session = self._sessions.setdefault(sid, self.version.session(sid))
-            self._cache[i] = {
-                s: self.transform.window_image(session, s, int(row[f"{s}_start"]), int(row[f"{s}_stop"]), float(row["start_s"]))
-                for s in self.sensors
-            }  # fmt: skip
-        return self._cache[i]
+        if i in self._cache:
+            return self._cache[i]
+        row = self.table.iloc[i]
+        sid = row["session_id"]
+        session = self._sessions.setdefault(sid, self.version.session(sid))
+        decoded = {
+            s: self.transform.window_image(session, s, int(row[f"{s}_start"]), int(row[f"{s}_stop"]), float(row["start_s"]))
+            for s in self.sensors
+        }  # fmt: skip
+        if self.cache_folder is None:  # with a cache folder, decode() streams them there instead
+            self._cache[i] = decoded
+        return decoded
 
     def __getitem__(self, i: int) -> tuple[dict[str, torch.Tensor], Any]:
         return {s: torch.from_numpy(a) for s, a in self.images(i).items()}, self._y[i]
 
-    def arrays(self, sensor: str, rows: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
-        """(N, C, H, W) float32 of `sensor` over `rows` (default: every window) for numpy APIs."""
-        rows = range(len(self)) if rows is None else rows
+    def arrays(self, sensor: str, rows: Sequence[int] | np.ndarray | None = None) -> np.ndarray | Rows:
+        """(N, C, H, W) float32 of `sensor` over `rows` (default: every window): a numpy
+        stack, or `Rows` of the memory-mapped cache file (read when indexed)."""
         if self._mapped:
-            return np.array(self._mapped[sensor][np.asarray(rows, dtype=int)])
+            return Rows(self._mapped[sensor], None if rows is None else np.asarray(rows, dtype=int))
+        rows = range(len(self)) if rows is None else rows
         images = [self.images(int(i))[sensor] for i in rows]
         if not images:
             raise DatasetError(f"{self.version.source}: no windows to stack for sensor {sensor!r}")
@@ -123,15 +130,16 @@ class WindowDataset(Dataset):
     def decode(self, on_batch: Callable[[int], None] | None = None) -> None:
         """Decode every window now through the DataLoader (the path training reads by),
         or map them from the cache folder where an earlier decode left them."""
-        if self.cache_folder is not None and self._map_cached():
+        if self.cache_folder is not None and len(self):
+            if not self._map_cached():
+                self._write_cache(on_batch)
+                self._map_cached()
             if on_batch is not None:
                 on_batch(len(self))
             return
         for done, _ in enumerate(paired_loader(self, batch_size=DECODE_BATCH, shuffle=False), start=1):
             if on_batch is not None:
                 on_batch(min(done * DECODE_BATCH, len(self)))
-        if self.cache_folder is not None and len(self):
-            self._write_cache()
 
     def _cache_file(self, sensor: str) -> Path:
         return self.cache_folder / f"{sensor}.npy"  # type: ignore[operator]
@@ -150,14 +158,23 @@ class WindowDataset(Dataset):
         self._mapped = mapped
         return True
 
-    def _write_cache(self) -> None:
-        """One .npy per sensor, written under a temporary name and renamed when complete."""
+    def _write_cache(self, on_batch: Callable[[int], None] | None) -> None:
+        """Stream the DataLoader's batches into one .npy per sensor (memory: one batch),
+        written under a temporary name and renamed when complete."""
         self.cache_folder.mkdir(parents=True, exist_ok=True)  # type: ignore[union-attr]
+        tmp = {s: self._cache_file(s).with_suffix(f".{os.getpid()}.tmp") for s in self.sensors}
+        out = {s: np.lib.format.open_memmap(tmp[s], mode="w+", dtype=np.float32, shape=(len(self), *self.transform.input_shape(s))) for s in self.sensors}
+        done = 0
+        for images, _ in paired_loader(self, batch_size=DECODE_BATCH, shuffle=False):
+            for s in self.sensors:
+                out[s][done : done + len(images[s])] = images[s].numpy()
+            done += len(images[self.sensors[0]])
+            if on_batch is not None:
+                on_batch(done)
         for s in self.sensors:
-            tmp = self._cache_file(s).with_suffix(f".{os.getpid()}.tmp")
-            with open(tmp, "wb") as f:
-                np.save(f, self.arrays(s))
-            os.replace(tmp, self._cache_file(s))
+            out[s].flush()
+            del out[s]
+            os.replace(tmp[s], self._cache_file(s))
 
 
 def _collate(batch: list[tuple[dict[str, torch.Tensor], Any]]) -> tuple[dict[str, torch.Tensor], list[Any]]:

@@ -19,6 +19,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from saeda_model.rows import ScaledRows, take
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -68,15 +70,16 @@ def split_indices(n: int, val_fraction: float, rng: np.random.Generator) -> tupl
 def train(
     modules: Sequence[nn.Module],
     loss_fn: LossFn,
-    tensors: Sequence[torch.Tensor],
+    tensors: Sequence[torch.Tensor | ScaledRows],
     cfg: TrainConfig,
     rng: np.random.Generator,
     *,
     stage: str = "train",
     progress: Progress | None = None,
-    val_tensors: Sequence[torch.Tensor] | None = None,
+    val_tensors: Sequence[torch.Tensor | ScaledRows] | None = None,
 ) -> dict[str, Any]:
-    """Train the parameters of `modules` on row-aligned `tensors`; returns the history.
+    """Train the parameters of `modules` on row-aligned `tensors` (or `ScaledRows`, read
+    a minibatch at a time); returns the history.
 
     The held-out rows are `val_tensors` if given, else a `cfg.val_fraction` split
     of `tensors`; with no held-out rows the training loss decides convergence.
@@ -85,8 +88,8 @@ def train(
     """
     if val_tensors is None:
         tr, va = split_indices(len(tensors[0]), cfg.val_fraction, rng)
-        val_tensors = [t[va] for t in tensors] if len(va) else None
-        tensors = [t[tr] for t in tensors]
+        val_tensors = [take(t, va) for t in tensors] if len(va) else None
+        tensors = [take(t, tr) for t in tensors]
     params = [p for m in modules for p in m.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     hist: dict[str, Any] = {"train": [], "val": [], "epochs": 0, "steps": 0, "best_epoch": 0, "stopped": "max_epochs"}
@@ -135,7 +138,7 @@ def _epoch(modules, loss_fn: LossFn, tensors, cfg: TrainConfig, opt: torch.optim
 
 
 @torch.no_grad()
-def evaluate(modules: Sequence[nn.Module], loss_fn: LossFn, tensors: Sequence[torch.Tensor], batch_size: int) -> float:
+def evaluate(modules: Sequence[nn.Module], loss_fn: LossFn, tensors: Sequence[torch.Tensor | ScaledRows], batch_size: int) -> float:
     """Mean per-row loss over `tensors` in eval mode, without gradients."""
     for m in modules:
         m.eval()
@@ -157,10 +160,10 @@ def _restore(modules: Sequence[nn.Module], states: list[dict[str, torch.Tensor]]
 
 
 @torch.no_grad()
-def batched(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, batch_size: int = 256) -> torch.Tensor:
+def batched(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor | ScaledRows, batch_size: int = 256) -> torch.Tensor:
     """Apply `fn` to `x` in chunks without gradients (inference on many windows)."""
     if len(x) == 0:
-        return fn(x)
+        return fn(x[:])
     return torch.cat([fn(x[i : i + batch_size]) for i in range(0, len(x), batch_size)])
 
 

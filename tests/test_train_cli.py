@@ -13,6 +13,7 @@ from model_datasets import LABELS, build_dataset, make_session
 from saeda_collect.cli.main import app
 from saeda_collect.session.reader import Session
 from saeda_collect.windows import WindowParams, compute_windows
+from saeda_model.transform import WindowTransform
 
 runner = CliRunner()
 
@@ -183,3 +184,20 @@ def test_regression_runs_report_r2_and_a_prediction_picture(tmp_path):
     predictions = pd.read_csv(run / "predictions.csv")
     assert set(predictions["truth"]) <= {59.5, 23.1, 9.2}  # ISO 6344 roughness of grits 120, 320, 1000
     assert metrics["mae"] == pytest.approx((predictions["truth"] - predictions["prediction"]).abs().mean())
+
+
+def test_a_run_from_the_memory_mapped_cache_equals_one_from_memory(trained, monkeypatch):
+    """--cache streams the decoded windows into .npy files and trains from their memory
+    maps; the scores are the in-memory run's, and a second run does not decode again."""
+    root, ds, run, _ = trained
+    cache = root / "cache"
+    common = ["train", f"{ds}@1.0.0", "--method", "saeda", "--labelled-per-class", "2", "--epochs", "3", "--cache", str(cache)]
+    first = runner.invoke(app, [*common, "--out", str(root / "runs" / "cached")])
+    assert first.exit_code == 0, first.output
+    assert sorted(p.name for p in cache.rglob("*.npy")) == ["lidar.npy", "lidar.npy", "radar.npy", "radar.npy"]  # train, test
+    monkeypatch.setattr(WindowTransform, "window_image", lambda *a: pytest.fail("decoded again"))
+    again = runner.invoke(app, [*common, "--out", str(root / "runs" / "cached-again")])
+    assert again.exit_code == 0, again.output
+    scores = [json.loads((p / "metrics.json").read_text()) for p in (run, root / "runs" / "cached", root / "runs" / "cached-again")]
+    assert scores[0]["confusion_matrix"] == scores[1]["confusion_matrix"] == scores[2]["confusion_matrix"]
+    assert scores[0]["macro_f1"] == scores[1]["macro_f1"] == scores[2]["macro_f1"]

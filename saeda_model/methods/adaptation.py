@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from saeda_model.methods.base import FitData, Method, threads
-from saeda_model.training import split_indices, train
+from saeda_model.training import batched, split_indices, train
 
 
 @dataclass
@@ -95,7 +95,7 @@ class AdaptationMethod(Method):
         x = self.scale("source", X_source)
         with torch.no_grad(), threads(self.config["n_threads"]):
             self.nets.eval()
-            return self.nets["encoder_source"](x).cpu().numpy()
+            return batched(self.nets["encoder_source"], x).cpu().numpy()
 
     def log(self, name: str, value: float) -> None:
         """Record one step's value of a term; history keeps the mean per epoch."""

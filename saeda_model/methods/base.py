@@ -6,7 +6,8 @@ method (`X_source_paired[i]` is the source sensor's view of the same moment as
 `X_target_unlabelled[i]`: the rig's pairs; methods that cannot use pairs ignore them), `predict(X_target)`
 gives labels of the kind given (or floats), `embed_target(X_target)` gives the
 (N, bottleneck) features. Images are numpy (N, C, H, W), any C and H, W >= 4, and
-the two domains may differ in C, H and W.
+the two domains may differ in C, H and W; a memory-mapped array or a `Rows` selection
+of one is read a minibatch at a time, never whole (decoded windows beyond RAM train).
 
 This module holds what they all share: label handling (`Targets`), input scaling with
 training statistics, seeding, the minibatch settings, the `history` of per-stage
@@ -32,10 +33,12 @@ from torch import nn
 
 from saeda_collect.errors import SaedaError
 from saeda_model.nets import BOTTLENECK_ACTIVATIONS, Encoder, NetConfig, make_head
+from saeda_model.rows import Rows, ScaledRows
 from saeda_model.scaling import Scaler
 from saeda_model.training import Progress, TrainConfig, batched, train
 
 CHECKPOINT_FORMAT = "saeda-model-checkpoint/1"
+Images = np.ndarray | Rows  # (N, C, H, W): in memory, memory-mapped, or rows of either
 
 
 class ModelError(SaedaError, ValueError):
@@ -154,20 +157,21 @@ class Fitted:
 
 @dataclass
 class FitData:
-    """Training data as scaled float32 tensors; y encoded; g the alignment groups."""
+    """Training data: images scaled when read (`ScaledRows`: index them with row
+    positions to get float32 tensors); y encoded; g the alignment groups."""
 
-    xs: torch.Tensor
+    xs: ScaledRows
     ys: torch.Tensor
     gs: torch.Tensor
-    xt: torch.Tensor
+    xt: ScaledRows
     yt: torch.Tensor
     gt: torch.Tensor
-    xu: torch.Tensor | None = None  # unlabelled target windows, if given
-    xsp: torch.Tensor | None = None  # the source's view of the same moments as xu, if given
+    xu: ScaledRows | None = None  # unlabelled target windows, if given
+    xsp: ScaledRows | None = None  # the source's view of the same moments as xu, if given
     # Labelled target windows of held-out SESSIONS (the dataset's val split), for stopping:
     # windows of one session overlap in time, so a random share of the training rows is
     # a leaky held-out set (docs/decisions.md).
-    xv: torch.Tensor | None = None
+    xv: ScaledRows | None = None
     yv: torch.Tensor | None = None
 
 
@@ -197,9 +201,9 @@ def seeded(seed: int, n_threads: int = 1) -> Iterator[np.random.Generator]:
             torch.use_deterministic_algorithms(was_deterministic)
 
 
-def check_images(X: np.ndarray, name: str) -> np.ndarray:
-    """X as a numpy (N, C, H, W) array with N >= 1 and H, W >= 4, else ModelError."""
-    X = np.asarray(X)
+def check_images(X: Images, name: str) -> Images:
+    """X as a numpy (N, C, H, W) array (or `Rows`, left unread) with N >= 1 and H, W >= 4, else ModelError."""
+    X = X if isinstance(X, Rows) else np.asarray(X)
     if X.ndim != 4 or X.shape[0] < 1 or X.shape[2] < 4 or X.shape[3] < 4:
         raise ModelError(f"{name} has shape {X.shape}: expected (N, C, H, W) with N >= 1 and H, W >= 4")
     if not np.issubdtype(X.dtype, np.number):
@@ -213,9 +217,9 @@ def _same_shape(X: np.ndarray, like: np.ndarray, like_name: str) -> np.ndarray:
     return X
 
 
-def _joined(X: np.ndarray, more: np.ndarray | None) -> np.ndarray:
+def _joined(X: Images, more: Images | None) -> list[Images]:
     """The images a domain's scaler is fitted on: labelled and unlabelled alike."""
-    return X if more is None else np.concatenate([X, more])
+    return [X] if more is None else [X, more]
 
 
 def check_pair(X: np.ndarray, y: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -368,13 +372,14 @@ class Method:
     def new_head(self) -> nn.Module:
         return make_head(self.config["bottleneck"], self.fitted.targets.n_outputs).to(self.device)
 
-    def scale(self, domain: str, X: np.ndarray) -> torch.Tensor:
-        """Images of `domain` scaled with its training statistics, as a float32 tensor."""
+    def scale(self, domain: str, X: Images) -> ScaledRows:
+        """Images of `domain` scaled with its training statistics when read (float32 tensors
+        a minibatch at a time: `rows.ScaledRows`)."""
         X = check_images(X, f"X_{domain}")
         want = self.fitted.shapes[domain]
         if tuple(X.shape[1:]) != tuple(want):
             raise ModelError(f"X_{domain} images are {tuple(X.shape[1:])}: this model was trained on {tuple(want)}")
-        return torch.from_numpy(self.fitted.scalers[domain].transform(X)).to(self.device)
+        return ScaledRows(X, self.fitted.scalers[domain], self.device)
 
     def _prepare(self, Xs, ys, Xt, yt, Xu, Xsp=None, validation=None) -> FitData:
         Xs, ys = check_pair(Xs, ys, "source")
@@ -406,13 +411,13 @@ class Method:
         self,
         modules: list[nn.Module],
         forward: Callable[[torch.Tensor], torch.Tensor],
-        x: torch.Tensor,
+        x: torch.Tensor | ScaledRows,
         y: torch.Tensor,
         rng: np.random.Generator,
         *,
         stage: str,
         lr: float | None = None,
-        val_tensors: list[torch.Tensor] | None = None,
+        val_tensors: list[torch.Tensor | ScaledRows] | None = None,
         **overrides: Any,
     ) -> dict[str, Any]:
         """Train `modules` so that forward(x) predicts y (cross-entropy or MSE); records

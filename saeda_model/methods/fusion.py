@@ -71,9 +71,10 @@ class Fusion(Method):
 
     def _flat(self, X_a: np.ndarray, X_b: np.ndarray) -> torch.Tensor:
         """Both sensors' scaled windows side by side in one (N, D_a + D_b) tensor, so
-        the shared loops (which take row-aligned tensors) can batch them together."""
+        the shared loops (which take row-aligned tensors) can batch them together.
+        Fusion (the both-sensors reference) holds its images in memory."""
         _check_same_windows(X_a, X_b)
-        return torch.cat([self.scale("a", X_a).flatten(1), self.scale("b", X_b).flatten(1)], dim=1)
+        return torch.cat([self.scale("a", X_a)[:].flatten(1), self.scale("b", X_b)[:].flatten(1)], dim=1)
 
     def _features_flat(self, x: torch.Tensor) -> torch.Tensor:
         sa, sb = self.fitted.shapes["a"], self.fitted.shapes["b"]

@@ -44,6 +44,7 @@ from torch import nn
 from saeda_model.losses import bce_reconstruction, classwise_mmd, gaussian_mmd, linear_mmd
 from saeda_model.methods.base import FitData, Method, ModelError, threads
 from saeda_model.nets import AutoEncoder
+from saeda_model.rows import ScaledRows
 from saeda_model.training import batched, train
 
 MMD_KINDS = ("classwise", "global", "linear")
@@ -136,15 +137,15 @@ class SAEDA(Method):
 
     @torch.no_grad()
     def _stage1_parts(self, data: FitData, s_idx: np.ndarray, t_idx: np.ndarray) -> dict[str, float]:
-        """Final reconstruction and alignment losses on all pairs (for reports)."""
+        """Final reconstruction and alignment losses on all pairs (for reports), a block at a time."""
         self.nets.eval()
-        si, ti = torch.from_numpy(s_idx), torch.from_numpy(t_idx)
-        zs, rs = self.nets["ae_source"](data.xs[si])
-        zt, rt = self.nets["ae_target"](data.xt[ti])
+        ae_s, ae_t = self.nets["ae_source"], self.nets["ae_target"]
+        xs, xt = data.xs.take(s_idx), data.xt.take(t_idx)
+        zs, zt = batched(ae_s.encoder, xs), batched(ae_t.encoder, xt)
         return {
-            "recon_source": float(bce_reconstruction(rs, data.xs[si])),
-            "recon_target": float(bce_reconstruction(rt, data.xt[ti])),
-            "mmd": float(_mmd(self.config["mmd"], zs, data.gs[si], zt, data.gt[ti])),
+            "recon_source": _mean_reconstruction(ae_s, xs),
+            "recon_target": _mean_reconstruction(ae_t, xt),
+            "mmd": float(_mmd(self.config["mmd"], zs, data.gs[s_idx], zt, data.gt[t_idx])),
         }
 
     def _target_outputs(self, x: torch.Tensor) -> torch.Tensor:
@@ -216,6 +217,12 @@ def _mmd(kind: str, zs: torch.Tensor, gs: torch.Tensor, zt: torch.Tensor, gt: to
     if kind == "global":
         return gaussian_mmd(zs, zt)
     return linear_mmd(zs, zt)
+
+
+def _mean_reconstruction(ae: AutoEncoder, x: ScaledRows, block: int = 256) -> float:
+    """bce_reconstruction over every row of x (the mean of equal-sized rows' block means)."""
+    total = sum(float(bce_reconstruction(ae(b)[1], b)) * len(b) for b in (x[i : i + block] for i in range(0, len(x), block)))
+    return total / len(x)
 
 
 def _mean_norm(z: torch.Tensor) -> float:
