@@ -1,29 +1,36 @@
-"""What training's data path costs: decoding a split through the DataLoader vs training on it.
+"""What training's data path costs: decoding a split, and training read from memory or from the cache.
 
     python tools/bench_train.py DEMO/floor-ds@1.0.0 [--sensor radar] [--epochs 5] [--size 32x32]
 
 `saeda train` and `saeda sweep` decode each split once through `saeda_model.data`'s
-DataLoader over a `WindowDataset` (the version's `WindowTransform` makes every image)
-and then train the methods on the decoded arrays. This times (a) that decode, in
-windows/s, and (b) training epochs of the paper's encoder + a classifier head (Adam,
-batch 32, one torch thread) on the decoded arrays, and prints their ratio: how many
-training epochs one decode costs. Memory: training holds the decoded images, never the
-raw frames; it prints both sizes and the peak memory traced (tracemalloc) while decoding.
+DataLoader over a `WindowDataset` (the version's `WindowTransform` makes every image).
+Without `--cache` the decoded images stay in memory; with it they are streamed into a
+.npy per sensor and memory-mapped, and training reads them a minibatch at a time
+(`saeda_model.rows`). This times (a) the decode, in windows/s, and (b) training epochs
+of the paper's encoder + a classifier head (Adam, batch 32, one torch thread) reading
+scaled minibatches (`ScaledRows`, as every method does) from the in-memory images and
+from the memory-mapped cache, side by side, and prints the ratios. Memory: the raw
+frames the windows span, the decoded images, and the peak traced (tracemalloc) while
+decoding into the cache and during a training epoch read from it.
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from saeda_collect.dataset import open_version
 from saeda_model.data import WindowDataset
-from saeda_model.transform import ViewSpec, WindowTransform, parse_size
 from saeda_model.nets import Encoder, NetConfig, make_head
+from saeda_model.rows import ScaledRows
+from saeda_model.scaling import Scaler
+from saeda_model.transform import ViewSpec, WindowTransform, parse_size
 
 
 def make_model(shape: tuple[int, int, int], n_classes: int) -> tuple[torch.nn.Module, torch.optim.Optimizer]:
@@ -39,12 +46,20 @@ def step(model: torch.nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y:
     opt.step()
 
 
-def epoch_from_memory(model, opt, x: np.ndarray, y: np.ndarray, rng: np.random.Generator, batch: int = 32) -> int:
+def epoch(model, opt, x: ScaledRows, y: np.ndarray, rng: np.random.Generator, batch: int = 32) -> int:
     order = rng.permutation(len(x))
     for start in range(0, len(x), batch):
         idx = order[start : start + batch]
-        step(model, opt, torch.from_numpy(x[idx]), torch.from_numpy(y[idx]))
+        step(model, opt, x[idx], torch.from_numpy(y[idx]))
     return len(x)
+
+
+def traced_peak(fn) -> int:
+    tracemalloc.start()
+    fn()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak
 
 
 def raw_bytes(ds: WindowDataset, sensor: str) -> int:
@@ -82,26 +97,29 @@ def main() -> None:
     began = time.perf_counter()
     ds.decode()
     decode = len(ds) / (time.perf_counter() - began)
-    traced = WindowDataset(version, transform, split="train")
-    tracemalloc.start()
-    traced.decode()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
     labelled = np.flatnonzero(ds.labelled)
     labels = ds.labels(labelled)
     codes = {v: i for i, v in enumerate(sorted(set(labels.tolist())))}
     x, y = ds.arrays(args.sensor, labelled), np.array([codes[v] for v in labels], dtype=np.int64)
+    scaler = Scaler.fit(x, "quantile")
     model, opt = make_model(x.shape[1:], len(codes))
     rng = np.random.default_rng(0)
-    train = timed(lambda: epoch_from_memory(model, opt, x, y, rng), args.epochs)
+    in_memory = timed(lambda: epoch(model, opt, ScaledRows(x, scaler), y, rng), args.epochs)
+    with tempfile.TemporaryDirectory() as folder:
+        cached = WindowDataset(version, transform, split="train", cache=Path(folder))
+        decode_peak = traced_peak(cached.decode)
+        mapped = ScaledRows(cached.arrays(args.sensor, labelled), scaler)
+        from_cache = timed(lambda: epoch(model, opt, mapped, y, rng), args.epochs)
+        epoch_peak = traced_peak(lambda: epoch(model, opt, mapped, y, rng))
     print(f"{len(ds)} train windows of {args.sensor} {tuple(x.shape[1:])}, {args.epochs} epochs, batch 32, 1 torch thread")
-    print(f"decode through the DataLoader (once per run): {decode:9.1f} windows/s")
-    print(f"training epochs on the decoded arrays:        {train:9.1f} windows/s")
-    print(f"one decode costs {train / decode:.1f} training epochs")
+    print(f"decode through the DataLoader (once per run):   {decode:9.1f} windows/s")
+    print(f"training epochs, images in memory:              {in_memory:9.1f} windows/s")
+    print(f"training epochs, images memory-mapped (--cache): {from_cache:9.1f} windows/s ({from_cache / in_memory:.2f}x in memory)")
+    print(f"one decode costs {in_memory / decode:.1f} training epochs")
     raw = raw_bytes(ds, args.sensor)
     decoded = ds.arrays(args.sensor).nbytes
-    print(f"memory: raw frames of these windows {raw / 1e6:.1f} MB, decoded images {decoded / 1e6:.2f} MB ({raw / decoded:.0f}x smaller), "
-          f"peak traced while decoding {peak / 1e6:.2f} MB")
+    print(f"memory: raw frames of these windows {raw / 1e6:.1f} MB, decoded images {decoded / 1e6:.2f} MB ({raw / decoded:.0f}x smaller); "
+          f"peak traced while decoding into the cache {decode_peak / 1e6:.2f} MB, during an epoch read from it {epoch_peak / 1e6:.2f} MB")
 
 
 if __name__ == "__main__":
