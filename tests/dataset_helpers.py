@@ -9,6 +9,7 @@ import numpy as np
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
+from session_clock import backdated_start
 
 LIDAR = SensorInfo("sim", "0", "0", (6, 16), "uint16", 17.0, "header")
 RADAR = SensorInfo("sim", "0", "0", (6, 9), "uint8", 8.0, "after_trigger")
@@ -17,7 +18,7 @@ RADAR = SensorInfo("sim", "0", "0", (6, 9), "uint8", 8.0, "after_trigger")
 def make_session(out: Path, label: str, seconds: float = 30.0, *, task: str = "floor", seed: int = 0) -> Path:
     """A complete session of `seconds` with lidar (some invalid codes) and radar frames."""
     writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task=task, label=label)
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = backdated_start(writer, seconds)
     rng = np.random.default_rng(seed)
     for name, info in (("lidar", LIDAR), ("radar", RADAR)):
         for i in range(int(info.fps * seconds)):

@@ -9,6 +9,7 @@ import numpy as np
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
+from session_clock import backdated_start
 
 FPS = {"radar": 8.0, "lidar": 17.0}
 
@@ -29,7 +30,7 @@ def make_session(
     """
     infos = {name: SensorInfo("sim", "0", "0", (2, 3), "uint8", fps, "arrival") for name, fps in FPS.items()}
     writer = SessionWriter(out, rig=simulated_rig(), sensors=infos, task=task, label=label)
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = backdated_start(writer, seconds)
     for name, info in infos.items():
         for i in range(int(info.fps * seconds)):
             t = i / info.fps

@@ -14,6 +14,7 @@ from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
 from saeda_collect.windows import WindowParams
+from session_clock import backdated_start
 
 LIDAR = SensorInfo("sim", "0", "0", (8, 12), "uint16", 17.0, "header")
 RADAR = SensorInfo("sim", "0", "0", (6, 10), "uint8", 8.0, "after_trigger")
@@ -35,7 +36,7 @@ def radar_frame(rng: np.random.Generator, k: int) -> np.ndarray:
 def make_session(out: Path, label: str, seconds: float, seed: int, task: str = "floor", *, unlabelled: bool = False) -> Path:
     """Frames of class `label`; `unlabelled` stores no label (a session captured --unlabelled)."""
     writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task=task, label=None if unlabelled else label)
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = backdated_start(writer, seconds)
     rng, k = np.random.default_rng(seed), (LABELS if task == "floor" else GRITS).index(label)
     for i in range(int(LIDAR.fps * seconds)):
         writer.add("lidar", Frame(lidar_frame(rng, k, i), t0 + int(i * 1e9 / LIDAR.fps), i))

@@ -17,6 +17,7 @@ import rerun as rr
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
+from session_clock import backdated_start
 
 LIDAR = SensorInfo("sim", "0", "0", (6, 16), "uint16", 17.0, "header")
 RADAR = SensorInfo("sim", "0", "0", (5, 8), "uint8", 8.0, "after_trigger")
@@ -49,7 +50,7 @@ def make_session(
     recorder writes them. radar_lost: radar counter values skipped (device drops).
     """
     writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task="floor", label=label)
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = backdated_start(writer, seconds)
     for i in range(int(LIDAR.fps * seconds)):
         t = i / LIDAR.fps
         if lidar_gap is None or not lidar_gap[0] <= t < lidar_gap[1]:

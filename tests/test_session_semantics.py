@@ -19,6 +19,7 @@ from saeda_collect.session.reader import Session
 from saeda_collect.session.semantics import SensorSemantics, sensor_semantics
 from saeda_collect.session.writer import SessionWriter
 from saeda_collect.validation import schema_version
+from session_clock import backdated_start
 
 LIDAR = SensorInfo("sim", "0", "0", (4, 6), "uint16", 17.0, "header", modality="lidar", units="mm", invalid_min=INVALID_MIN)
 RADAR = SensorInfo("sim", "0", "0", (3, 5), "uint8", 8.0, "after_trigger", modality="radar", units="power", invalid_min=None)
@@ -28,7 +29,7 @@ def _session(out, sensors=None, seconds=10):
     """`seconds` of frames; lidar rows 0 hold invalid codes (left out of statistics)."""
     sensors = sensors or {"lidar": LIDAR, "radar": RADAR}
     writer = SessionWriter(out, rig=simulated_rig(), sensors=sensors, task="floor", label="tiles")
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = backdated_start(writer, seconds)
     for name, info in sensors.items():
         for i in range(int(info.fps * seconds)):
             data = np.full(info.shape, 100 + i % 50, dtype=info.dtype)
@@ -62,7 +63,7 @@ def test_every_driver_declares_its_semantics():
 
 def test_recorded_semantics_are_read_back(tmp_path):
     session = Session(_session(tmp_path, {"depth": LIDAR, "rf": RADAR}))
-    assert session.attrs["schema_version"] == schema_version("session") == "1.1"
+    assert session.attrs["schema_version"] == schema_version("session") == "1.2"
     assert session.info("depth")["invalid_min"] == INVALID_MIN and session.info("rf")["invalid_min"] is None
     assert sensor_semantics(session.attrs, "depth") == SensorSemantics("lidar", "mm", "uint16", INVALID_MIN)
     assert sensor_semantics(session.attrs, "rf") == SensorSemantics("radar", "power", "uint8", None)

@@ -2,8 +2,11 @@
 
 A session already in the dataset (same id, same content hash) is skipped, so
 adding it twice changes nothing. A session of another task, a session still
-marked recording, or a different session under an id already present is
-refused before anything is written.
+marked recording, one that `session verify` rejects (a missing chunk, frames of
+another dtype or shape, fewer frames than stamps, stamps going backwards, a label
+not in the task), or a different session under an id already present is refused
+before anything is written; a chunk that fails its checksum while it is copied
+aborts the commit, naming the session and array.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from saeda_collect.errors import DatasetError
 from saeda_collect.labels import load_session_labels
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.reader import Session
+from saeda_collect.session.verify import verify
 from saeda_collect.windows import WindowParams, compute_windows
 
 ProgressFn = Callable[[str, int], None]  # (session id, frames copied since last call)
@@ -40,6 +44,10 @@ def _check(session: Session, task: str, doc: dict[str, Any]) -> bool:
         raise DatasetError(f"{session.path}: session task is {session.task!r} but the dataset's task is {task!r}; add it to a {session.task} dataset")
     if session.status == session_layout.STATUS_RECORDING:
         raise DatasetError(f"{session.path}: session is still marked recording; run `saeda session repair {session.path}` first")
+    problems = verify(session.path, decode=False)  # _copy decodes every chunk, checksums included
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise DatasetError(f"{session.path}: refused, {problems[0]}{more}; see `saeda session verify {session.path}`")
     known = doc["sessions"].get(session.session_id)
     if known is None:
         return True
@@ -56,7 +64,11 @@ def _copy(session: Session, root: zarr.Group, progress: ProgressFn | None) -> di
         sub = group.create_group(sensor, attributes=dict(session.root[sensor].attrs))
         for name in session_layout.ARRAYS:
             on_rows = (lambda n: progress(session.session_id, n)) if progress and name == session_layout.FRAMES else None
-            hashes[layout.array_key(sensor, name)] = copy_array(session.root[layout.array_key(sensor, name)], sub, name, on_rows)
+            key = layout.array_key(sensor, name)
+            try:
+                hashes[key] = copy_array(session.root[key], sub, name, on_rows)
+            except (ValueError, RuntimeError) as err:  # a codec's failure: a checksum mismatch or a damaged block
+                raise DatasetError(f"{session.path}: {key} is damaged ({err}); nothing was added, see `saeda session verify {session.path}`") from None
     return hashes
 
 

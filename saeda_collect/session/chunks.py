@@ -8,26 +8,34 @@ encoded chunk of a flush through the array's store in one event-loop call.
 The files are the ones zarr would write: any zarr reader decodes them with the
 codecs in the array metadata, and the store still writes each one to a
 temporary name and renames it.
+
+Every array ends its codecs with zarr's crc32c checksum (4 bytes after each encoded
+chunk), so a flipped byte on disk fails the read of that chunk wherever it is read:
+`session verify`, `dataset add` (which copies the stored bytes, checksum included,
+into the dataset) and every reader of the dataset.
 """
 
 from __future__ import annotations
 
 import asyncio
+import struct
 from typing import Any
 
+import google_crc32c
 import numpy as np
 import zarr
-from zarr.codecs import BloscCodec, BytesCodec, ZstdCodec
+from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, ZstdCodec
 from zarr.core.buffer import default_buffer_prototype
 
 # Frames, by bytes per sample. uint8 radar power: plain zstd (ratio ~4, ~0.15 ms a chunk).
 # uint16 lidar depth: zstd-3 (ratio 2.9) costs ~1.5 ms a 17-frame chunk, too much for the
 # writer thread at 200x real time; blosc zstd-1 on bit-shuffled 256 KiB blocks: ratio 2.2 at
 # ~0.5 ms (lz4 would be 0.2 ms, ratio 1.85). Measured on simulated lidar frames.
-BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=3),)
-WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle", blocksize=1 << 18),)
+CHECKSUM = Crc32cCodec()
+BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=3), CHECKSUM)
+WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle", blocksize=1 << 18), CHECKSUM)
 # Stamps and counters are 8 bytes a frame: compressing them saves less than the call costs.
-COLUMN_COMPRESSORS: tuple[Any, ...] = ()
+COLUMN_COMPRESSORS: tuple[Any, ...] = (CHECKSUM,)
 
 
 def frame_compressors(dtype: str) -> tuple[Any, ...]:
@@ -70,12 +78,20 @@ class ChunkEncoder:
 
 
 def _encoder(codec: Any, array: zarr.Array) -> Any:
-    """The numcodecs encode function of one zarr bytes-to-bytes codec."""
+    """The encode function of one zarr bytes-to-bytes codec."""
     if isinstance(codec, ZstdCodec):
         return codec._zstd_codec.encode
     if isinstance(codec, BloscCodec):
         return codec._blosc_codec.encode
-    raise ValueError(f"{array.path}: compressor {codec!r} is not one the writer encodes (zstd or blosc)")
+    if isinstance(codec, Crc32cCodec):
+        return _append_crc32c
+    raise ValueError(f"{array.path}: compressor {codec!r} is not one the writer encodes (zstd, blosc, crc32c)")
+
+
+def _append_crc32c(data: Any) -> bytes:
+    """The bytes followed by their crc32c, little-endian, as zarr's crc32c codec stores them."""
+    raw = bytes(data)
+    return raw + struct.pack("<I", google_crc32c.value(raw))
 
 
 async def store_all(store: Any, items: list[tuple[str, bytes]]) -> None:

@@ -17,6 +17,7 @@ import zarr
 
 from saeda_collect.errors import SessionError
 from saeda_collect.session import layout
+from saeda_collect.session.confined import refuse_links
 from saeda_collect.validation import check_schema_version, validate
 
 
@@ -27,6 +28,7 @@ class Session:
         self.path = Path(path)
         if not (self.path / "zarr.json").is_file():
             raise SessionError(f"{self.path}: not a session folder (no zarr.json)")
+        refuse_links(self.path)
         self.root = zarr.open_group(zarr.storage.LocalStore(self.path, read_only=True), mode="r")
         self.attrs: dict[str, Any] = dict(self.root.attrs)
         if self.attrs.get("schema") != layout.SCHEMA_ID:

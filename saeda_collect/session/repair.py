@@ -21,6 +21,7 @@ import zarr
 
 from saeda_collect.errors import SessionError
 from saeda_collect.session import layout
+from saeda_collect.session.confined import refuse_links
 from saeda_collect.validation import validate
 
 
@@ -90,6 +91,7 @@ def repair(path: str | Path) -> RepairReport:
     path = Path(path)
     if not (path / "zarr.json").is_file():
         raise SessionError(f"{path}: not a session folder (no zarr.json)")
+    refuse_links(path)  # resizing through a link would truncate another session
     root = zarr.open_group(zarr.storage.LocalStore(path), mode="r+")
     attrs = copy.deepcopy(dict(root.attrs))
     if attrs.get("schema") != layout.SCHEMA_ID:

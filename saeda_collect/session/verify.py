@@ -1,9 +1,11 @@
 """Check a session for everything a later stage relies on; return the problems found.
 
 A problem is one line naming the sensor, array or field. An empty list means
-the session is finished (complete or repaired), its arrays agree with each other
-and with the attributes, every chunk within each array's shape is on disk
-(zarr would silently read a missing chunk as zeros), and stamps strictly increase.
+the session is finished (complete or repaired), its label belongs to its task, its
+arrays agree with each other and with the attributes, every chunk within each
+array's shape is on disk (zarr would silently read a missing chunk as zeros) and
+decodes, passing its crc32c checksum (sessions written since schema 1.2; older ones
+have none to check), and stamps strictly increase.
 """
 
 from __future__ import annotations
@@ -11,11 +13,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import zarr
 
 from saeda_collect.errors import SaedaError
 from saeda_collect.session import layout
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import chunks_on_disk
+from saeda_collect.tasks import get_task
 
 FINISHED = (layout.STATUS_COMPLETE, layout.STATUS_REPAIRED)
 
@@ -44,6 +48,40 @@ def _check_arrays(session: Session, sensor: str) -> list[str]:
     return problems
 
 
+def _damaged_chunks(session: Session, sensor: str) -> list[str]:
+    problems = []
+    for name in layout.ARRAYS:
+        array = session.array(sensor, name)
+        need = -(-array.shape[0] // array.chunks[0])
+        problems += _check_chunks(array, f"{sensor}/{name}", min(need, chunks_on_disk(array, session.path / sensor / name)))
+    return problems
+
+
+
+
+def _check_chunks(array: zarr.Array, name: str, n_chunks: int) -> list[str]:
+    """The first chunk of `array` that does not decode (a checksum mismatch, a damaged
+    compressed block), read one chunk at a time."""
+    length = array.chunks[0]
+    for k in range(n_chunks):
+        lo, hi = k * length, min((k + 1) * length, array.shape[0])
+        try:
+            array[lo:hi]
+        except Exception as err:  # noqa: BLE001 - any codec's failure means damaged bytes
+            return [f"{name}: chunk {k} (frames {lo}-{hi - 1}) is damaged: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"]
+    return []
+
+
+def _check_label(session: Session) -> list[str]:
+    if session.label is None:
+        return []
+    try:
+        get_task(session.task).check_label(session.label)
+    except SaedaError as err:
+        return [f"label: {err}"]
+    return []
+
+
 def _check_stamps(session: Session, sensor: str) -> list[str]:
     stamps = session.stamps_ns(sensor)
     problems = []
@@ -70,8 +108,10 @@ def _check_stats(session: Session, sensor: str) -> list[str]:
     return problems
 
 
-def verify(path: str | Path) -> list[str]:
-    """Every problem found in the session at `path` (empty when it is sound)."""
+def verify(path: str | Path, *, decode: bool = True) -> list[str]:
+    """Every problem found in the session at `path` (empty when it is sound). With
+    `decode=False` the chunks are only counted, not read (for a caller that decodes
+    them anyway, as `dataset add` does)."""
     try:
         session = Session(path)
     except SaedaError as err:
@@ -79,9 +119,20 @@ def verify(path: str | Path) -> list[str]:
     problems = []
     if session.status not in FINISHED:
         problems.append(f"status is {session.status!r}, expected one of {FINISHED}; run `saeda session repair {session.path}`")
+    problems += _check_label(session)
+    damaged = [p for sensor in session.sensors for p in _damaged_chunks(session, sensor)] if decode else []
+    if damaged:  # stamps and counts read from damaged chunks mean nothing (or do not read)
+        return problems + [p for sensor in session.sensors for p in _guarded(session, sensor, _check_arrays)] + damaged
     for sensor in session.sensors:
-        try:
-            problems += _check_arrays(session, sensor) + _check_stamps(session, sensor) + _check_stats(session, sensor)
-        except SaedaError as err:
-            problems.append(str(err))
+        problems += _guarded(session, sensor, lambda s, n: _check_arrays(s, n) + _check_stamps(s, n) + _check_stats(s, n))
     return problems
+
+
+def _guarded(session: Session, sensor: str, check) -> list[str]:
+    """The problems `check` finds in `sensor`, or the error that stopped it as one."""
+    try:
+        return check(session, sensor)
+    except SaedaError as err:
+        return [str(err)]
+    except (ValueError, RuntimeError) as err:  # a damaged chunk read without decode=True
+        return [f"{sensor}: damaged data ({err})"]
