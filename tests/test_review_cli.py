@@ -124,7 +124,7 @@ def test_dataset_label_picks_the_session_and_shows_its_gap(dataset):
     root, ids, pack = dataset
     for target in (f"{root / 'ds'}@1.0.0", pack):
         out = root / "leather.rrd"
-        result = _run("review", target, "--label", "leather", "--out", out)
+        result = _run("review", target, "--label", "leather", "--out", out, "--force")  # the second target replaces the first .rrd
         assert result.exit_code == 0, result.output
         rec = read_rrd(out)
         assert f"## {ids['leather']}" in rec["session/summary"].static["TextDocument:text"][0]

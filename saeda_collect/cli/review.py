@@ -15,6 +15,7 @@ from typing import Optional
 import typer
 
 from saeda_collect.errors import ConfigError
+from saeda_collect.outputs import refuse_existing
 
 
 def register(app: typer.Typer) -> None:
@@ -31,6 +32,7 @@ def review_command(
     label: Optional[str] = typer.Option(None, "--label", help="dataset targets: show the first session holding this class"),
     slop_ms: Optional[float] = typer.Option(None, "--slop-ms", help="pairing slop in ms (default: half a lidar period)"),
     port: int = typer.Option(9876, "--port", help="--spawn: the viewer's gRPC port"),
+    force: bool = typer.Option(False, "--force", help="replace the .rrd file if it exists"),
 ) -> None:
     """Write (or spawn) a Rerun recording: radar | lidar side by side on one timeline, window lanes, capture stats.
 
@@ -44,6 +46,9 @@ def review_command(
     if slop_ms is not None and slop_ms < 0:
         raise ConfigError(f"--slop-ms {slop_ms} must be >= 0")
     item = open_review(target, session_id=session_id, label=label)
+    out = out or Path(f"{item.session.session_id}.rrd")
+    if not spawn:
+        refuse_existing(out, force)  # before the recording is made
     slop_s = None if slop_ms is None else slop_ms / 1e3
     _print_listing(item.session.session_id, item.others)
     if spawn:
@@ -51,7 +56,7 @@ def review_command(
         typer.echo(f"streamed {item.session.session_id} into the Rerun viewer")
         return
     began = time.perf_counter()
-    path = write_review(item, out or Path(f"{item.session.session_id}.rrd"), window=window, slop_s=slop_s, progress=sys.stdout.isatty())
+    path = write_review(item, out, window=window, slop_s=slop_s, progress=sys.stdout.isatty())
     counts = ", ".join(f"{item.session.n_frames(s)} {s}" for s in item.session.sensors)
     typer.echo(f"wrote {path} ({counts} frames, {len(item.windows)} windows) in {time.perf_counter() - began:.1f} s; open it with: rerun {path}")
 

@@ -28,6 +28,7 @@ from saeda_collect.dataset.repo import create_repository, read_attrs, write_attr
 from saeda_collect.errors import DatasetError
 from saeda_collect.session import layout as session_layout
 from saeda_collect.validation import validate
+from saeda_collect.outputs import written_whole
 
 ROOT_ATTR = "saeda_dataset"
 SESSION_ATTR = "saeda_dataset_session"
@@ -55,7 +56,7 @@ def export_hdf5(target: str, out: str | Path, *, show_progress: bool = False) ->
     if out.exists():
         raise DatasetError(f"{out}: already exists; remove it or choose another name")
     version = open_version(target)
-    with h5py.File(out, "w") as f, Progress(disable=not show_progress, transient=True) as progress:
+    with written_whole(out) as tmp, h5py.File(tmp, "w") as f, Progress(disable=not show_progress, transient=True) as progress:
         f.attrs[ROOT_ATTR] = json.dumps(version.attrs)
         bar = progress.add_task("exporting", total=len(version.sessions()))
         for sid in version.sessions():

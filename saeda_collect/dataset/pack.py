@@ -17,6 +17,7 @@ from saeda_collect.dataset import layout
 from saeda_collect.dataset.integrity import sha256_file
 from saeda_collect.dataset.reader import open_root_of
 from saeda_collect.errors import DatasetError
+from saeda_collect.outputs import written_whole
 
 
 async def _copy_keys(source: zarr.abc.store.Store, target: zarr.abc.store.Store, progress: Progress) -> int:
@@ -38,12 +39,14 @@ def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -
     if out.exists():
         raise DatasetError(f"{out}: already exists; remove it or choose another name")
     root, _ = open_root_of(target)
-    store = zarr.storage.ZipStore(out, mode="w")
-    with Progress(disable=not show_progress, transient=True) as progress:
-        asyncio.run(_copy_keys(root.store, store, progress))
-    store.close()
     sha_path = out.with_name(out.name + ".sha256")
-    sha_path.write_text(f"{sha256_file(out)}  {out.name}\n")
+    with written_whole(out) as tmp:
+        store = zarr.storage.ZipStore(tmp, mode="w")
+        with Progress(disable=not show_progress, transient=True) as progress:
+            asyncio.run(_copy_keys(root.store, store, progress))
+        store.close()
+        with written_whole(sha_path) as sha_tmp:  # before the pack's rename: a pack never lacks its hash
+            sha_tmp.write_text(f"{sha256_file(tmp)}  {out.name}\n")
     return sha_path
 
 

@@ -23,6 +23,7 @@ from saeda_collect.review.capture_stats import log_capture_stats, log_summary
 from saeda_collect.review.pairing import Pairing, default_slop_s, pair_nearest
 from saeda_collect.review.segments import log_windows
 from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
+from saeda_collect.outputs import written_whole
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
 RADAR_COLORMAP = "inferno"
@@ -34,9 +35,10 @@ def write_review(
     """Write `item` as an .rrd file at `out` (with its default blueprint); returns the path."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with _stream(item) as rec:
-        rec.save(out, default_blueprint=review_blueprint(item, window=window))
-        log_review(rec, item, slop_s=slop_s, progress=progress)
+    with written_whole(out) as tmp:
+        with _stream(item) as rec:  # flushed and closed before the rename
+            rec.save(tmp, default_blueprint=review_blueprint(item, window=window))
+            log_review(rec, item, slop_s=slop_s, progress=progress)
     return out
 
 
