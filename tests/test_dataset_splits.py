@@ -82,3 +82,17 @@ def test_stored_splits_and_train_stats(tmp_path):
                                [pixels.mean(), pixels.std(), pixels.min(), pixels.max()], rtol=1e-9)
     assert abs(stats["q50"] - np.quantile(pixels, 0.5)) <= 1
     assert abs(stats["q99"] - np.quantile(pixels, 0.99)) <= 1
+
+
+def test_block_edges_drop_at_most_a_tenth_of_a_session_of_a_minute_or_more():
+    """Six sessions of 20-30 s once lost 43% of their windows at block edges. Edges now
+    sit at window starts and the block count keeps the worst case (every edge between
+    two splits) within 10% from 63 s on (19 windows of a 60 s session lose 2)."""
+    for n_windows in (20, 33, 60, 98):  # 63 s, 1.7 min, 3 min, 5 min of 5 s windows every 3 s
+        for seed in range(12):
+            items = [SplitInput(f"s{label}", label, _windows(n_windows)) for label in "abc"]
+            splits, summary = assign_splits(items, SplitParams(seed=seed))
+            _assert_no_leak(items, splits)
+            for item in items:
+                assert {s for s in splits[item.session_id] if s != "dropped"} == {"train", "val", "test"}
+                assert splits[item.session_id].count("dropped") <= 0.10 * n_windows, (n_windows, seed)

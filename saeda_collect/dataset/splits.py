@@ -3,7 +3,8 @@
 Windows overlap in time, so two windows that share a frame must sit in the same
 split. Where a class has at least `min_sessions` sessions, whole sessions are
 assigned to splits. Where it has fewer (the paper's floor set is one 5-minute
-session per surface), each session is cut into contiguous time blocks, the
+session per surface), each session is cut into contiguous time blocks (edges at
+window starts, as many blocks as keep the dropped windows within MAX_DROPPED), the
 blocks are assigned to splits, and a window that straddles the boundary between
 blocks of two different splits is dropped (windows straddling a boundary
 between two blocks of the same split share no frame with another split and are
@@ -31,6 +32,10 @@ from saeda_collect.windows import Window
 
 MODE_SESSION = "session"
 MODE_BLOCK = "block"
+# Share of a session's windows that block edges may drop. Three blocks (one per split)
+# need two edges: at the default 5 s / 3 s windows that is 2 of the 19 windows of a
+# 60 s session (10.5%), and at most 10% from 63 s on.
+MAX_DROPPED = 0.10
 
 
 @dataclass(frozen=True)
@@ -60,19 +65,31 @@ def _block_splits(item: SplitInput, params: SplitParams) -> list[str]:
     windows = item.windows
     if not windows:
         return []
-    first, last = windows[0].start_s, windows[-1].end_s
-    length = windows[0].end_s - windows[0].start_s
-    # Blocks of at least two window lengths, so that most windows fit inside one.
-    n_blocks = int(max(3, min(params.n_blocks, (last - first) // (2 * length))))
-    edges = np.linspace(first, last, n_blocks + 1)
-    block_split = _assignment(n_blocks, params, _rng(params, item.session_id))
+    starts = np.array([w.start_s for w in windows])
+    # Block edges sit at window starts: a window straddles an edge only if it overlaps
+    # the next one, so an edge between two splits drops ceil(length / stride) - 1 windows.
+    edge_rows = np.unique(np.round(np.linspace(0, len(windows), _n_blocks(windows, params) + 1)).astype(int))
+    edges = np.append(starts[edge_rows[:-1]], windows[-1].end_s)
+    block_split = _assignment(len(edges) - 1, params, _rng(params, item.session_id))
     splits = []
     for w in windows:
-        lo = int(np.clip(np.searchsorted(edges, w.start_s, side="right") - 1, 0, n_blocks - 1))
-        hi = int(np.clip(np.searchsorted(edges, w.end_s, side="left") - 1, 0, n_blocks - 1))
+        lo = int(np.searchsorted(edges, w.start_s, side="right") - 1)
+        hi = int(np.clip(np.searchsorted(edges, w.end_s, side="left") - 1, lo, len(block_split) - 1))
         touched = set(block_split[lo : hi + 1])
         splits.append(touched.pop() if len(touched) == 1 else layout.DROPPED)
     return splits
+
+
+def _n_blocks(windows: list[Window], params: SplitParams) -> int:
+    """As many blocks as `params.n_blocks` allows while the edges drop at most
+    MAX_DROPPED of the windows (even if every edge parts two splits), at least three
+    (one per split) and at most one per window."""
+    per_edge = 0
+    if len(windows) > 1:
+        stride = float(np.median(np.diff([w.start_s for w in windows])))
+        per_edge = max(0, int(np.ceil((windows[0].end_s - windows[0].start_s) / stride - 1e-9)) - 1)
+    by_drops = 1 + int(MAX_DROPPED * len(windows) // per_edge) if per_edge else params.n_blocks
+    return min(len(windows), max(3, min(params.n_blocks, by_drops)))
 
 
 def assign_splits(items: list[SplitInput], params: SplitParams) -> tuple[dict[str, list[str]], dict[str, Any]]:
