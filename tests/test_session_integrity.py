@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -210,3 +211,31 @@ def test_a_pack_killed_midway_leaves_no_file_under_its_name(pristine, tmp_path, 
             pack_version(f"{ds}@1.0.0", out)
     assert sorted(p.name for p in tmp_path.iterdir() if "zip" in p.name) == []
     assert pack_version(f"{ds}@1.0.0", out).is_file() and out.is_file()
+
+
+def claim_rows(session: Path, rows: int) -> None:
+    for name in ("frames", "stamps_ns", "counter"):
+        meta = session / "radar" / name / "zarr.json"
+        doc = json.loads(meta.read_text())
+        doc["shape"][0] = rows
+        meta.write_text(json.dumps(doc))
+
+
+def stretch_clock(session: Path) -> None:
+    doc = json.loads((session / "zarr.json").read_text())
+    doc["attributes"]["clock"]["stop_monotonic_ns"] = doc["attributes"]["clock"]["start_monotonic_ns"] + 10**18
+    (session / "zarr.json").write_text(json.dumps(doc))
+
+
+@pytest.mark.parametrize(
+    ("damage", "reason"),
+    [(lambda s: claim_rows(s, 10**12), "radar/frames: chunk 6 of 125000000000 missing"), (stretch_clock, "clock spans 1e+09 s")],
+)
+def test_claims_beyond_the_data_are_refused_without_reading_them(session, tmp_path, damage, reason):
+    """Declared shapes of 10^12 rows, or a clock of 10^18 ns, made verify and add run
+    for minutes (reading what the shape claims, windowing the span)."""
+    damage(session)
+    problems = verify(session)
+    assert any(reason in p for p in problems), problems
+    with pytest.raises(SaedaError, match=re.escape(reason)):
+        add_sessions(dataset(tmp_path), [session])

@@ -21,6 +21,9 @@ from saeda_collect.session.confined import refuse_links
 from saeda_collect.validation import check_schema_version, validate
 
 
+MAX_SESSION_S = 7 * 24 * 3600  # a week: far beyond a lab capture, small enough to window
+
+
 class Session:
     """An open session (read only). `Session(path)` validates its attributes."""
 
@@ -36,6 +39,15 @@ class Session:
         check_schema_version("session", self.attrs.get("schema_version", "0"), str(self.path))
         if validate_attrs:
             validate(self.attrs, "session", str(self.path))
+            self._check_clock()
+
+    def _check_clock(self) -> None:
+        """A clock spanning more than MAX_SESSION_S would make windowing and review run for ever."""
+        clock = self.attrs["clock"]
+        stop = clock.get("stop_monotonic_ns")
+        if stop is not None and (stop - clock["start_monotonic_ns"]) / 1e9 > MAX_SESSION_S:
+            span = (stop - clock["start_monotonic_ns"]) / 1e9
+            raise SessionError(f"{self.path}: clock spans {span:.3g} s, more than a session can ({MAX_SESSION_S} s); the attributes are damaged")
 
     @property
     def session_id(self) -> str:

@@ -120,11 +120,17 @@ def verify(path: str | Path, *, decode: bool = True) -> list[str]:
     if session.status not in FINISHED:
         problems.append(f"status is {session.status!r}, expected one of {FINISHED}; run `saeda session repair {session.path}`")
     problems += _check_label(session)
+    # Each step reads only what the previous one found sound: a shape claiming more
+    # chunks than the disk holds would read fill values (or allocate what it claims),
+    # and stamps read from damaged chunks mean nothing.
+    structural = [p for sensor in session.sensors for p in _guarded(session, sensor, _check_arrays)]
+    if structural:
+        return problems + structural
     damaged = [p for sensor in session.sensors for p in _damaged_chunks(session, sensor)] if decode else []
-    if damaged:  # stamps and counts read from damaged chunks mean nothing (or do not read)
-        return problems + [p for sensor in session.sensors for p in _guarded(session, sensor, _check_arrays)] + damaged
+    if damaged:
+        return problems + damaged
     for sensor in session.sensors:
-        problems += _guarded(session, sensor, lambda s, n: _check_arrays(s, n) + _check_stamps(s, n) + _check_stats(s, n))
+        problems += _guarded(session, sensor, lambda s, n: _check_stamps(s, n) + _check_stats(s, n))
     return problems
 
 
