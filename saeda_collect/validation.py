@@ -1,20 +1,27 @@
-"""JSON Schema validation of every document this toolkit writes or reads.
+r"""JSON Schema validation of every document this toolkit writes or reads.
 
 Schemas live in `schemas/` (shipped as the package `saeda_collect.schemas`).
 Each carries `x-schema-version` "MAJOR.MINOR"; a document written by a newer
-major version is refused with the saeda version that reads it.
+major version is refused with the saeda version that reads it. Every pattern in
+them ends in `$(?!\n)`: jsonschema searches with Python's `re`, whose `$` also
+matches before a trailing newline (ECMA's does not; the look-ahead suits both).
 """
 
 from __future__ import annotations
 
 import json
+import re
+import reprlib
 from functools import cache
 from importlib import resources
 from typing import Any
 
 import jsonschema
 
-from saeda_collect.errors import SchemaError
+from saeda_collect.errors import SaedaError, SchemaError
+
+# C0, DEL and C1: a newline forges a line of label history, an escape code drives the terminal.
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
 
 
 @cache
@@ -46,3 +53,20 @@ def validate(document: Any, name: str, source: str) -> None:
     if error is not None:
         field = "/".join(str(p) for p in error.absolute_path) or "(top level)"
         raise SchemaError(f"{source}: field {field}: {error.message}")
+
+
+def check_text(value: str, field: str, source: str, *, error: type[SaedaError] = SchemaError) -> str:
+    """Refuse a name or note holding a control character; `error` names `source`, the field and the character."""
+    bad = _CONTROL.search(value)
+    if bad:
+        raise error(f"{source}: {field} {reprlib.repr(value)} holds control character {bad.group()!r} "
+                    f"at position {bad.start()}; use plain text, with no newlines or escape codes")
+    return value
+
+
+def check_session_id(session_id: str) -> str:
+    """Refuse a session id that is not a plain name of the form the writer makes (no `.`, `..`, `/`, `\\`)."""
+    if not re.search(load_schema("session")["properties"]["session_id"]["pattern"], session_id):
+        raise SchemaError(f"session id {reprlib.repr(session_id)} is not a plain name: letters, digits, "
+                          "'_', '.' and '-', starting with a letter or digit, at most 128 characters")
+    return session_id

@@ -8,7 +8,9 @@ that overlaps a recorded gap, is kept but marked low quality.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
+from numbers import Real
 from typing import Any
 
 import numpy as np
@@ -20,6 +22,9 @@ from saeda_collect.session.reader import Session
 DEFAULT_LENGTH_S = 5.0
 DEFAULT_STRIDE_S = 3.0  # 40% overlap, as in the paper
 DEFAULT_MIN_COVERAGE = 0.9
+# Allowed ranges, so that no option or file asks for unbounded work: the stride bounds the
+# window count (at most 72,000 in a 1 h session), the length the frames per window.
+PARAM_RANGES = {"length_s": (0.1, 3600.0), "stride_s": (0.05, 3600.0), "min_coverage": (0.0, 1.0)}
 
 
 @dataclass(frozen=True)
@@ -29,17 +34,23 @@ class WindowParams:
     min_coverage: float = DEFAULT_MIN_COVERAGE
 
     def __post_init__(self) -> None:
-        if self.length_s <= 0 or self.stride_s <= 0:
-            raise ConfigError(f"window length {self.length_s} s and stride {self.stride_s} s must both be > 0")
-        if not 0 <= self.min_coverage <= 1:
-            raise ConfigError(f"min_coverage {self.min_coverage} must be within [0, 1]")
+        for name, (low, high) in PARAM_RANGES.items():
+            value = getattr(self, name)
+            # `not low <= value <= high` also refuses NaN.
+            if isinstance(value, bool) or not isinstance(value, Real) or not low <= value <= high:
+                raise ConfigError(f"window {name} {value!r} must be a number within [{low:g}, {high:g}]")
+            object.__setattr__(self, name, float(value))  # frozen; floats, as the JSON documents hold
 
     def to_dict(self) -> dict[str, float]:
         return {"length_s": self.length_s, "stride_s": self.stride_s, "min_coverage": self.min_coverage}
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> WindowParams:
-        return cls(float(d["length_s"]), float(d["stride_s"]), float(d["min_coverage"]))
+    def from_dict(cls, d: Mapping[str, Any]) -> WindowParams:
+        """Parameters read from a file (labels, dataset, run config); ConfigError names a missing or bad field."""
+        missing = [name for name in PARAM_RANGES if name not in d] if isinstance(d, Mapping) else list(PARAM_RANGES)
+        if missing:
+            raise ConfigError(f"window parameters lack {missing[0]}; expected {', '.join(PARAM_RANGES)}")
+        return cls(d["length_s"], d["stride_s"], d["min_coverage"])
 
 
 @dataclass(frozen=True)

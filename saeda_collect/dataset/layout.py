@@ -14,6 +14,7 @@ attributes names it. The same hierarchy is what a pack (.zarr.zip) holds.
 
 from __future__ import annotations
 
+from saeda_collect.validation import check_session_id
 
 SCHEMA_ID = "saeda.dataset"
 SESSION_SCHEMA_ID = "saeda.dataset.session"
@@ -22,12 +23,13 @@ BRANCH = "main"
 SESSIONS = "sessions"
 SPLITS = ("train", "val", "test")
 DROPPED = "dropped"  # a window straddling a block boundary between two splits
-VERSION_PATTERN = r"^[0-9]+\.[0-9]+\.[0-9]+$"
+VERSION_PATTERN = r"[0-9]+\.[0-9]+\.[0-9]+\Z"  # with re.match: \Z, as $ matches before a newline
 PACK_SUFFIX = ".zarr.zip"
 
 
 def session_group(session_id: str) -> str:
-    return f"{SESSIONS}/{session_id}"
+    """The group of a session; an id that is not a plain name (`..`, `a/b`) is refused, never made a path."""
+    return f"{SESSIONS}/{check_session_id(session_id)}"
 
 
 def array_key(sensor: str, name: str) -> str:

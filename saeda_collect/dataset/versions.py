@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import reprlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,9 @@ from saeda_collect.dataset.repo import check_version_name, now_iso, open_reposit
 from saeda_collect.dataset.sessions import read_session_doc, windows_from_records
 from saeda_collect.dataset.stats import train_stats
 from saeda_collect.errors import DatasetError
+from saeda_collect.validation import check_text
+
+MAX_TAG_CHARS = 128
 
 
 @dataclass(frozen=True)
@@ -58,7 +62,7 @@ def refresh_stats(root: zarr.Group, doc: dict[str, Any], *, show_progress: bool 
 
 def tag_version(path: str | Path, version: str, message: str, *, show_progress: bool = False) -> str:
     """Release main's head as `version`; returns the tagged snapshot id. An existing tag is refused."""
-    check_version_name(version)
+    _check_tag(path, version, message)
     repo = open_repository(path)
     if version in repo.list_tags():
         raise DatasetError(f"{path}: version {version} already exists and a released version is never rewritten; tag a new version")
@@ -72,6 +76,14 @@ def tag_version(path: str | Path, version: str, message: str, *, show_progress: 
     snapshot = repo.lookup_branch(layout.BRANCH)
     repo.create_tag(version, snapshot)
     return snapshot
+
+
+def _check_tag(path: str | Path, version: str, message: str) -> None:
+    # A tag is a file name to Icechunk and a number to `list`: bound it before either sees it.
+    if len(version) > MAX_TAG_CHARS:
+        raise DatasetError(f"{path}: version {reprlib.repr(version)} is {len(version)} characters long; at most {MAX_TAG_CHARS}")
+    check_version_name(version)
+    check_text(message, "message", str(path), error=DatasetError)
 
 
 def _version_key(version: str) -> tuple[int, ...]:

@@ -10,12 +10,15 @@ a spreadsheet numbers them: "labels.csv row 3".
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 from typing import Any
 
 from saeda_collect.errors import LabelError
 from saeda_collect.labels.model import SCHEMA_NAME, LabelRequest
 from saeda_collect.validation import load_schema, validate
+
+_LINE_BREAK = re.compile(r"\r\n?|\n")  # what the file's line iterator splits on (newline="")
 
 
 def columns() -> tuple[str, ...]:
@@ -30,7 +33,7 @@ def read_label_csv(path: str | Path) -> list[LabelRequest]:
         with path.open(newline="", encoding="utf-8-sig") as f:  # -sig: spreadsheets write a BOM
             reader = csv.DictReader(f)
             _check_header(path, reader.fieldnames)
-            requests = [_request(path, reader.line_num, raw) for raw in reader]
+            requests = [_request(path, _first_line(reader.line_num, raw), raw) for raw in reader]
     except OSError as err:
         raise LabelError(f"{path}: cannot read label file ({err.strerror}); check the path") from None
     except (csv.Error, UnicodeDecodeError) as err:
@@ -48,6 +51,11 @@ def _check_header(path: Path, fieldnames: list[str] | None) -> None:
         raise LabelError(f"{path}: unknown column {unknown[0]!r}; expected columns among {', '.join(columns())}")
     if "label" not in fieldnames:
         raise LabelError(f"{path}: no 'label' column; every row needs a label")
+
+
+def _first_line(last: int, raw: dict[str | None, Any]) -> int:
+    """The line a row starts on: a quoted cell may hold line breaks (csv counts up to the row's last line)."""
+    return last - sum(len(_LINE_BREAK.findall(v)) for v in raw.values() if isinstance(v, str))
 
 
 def _request(path: Path, line: int, raw: dict[str | None, Any]) -> LabelRequest:

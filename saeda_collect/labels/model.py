@@ -21,7 +21,7 @@ from typing import Any, Protocol
 
 from saeda_collect.errors import LabelError
 from saeda_collect.tasks import Task
-from saeda_collect.validation import check_schema_version, schema_version, validate
+from saeda_collect.validation import check_schema_version, check_text, schema_version, validate
 from saeda_collect.windows import Window, WindowParams
 
 SCHEMA_ID = "saeda.labels"
@@ -130,17 +130,20 @@ def plan_changes(
 ) -> dict[str, list[LabelChange]]:
     """Validate every request, then return the changes per session id; nothing is applied.
 
-    Raises LabelError naming the source (row) and value for: an unknown class, a
-    window id that does not exist, a time range outside the session or holding no
-    whole window, two requests giving one window different labels, and a missing
-    session id where there are several sessions. Where several requests are bad,
-    the first is named and the others counted. A request that would set a window
-    to the label it already has makes no change (and no history entry).
+    Raises LabelError naming the source (row) and value for: a control character
+    in a label, session id, note or annotator (history keeps them, `show` prints
+    them), an unknown class, a window id that does not exist, a time range outside
+    the session or holding no whole window, two requests giving one window
+    different labels, and a missing session id where there are several sessions.
+    Where several requests are bad, the first is named and the others counted. A
+    request that would set a window to the label it already has makes no change
+    (and no history entry).
     """
     errors: list[str] = []
     chosen: dict[tuple[str, int], LabelRequest] = {}
     for request in requests:
         try:
+            _check_texts(request, annotator)
             session_id = _session_of(request, windows)
             task.check_label(request.label)
             for window in _windows_of(request, session_id, windows[session_id]):
@@ -151,6 +154,14 @@ def plan_changes(
         more = f" (and {len(errors) - 1} more bad rows; nothing was changed)" if len(errors) > 1 else ""
         raise LabelError(errors[0] + more)
     return _changes(chosen, states, annotator)
+
+
+def _check_texts(request: LabelRequest, annotator: str) -> None:
+    texts = {"label": request.label, "session_id": request.session_id, "note": request.note,
+             "annotator": request.annotator or annotator}
+    for field, value in texts.items():
+        if value is not None:
+            check_text(value, field, request.source, error=LabelError)
 
 
 def _session_of(request: LabelRequest, windows: Mapping[str, list[Window]]) -> str:
