@@ -8,10 +8,10 @@ that overlaps a recorded gap, is kept but marked low quality.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from numbers import Real
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -147,11 +147,32 @@ def training_windows(windows: list[Window], *, include_low_quality: bool = False
     return [w for w in windows if include_low_quality or not w.low_quality]
 
 
-def window_at(windows: list[Window], t_s: float) -> Window | None:
+class Span(Protocol):
+    start_s: float
+    end_s: float
+
+
+SpanT = TypeVar("SpanT", bound=Span)
+
+
+def window_at(windows: Sequence[SpanT], t_s: float) -> SpanT | None:
     """The window under time `t_s` (seconds from session start): of the windows holding it
-    (they overlap), the one whose middle is nearest; None where no window holds it."""
+    (they overlap), the one whose middle is nearest, the later one half way between two
+    middles; None where no window holds it. `saeda label here` and the review's "window
+    under cursor" panel both decide by it."""
     holding = [w for w in windows if w.start_s <= t_s < w.end_s]
-    return min(holding, key=lambda w: abs((w.start_s + w.end_s) / 2 - t_s), default=None)
+    return min(holding, key=lambda w: (abs((w.start_s + w.end_s) / 2 - t_s), -w.start_s), default=None)
+
+
+def window_at_changes(windows: Sequence[Span]) -> list[float]:
+    """Every time from which `window_at` (or the set of windows holding the time) may
+    change: window bounds and the points half way between two overlapping windows' middles."""
+    times = {w.start_s for w in windows} | {w.end_s for w in windows}
+    ordered = sorted(windows, key=lambda w: w.start_s)
+    for a, b in zip(ordered, ordered[1:]):
+        if b.start_s < a.end_s:
+            times.add((a.start_s + a.end_s + b.start_s + b.end_s) / 4)
+    return sorted(times)
 
 
 def windows_frame(windows: list[Window]) -> pd.DataFrame:

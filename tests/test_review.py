@@ -23,6 +23,7 @@ from saeda_collect.review import ViewerError, check_viewer_can_start, open_revie
 from saeda_collect.review.recording import colormap_power
 from saeda_collect.review.segments import assign_lanes
 from saeda_collect.session.reader import Session
+from saeda_collect.windows import window_at
 
 
 @pytest.fixture(scope="module")
@@ -102,9 +103,10 @@ def test_windows_as_two_lanes_with_labels(clean):
     np.testing.assert_allclose(lanes[1].times_s(), [3, 8])
     assert lanes[1].values("StateChange:state") == ["w1 tiles", ""]
     current = rec["windows/current"]
-    np.testing.assert_allclose(current.times_s(), [0, 3, 5, 6, 8, 11])
-    at_4s = current.values("TextDocument:text")[1]  # from 3 s: windows 0 and 1 overlap
-    assert "| **0** | 0.000 .. 5.000 | **tiles** | ok |" in at_4s and "| **1** | 3.000 .. 8.000 |" in at_4s
+    np.testing.assert_allclose(current.times_s(), [0, 3, 4, 5, 6, 7, 8, 11])  # bounds, and half way between middles
+    at_3s = current.values("TextDocument:text")[1]  # from 3 s: windows 0 and 1 overlap, 0's middle is nearer
+    assert "| **0** (here) | 0.000 .. 5.000 | **tiles** | ok |" in at_3s and "| **1** | 3.000 .. 8.000 |" in at_3s
+    assert "| **1** (here) | 3.000 .. 8.000 |" in current.values("TextDocument:text")[2]  # from 4 s
     assert "| 2 | 6.000 | 11.000 | tiles | ok | - |" in rec["windows/table"].static["TextDocument:text"][0]
 
 
@@ -187,3 +189,16 @@ def test_viewer_check_names_the_missing_display():
     with pytest.raises(ViewerError, match="no display .* `--out review.rrd`"):
         check_viewer_can_start(env={"PATH": ""}, platform="linux")
     check_viewer_can_start(env={"DISPLAY": ":0", "PATH": ""}, platform="linux")  # finds the venv's viewer
+
+
+def test_the_window_under_cursor_panel_names_the_window_label_here_picks(clean):
+    """At any time, the window the panel marks is `window_at`'s (which `saeda label here`
+    labels); they disagreed inside two overlapping windows (panel: the first)."""
+    path, rec = clean
+    windows = open_review(path).windows
+    current = rec["windows/current"]
+    times, texts = current.times_s(), current.values("TextDocument:text")
+    for t in np.arange(0.0, 11.0, 0.05):
+        text = texts[int(np.searchsorted(times, t + 1e-9, side="right")) - 1]
+        chosen = window_at(windows, float(t))
+        assert f"| **{chosen.id}** (here) |" in text and f"--window {chosen.id} " in text, t

@@ -36,8 +36,8 @@ def test_annotator_loop_review_label_review(tmp_path):
     lanes, rec = _lane_states(tmp_path / "before.rrd")
     assert lanes == {0: ["w0 tiles", "", "w2 tiles", ""], 1: ["w1 tiles", ""]}
     # The annotator scrubs to 4 s, reads "window 1" off the window panel, and relabels it by id...
-    under_cursor = rec["windows/current"].values("TextDocument:text")[1]
-    assert "`saeda label set TARGET --window 0 --label CLASS`" in under_cursor and "| **1** | 3.000 .. 8.000 |" in under_cursor
+    under_cursor = rec["windows/current"].values("TextDocument:text")[2]  # the panel from 4 s
+    assert "`saeda label set TARGET --window 1 --label CLASS`" in under_cursor and "| **1** (here) | 3.000 .. 8.000 |" in under_cursor
     assert _run("label", "set", session, "--window", 1, "--label", "wet_tiles", "--annotator", "ana", "--note", "puddle").exit_code == 0
     # ...and window 2 by the time range read off the timeline.
     assert _run("label", "set", session, "--from", 6, "--to", 11, "--label", "leather", "--annotator", "bo").exit_code == 0

@@ -15,6 +15,7 @@ import rerun as rr
 from saeda_collect.review import paths
 from saeda_collect.review.source import WindowView
 from saeda_collect.tasks import label_text
+from saeda_collect.windows import window_at, window_at_changes
 
 # Qualitative palette (matplotlib tab10), one colour per label in sorted order.
 _PALETTE = [0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x7F7F7F, 0xBCBD22, 0x17BECF]
@@ -72,28 +73,30 @@ def _log_lane(rec: rr.RecordingStream, entity: str, lane: list[WindowView], colo
 
 
 def _log_current(rec: rr.RecordingStream, windows: list[WindowView]) -> None:
-    """At every window bound, the list of windows under the cursor from there on."""
+    """From every time the answer may change, the windows under the cursor and the one
+    `saeda label here` would label there (`windows.window_at` decides for both)."""
     if not windows:
         rec.log(paths.WINDOWS_CURRENT, rr.TextDocument("This session has no windows (shorter than one window?)"), static=True)
         return
-    bounds = sorted({w.start_s for w in windows} | {w.end_s for w in windows})
-    text = [current_text([w for w in windows if w.start_s <= b < w.end_s]) for b in bounds]
+    times = window_at_changes(windows)
+    text = [current_text([w for w in windows if w.start_s <= t < w.end_s], window_at(windows, t)) for t in times]
     rec.send_columns(
         paths.WINDOWS_CURRENT,
-        indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(bounds))],
+        indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))],
         columns=rr.TextDocument.columns(text=text, media_type=[rr.MediaType.MARKDOWN] * len(text)),
     )
 
 
-def current_text(active: list[WindowView]) -> str:
-    if not active:
+def current_text(active: list[WindowView], chosen: WindowView | None) -> str:
+    if not active or chosen is None:
         return "No window here (outside the windowed span)."
     lines = ["| window | seconds | label | quality |", "|---|---|---|---|"]
     for w in active:
         quality = f"{LOW}: {'; '.join(w.reasons)}" if w.low_quality else "ok"
-        lines.append(f"| **{w.id}** | {w.start_s:.3f} .. {w.end_s:.3f} | **{w.label}** | {quality} |")
+        mark = " (here)" if w is chosen else ""
+        lines.append(f"| **{w.id}**{mark} | {w.start_s:.3f} .. {w.end_s:.3f} | **{w.label}** | {quality} |")
     lines.append("")
-    lines.append(f"Relabel: `saeda label set TARGET --window {active[0].id} --label CLASS`")
+    lines.append(f"Relabel: `saeda label here TARGET --label CLASS` (the window marked here) or `saeda label set TARGET --window {chosen.id} --label CLASS`")
     return "\n".join(lines)
 
 
