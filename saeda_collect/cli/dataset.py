@@ -57,6 +57,7 @@ def add_cmd(path: Path = typer.Argument(..., help="dataset repository"), session
         typer.echo(f"added {sid}")
     for sid in report.skipped:
         typer.echo(f"skipped {sid} (already in the dataset, same content)")
+    _say_dropped(str(path))
 
 
 @app.command("tag")
@@ -70,6 +71,14 @@ def tag_cmd(
 
     snapshot = tag_version(path, version, message, show_progress=True)
     typer.echo(f"tagged {path}@{version} (snapshot {snapshot})")
+    _say_dropped(f"{path}@{version}")
+
+
+def _say_dropped(target: str) -> None:
+    from saeda_collect.dataset import open_version
+    from saeda_collect.dataset.dropped import dropped_windows
+
+    typer.echo(dropped_windows(open_version(target)).line())
 
 
 @app.command("list")
@@ -128,6 +137,7 @@ def diff_cmd(a: str = TARGET, b: str = TARGET) -> None:
     """Sessions added and removed, label changes, and windows per class and split, from A to B."""
     from saeda_collect.dataset import open_version
     from saeda_collect.dataset.diff import diff_versions
+    from saeda_collect.dataset.dropped import dropped_windows
 
     d = diff_versions(open_version(a), open_version(b))
     console = _console()
@@ -138,6 +148,8 @@ def diff_cmd(a: str = TARGET, b: str = TARGET) -> None:
         console.print(f"  {c.session_id} window {c.window}: {label_text(c.old)} -> {c.new} by {c.annotator} at {c.at} {c.note}")
     console.print(_class_table(f"windows in {a}", d.windows_before.to_dict(orient="index")))
     console.print(_class_table(f"windows in {b}", d.windows_after.to_dict(orient="index")))
+    for target in (a, b):
+        console.print(f"{target}: {dropped_windows(open_version(target)).line()}")
 
 
 @app.command("verify")

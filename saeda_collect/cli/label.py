@@ -68,9 +68,20 @@ def _label(target: LabelTarget, requests: list[LabelRequest], annotator: Optiona
     if not changes:
         typer.echo("nothing changed: the windows already have these labels")
         return
+    dropped = _dropped(target)
     for change in (c for per_session in changes.values() for c in per_session):
-        typer.echo(f"{change.session_id} window {change.window}: {label_text(change.old)} -> {change.new}")
+        mark = " (dropped at a block boundary: in no split, so no run sees it)" if (change.session_id, change.window) in dropped else ""
+        typer.echo(f"{change.session_id} window {change.window}: {label_text(change.old)} -> {change.new}{mark}")
     typer.echo(f"{sum(len(c) for c in changes.values())} window(s) relabelled")
+
+
+def _dropped(target: LabelTarget) -> set[tuple[str, int]]:
+    """The (session, window) pairs a dataset target drops at block boundaries (none for a session folder)."""
+    from saeda_collect.dataset import open_version
+    from saeda_collect.dataset.dropped import dropped_windows
+    from saeda_collect.dataset.labels import DatasetLabels
+
+    return set(dropped_windows(open_version(str(target.path))).dropped) if isinstance(target, DatasetLabels) else set()
 
 
 @app.command("show")
