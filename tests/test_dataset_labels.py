@@ -57,3 +57,20 @@ def test_label_cli_on_dataset_then_tag(tmp_path):
     state = open_version(f"{path}@1.1.0").labels(sid)
     assert state.label(1) == "wet_leather" and state.history[-1].annotator == "bob"
     assert open_version(f"{path}@1.0.0").labels(sid).label(1) == "leather"
+
+
+def test_label_show_reads_a_released_version_and_a_pack_but_set_refuses_them(tmp_path):
+    from dataset_helpers import build_dataset
+
+    ds, _ = build_dataset(tmp_path, ["tiles", "leather"], 20.0)
+    pack = tmp_path / "ds-1.0.0.zarr.zip"
+    assert CliRunner().invoke(app, ["dataset", "pack", f"{ds}@1.0.0", "--out", str(pack)]).exit_code == 0
+    head = CliRunner().invoke(app, ["label", "show", str(ds)])
+    for target in (f"{ds}@1.0.0", str(pack)):
+        shown = CliRunner().invoke(app, ["label", "show", target])
+        assert shown.exit_code == 0, shown.output
+        assert shown.output == head.output  # nothing relabelled since the tag: the same listing
+        refused = CliRunner().invoke(app, ["label", "set", target, "--window", "0", "--label", "tiles"])
+        assert refused.exit_code != 0 and "never rewritten" in refused.output
+    missing = CliRunner().invoke(app, ["label", "show", f"{ds}@9.9.9"])
+    assert missing.exit_code != 0 and "no version '9.9.9'" in missing.output

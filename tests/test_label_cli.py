@@ -142,3 +142,4 @@ def test_label_a_dataset_branch_by_session_id(app, tmp_path):
     shown = json.loads(_run(app, "label", "show", tmp_path / "ds", "--json").stdout)
     labels = {s["session_id"]: [w["label"] for w in s["windows"]] for s in shown["sessions"]}
     assert labels[sid] == ["tiles", "wet_tiles", "tiles"] and set(labels[sessions[1].name]) == {"leather"}
+

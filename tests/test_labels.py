@@ -193,7 +193,7 @@ def test_commit_refuses_when_someone_else_changed_the_labels(tmp_path):
 
 
 def test_targets_refuse_tags_and_missing_paths(tmp_path):
-    with pytest.raises(LabelError, match="released tag '1.0.0' are never rewritten"):
+    with pytest.raises(LabelError, match="labels of a released version are never rewritten"):
         open_label_target(f"{tmp_path}/repo@1.0.0")
     with pytest.raises(LabelError, match="no such session folder"):
         open_label_target(str(tmp_path / "missing"))

@@ -86,12 +86,12 @@ def _dropped(target: LabelTarget) -> set[tuple[str, int]]:
 
 @app.command("show")
 def show_command(
-    target: str = typer.Argument(..., help="session folder or dataset repository"),
+    target: str = typer.Argument(..., help="session folder, dataset repository, released version PATH@TAG, or pack"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
     history: bool = typer.Option(False, "--history", help="also list every change: when, who, old, new, note"),
 ) -> None:
     """The current label of every window, and (--history) every change made."""
-    opened = open_label_target(target)
+    opened = open_label_target(target, read_only=True)
     docs = [_session_doc(opened, sid) for sid in opened.session_ids()]
     if as_json:
         typer.echo(json.dumps({"task": opened.task.name, "sessions": docs}, indent=2))

@@ -1,4 +1,5 @@
-"""Label windows on a dataset's main branch: a LabelTarget for `saeda label set DATASET ...`.
+"""Label windows on a dataset's main branch: a LabelTarget for `saeda label set DATASET ...`
+(and, read only, a released version or a pack for `saeda label show`).
 
 All changes of one call land as ONE Icechunk commit; `saeda dataset tag` then
 releases them as a new version. Released tags are never touched.
@@ -17,13 +18,13 @@ from saeda_collect.tasks import Task
 from saeda_collect.windows import Window
 
 
-class DatasetLabels:
-    """The labels of every session on main's head of the dataset at `path`."""
+class VersionLabels:
+    """The labels of every session of a dataset version, read only: a released tag or a
+    pack (`saeda label show PATH@TAG`); a tag is never rewritten."""
 
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self._head = DatasetVersion(open_root(self.path), str(self.path))
-        self.task: Task = self._head.task
+    def __init__(self, version: DatasetVersion) -> None:
+        self._head = version
+        self.task: Task = version.task
 
     def session_ids(self) -> list[str]:
         return self._head.sessions()
@@ -33,6 +34,22 @@ class DatasetLabels:
 
     def state(self, session_id: str) -> LabelState:
         return self._head.labels(self._check(session_id))
+
+    def commit(self, changes: dict[str, list[LabelChange]], message: str) -> None:
+        raise LabelError(f"{self._head.source}: a released version is never rewritten; label the branch, then tag a new version")
+
+    def _check(self, session_id: str) -> str:
+        if session_id not in self._head.attrs["sessions"]:
+            raise LabelError(f"{self._head.source}: no session {session_id!r} in the dataset; see `saeda dataset info {self._head.source}`")
+        return session_id
+
+
+class DatasetLabels(VersionLabels):
+    """The labels of every session on main's head of the dataset at `path`."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        super().__init__(DatasetVersion(open_root(self.path), str(self.path)))
 
     def commit(self, changes: dict[str, list[LabelChange]], message: str) -> None:
         """Apply every change and commit once; refused if the branch moved since it was read."""
@@ -50,8 +67,3 @@ class DatasetLabels:
             resplit(root, doc, session_docs)
             write_attrs(root, doc, str(self.path))
         self._head = DatasetVersion(open_root(self.path), str(self.path))
-
-    def _check(self, session_id: str) -> str:
-        if session_id not in self._head.attrs["sessions"]:
-            raise LabelError(f"{self.path}: no session {session_id!r} in the dataset; see `saeda dataset info {self.path}`")
-        return session_id

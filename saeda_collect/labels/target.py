@@ -9,23 +9,24 @@ from saeda_collect.labels.model import LabelTarget
 from saeda_collect.labels.session_store import SessionLabels
 
 
-def open_label_target(target: str) -> LabelTarget:
+def open_label_target(target: str, *, read_only: bool = False) -> LabelTarget:
     """A session folder -> SessionLabels; a dataset repository -> DatasetLabels (its branch).
 
-    "PATH@TAG" is refused: a released tag is never rewritten.
+    "PATH@TAG" and packs are refused for writing (a released tag is never rewritten);
+    with `read_only` (label show) they open as VersionLabels.
     """
     path = Path(target)
-    repo, at, tag = target.rpartition("@")
-    if not path.exists() and at and "/" not in tag:
-        raise LabelError(
-            f"{target}: labels of released tag {tag!r} are never rewritten; label the branch ({repo}), then tag a new version"
-        )
-    if not path.is_dir():
-        raise LabelError(f"{target}: no such session folder or dataset repository")
-    if (path / "zarr.json").is_file():
+    if path.is_dir() and (path / "zarr.json").is_file():
         return SessionLabels(path)
-    try:  # the dataset side is optional here; import it only when a dataset is named
-        from saeda_collect.dataset.labels import DatasetLabels
-    except ImportError as err:
-        raise LabelError(f"{target}: not a session folder, and dataset labels are unavailable ({err})") from None
-    return DatasetLabels(path)
+    from saeda_collect.dataset import layout, open_version  # a dataset named: the dataset side (it imports labels)
+    from saeda_collect.dataset.labels import DatasetLabels, VersionLabels
+
+    if path.is_dir():
+        return DatasetLabels(path)
+    repo, at, tag = target.rpartition("@")
+    released = (at and "/" not in tag) or target.endswith(layout.PACK_SUFFIX)
+    if released and read_only:
+        return VersionLabels(open_version(target))
+    if released:
+        raise LabelError(f"{target}: labels of a released version are never rewritten; label the branch ({repo or target}), then tag a new version")
+    raise LabelError(f"{target}: no such session folder or dataset repository")
