@@ -239,3 +239,19 @@ def test_claims_beyond_the_data_are_refused_without_reading_them(session, tmp_pa
     assert any(reason in p for p in problems), problems
     with pytest.raises(SaedaError, match=re.escape(reason)):
         add_sessions(dataset(tmp_path), [session])
+
+
+@pytest.mark.parametrize(
+    "metadata",
+    [b"{not json", b"{}", b"[]", b'{"zarr_format": 3, "node_type": "array"}', b'{"zarr_format": 3, "node_type": "group", "attributes": 5}', b"\xff\xfe\x00"],
+)
+def test_a_broken_zarr_json_is_one_line_everywhere_and_list_shows_the_good_sessions(session, pristine, tmp_path, metadata):
+    (session / "zarr.json").write_bytes(metadata)
+    for command in ("verify", "repair", "info"):
+        result = runner.invoke(app, ["session", command, str(session)])
+        assert result.exit_code != 0 and "Traceback" not in result.output, (command, result.output)
+        assert str(session) in result.output and len(result.output.strip().splitlines()) == 1, (command, result.output)
+    shutil.copytree(pristine, tmp_path / "good")
+    listed = runner.invoke(app, ["session", "list", str(tmp_path)])
+    assert listed.exit_code == 0 and "Traceback" not in listed.output
+    assert "complete" in listed.output and "unreadable" in listed.output  # the good one beside the broken one

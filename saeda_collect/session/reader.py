@@ -21,6 +21,16 @@ from saeda_collect.session.confined import refuse_links
 from saeda_collect.validation import check_schema_version, validate
 
 
+def open_session_group(path: Path, *, writable: bool) -> zarr.Group:
+    """The session's root group; a folder holding a link, or metadata zarr cannot read
+    (broken JSON, wrong fields), is a SessionError naming the folder."""
+    refuse_links(path)
+    try:
+        return zarr.open_group(zarr.storage.LocalStore(path, read_only=not writable), mode="r+" if writable else "r")
+    except (ValueError, TypeError, KeyError, OSError) as err:  # JSONDecodeError is a ValueError
+        raise SessionError(f"{path}: its zarr.json cannot be read as a session ({type(err).__name__}: {err}); the folder is damaged") from None
+
+
 MAX_SESSION_S = 7 * 24 * 3600  # a week: far beyond a lab capture, small enough to window
 
 
@@ -31,8 +41,7 @@ class Session:
         self.path = Path(path)
         if not (self.path / "zarr.json").is_file():
             raise SessionError(f"{self.path}: not a session folder (no zarr.json)")
-        refuse_links(self.path)
-        self.root = zarr.open_group(zarr.storage.LocalStore(self.path, read_only=True), mode="r")
+        self.root = open_session_group(self.path, writable=False)
         self.attrs: dict[str, Any] = dict(self.root.attrs)
         if self.attrs.get("schema") != layout.SCHEMA_ID:
             raise SessionError(f"{self.path}: attribute schema is {self.attrs.get('schema')!r}, expected {layout.SCHEMA_ID!r}")

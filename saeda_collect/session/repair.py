@@ -21,7 +21,7 @@ import zarr
 
 from saeda_collect.errors import SessionError
 from saeda_collect.session import layout
-from saeda_collect.session.confined import refuse_links
+from saeda_collect.session.reader import open_session_group
 from saeda_collect.validation import validate
 
 
@@ -91,8 +91,7 @@ def repair(path: str | Path) -> RepairReport:
     path = Path(path)
     if not (path / "zarr.json").is_file():
         raise SessionError(f"{path}: not a session folder (no zarr.json)")
-    refuse_links(path)  # resizing through a link would truncate another session
-    root = zarr.open_group(zarr.storage.LocalStore(path), mode="r+")
+    root = open_session_group(path, writable=True)  # refuses links: resizing through one truncated another session
     attrs = copy.deepcopy(dict(root.attrs))
     if attrs.get("schema") != layout.SCHEMA_ID:
         raise SessionError(f"{path}: attribute schema is {attrs.get('schema')!r}, expected {layout.SCHEMA_ID!r}")
