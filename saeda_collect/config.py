@@ -83,11 +83,25 @@ def arena_shape(arena: dict[str, list[float]], profile: str, image: str) -> tupl
     return full if image == "3d" else full[1:]
 
 
+def check_port(port: str, field: str) -> None:
+    """Refuse a serial `port` other than a device path (/dev/ttyACM0, /dev/pts/3, COM3) or loop://.
+
+    pyserial's serial_for_url opens any scheme:// it has a handler for: spy://...?file=PATH
+    writes to PATH, socket:// and rfc2217:// connect out. A rig file is untrusted input.
+    """
+    scheme = port.split("://", 1)[0].lower() if "://" in port else None  # as serial_for_url reads it
+    if scheme not in (None, "loop") or not port.isprintable():
+        raise ConfigError(f"{field}: {port!r} is not a serial device path; give one such as /dev/ttyACM0 or COM3 (URL schemes other than loop:// are refused)")
+
+
 def rig_from_dict(data: dict[str, Any], source: str) -> RigConfig:
     try:
         validate(data, "rig", source)
     except SchemaError as err:
         raise ConfigError(str(err)) from None
+    for name, spec in data["sensors"].items():
+        if "port" in spec:
+            check_port(spec["port"], f"{source}: sensors.{name}.port")
     sensors = {
         name: SensorConfig(
             name=name,

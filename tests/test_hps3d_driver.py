@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import os
 import threading
 import time
 from itertools import islice
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from saeda_collect.config import SensorConfig
+from saeda_collect.config import SensorConfig, load_rig
 from saeda_collect.devices.base import Frame
 from saeda_collect.devices.hps3d import protocol as p
 from saeda_collect.devices.hps3d.driver import HPS3DSensor
@@ -57,6 +59,31 @@ def test_constructor_does_no_io_and_port_is_required() -> None:
     with pytest.raises(ConfigError, match="sensors.lidar.port"):
         HPS3DSensor(SensorConfig(name="lidar", driver="hps3d", fps=17))
     assert isinstance(make_sensor(SensorConfig("lidar", "hps3d", 17, {"port": "/dev/x"})), HPS3DSensor)
+
+
+def rig_file(tmp_path: Path, port: str) -> Path:
+    path = tmp_path / "rig.toml"
+    path.write_text(f'name = "r"\n[sensors.lidar]\ndriver = "hps3d"\nfps = 17\nport = {json.dumps(port)}\n')
+    return path
+
+
+@pytest.mark.parametrize("url", ["spy://loop://?file={log}", "SPY://loop://?file={log}", "socket://127.0.0.1:9", "rfc2217://127.0.0.1:9", "hwgrep://.*", "/dev/tty\x00{log}"])
+def test_port_urls_other_than_loop_are_refused(tmp_path: Path, url: str) -> None:
+    """pyserial's spy:// handler writes to the file it names: such a port never reaches pyserial."""
+    log = tmp_path / "victim.log"
+    port = url.format(log=log)
+    with pytest.raises(ConfigError, match=r"sensors\.lidar\.port: .* is not a serial device path") as err:
+        sensor(port, timeout_s=0.2).open()
+    assert "\n" not in str(err.value)
+    with pytest.raises(ConfigError, match=r"rig\.toml: sensors\.lidar\.port: .* is not a serial device path"):
+        load_rig(rig_file(tmp_path, port))
+    assert not log.exists()
+
+
+@pytest.mark.parametrize("port", ["/dev/ttyACM0", "/dev/ttyUSB0", "/dev/pts/3", "COM3", "\\\\.\\COM10", "loop://"])
+def test_device_paths_and_loop_are_accepted(tmp_path: Path, port: str) -> None:
+    assert load_rig(rig_file(tmp_path, port)).sensors["lidar"].get("port") == port
+    assert sensor(port).port == port
 
 
 def test_vendor_startup_order_and_info(emu: HPS3DEmulator) -> None:
@@ -160,6 +187,27 @@ def test_timeout_names_the_port(emu: HPS3DEmulator) -> None:
         with pytest.raises(DeviceTimeoutError, match=emu.path):
             next(s.frames())
     assert wait_for(lambda: emu.commands[-1] == IDLE)
+
+
+def test_bytes_without_a_valid_frame_time_out(emu: HPS3DEmulator) -> None:
+    """timeout_s counts time without a valid frame: noise and corrupt frames time out as silence does."""
+    with sensor(emu.path, timeout_s=0.5) as s:
+        s.start()
+        stream = s.frames()
+        take(stream, 1)
+        emu.inject("corrupt_crc", 10**6)  # every frame from now on fails its CRC
+        emu.inject_garbage(20000, seed=5, with_headers=True)
+        watchdog = threading.Timer(3.0, s.stop)  # ends frames() should the timeout never come
+        watchdog.start()
+        t0 = time.monotonic()
+        try:
+            with pytest.raises(DeviceTimeoutError, match="no valid frame .* bytes arrived"):
+                take(stream, 1000)
+        finally:
+            watchdog.cancel()
+        elapsed = time.monotonic() - t0
+    assert elapsed < 3 * 0.5, f"timed out after {elapsed:.2f} s"
+    assert s._framer.discarded_bytes > 20000 and s.stats().crc_errors > 0
 
 
 def test_open_silent_port_times_out() -> None:

@@ -163,3 +163,59 @@ def test_framer_is_linear_in_stream_length() -> None:
 
     short, long = (min(seconds(n) for _ in range(3)) for n in (25, 100))
     assert long / short < 8, f"4x the frames took {long / short:.1f}x the time"
+
+
+def with_len(raw: bytes, length: int) -> bytes:
+    return raw[:2] + length.to_bytes(2, "little") + raw[4:]
+
+
+def test_corrupt_len_ending_on_a_later_trailer_keeps_that_packet() -> None:
+    """A bad LEN that spans into the next packet and ends on its trailer fails the CRC;
+    the framer resyncs after the bad header, so the packet inside the span comes out."""
+    first, second = p.encode_reply(0, p.CMD_VERSION, b"\x01\x07\x02"), p.encode_reply(0, p.CMD_FACTORY_INFO, b"SN-42")
+    bad = with_len(first, len(first) + len(second) - 4)
+    framer = p.PacketFramer()
+    assert [pkt.raw for pkt in framer.feed(bad + second)] == [second]
+    assert (framer.crc_errors, framer.trailer_errors) == (1, 0)
+
+
+# Sizes 20, 16, 16, 32, 14 bytes: some single-bit LEN flips (+16, +32) make a span
+# that ends exactly on a later packet's trailer.
+FLIP_PACKETS = [
+    p.encode_reply(0, p.CMD_VERSION, b"\x01\x07\x02" + bytes(6)),
+    p.encode_reply(0, p.CMD_ADDRESS, b"\x00" + bytes(4)),
+    p.encode_reply(0, p.CMD_RUN_MODE, bytes(5)),
+    p.encode_reply(0, p.CMD_FACTORY_INFO, b"HPS3D160-EMU-0001" + bytes(4)),
+    p.encode_reply(0, p.CMD_PACKET_TYPE, b"\x00" + bytes(2)),
+]
+
+
+def test_every_single_bit_flip_loses_only_the_packet_it_touches() -> None:
+    stream = b"".join(FLIP_PACKETS)
+    starts = [sum(map(len, FLIP_PACKETS[:k])) for k in range(len(FLIP_PACKETS))]
+    tail = bytes(p.FULL_DEPTH_SIZE)  # resolves any span a flipped LEN claims
+    lost = []
+    for bit in range(len(stream) * 8):
+        flipped = bytearray(stream)
+        flipped[bit // 8] ^= 1 << bit % 8
+        touched = max(k for k, start in enumerate(starts) if start <= bit // 8)
+        want = [raw for k, raw in enumerate(FLIP_PACKETS) if k != touched]
+        got = [pkt.raw for pkt in p.PacketFramer().feed(bytes(flipped) + tail)]
+        if got != want:
+            lost.append(bit)
+    assert lost == [], f"{len(lost)} of {len(stream) * 8} flips lost an untouched packet"
+
+
+def test_fake_header_claiming_a_full_frame_is_not_copied() -> None:
+    """A fake header is rejected on its trailer before its span is copied, so one claiming
+    a full 19 KB frame costs about what one claiming 10 bytes does (copying it: ~0.6x)."""
+
+    def seconds(length: int) -> float:
+        stream = (p.PACKET_HEADER + length.to_bytes(2, "little") + b"\x00\x00") * 20000 + bytes(p.FULL_DEPTH_SIZE)
+        t0 = time.perf_counter()
+        assert feed_all(p.PacketFramer(), stream, 4096) == []
+        return time.perf_counter() - t0
+
+    runs = [(seconds(10), seconds(p.FULL_DEPTH_LEN)) for _ in range(7)]  # interleaved: same load
+    ratio = min(short for short, _ in runs) / min(full for _, full in runs)
+    assert ratio > 0.75, f"full-length fake headers parse at {ratio:.2f}x the speed of short ones"

@@ -1,7 +1,8 @@
-"""`HPS3DSensor`: the HPS-3D160 over a serial port (USB CDC-ACM, a pty, any pyserial URL).
+"""`HPS3DSensor`: the HPS-3D160 over a serial port (USB CDC-ACM, a pty, or loop:// in tests).
 
-Options (rig TOML, sensors.<name>): port (required), baudrate (115200; nominal over
-USB), timeout_s (2.0: no bytes for that long is a DeviceTimeoutError), address (0).
+Options (rig TOML, sensors.<name>): port (required: a device path; see config.check_port), baudrate (115200; nominal over
+USB), timeout_s (2.0: no valid packet for that long, silence or noise alike, is a
+DeviceTimeoutError), address (0).
 Each frame is stamped with `time.monotonic_ns()` taken right after the read that
 delivered its first header byte ("header" stamp point), which is closer to the
 exposure than a stamp after the last byte.
@@ -16,7 +17,7 @@ from typing import NoReturn
 
 import serial
 
-from saeda_collect.config import HPS3D_SHAPE, SensorConfig
+from saeda_collect.config import HPS3D_SHAPE, SensorConfig, check_port
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
 from saeda_collect.devices.hps3d import protocol as p
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError, DeviceTimeoutError
@@ -43,6 +44,7 @@ class HPS3DSensor(Sensor):
         self.port = config.get("port")
         if not self.port:
             raise ConfigError(f"sensors.{config.name}.port: required for driver hps3d (e.g. /dev/ttyACM0)")
+        check_port(self.port, f"sensors.{config.name}.port")  # also for configs built in code
         self.baudrate = int(config.get("baudrate", 115200))
         self.timeout_s = float(config.get("timeout_s", 2.0))
         self.address = int(config.get("address", 0))
@@ -150,19 +152,27 @@ class HPS3DSensor(Sensor):
         self._last_cnt, self._rejected_at_last = cnt, rejected
 
     def _read_packets(self) -> list[p.Packet]:
-        """One bulk read (blocking until data, stop() or timeout) -> complete packets."""
+        """Read until at least one complete packet, stop() or timeout_s without one.
+        Bytes that form no valid packet (noise, a wrong baud rate) do not reset the clock."""
         deadline = time.monotonic() + self.timeout_s
+        received = 0
         while True:
             chunk = self._read_chunk()
             if chunk is not None:
-                return list(self._framer.feed(*chunk))
+                received += len(chunk[0])
+                if packets := list(self._framer.feed(*chunk)):
+                    return packets
             if self._stop.is_set():
                 return []
             if time.monotonic() > deadline:
-                raise DeviceTimeoutError(
-                    f"{self.port}: no data from the HPS-3D for {self.timeout_s} s; "
-                    f"check that it is powered and streaming (sensors.{self.config.name}.timeout_s)"
-                )
+                raise self._timeout(received)
+
+    def _timeout(self, received: int) -> DeviceTimeoutError:
+        if received:
+            cause = f"{received} bytes arrived but formed no valid packet; check the baud rate and that the port is the sensor's"
+        else:
+            cause = "check that it is powered and streaming"
+        return DeviceTimeoutError(f"{self.port}: no valid frame from the HPS-3D for {self.timeout_s} s; {cause} (sensors.{self.config.name}.timeout_s)")
 
     def _read_chunk(self) -> tuple[bytes, int] | None:
         """Whatever has arrived, stamped on its first byte; None after POLL_S of silence."""

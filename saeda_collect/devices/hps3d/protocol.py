@@ -169,7 +169,8 @@ def decode_depth_frame(raw: bytes | Packet) -> DepthFrame:
     if isinstance(raw, Packet):
         raw = raw.raw
     if len(raw) != FULL_DEPTH_SIZE or raw[5] != RID_FULL_DEPTH:
-        raise ValueError(f"not a full depth packet: {len(raw)} bytes, RID 0x{raw[5]:02X}; expected {FULL_DEPTH_SIZE} bytes, RID 0x18")
+        rid = f"0x{raw[5]:02X}" if len(raw) > 5 else "none"  # too short to hold one
+        raise ValueError(f"not a full depth packet: {len(raw)} bytes, RID {rid}; expected {FULL_DEPTH_SIZE} bytes, RID 0x18")
     stats = _DEPTH_STATS.unpack_from(raw, 8)
     depth = np.frombuffer(raw, dtype="<u2", count=DEPTH_PIXELS, offset=DEPTH_OFFSET).reshape(DEPTH_ROWS, DEPTH_COLS)
     return DepthFrame(raw[4], *stats, depth=depth)
@@ -189,8 +190,8 @@ def encode_depth_payload(depth: np.ndarray, frame_cnt: int, temperature: int = 0
 
 class _Framer:
     """Shared resync machinery: find a header, ask the subclass how long the frame
-    is, wait for it, check it, and on any failure resync on the next header byte.
-    Never raises on bad input; counts what it drops.
+    is, wait for it, check it in place, and on any failure resync from the byte
+    after that header. Never raises on bad input; counts what it drops.
     """
 
     header = b""
@@ -243,14 +244,12 @@ class _Framer:
                 continue
             if len(buf) - i < size:
                 return None  # wait for the rest
-            raw = bytes(buf[i : i + size])
-            verdict = self._check(raw)
-            if verdict == "ok":
+            if self._valid(buf, i, size):
                 self._pos = i + size
-                return Packet(raw, self._stamp_at(self._base + i))
-            # A CRC failure with the trailer in place is a well-delimited frame: skip it
-            # whole. Anything else may hide a real header inside: resync one byte on.
-            self._drop(i + size if verdict == "skip" else i + 1)
+                return Packet(bytes(buf[i : i + size]), self._stamp_at(self._base + i))
+            # Resync one byte on, never past the claimed span: a corrupt LEN can end on
+            # a later packet's trailer (then only the CRC fails), with that packet inside.
+            self._drop(i + 1)
 
     def _drop(self, pos: int) -> None:
         """Advance past bytes that belong to no accepted frame."""
@@ -273,8 +272,9 @@ class _Framer:
     def _frame_size(self, buf: bytearray, i: int) -> int | None:
         raise NotImplementedError
 
-    def _check(self, raw: bytes) -> str:
-        """'ok', 'skip' (drop the whole frame) or 'resync' (retry one byte on)."""
+    def _valid(self, buf: bytearray, i: int, size: int) -> bool:
+        """Whether buf[i : i + size] is a good frame, checked without copying it
+        (a fake header may claim ~19 KB); counts the failure when it is not."""
         raise NotImplementedError
 
 
@@ -294,14 +294,16 @@ class PacketFramer(_Framer):
             return -1
         return length + 4
 
-    def _check(self, raw: bytes) -> str:
-        if raw[-2:] != PACKET_TRAILER:
-            self.trailer_errors += 1
-            return "resync"
-        if crc16(memoryview(raw)[4:-4]) != int.from_bytes(raw[-4:-2], "little"):
+    def _valid(self, buf: bytearray, i: int, size: int) -> bool:
+        end = i + size
+        if buf[end - 2] != PACKET_TRAILER[0] or buf[end - 1] != PACKET_TRAILER[1]:
+            self.trailer_errors += 1  # the cheap check first: most fake headers stop here
+            return False
+        with memoryview(buf) as view:
+            crc_ok = crc16(view[i + 4 : end - 4]) == buf[end - 4] | buf[end - 3] << 8
+        if not crc_ok:
             self.crc_errors += 1
-            return "skip"
-        return "ok"
+        return crc_ok
 
 
 class CommandFramer(_Framer):
@@ -315,8 +317,10 @@ class CommandFramer(_Framer):
         length = buf[i + 2]
         return length + 3 if length >= 5 else -1  # CMD + ADDR + RW + CRC at least
 
-    def _check(self, raw: bytes) -> str:
-        if crc16(memoryview(raw)[3:-2]) != int.from_bytes(raw[-2:], "little"):
+    def _valid(self, buf: bytearray, i: int, size: int) -> bool:
+        end = i + size
+        with memoryview(buf) as view:
+            crc_ok = crc16(view[i + 3 : end - 2]) == buf[end - 2] | buf[end - 1] << 8
+        if not crc_ok:
             self.crc_errors += 1
-            return "resync"  # no trailer: a bad LEN may have misplaced the end
-        return "ok"
+        return crc_ok
