@@ -6,6 +6,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import reprlib
+import types
+import typing
 from pathlib import Path
 from typing import Any
 
@@ -14,12 +19,12 @@ import pandas as pd
 from sklearn import metrics as skm
 
 from saeda_collect.dataset.reader import open_version
-from saeda_collect.errors import ConfigError
+from saeda_collect.errors import ConfigError, DatasetError, SaedaError
 from saeda_collect.session.reader import Session
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
-from saeda_model.run import CHECKPOINT, RunSpec, read_config
-from saeda_model.transform import WindowTransform
+from saeda_model.run import CHECKPOINT, CONFIG, METHODS, RunSpec, read_config
+from saeda_model.transform import ViewSpec, WindowTransform
 
 
 def score(kind: str, y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, Any]:
@@ -54,14 +59,73 @@ def write_predictions(path: Path, table: pd.DataFrame, y_true: np.ndarray, y_pre
 
 
 def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any], WindowTransform]:
-    """The fitted method of a run folder, its config.json, and the transform its inputs need."""
-    config = read_config(run_dir)
+    """The fitted method of a run folder, its config.json, and the transform its inputs need.
+    A damaged or crafted run folder is one error naming the file and the field."""
+    config = checked_config(run_dir)
     from saeda_model.run import method_class
 
-    model = method_class(config["spec"]["method"]).from_checkpoint(Path(run_dir) / CHECKPOINT)
+    spec, checkpoint = RunSpec.from_dict(config["spec"]), Path(run_dir) / CHECKPOINT
+    model = method_class(spec.method).from_checkpoint(checkpoint)
     if not model.inputs:
         raise ConfigError(f"{run_dir}: its model.pt holds no window transform (made by an older saeda); train it again")
-    return model, config, WindowTransform.from_dict(model.inputs)
+    try:
+        transform = WindowTransform.from_dict(model.inputs, field="inputs")
+    except DatasetError as e:
+        raise ConfigError(f"checkpoint {checkpoint}: {e}") from None
+    if spec.target not in transform.sensors:
+        raise ConfigError(f"checkpoint {checkpoint}: inputs.sensors has no {spec.target!r}, the sensor that {Path(run_dir) / CONFIG} spec.target names")
+    images, trained = transform.input_shape(spec.target), model.fitted.shapes.get("target")
+    if images != trained:
+        raise ConfigError(f"checkpoint {checkpoint}: fitted.shapes.target is {trained}, but its inputs make {spec.target} images of {images}")
+    return model, config, transform
+
+
+def checked_config(run_dir: str | Path) -> dict[str, Any]:
+    """config.json of a run folder, the fields that evaluate and predict use checked:
+    ConfigError naming the file and the field."""
+    path = Path(run_dir) / CONFIG
+    try:
+        config = read_config(run_dir)
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(f"{path}: not a JSON document in UTF-8 ({e}); the run folder is damaged") from None
+    except AttributeError:  # read_config asks the document for its format before knowing it is an object
+        raise ConfigError(f"{path}: not a JSON object; the run folder is damaged") from None
+    dataset = config.get("dataset")
+    if not isinstance(dataset, dict):
+        raise ConfigError(f"{path}: dataset: {reprlib.repr(dataset)}, expected a dict")
+    if not isinstance(dataset.get("task"), str):
+        raise ConfigError(f"{path}: dataset.task: {reprlib.repr(dataset.get('task'))}, expected the task name")
+    _check_spec(config.get("spec"), path)
+    return config
+
+
+def _check_spec(spec: Any, path: Path) -> None:
+    """Every field of a RunSpec, of its annotated type, and a spec that RunSpec accepts."""
+    hints = typing.get_type_hints(RunSpec)
+    if not isinstance(spec, dict):
+        raise ConfigError(f"{path}: spec: {reprlib.repr(spec)}, expected a dict")
+    odd = sorted(set(spec) ^ set(hints))
+    if odd:
+        raise ConfigError(f"{path}: spec.{odd[0]}: {'not a field of a run spec' if odd[0] in spec else 'missing'}")
+    for key, hint in hints.items():
+        if not _fits(spec[key], hint):
+            raise ConfigError(f"{path}: spec.{key}: {reprlib.repr(spec[key])}, expected {getattr(hint, '__name__', hint)}")
+    if spec["method"] not in METHODS:
+        raise ConfigError(f"{path}: spec.method: {spec['method']!r}, expected one of {', '.join(METHODS)}")
+    try:
+        ViewSpec.from_dict(spec["view"], field="spec.view")
+        RunSpec.from_dict(spec)
+    except SaedaError as e:
+        raise ConfigError(f"{path}: {e}") from None
+
+
+def _fits(value: Any, hint: Any) -> bool:
+    """isinstance for RunSpec's annotations: `X | None`, `dict[...]`, a dataclass (written as
+    its dict); a bool is no int."""
+    if isinstance(hint, types.UnionType):
+        return any(_fits(value, h) for h in typing.get_args(hint))
+    kind = typing.get_origin(hint) or (dict if dataclasses.is_dataclass(hint) else hint)
+    return isinstance(value, kind) and (kind is bool or not isinstance(value, bool))
 
 
 def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, Any]:

@@ -20,10 +20,13 @@ stops. Scores are on the test split. The run folder holds:
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import json
+import secrets
+import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from importlib import import_module
 from pathlib import Path
@@ -34,7 +37,7 @@ import pandas as pd
 
 from saeda_collect import __version__
 from saeda_collect.dataset.reader import DatasetVersion, open_version
-from saeda_collect.errors import ConfigError, DatasetError
+from saeda_collect.errors import ConfigError, DatasetError, DiskError
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import collapse_warnings
 from saeda_model.transform import ViewSpec, WindowTransform
@@ -305,36 +308,70 @@ def train_run(
     pictures: bool = True,
     cache: Path | None = None,
 ) -> RunResult:
-    """Train `spec` and write its run folder under `out` (created; must not hold a run);
+    """Train `spec` and write its run folder `out` (new, or an empty folder; checked
+    before training, and appearing only when complete: see `partial_run_folder`);
     `cache`: a folder for decoded windows (see `WindowDataset`)."""
     from saeda_model.evaluate import score, write_predictions
 
     if spec.method == "fusion":  # fit(X_a, y, X_b): there is no source/target split to fit on
         raise ConfigError("--method fusion needs both sensors at inference: it is the 'radar + lidar' column of `saeda sweep`")
     out = Path(out)
-    if (out / CONFIG).exists():
-        raise ConfigError(f"--out {out}: already holds a run; pick a new folder")
     started = time.perf_counter()
-    version = open_version(spec.dataset)
-    model = new_method(spec, version.task.kind, progress)
-    transform = run_transform(version, spec)
-    train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None, cache=cache)
-    data = run_arrays(train, test, spec, val)
-    fit_method(model, data)
-    model.inputs = transform.to_dict()
-    y_pred = model.predict(data.x_test)
-    metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
-    features = model.embed_target(data.x_test)
-    metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, features)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / CONFIG, run_config(version, spec, model, data, transform))
-    write_json(out / METRICS, metrics)
-    write_predictions(out / PREDICTIONS, data.test_table, data.y_test, y_pred)
-    model.save(out / CHECKPOINT)
-    if pictures:
-        from saeda_model.pictures import run_pictures
+    with partial_run_folder(out) as folder:
+        version = open_version(spec.dataset)
+        model = new_method(spec, version.task.kind, progress)
+        transform = run_transform(version, spec)
+        train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None, cache=cache)
+        data = run_arrays(train, test, spec, val)
+        fit_method(model, data)
+        model.inputs = transform.to_dict()
+        y_pred = model.predict(data.x_test)
+        metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
+        features = model.embed_target(data.x_test)
+        metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, features)
+        try:
+            write_json(folder / CONFIG, run_config(version, spec, model, data, transform))
+            write_json(folder / METRICS, metrics)
+            write_predictions(folder / PREDICTIONS, data.test_table, data.y_test, y_pred)
+            model.save(folder / CHECKPOINT)
+            if pictures:
+                from saeda_model.pictures import run_pictures
 
-        context = f"{spec.method} {spec.source} -> {spec.target}, {version.source}"
-        run_pictures(out, version.task.kind, type(model).__name__, data, y_pred, features, metrics, context)
+                context = f"{spec.method} {spec.source} -> {spec.target}, {version.source}"
+                run_pictures(folder, version.task.kind, type(model).__name__, data, y_pred, features, metrics, context)
+        except OSError as e:  # a full disk, mostly
+            raise DiskError(f"--out {out}: writing the run failed ({e.strerror or e}); free some space or pick another folder") from None
     files = sorted(p.name for p in out.iterdir())
     return RunResult(out, metrics, time.perf_counter() - started, files)
+
+
+def check_out(out: Path) -> None:
+    """Refuse an --out that is not a new (or empty) folder."""
+    if (out / CONFIG).exists():
+        raise ConfigError(f"--out {out}: already holds a run; pick a new folder")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ConfigError(f"--out {out}: exists and is not empty (not a folder, or holds other files); pick a new folder")
+
+
+@contextlib.contextmanager
+def partial_run_folder(out: Path) -> Iterator[Path]:
+    """A new hidden folder beside `out` to write a run into, made now (so an unwritable
+    --out fails before training, not after), renamed to `out` when the block completes
+    and removed if it fails: a kill or a full disk never leaves a partial run under the
+    final name (a kill -9 leaves only the hidden folder)."""
+    check_out(out)
+    partial = out.parent / f".{out.name}.partial-{secrets.token_hex(4)}"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        partial.mkdir()
+    except OSError as e:
+        raise DiskError(f"--out {out}: cannot create a folder in {out.parent} ({e.strerror or e}); pick a writable place") from None
+    try:
+        yield partial
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    try:
+        partial.replace(out)  # one rename, also onto an empty folder
+    except OSError as e:
+        raise DiskError(f"--out {out}: the finished run could not be moved there ({e.strerror or e}); it is kept in {partial}") from None

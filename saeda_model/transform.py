@@ -25,7 +25,10 @@ in the same checkpoint).
 
 from __future__ import annotations
 
+import math
 import re
+import reprlib
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
@@ -34,12 +37,17 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from saeda_collect.errors import DatasetError
+from saeda_collect.errors import ConfigError, DatasetError
 from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.windows import WindowParams
 
 VIEWS = ("meanstd", "stack")
 TRANSFORM_FORMAT = "saeda-window-transform/1"
+# Bounds on a transform read back from a file (model.pt), besides those of its
+# WindowParams: a crafted window length made one window image ask for 80 GB.
+MAX_WINDOW_FRAMES = 1024  # frames of one sensor in one window, length_s x fps (5 s of lidar: 85)
+MAX_IMAGE_SIDE = 1024  # pixels per side of a frame or a resized image
+MAX_IMAGE_VALUES = 1 << 22  # C x H x W of one window image (16 MB of float32)
 
 
 class SessionFrames(Protocol):
@@ -66,8 +74,13 @@ class ViewSpec:
         return {"view": self.view, "size": list(self.size) if self.size else None}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> ViewSpec:
-        return cls(d["view"], tuple(d["size"]) if d.get("size") else None)
+    def from_dict(cls, d: Mapping[str, Any], *, field: str = "view") -> ViewSpec:
+        """What `to_dict` wrote; DatasetError names `field`.view or `field`.size of a bad one."""
+        d = _mapping(d, field)
+        if d.get("view") not in VIEWS:
+            raise DatasetError(f"{field}.view: {reprlib.repr(d.get('view'))}, expected one of {', '.join(VIEWS)}")
+        size = d.get("size")
+        return cls(d["view"], None if size is None else _sides(size, 2, f"{field}.size", low=4))
 
 
 def parse_size(text: str | None) -> tuple[int, int] | None:
@@ -96,10 +109,17 @@ class SensorInput:
         return asdict(self) | {"frame_shape": list(self.frame_shape)}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> SensorInput:
-        invalid = d["invalid_min"]
-        return cls(str(d["modality"]), float(d["fps"]), tuple(int(v) for v in d["frame_shape"]), str(d["dtype"]),
-                   None if invalid is None else int(invalid), float(d["mean"]), float(d["std"]))  # fmt: skip
+    def from_dict(cls, d: Mapping[str, Any], *, field: str = "sensor") -> SensorInput:
+        """What `to_dict` wrote; DatasetError names the field (`field`.fps, ...) of a bad one."""
+        d = _mapping(d, field)
+        for key in ("modality", "dtype"):
+            if not isinstance(d.get(key), str):
+                raise DatasetError(f"{field}.{key}: {reprlib.repr(d.get(key))}, expected a string")
+        invalid = d.get("invalid_min")
+        if invalid is not None:
+            invalid = _number(d, "invalid_min", field, integer=True)
+        return cls(d["modality"], _number(d, "fps", field, positive=True), _sides(d.get("frame_shape"), 2, f"{field}.frame_shape"), d["dtype"],
+                   invalid, _number(d, "mean", field), _number(d, "std", field, positive=True))  # fmt: skip
 
 
 def grid_indices(seconds: np.ndarray, start_s: float, fps: float, length_s: float) -> np.ndarray:
@@ -196,11 +216,59 @@ class WindowTransform:
                 "sensors": {s: v.to_dict() for s, v in self.sensors.items()}, "origin": self.origin}  # fmt: skip
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> WindowTransform:
+    def from_dict(cls, d: Mapping[str, Any], *, field: str = "transform") -> WindowTransform:
+        """What `to_dict` wrote, type-checked and bounded (it comes from a file: MAX_WINDOW_FRAMES,
+        MAX_IMAGE_SIDE, MAX_IMAGE_VALUES and WindowParams' ranges); DatasetError names the
+        field (e.g. `field`.sensors.radar.fps)."""
+        d = _mapping(d, field)
         if d.get("format") != TRANSFORM_FORMAT:
-            raise DatasetError(f"window transform format {d.get('format')!r}: expected {TRANSFORM_FORMAT!r}")
-        sensors = {str(s): SensorInput.from_dict(v) for s, v in d["sensors"].items()}
-        return cls(WindowParams.from_dict(d["window"]), ViewSpec.from_dict(d["view"]), sensors, str(d.get("origin", "")))
+            raise DatasetError(f"{field}.format: {reprlib.repr(d.get('format'))}, expected {TRANSFORM_FORMAT!r}")
+        sensors = {str(s): SensorInput.from_dict(v, field=f"{field}.sensors.{s}") for s, v in _mapping(d.get("sensors"), f"{field}.sensors").items()}
+        transform = cls(_window(d.get("window"), f"{field}.window"), ViewSpec.from_dict(d.get("view"), field=f"{field}.view"), sensors, str(d.get("origin", "")))
+        transform._check_sizes(field)
+        return transform
+
+    def _check_sizes(self, field: str) -> None:
+        """Bound what one window costs: the frames it reads and the values of its image."""
+        for name, spec in self.sensors.items():
+            frames = self.window.length_s * spec.fps
+            if frames > MAX_WINDOW_FRAMES:
+                raise DatasetError(f"{field}.window.length_s: {self.window.length_s:g} s at {spec.fps:g} fps ({field}.sensors.{name}.fps) "
+                                   f"is {frames:.3g} frames a window, above the limit of {MAX_WINDOW_FRAMES}")  # fmt: skip
+            shape = self.input_shape(name)
+            if math.prod(shape) > MAX_IMAGE_VALUES:
+                raise DatasetError(f"{field}: {name} window images of {shape} hold {math.prod(shape)} values, above the limit of {MAX_IMAGE_VALUES}")
+
+
+def _window(d: Any, field: str) -> WindowParams:
+    """Window parameters (bounded by `WindowParams` itself), an error naming `field`."""
+    try:
+        return WindowParams.from_dict(_mapping(d, field))
+    except ConfigError as e:
+        raise DatasetError(f"{field}: {e}") from None
+
+
+def _mapping(value: Any, field: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise DatasetError(f"{field}: {reprlib.repr(value)}, expected a dict")
+    return value
+
+
+def _number(d: Mapping[str, Any], key: str, field: str, *, positive: bool = False, integer: bool = False) -> Any:
+    """d[key]: a finite number (an int if `integer`; > 0 if `positive`), else DatasetError naming `field`.key."""
+    v = d.get(key)
+    number = isinstance(v, int if integer else (int, float)) and not isinstance(v, bool)
+    # abs(v) <= max float refuses NaN, inf and ints too large for a float alike
+    if not number or not abs(v) <= sys.float_info.max or (positive and v <= 0):
+        raise DatasetError(f"{field}.{key}: {reprlib.repr(v)}, expected a finite {'integer' if integer else 'number'}{' > 0' if positive else ''}")
+    return v if integer else float(v)
+
+
+def _sides(value: Any, n: int, field: str, *, low: int = 1) -> tuple[int, ...]:
+    """`n` integer sides from `low` to MAX_IMAGE_SIDE (a frame shape or an image size)."""
+    if not (isinstance(value, list | tuple) and len(value) == n and all(isinstance(v, int) and not isinstance(v, bool) and low <= v <= MAX_IMAGE_SIDE for v in value)):
+        raise DatasetError(f"{field}: {reprlib.repr(value)}, expected {n} integers from {low} to {MAX_IMAGE_SIDE}")
+    return tuple(value)
 
 
 def _windows(d: Mapping[str, float]) -> str:

@@ -159,9 +159,9 @@ def plan_changes(
 def _check_texts(request: LabelRequest, annotator: str) -> None:
     texts = {"label": request.label, "session_id": request.session_id, "note": request.note,
              "annotator": request.annotator or annotator}
-    for field, value in texts.items():
+    for name, value in texts.items():
         if value is not None:
-            check_text(value, field, request.source, error=LabelError)
+            check_text(value, name, request.source, error=LabelError)
 
 
 def _session_of(request: LabelRequest, windows: Mapping[str, list[Window]]) -> str:

@@ -20,7 +20,12 @@ tensors and JSON-able values, no pickled objects). A subclass writes `_build`
 from __future__ import annotations
 
 import contextlib
+import inspect
 import json
+import pickle
+import reprlib
+import sys
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +43,11 @@ from saeda_model.scaling import Scaler
 from saeda_model.training import Progress, TrainConfig, batched, train
 
 CHECKPOINT_FORMAT = "saeda-model-checkpoint/1"
+# Bounds on the settings a checkpoint is loaded with: a crafted bottleneck of 2e8 units
+# asked for 153.6 GB, and n_threads=10**6 crashed the process (torch.set_num_threads).
+MAX_BOTTLENECK = 1 << 16
+MAX_THREADS = 256
+SETTING_LIMITS = {"bottleneck": (1, MAX_BOTTLENECK), "n_threads": (1, MAX_THREADS)}
 Images = np.ndarray | Rows  # (N, C, H, W): in memory, memory-mapped, or rows of either
 
 
@@ -106,7 +116,17 @@ class Targets:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Targets:
-        return cls(d["task"], tuple(d["levels"]), float(d["mean"]), float(d["std"]))
+        """The encoding `to_dict` wrote; ModelError names the field (fitted.targets.*) of a damaged one."""
+        d = _dict(d, "fitted.targets")
+        if d.get("task") not in TASKS:
+            raise ModelError(f"fitted.targets.task: {reprlib.repr(d.get('task'))}, expected one of {', '.join(TASKS)}")
+        levels = d.get("levels")
+        if not isinstance(levels, list) or not levels or len({type(v) for v in levels}) != 1 or type(levels[0]) not in (str, int, float, bool):
+            raise ModelError(f"fitted.targets.levels: {reprlib.repr(levels)}, expected a list of labels of one kind (strings or numbers)")
+        mean, std = _finite([d.get("mean"), d.get("std")], "fitted.targets.mean/std", 2)
+        if std <= 0:
+            raise ModelError(f"fitted.targets.std: {std}, expected > 0")
+        return cls(d["task"], tuple(levels), mean, std)
 
     def _codes(self, y: np.ndarray) -> np.ndarray:
         levels = np.asarray(self.levels)
@@ -147,11 +167,17 @@ class Fitted:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Fitted:
+        """What `to_dict` wrote; ModelError names the field (fitted.*) of a damaged one."""
+        d = _dict(d, "fitted")
+        shapes = {k: _image_shape(v, f"fitted.shapes.{k}") for k, v in _dict(d.get("shapes"), "fitted.shapes").items()}
+        scalers = _dict(d.get("scalers"), "fitted.scalers")
+        if set(scalers) != set(shapes):
+            raise ModelError(f"fitted.scalers: for domains {sorted(scalers)}, fitted.shapes has {sorted(shapes)}")
         return cls(
-            {k: tuple(v) for k, v in d["shapes"].items()},
-            {k: Scaler.from_dict(s) for k, s in d["scalers"].items()},
-            Targets.from_dict(d["targets"]),
-            dict(d.get("extra", {})),
+            shapes,
+            {k: _scaler(scalers[k], shapes[k][0], f"fitted.scalers.{k}") for k in shapes},
+            Targets.from_dict(d.get("targets")),
+            dict(_dict(d.get("extra", {}), "fitted.extra")),
         )
 
 
@@ -469,28 +495,138 @@ class Method:
     def from_checkpoint(cls, source: str | Path | dict[str, Any], *, progress: Progress | None = None) -> Method:
         """Rebuild a fitted method from `state_dict()` or a file written by `save`.
 
-        Called on `Method`, it picks the subclass named in the checkpoint."""
+        Called on `Method`, it picks the subclass named in the checkpoint. A damaged or
+        crafted checkpoint is a ModelError naming its field; every field is checked, and
+        the weights against the nets the settings describe, before any net is built."""
+        where = "checkpoint" if isinstance(source, dict) else f"checkpoint {source}"
         doc = source if isinstance(source, dict) else _load(Path(source))
-        if doc.get("format") != CHECKPOINT_FORMAT:
-            raise ModelError(f"checkpoint format {doc.get('format')!r}: expected {CHECKPOINT_FORMAT!r}")
-        klass = _find_method(cls, doc.get("method", ""))
-        model = klass(**doc["config"], progress=progress)
-        model.fitted_ = Fitted.from_dict(doc["fitted"])
-        model.history = doc.get("history", {})
-        model.inputs = doc.get("inputs")
+        try:
+            model = _unfitted(cls, doc, progress)
+            model.fitted_ = _fitted_for(model, doc["fitted"])
+            _check_weights(doc["weights"], _built_tensors(model))
+        except ModelError as e:
+            raise ModelError(f"{where}: {e}") from None
+        model.history, model.inputs = doc.get("history", {}), doc.get("inputs")
         with seeded(model.seed):
             model._build()
         model.nets.load_state_dict(doc["weights"])
         return model
 
 
+# What a checkpoint holds besides "format": field -> (types, what a message calls it).
+CHECKPOINT_FIELDS: dict[str, tuple[type | tuple[type, ...], str]] = {
+    "method": (str, "a method name"), "config": (dict, "a dict of settings"), "fitted": (dict, "a dict"),
+    "weights": (dict, "a dict of tensors"), "history": (dict, "a dict"), "inputs": ((dict, type(None)), "a dict or null"),
+}  # fmt: skip
+OPTIONAL_FIELDS: dict[str, Any] = {"history": {}, "inputs": None}  # older checkpoints lack them
+
+
 def _load(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise ModelError(f"checkpoint {path}: no such file")
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch warns about a foreign file's pickle protocol; the refusal says enough
+            warnings.simplefilter("ignore")
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        # torch's message advises weights_only=False, which runs the file's code: never that.
+        raise ModelError(f"checkpoint {path}: not a saeda checkpoint (no torch file of tensors and plain values only); nothing in it was loaded or run") from None
     except Exception as e:  # torch raises several types for a damaged or foreign file
-        raise ModelError(f"checkpoint {path}: not a readable saeda checkpoint ({type(e).__name__}: {e})") from None
+        raise ModelError(f"checkpoint {path}: not a saeda checkpoint ({type(e).__name__}: {_one_line(e)})") from None
+
+
+def _unfitted(cls: type[Method], doc: Any, progress: Progress | None) -> Method:
+    """The method the checkpoint names, made with its settings once their types and sizes are checked."""
+    if not isinstance(doc, dict):
+        raise ModelError(f"holds a {type(doc).__name__}, not the dict of a saeda checkpoint")
+    if doc.get("format") != CHECKPOINT_FORMAT:
+        raise ModelError(f"format {reprlib.repr(doc.get('format'))}: expected {CHECKPOINT_FORMAT!r}")
+    for key, (kind, what) in CHECKPOINT_FIELDS.items():
+        if not isinstance(doc.get(key, OPTIONAL_FIELDS.get(key)), kind):
+            raise ModelError(f"{key}: {reprlib.repr(doc.get(key))}, expected {what}")
+    klass = _find_method(cls, doc["method"])
+    _check_settings(klass, doc["config"])
+    try:
+        return klass(**doc["config"], progress=progress)
+    except (TypeError, ValueError) as e:  # the constructors' own checks name the setting
+        raise ModelError(f"config: {e}") from None
+
+
+def _check_settings(klass: type[Method], config: dict[str, Any]) -> None:
+    """Each setting is one `klass` takes, of its default's type, and within SETTING_LIMITS."""
+    kinds = _setting_kinds(klass)
+    for key, value in config.items():
+        if key not in kinds:
+            raise ModelError(f"config.{key}: not a setting of {klass.__name__}")
+        if kinds[key] is not None and not _is_a(value, kinds[key]):
+            raise ModelError(f"config.{key}: {reprlib.repr(value)}, expected {kinds[key].__name__}")
+        low, high = SETTING_LIMITS.get(key, (value, value))
+        if not low <= value <= high:
+            raise ModelError(f"config.{key}: {value}, expected {low} to {high}")
+    _check_device(config.get("device", "cpu"))
+
+
+def _check_device(name: str) -> None:
+    """A device this machine has (the nets are built on it), and not 'meta' (no data)."""
+    try:
+        device = torch.device(name)
+        torch.empty(0, device=device)  # nothing allocated; raises where the device is missing
+    except (RuntimeError, AssertionError):  # torch asserts on a CUDA device it was built without
+        raise ModelError(f"config.device: {name!r} is not a torch device of this machine (e.g. 'cpu')") from None
+    if device.type == "meta":
+        raise ModelError("config.device: 'meta' holds no data; use 'cpu' or a GPU")
+
+
+def _setting_kinds(klass: type[Method]) -> dict[str, type | None]:
+    """Constructor setting -> the type of its default (None: any), over `klass` and the
+    bases its **kwargs reach; `progress` is a callback, never a stored setting."""
+    kinds: dict[str, type | None] = {}
+    for k in reversed([k for k in klass.__mro__ if issubclass(k, Method) and "__init__" in vars(k)]):
+        for p in inspect.signature(k.__init__).parameters.values():
+            if p.kind is p.KEYWORD_ONLY:
+                kinds[p.name] = None if p.default is None or p.default is p.empty else type(p.default)
+    kinds.pop("progress", None)
+    return kinds
+
+
+def _is_a(value: Any, kind: type) -> bool:
+    """isinstance, except that a bool is no number and an int is a float."""
+    if isinstance(value, bool) and kind is not bool:
+        return False
+    return isinstance(value, (int, float) if kind is float else kind)
+
+
+def _fitted_for(model: Method, doc: Any) -> Fitted:
+    fitted = Fitted.from_dict(doc)
+    missing = [d for d in model.domains if d not in fitted.shapes]
+    if missing:
+        raise ModelError(f"fitted.shapes: no {', '.join(missing)} domain, which {type(model).__name__} needs")
+    return fitted
+
+
+def _built_tensors(model: Method) -> dict[str, torch.Tensor]:
+    """The parameters and buffers of the nets `model` builds, laid out on the meta device:
+    shapes and dtypes, with nothing allocated, however large the sizes it is asked for."""
+    probe = type(model)(**(model.config | {"device": "meta"}))
+    probe.fitted_ = model.fitted_
+    with torch.device("meta"):
+        probe._build()
+    return dict(probe.nets.state_dict())
+
+
+def _check_weights(weights: dict[Any, Any], built: dict[str, torch.Tensor]) -> None:
+    """The weights are exactly the tensors of the nets: names, shapes and dtypes, dense on the CPU."""
+    missing, unknown = sorted(set(built) - set(weights)), sorted(map(str, set(weights) - set(built)))
+    if missing:
+        raise ModelError(f"weights: {len(missing)} tensor(s) of the nets missing, e.g. {missing[0]!r}")
+    if unknown:
+        raise ModelError(f"weights: {len(unknown)} tensor(s) the nets do not have, e.g. {unknown[0]!r}")
+    for key, like in built.items():
+        w = weights[key]
+        if not isinstance(w, torch.Tensor) or w.layout != torch.strided or w.device.type != "cpu":
+            raise ModelError(f"weights[{key!r}]: {reprlib.repr(w)}, expected a dense tensor on the CPU")
+        if (w.shape, w.dtype) != (like.shape, like.dtype):
+            raise ModelError(f"weights[{key!r}]: {w.dtype} of shape {tuple(w.shape)}, the settings build {like.dtype} of shape {tuple(like.shape)}")
 
 
 def _find_method(cls: type[Method], name: str) -> type[Method]:
@@ -501,4 +637,35 @@ def _find_method(cls: type[Method], name: str) -> type[Method]:
             return k
         seen.append(k.__name__)
         stack.extend(k.__subclasses__())
-    raise ModelError(f"checkpoint is for method {name!r}: import the module that defines it (known: {sorted(seen)})")
+    raise ModelError(f"it is for method {name!r}: import the module that defines it (known: {sorted(seen)})")
+
+
+def _dict(value: Any, field: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ModelError(f"{field}: {reprlib.repr(value)}, expected a dict")
+    return value
+
+
+def _finite(values: Any, field: str, n: int) -> tuple[float, ...]:
+    """`values` as floats: a list of n finite numbers, else ModelError naming the field."""
+    # abs(v) <= max float refuses NaN, inf and ints too large for a float alike
+    if not (isinstance(values, list) and len(values) == n and all(_is_a(v, float) and abs(v) <= sys.float_info.max for v in values)):
+        raise ModelError(f"{field}: {reprlib.repr(values)}, expected {n} finite number(s)")
+    return tuple(float(v) for v in values)
+
+
+def _image_shape(value: Any, field: str) -> tuple[int, int, int]:
+    if not (isinstance(value, list) and len(value) == 3 and all(_is_a(v, int) for v in value) and value[0] >= 1 and min(value[1:]) >= 4):
+        raise ModelError(f"{field}: {reprlib.repr(value)}, expected [C, H, W] with C >= 1 and H, W >= 4")
+    return tuple(value)  # type: ignore[return-value]
+
+
+def _scaler(value: Any, channels: int, field: str) -> Scaler:
+    value = _dict(value, field)
+    return Scaler(_finite(value.get("low"), f"{field}.low", channels), _finite(value.get("high"), f"{field}.high", channels))
+
+
+def _one_line(e: BaseException, limit: int = 200) -> str:
+    """An exception's message on one line, cut short (torch's run to paragraphs)."""
+    text = " ".join(str(e).split()) or "no message"
+    return text if len(text) <= limit else text[: limit - 3] + "..."

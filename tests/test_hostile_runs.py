@@ -1,0 +1,289 @@
+"""Crafted and broken run folders: `evaluate` and `predict` refuse each with one line
+naming the file and the field (no traceback), and a crafted size is refused before
+anything of that size is built; `train --out` is checked before training and a run
+folder appears under its final name only when complete."""
+
+from __future__ import annotations
+
+import json
+import pickle
+import shutil
+from collections.abc import Callable
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from fault_fixtures import readonly  # noqa: F401 - a fixture
+from model_datasets import build_dataset
+from saeda_collect.cli.main import app
+from saeda_model.methods.base import MAX_BOTTLENECK, MAX_THREADS
+from saeda_model.transform import MAX_IMAGE_SIDE, MAX_IMAGE_VALUES, MAX_WINDOW_FRAMES
+
+runner = CliRunner()
+TRAIN = ["--method", "saeda", "--labelled-per-class", "2", "--epochs", "2", "--size", "8x8"]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> tuple[Path, Path, Path]:
+    """(dataset, run folder, a session folder) of one small real SAEDA run."""
+    root = tmp_path_factory.mktemp("hostile")
+    ds = build_dataset(root, seconds=12.0)
+    run = root / "runs" / "saeda"
+    result = runner.invoke(app, ["train", f"{ds}@1.0.0", *TRAIN, "--out", str(run)])
+    assert result.exit_code == 0, result.output
+    return ds, run, sorted((root / "sessions").iterdir())[0]
+
+
+def write_config(text: str | bytes) -> Callable[[Path], None]:
+    def edit(run: Path) -> None:
+        path = run / "config.json"
+        path.write_bytes(text if isinstance(text, bytes) else text.encode())
+
+    return edit
+
+
+def edit_config(change: Callable[[dict[str, Any]], None]) -> Callable[[Path], None]:
+    def edit(run: Path) -> None:
+        doc = json.loads((run / "config.json").read_text())
+        change(doc)
+        (run / "config.json").write_text(json.dumps(doc))
+
+    return edit
+
+
+def edit_checkpoint(change: Callable[[dict[str, Any]], Any]) -> Callable[[Path], None]:
+    """Rewrite model.pt with `change(doc)` applied (or saved in its place, if it returns one)."""
+
+    def edit(run: Path) -> None:
+        doc = torch.load(run / "model.pt", weights_only=True)
+        replaced = change(doc)
+        torch.save(doc if replaced is None else replaced, run / "model.pt")
+
+    return edit
+
+
+def write_checkpoint(data: bytes) -> Callable[[Path], None]:
+    return lambda run: (run / "model.pt").write_bytes(data)
+
+
+DELETE = object()
+
+
+def setitem(path: str | tuple[str, ...], value: Any) -> Callable[[dict[str, Any]], None]:
+    """doc[a][b]... = value for path 'a.b...' or (a, b, ...) (weight names hold dots); DELETE removes the key."""
+
+    def change(doc: dict[str, Any]) -> None:
+        *parents, key = path.split(".") if isinstance(path, str) else path
+        for p in parents:
+            doc = doc[p]
+        if value is DELETE:
+            del doc[key]
+        else:
+            doc[key] = value
+
+    return change
+
+
+class Evil:
+    """Any class: its pickle names a global, which a weights-only load must refuse."""
+
+
+# (id, edit of a good run folder, what the one-line error must name)
+VARIANTS = [
+    ("config-bad-json", write_config('{"format": "saeda-run/1",'), ["config.json", "JSON"]),
+    ("config-empty", write_config(""), ["config.json", "JSON"]),
+    ("config-not-utf8", write_config(b'{"format": "saeda-run/1", "x": "\xff\xfe"}'), ["config.json", "UTF-8"]),
+    ("config-not-an-object", write_config("[1, 2, 3]"), ["config.json", "object"]),
+    ("config-no-spec", edit_config(setitem("spec", DELETE)), ["config.json", "spec"]),
+    ("config-spec-not-a-dict", edit_config(setitem("spec", "saeda")), ["config.json", "spec"]),
+    ("config-method-type", edit_config(setitem("spec.method", 5)), ["config.json", "spec.method"]),
+    ("config-method-unknown", edit_config(setitem("spec.method", "magic")), ["config.json", "spec.method", "magic"]),
+    ("config-target-type", edit_config(setitem("spec.target", ["radar"])), ["config.json", "spec.target"]),
+    ("config-target-unknown", edit_config(setitem("spec.target", "sonar")), ["config.json", "spec.target", "sonar"]),
+    ("config-seed-type", edit_config(setitem("spec.seed", "zero")), ["config.json", "spec.seed"]),
+    ("config-view-type", edit_config(setitem("spec.view", [1])), ["config.json", "spec.view"]),
+    ("config-spec-unknown-field", edit_config(setitem("spec.colour", "red")), ["config.json", "spec.colour"]),
+    ("config-task-type", edit_config(setitem("dataset.task", 7)), ["config.json", "dataset.task"]),
+    ("config-no-dataset", edit_config(setitem("dataset", DELETE)), ["config.json", "dataset"]),
+    ("checkpoint-garbage", write_checkpoint(b"not a checkpoint at all"), ["model.pt", "not a saeda checkpoint"]),
+    ("checkpoint-empty", write_checkpoint(b""), ["model.pt", "not a saeda checkpoint"]),
+    ("checkpoint-pickle", write_checkpoint(pickle.dumps({"format": "saeda-model-checkpoint/1", "x": Evil()})), ["model.pt", "not a saeda checkpoint"]),
+    ("checkpoint-pickle-torch", edit_checkpoint(lambda doc: doc | {"history": Fraction(1, 3)}), ["model.pt", "not a saeda checkpoint"]),
+    ("checkpoint-not-a-dict", edit_checkpoint(lambda doc: [doc["format"], doc["config"]]), ["model.pt", "dict"]),
+    ("checkpoint-method-type", edit_checkpoint(setitem("method", 3)), ["model.pt", "method"]),
+    ("checkpoint-config-type", edit_checkpoint(setitem("config", "big")), ["model.pt", "config"]),
+    ("checkpoint-bottleneck-type", edit_checkpoint(setitem("config.bottleneck", "100")), ["model.pt", "config.bottleneck"]),
+    ("checkpoint-lr-type", edit_checkpoint(setitem("config.lr", [0.1])), ["model.pt", "config.lr"]),
+    ("checkpoint-unknown-setting", edit_checkpoint(setitem("config.colour", "red")), ["model.pt", "config.colour"]),
+    ("checkpoint-device", edit_checkpoint(setitem("config.device", "toaster")), ["model.pt", "config.device"]),
+    ("checkpoint-device-meta", edit_checkpoint(setitem("config.device", "meta")), ["model.pt", "config.device"]),
+    ("checkpoint-threads", edit_checkpoint(setitem("config.n_threads", 10**6)), ["model.pt", "config.n_threads", str(MAX_THREADS)]),
+    ("checkpoint-bottleneck-huge", edit_checkpoint(setitem("config.bottleneck", 200_000_000)), ["model.pt", "config.bottleneck", str(MAX_BOTTLENECK)]),
+    ("checkpoint-no-fitted", edit_checkpoint(setitem("fitted", DELETE)), ["model.pt", "fitted"]),
+    ("checkpoint-shape-type", edit_checkpoint(setitem("fitted.shapes.target", "2x8x8")), ["model.pt", "fitted.shapes.target"]),
+    ("checkpoint-shape-domain", edit_checkpoint(setitem("fitted.shapes.source", DELETE)), ["model.pt", "fitted.shapes", "source"]),
+    ("checkpoint-no-scaler", edit_checkpoint(setitem("fitted.scalers.target", DELETE)), ["model.pt", "fitted.scalers", "target"]),
+    ("checkpoint-scaler-low", edit_checkpoint(setitem("fitted.scalers.target.low", DELETE)), ["model.pt", "fitted.scalers.target.low"]),
+    ("checkpoint-scaler-channels", edit_checkpoint(setitem("fitted.scalers.target.high", [1.0])), ["model.pt", "fitted.scalers.target.high"]),
+    ("checkpoint-scaler-nan", edit_checkpoint(setitem("fitted.scalers.target.high", [float("nan"), 1.0])), ["model.pt", "fitted.scalers.target.high"]),
+    ("checkpoint-levels-type", edit_checkpoint(setitem("fitted.targets.levels", "tiles")), ["model.pt", "fitted.targets.levels"]),
+    ("checkpoint-task", edit_checkpoint(setitem("fitted.targets.task", "ranking")), ["model.pt", "fitted.targets.task"]),
+    ("checkpoint-std-zero", edit_checkpoint(setitem("fitted.targets.std", 0.0)), ["model.pt", "fitted.targets.std"]),
+    ("checkpoint-weights-type", edit_checkpoint(setitem("weights", [1, 2])), ["model.pt", "weights"]),
+    ("checkpoint-weight-not-a-tensor", edit_checkpoint(setitem(("weights", "head.1.bias"), [0.0, 0.0, 0.0])), ["model.pt", "weights", "head.1.bias"]),
+    ("checkpoint-weight-dtype", edit_checkpoint(setitem(("weights", "head.1.bias"), torch.zeros(3, dtype=torch.int64))), ["model.pt", "weights", "head.1.bias", "int64"]),
+    ("checkpoint-weight-meta", edit_checkpoint(setitem(("weights", "head.1.bias"), torch.empty(3, device="meta"))), ["model.pt", "weights", "head.1.bias", "dense"]),
+    ("checkpoint-weight-shape", edit_checkpoint(setitem(("weights", "head.1.weight"), torch.zeros(3, 50))), ["model.pt", "weights", "head.1.weight"]),
+    ("checkpoint-weight-missing", edit_checkpoint(setitem(("weights", "head.1.bias"), DELETE)), ["model.pt", "weights", "head.1.bias"]),
+    ("checkpoint-weight-unknown", edit_checkpoint(setitem(("weights", "extra.weight"), torch.zeros(2))), ["model.pt", "weights", "extra.weight"]),
+    ("checkpoint-no-inputs", edit_checkpoint(setitem("inputs", None)), ["model.pt", "window transform"]),
+    ("checkpoint-inputs-type", edit_checkpoint(setitem("inputs", "meanstd")), ["model.pt", "inputs"]),
+    ("checkpoint-window-huge", edit_checkpoint(setitem("inputs.window.length_s", 1e9)), ["model.pt", "inputs.window", "length_s"]),
+    # within the window parameters' range, but 51,000 lidar frames a window
+    ("checkpoint-window-frames", edit_checkpoint(setitem("inputs.window.length_s", 3000.0)), ["model.pt", "inputs.window.length_s", str(MAX_WINDOW_FRAMES)]),
+    ("checkpoint-window-type", edit_checkpoint(setitem("inputs.window.length_s", "5")), ["model.pt", "inputs.window", "length_s"]),
+    ("checkpoint-window-missing", edit_checkpoint(setitem("inputs.window", {})), ["model.pt", "inputs.window", "length_s"]),
+    ("checkpoint-stride-tiny", edit_checkpoint(setitem("inputs.window.stride_s", 1e-9)), ["model.pt", "inputs.window", "stride_s"]),
+    ("checkpoint-image-values", edit_checkpoint(setitem("inputs.view", {"view": "stack", "size": [1024, 1024]})), ["model.pt", "inputs", str(MAX_IMAGE_VALUES)]),
+    ("checkpoint-view-size-huge", edit_checkpoint(setitem("inputs.view.size", [100_000, 100_000])), ["model.pt", "inputs.view.size", str(MAX_IMAGE_SIDE)]),
+    ("checkpoint-inputs-other-size", edit_checkpoint(setitem("inputs.view.size", [12, 12])), ["model.pt", "fitted.shapes.target", "(2, 12, 12)"]),
+    ("checkpoint-view-unknown", edit_checkpoint(setitem("inputs.view.view", "xray")), ["model.pt", "inputs.view.view"]),
+    ("checkpoint-fps-nan", edit_checkpoint(setitem("inputs.sensors.radar.fps", float("nan"))), ["model.pt", "inputs.sensors.radar.fps"]),
+    ("checkpoint-norm-missing", edit_checkpoint(setitem("inputs.sensors.radar.std", DELETE)), ["model.pt", "inputs.sensors.radar.std"]),
+    ("checkpoint-frame-shape", edit_checkpoint(setitem("inputs.sensors.radar.frame_shape", [6])), ["model.pt", "inputs.sensors.radar.frame_shape"]),
+    ("checkpoint-no-target-sensor", edit_checkpoint(setitem("inputs.sensors.radar", DELETE)), ["model.pt", "inputs.sensors", "radar"]),
+]
+
+
+@pytest.fixture
+def crafted(trained, tmp_path) -> Path:
+    """A copy of the good run folder, to craft."""
+    _, run, _ = trained
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)
+    return copy
+
+
+def refused(args: list[str], names: list[str], *, after_progress: bool = False) -> str:
+    """The one-line error of a refused command (after its progress bars, if it trained)."""
+    result = runner.invoke(app, args)
+    out = result.output
+    assert isinstance(result.exception, SystemExit) and result.exit_code == 2, f"crashed or passed ({result.exception!r}):\n{out}"
+    assert "Traceback" not in out and (after_progress or out.strip().count("\n") == 0), out
+    line = out.strip().splitlines()[-1]
+    assert line.startswith("error: "), out
+    for name in names:
+        assert name in line, f"{name!r} not in {line!r}"
+    return line
+
+
+VARIANTS_BY_ID = {v[0]: v[1] for v in VARIANTS}
+
+
+@pytest.mark.parametrize(("edit", "names"), [v[1:] for v in VARIANTS], ids=[v[0] for v in VARIANTS])
+def test_evaluate_and_predict_refuse_a_crafted_run_in_one_line(trained, crafted, edit, names):
+    _, _, session = trained
+    edit(crafted)
+    out = refused(["evaluate", str(crafted)], names)
+    assert "weights_only" not in out  # torch's advice to load a pickle anyway is not repeated
+    refused(["predict", str(crafted), str(session)], names)
+
+
+def test_a_huge_bottleneck_is_refused_before_any_net_is_built(trained, crafted, monkeypatch):
+    from saeda_model import nets
+
+    VARIANTS_BY_ID["checkpoint-bottleneck-huge"](crafted)
+    monkeypatch.setattr(nets.Encoder, "__init__", lambda *a, **k: pytest.fail("a net was built from the crafted config"))
+    monkeypatch.setattr(nets.Decoder, "__init__", lambda *a, **k: pytest.fail("a net was built from the crafted config"))
+    refused(["evaluate", str(crafted)], ["config.bottleneck"])
+
+
+def test_weights_are_checked_before_the_nets_are_allocated(trained, crafted, monkeypatch):
+    """A config within the limits but with weights of other shapes: the nets it
+    describes are laid out on the meta device (no memory) and compared first."""
+    from saeda_model import nets
+
+    edit_checkpoint(setitem("config.bottleneck", 60_000))(crafted)
+    built_on: list[torch.device] = []
+    real = nets.Encoder.__init__
+
+    def watch(self, cfg):
+        built_on.append(torch.get_default_device())
+        real(self, cfg)
+
+    monkeypatch.setattr(nets.Encoder, "__init__", watch)
+    refused(["evaluate", str(crafted)], ["model.pt", "weights", "60000"])
+    assert built_on and all(d.type == "meta" for d in built_on)
+
+
+def test_a_good_run_still_loads_after_the_checks(trained):
+    _, run, session = trained
+    assert runner.invoke(app, ["evaluate", str(run)]).exit_code == 0
+    result = runner.invoke(app, ["predict", str(run), str(session)])
+    assert result.exit_code == 0 and result.output.startswith("window")
+
+
+# ---- train --out --------------------------------------------------------------------
+
+
+def no_training(monkeypatch) -> None:
+    import saeda_model.run
+
+    monkeypatch.setattr(saeda_model.run, "decode_splits", lambda *a, **k: pytest.fail("trained before checking --out"))
+
+
+def test_train_out_under_a_file_is_refused_before_training(trained, tmp_path, monkeypatch):
+    ds, _, _ = trained
+    (tmp_path / "a-file").write_text("x")
+    no_training(monkeypatch)
+    refused(["train", f"{ds}@1.0.0", *TRAIN, "--out", str(tmp_path / "a-file" / "run")], ["--out", "a-file"])
+
+
+def test_train_out_in_a_read_only_folder_is_refused_before_training(trained, readonly, monkeypatch):
+    ds, _, _ = trained
+    _, seal = readonly
+    locked = seal()
+    no_training(monkeypatch)
+    refused(["train", f"{ds}@1.0.0", *TRAIN, "--out", str(locked / "run")], ["--out", locked.name])
+
+
+def test_train_out_holding_other_files_is_refused_before_training(trained, tmp_path, monkeypatch):
+    ds, _, _ = trained
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    no_training(monkeypatch)
+    refused(["train", f"{ds}@1.0.0", *TRAIN, "--out", str(tmp_path / "busy")], ["--out", "busy", "not empty"])
+    assert (tmp_path / "busy" / "notes.txt").read_text() == "mine"
+
+
+def test_a_run_folder_appears_only_when_complete(trained, tmp_path, monkeypatch):
+    """While the run is written its folder has a temporary name; a failure (or a kill)
+    leaves nothing under the final name, and no temporary folder on failure."""
+    import saeda_model.evaluate
+
+    ds, _, _ = trained
+    out = tmp_path / "runs" / "r1"
+    seen: list[bool] = []
+
+    def fail_while_writing(*args, **kwargs):
+        seen.append(out.exists())
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(saeda_model.evaluate, "write_predictions", fail_while_writing)
+    refused(["train", f"{ds}@1.0.0", *TRAIN, "--out", str(out)], ["--out", "r1", "No space left"], after_progress=True)
+    assert seen == [False] and not out.exists()
+    assert list((tmp_path / "runs").iterdir()) == []
+
+
+def test_a_complete_run_into_an_empty_existing_folder(trained, tmp_path):
+    ds, _, _ = trained
+    out = tmp_path / "empty"
+    out.mkdir()
+    result = runner.invoke(app, ["train", f"{ds}@1.0.0", *TRAIN, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert {"config.json", "model.pt", "metrics.json"} <= {p.name for p in out.iterdir()}
+    assert [p.name for p in tmp_path.iterdir()] == ["empty"]  # no temporary folder left beside it
