@@ -21,6 +21,7 @@ from saeda_collect.labels import (
     read_label_csv,
     set_labels,
 )
+from saeda_collect.locks import LOCK_FILE
 from saeda_collect.session.reader import Session
 from saeda_collect.tasks import FLOOR
 from saeda_collect.windows import Window, WindowParams
@@ -164,7 +165,7 @@ def test_session_labels_are_stored_in_a_subgroup_only(tmp_path):
     sid = target.session_ids()[0]
     assert target.state(sid) == LabelState(default="tiles")
     set_labels(target, [LabelRequest("leather", window=1, note="wet patch")], "ann")
-    after = {p.relative_to(path): _digest(p) for p in path.rglob("*") if p.is_file()}
+    after = {p.relative_to(path): _digest(p) for p in path.rglob("*") if p.is_file() and p.name != LOCK_FILE}
     assert {k for k in after if after[k] != before.get(k)} == {path.relative_to(path) / "labels" / "zarr.json"}
     state = load_session_labels(Session(path))
     assert state.overrides == {1: "leather"} and state.history[0].note == "wet patch"
@@ -188,8 +189,19 @@ def test_commit_refuses_when_someone_else_changed_the_labels(tmp_path):
     sid = mine.session_ids()[0]
     mine.state(sid)
     set_labels(open_label_target(str(path)), [LabelRequest("leather", window=1)], "other")
-    with pytest.raises(LabelError, match="changed by someone else"):
+    with pytest.raises(LabelError, match="window 1 of .* was set to 'leather' by another writer meanwhile"):
         set_labels(mine, [LabelRequest("wet_tiles", window=1)], "me")
+    assert load_session_labels(Session(path)).overrides == {1: "leather"}  # the conflicting call applied nothing
+
+
+def test_a_change_to_another_window_is_rebased_onto_what_another_writer_committed(tmp_path):
+    path = make_session(tmp_path, 14.0)
+    mine = open_label_target(str(path))
+    mine.state(mine.session_ids()[0])  # planned against the state before the other writer's commit
+    set_labels(open_label_target(str(path)), [LabelRequest("leather", window=1)], "other")
+    set_labels(mine, [LabelRequest("wet_tiles", window=2), LabelRequest("leather", window=1)], "me")
+    state = load_session_labels(Session(path))
+    assert state.overrides == {1: "leather", 2: "wet_tiles"} and [c.window for c in state.history] == [1, 2]
 
 
 def test_targets_refuse_tags_and_missing_paths(tmp_path):

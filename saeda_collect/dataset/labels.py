@@ -13,6 +13,7 @@ from saeda_collect.dataset.repo import open_root, read_attrs, write_attrs, writi
 from saeda_collect.dataset.sessions import read_session_doc, resplit, write_session_doc
 from saeda_collect.errors import LabelError
 from saeda_collect.labels import LabelChange, LabelState, apply_changes
+from saeda_collect.labels.model import rebase_changes
 from saeda_collect.dataset.reader import DatasetVersion
 from saeda_collect.tasks import Task
 from saeda_collect.windows import Window
@@ -60,9 +61,8 @@ class DatasetLabels(VersionLabels):
             session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
             for sid, session_changes in changes.items():
                 stored = LabelState.from_dict(session_docs[sid]["labels"], f"{self.path} session {sid} labels")
-                if len(stored.history) != len(self.state(sid).history):
-                    raise LabelError(f"{self.path}: labels of {sid} were changed by someone else meanwhile; run the command again")
-                session_docs[sid]["labels"] = apply_changes(stored, session_changes).to_dict()
+                mine = rebase_changes(stored, session_changes, str(self.path))  # onto what others committed meanwhile
+                session_docs[sid]["labels"] = apply_changes(stored, mine).to_dict()
                 write_session_doc(root, sid, session_docs[sid])
             resplit(root, doc, session_docs)
             write_attrs(root, doc, str(self.path))

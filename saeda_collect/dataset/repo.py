@@ -22,6 +22,7 @@ import zarr
 from saeda_collect import __version__
 from saeda_collect.dataset import layout
 from saeda_collect.errors import DatasetError
+from saeda_collect.locks import exclusive
 from saeda_collect.tasks import get_task
 from saeda_collect.validation import check_schema_version, schema_version, validate
 from saeda_collect.windows import WindowParams
@@ -109,13 +110,15 @@ def init_dataset(
 def writing(path: str | Path, message: str) -> Iterator[zarr.Group]:
     """Yield main's root group for writing; commit everything as ONE commit on a clean exit.
 
-    On an exception nothing is committed. A commit with no change is skipped.
+    On an exception nothing is committed. A commit with no change is skipped. Writers
+    take turns (`locks.exclusive`): each one reads the head the previous one committed.
     """
-    repo = open_repository(path)
-    session = repo.writable_session(layout.BRANCH)
-    yield zarr.open_group(session.store, mode="r+")
-    if session.has_uncommitted_changes:
-        session.commit(message)
+    with exclusive(path):
+        repo = open_repository(path)
+        session = repo.writable_session(layout.BRANCH)
+        yield zarr.open_group(session.store, mode="r+")
+        if session.has_uncommitted_changes:
+            session.commit(message)
 
 
 def open_root(path: str | Path, version: str | None = None) -> zarr.Group:

@@ -22,6 +22,7 @@ from saeda_collect.dataset.repo import check_version_name, now_iso, open_reposit
 from saeda_collect.dataset.sessions import read_session_doc, windows_from_records
 from saeda_collect.dataset.stats import train_stats
 from saeda_collect.errors import DatasetError
+from saeda_collect.locks import exclusive
 from saeda_collect.validation import check_text
 
 MAX_TAG_CHARS = 128
@@ -63,18 +64,19 @@ def refresh_stats(root: zarr.Group, doc: dict[str, Any], *, show_progress: bool 
 def tag_version(path: str | Path, version: str, message: str, *, show_progress: bool = False) -> str:
     """Release main's head as `version`; returns the tagged snapshot id. An existing tag is refused."""
     _check_tag(path, version, message)
-    repo = open_repository(path)
-    if version in repo.list_tags():
-        raise DatasetError(f"{path}: version {version} already exists and a released version is never rewritten; tag a new version")
-    with writing(path, f"release {version}: {message}") as root:
-        doc = read_attrs(root, str(path))
-        if not doc["sessions"]:
-            raise DatasetError(f"{path}: the dataset has no sessions; add some with `saeda dataset add` before tagging")
-        refresh_stats(root, doc, show_progress=show_progress)
-        doc["release"] = {"version": version, "message": message, "at": now_iso()}
-        write_attrs(root, doc, str(path))
-    snapshot = repo.lookup_branch(layout.BRANCH)
-    repo.create_tag(version, snapshot)
+    with exclusive(path):  # two taggers of one version: the second finds the tag and is refused
+        repo = open_repository(path)
+        if version in repo.list_tags():
+            raise DatasetError(f"{path}: version {version} already exists and a released version is never rewritten; tag a new version")
+        with writing(path, f"release {version}: {message}") as root:
+            doc = read_attrs(root, str(path))
+            if not doc["sessions"]:
+                raise DatasetError(f"{path}: the dataset has no sessions; add some with `saeda dataset add` before tagging")
+            refresh_stats(root, doc, show_progress=show_progress)
+            doc["release"] = {"version": version, "message": message, "at": now_iso()}
+            write_attrs(root, doc, str(path))
+        snapshot = repo.lookup_branch(layout.BRANCH)
+        repo.create_tag(version, snapshot)
     return snapshot
 
 

@@ -242,6 +242,25 @@ def apply_changes(state: LabelState, changes: list[LabelChange]) -> LabelState:
     return replace(state, overrides=overrides, history=[*state.history, *changes])
 
 
+def rebase_changes(stored: LabelState, changes: list[LabelChange], source: str) -> list[LabelChange]:
+    """`changes` (planned against an older state) onto `stored`, as written meanwhile by
+    another writer: a window that writer left alone takes the change; one it set to the
+    same label needs none; one it set to another label is a conflict, a LabelError
+    naming the window (nothing of this call is applied)."""
+    rebased = []
+    for change in changes:
+        now = stored.label(change.window)
+        if now == change.new:
+            continue
+        if now != change.old:
+            raise LabelError(
+                f"{source}: window {change.window} of {change.session_id} was set to {now!r} by another writer meanwhile, "
+                f"not {change.new!r}; nothing of this command was applied, look (saeda label show) and run it again"
+            )
+        rebased.append(change)
+    return rebased
+
+
 def set_labels(target: LabelTarget, requests: list[LabelRequest], annotator: str, message: str = "") -> dict[str, list[LabelChange]]:
     """Plan `requests` against `target` and commit them all at once; returns what changed.
 

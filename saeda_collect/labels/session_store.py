@@ -16,7 +16,8 @@ from pathlib import Path
 import zarr
 
 from saeda_collect.errors import LabelError
-from saeda_collect.labels.model import SCHEMA_NAME, LabelChange, LabelState, apply_changes
+from saeda_collect.labels.model import SCHEMA_NAME, LabelChange, LabelState, apply_changes, rebase_changes
+from saeda_collect.locks import exclusive
 from saeda_collect.session.reader import Session
 from saeda_collect.tasks import Task, get_task
 from saeda_collect.validation import validate
@@ -78,12 +79,13 @@ class SessionLabels:
         """Apply every change in one write. `message` is for targets with a log (datasets)."""
         for session_id in changes:
             self._check(session_id)
-        planned = self.state(self.session.session_id)
-        stored = load_session_labels(self.session)
-        if len(stored.history) != len(planned.history):
-            raise LabelError(f"{self.session.path}: labels were changed by someone else meanwhile; run the command again")
-        new = apply_changes(stored, changes.get(self.session.session_id, []))
-        save_session_labels(self.session, new)
+        folder = _labels_path(self.session.path)
+        folder.mkdir(exist_ok=True)  # the lock lives beside the labels: the session's own files stay untouched
+        with exclusive(folder):  # read, rebase and write as one step among writers
+            stored = load_session_labels(self.session)
+            mine = rebase_changes(stored, changes.get(self.session.session_id, []), str(self.session.path))
+            new = apply_changes(stored, mine)
+            save_session_labels(self.session, new)
         self._state = new
 
     def _check(self, session_id: str) -> None:
