@@ -39,11 +39,11 @@ from zarr.core.sync import sync
 from saeda_collect import __version__
 from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Frame, SensorInfo
-from saeda_collect.errors import DiskError
+from saeda_collect.errors import ConfigError, DiskError
 from saeda_collect.session import layout
 from saeda_collect.session.chunks import COLUMN_COMPRESSORS, ChunkEncoder, frame_compressors, run_all, store_all
 from saeda_collect.tasks import label_text
-from saeda_collect.validation import schema_version, validate
+from saeda_collect.validation import check_text, schema_version, validate
 
 
 @dataclass
@@ -90,6 +90,9 @@ class SessionWriter:
         note: str = "",
         planned_duration_s: float | None = None,
     ) -> None:
+        for name, text in (("label", label), ("operator", operator), ("note", note)):
+            if text:  # before anything is written: a newline or an escape code would reach every listing
+                check_text(text, name, "capture", error=ConfigError)
         now = datetime.now(timezone.utc)
         self.session_id = new_session_id(task, label, now)
         self.path = Path(out_dir) / self.session_id
