@@ -255,3 +255,11 @@ def test_a_broken_zarr_json_is_one_line_everywhere_and_list_shows_the_good_sessi
     listed = runner.invoke(app, ["session", "list", str(tmp_path)])
     assert listed.exit_code == 0 and "Traceback" not in listed.output
     assert "complete" in listed.output and "unreadable" in listed.output  # the good one beside the broken one
+
+
+@pytest.mark.parametrize(("option", "value"), [("--note", "wet\x1b[31m patch"), ("--operator", "ana\nforged line")])
+def test_capture_refuses_control_characters_in_its_note_and_operator(tmp_path, option, value):
+    result = runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "tiles", "--duration", "1",
+                                 "--out", str(tmp_path), "--quiet", option, value])  # fmt: skip
+    assert result.exit_code != 0 and "control character" in result.output and option.strip("-") in result.output
+    assert not any(tmp_path.iterdir())  # no session started
