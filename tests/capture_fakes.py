@@ -75,7 +75,7 @@ class FakeSensor(Sensor):
         return self._info
 
     def stats(self) -> StreamStats:
-        return StreamStats(device_drops=self._drops)
+        return StreamStats(device_drops=self._drops, discarded_bytes=7 * self._drops)  # as if each lost frame left noise
 
 
 def fake_rig(sensors: dict[str, FakeSensor]) -> RigConfig:

@@ -148,7 +148,7 @@ def test_resync_after_mid_frame_start_and_garbage() -> None:
         stats = s.stats()
     assert [f.counter for f in frames] == list(range(1, 7))  # frame 0 came as a tail only
     assert (stats.crc_errors, stats.device_drops) == (0, 0)
-    assert s._framer.discarded_bytes >= 5000 + 777 + p.FULL_DEPTH_SIZE // 2
+    assert s.stats().discarded_bytes >= 5000 + 777 + p.FULL_DEPTH_SIZE // 2
 
 
 def test_idle_sent_on_stop_close_and_exception(emu: HPS3DEmulator) -> None:
@@ -207,7 +207,7 @@ def test_bytes_without_a_valid_frame_time_out(emu: HPS3DEmulator) -> None:
             watchdog.cancel()
         elapsed = time.monotonic() - t0
     assert elapsed < 3 * 0.5, f"timed out after {elapsed:.2f} s"
-    assert s._framer.discarded_bytes > 20000 and s.stats().crc_errors > 0
+    assert s.stats().discarded_bytes > 20000 and s.stats().crc_errors > 0
 
 
 def test_open_silent_port_times_out() -> None:

@@ -81,12 +81,13 @@ def test_a_full_queue_drops_and_counts_frames_instead_of_blocking(tmp_path, monk
     assert verify(result.path) == []
 
 
-def test_device_drops_from_the_driver_are_stored(tmp_path):
+def test_device_drops_and_discarded_bytes_from_the_driver_are_stored(tmp_path):
     sensors = {"lidar": FakeSensor("lidar", 50, drops_every=5)}
     result = _record(tmp_path, sensors, 1.0)
     stats = Session(result.path).stats["lidar"]
     assert stats["device_drops"] >= 8
     assert stats["device_drops"] == sensors["lidar"].stats().device_drops
+    assert stats["discarded_bytes"] == sensors["lidar"].stats().discarded_bytes == 7 * stats["device_drops"]
 
 
 def test_disk_full_mid_capture_stops_cleanly_with_what_was_written(tmp_path, monkeypatch):

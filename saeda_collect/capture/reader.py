@@ -19,7 +19,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import astuple, dataclass, field
 from typing import Any
 
 from saeda_collect.devices.base import Sensor, StreamStats
@@ -40,7 +40,7 @@ class _Counts:
 
 
 def _plus(a: StreamStats, b: StreamStats, sign: int = 1) -> StreamStats:
-    return StreamStats(a.device_drops + sign * b.device_drops, a.crc_errors + sign * b.crc_errors)
+    return StreamStats(*(x + sign * y for x, y in zip(astuple(a), astuple(b), strict=True)))
 
 
 class SensorReader(threading.Thread):

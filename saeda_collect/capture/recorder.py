@@ -20,7 +20,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -203,7 +203,7 @@ class Recorder:
     def _store_stats(self) -> None:
         for name, reader in self._readers.items():
             stats = reader.stats()
-            self.writer.update_stats(name, device_drops=stats.device_drops, crc_errors=stats.crc_errors, queue_drops=reader.queue_drops)
+            self.writer.update_stats(name, queue_drops=reader.queue_drops, **asdict(stats))
 
     def _shutdown(self, opened: list[Sensor]) -> None:
         """Stop the sensors, let the readers return, then release the devices."""

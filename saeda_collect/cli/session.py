@@ -45,11 +45,11 @@ def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: b
     console.print(f"started {info['started']}  duration {info['duration_s']} s  operator {info['operator']}  rig {info['rig']}")
     if info["simulation"] is not None:
         console.print(f"simulated surface {info['simulation']['surface']}  seed {info['simulation']['seed']}")
-    table = Table("sensor", "frames", "fps nominal", "fps measured", "max interval s", "device drops", "queue drops", "CRC errors", "gaps")
+    table = Table("sensor", "frames", "fps nominal", "fps measured", "max interval s", "device drops", "queue drops", "CRC errors", "bytes discarded", "gaps")
     for name, s in info["sensors"].items():
         gaps = ", ".join(f"{g['start_s']:.2f}-{g['end_s']:.2f} s" for g in s["gaps"] or []) or "-"
         table.add_row(name, str(s["frames"]), f"{s['fps_nominal']:g}", str(s["fps_measured"]), str(s["max_interval_s"]),
-                      str(s["device_drops"]), str(s["queue_drops"]), str(s["crc_errors"]), gaps)
+                      str(s["device_drops"]), str(s["queue_drops"]), str(s["crc_errors"]), str(s["discarded_bytes"]), gaps)
     console.print(table)
     for event in info["events"]:
         console.print(f"  {event['t_s']:8.2f} s  {event['sensor']:<8} {event['kind']:<10} {event['detail']}")

@@ -74,6 +74,7 @@ class StreamStats:
 
     device_drops: int = 0  # frames the device counter says were lost
     crc_errors: int = 0  # frames rejected by checksum or trailer
+    discarded_bytes: int = 0  # bytes that formed no frame (noise, resyncs, rejected frames)
 
 
 class Sensor(abc.ABC):

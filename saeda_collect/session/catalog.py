@@ -33,6 +33,7 @@ def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
         "units": semantics.units,
         "invalid_min": semantics.invalid_min,
         **{k: stats.get(k) for k in ("device_drops", "queue_drops", "crc_errors", "gaps")},
+        "discarded_bytes": stats.get("discarded_bytes", 0),
     }
 
 

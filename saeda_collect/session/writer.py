@@ -267,4 +267,4 @@ async def _write_chunks(arrays: dict[str, zarr.Array], items: list[tuple[str, by
 
 
 def empty_stats() -> dict[str, Any]:
-    return {"frames": 0, "device_drops": 0, "queue_drops": 0, "crc_errors": 0, "gaps": []}
+    return {"frames": 0, "device_drops": 0, "queue_drops": 0, "crc_errors": 0, "discarded_bytes": 0, "gaps": []}

@@ -123,7 +123,7 @@ class HPS3DSensor(Sensor):
         )
 
     def stats(self) -> StreamStats:
-        return StreamStats(device_drops=self._drops, crc_errors=self._framer.rejected)
+        return StreamStats(device_drops=self._drops, crc_errors=self._framer.rejected, discarded_bytes=self._framer.discarded_bytes)
 
     # -- streaming ------------------------------------------------------------------
     def frames(self) -> Iterator[Frame]:
