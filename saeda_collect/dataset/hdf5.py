@@ -9,13 +9,22 @@
 
 Import writes a new dataset repository in one commit, checks every chunk against
 the hashes written with the version, and tags it with the version it was
-exported from.
+exported from. The file comes from elsewhere: import reads only objects reached
+through hard links (no external or soft link, no external or virtual storage),
+checks every array's dtype, shape and chunks against its session's records before
+reading it, and builds the repository under a hidden name, renamed when complete,
+so a refused file leaves nothing behind.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import shutil
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -75,28 +84,100 @@ def export_hdf5(target: str, out: str | Path, *, show_progress: bool = False) ->
     return out
 
 
+def _object(f: h5py.File, name: str, kind: type) -> Any:
+    """The group or dataset `name`, reached through hard links only, with its data inside the file."""
+    node: Any = f
+    for part in name.split("/"):
+        if not isinstance(node, h5py.Group):
+            raise DatasetError(f"{f.filename}: {node.name} is not a group; the file is not a whole saeda export")
+        link = node.get(part, getlink=True)  # the link itself: never followed
+        if link is None:
+            raise DatasetError(f"{f.filename}: no object /{name}; the file is not a whole saeda export")
+        if isinstance(link, (h5py.ExternalLink, h5py.SoftLink)):
+            target = f"{link.filename}:{link.path}" if isinstance(link, h5py.ExternalLink) else link.path
+            kind_of = "an external link" if isinstance(link, h5py.ExternalLink) else "a soft link"
+            raise DatasetError(f"{f.filename}: /{name} is reached through {kind_of} (to {target}); import reads only objects stored in the file")
+        node = node[part]
+    if not isinstance(node, kind):
+        raise DatasetError(f"{f.filename}: /{name} is not a {'group' if kind is h5py.Group else 'dataset'}")
+    if kind is h5py.Dataset and (node.is_virtual or node.external):
+        where = "a virtual dataset (its data live in other datasets)" if node.is_virtual else f"external storage ({node.external[0][0]!r})"
+        raise DatasetError(f"{f.filename}: /{name} keeps its data outside the file, in {where}; refused")
+    return node
+
+
+def _json_attr(node: Any, name: str, source: str) -> dict[str, Any]:
+    """The JSON object held by string attribute `name` of `node`."""
+    if name not in node.attrs:
+        raise DatasetError(f"{source}: not a saeda dataset export (no {name!r} attribute at {node.name})")
+    value = node.attrs[name]
+    if not isinstance(value, str) or len(value) > integrity.MAX_METADATA_BYTES:
+        raise DatasetError(f"{source}: attribute {name!r} at {node.name} must be JSON text of at most {integrity.MAX_METADATA_BYTES >> 20} MiB")
+    try:
+        doc = json.loads(value)
+    except json.JSONDecodeError as err:
+        raise DatasetError(f"{source}: attribute {name!r} at {node.name} is not JSON ({err})") from None
+    if not isinstance(doc, dict):
+        raise DatasetError(f"{source}: attribute {name!r} at {node.name} must hold a JSON object, not {type(doc).__name__}")
+    return doc
+
+
+def _dataset(f: h5py.File, name: str, doc: dict[str, Any], key: str, where: str) -> tuple[h5py.Dataset, int]:
+    """Array `key` of a session and its chunk length, once its layout matches the session's records."""
+    data = _object(f, f"{name}/{key}", h5py.Dataset)
+    chunk_len = data.chunks[0] if data.chunks else max(1, data.shape[0])
+    integrity.check_array_layout(doc, key, data.shape, data.dtype, (chunk_len, *data.shape[1:]), where)
+    return data, chunk_len
+
+
+def _copy_rows(data: h5py.Dataset, target: zarr.Array, chunk_len: int, where: str) -> list[str]:
+    """Copy `data` into `target` in whole-chunk batches; returns the hashes of its chunks."""
+    step = integrity.batch_rows((chunk_len, *data.shape[1:]), data.dtype.itemsize)
+    found: list[str] = []
+    for start in range(0, data.shape[0], step):
+        try:
+            rows = data[start : start + step]
+        except OSError as err:  # a filter that fails or is missing
+            raise DatasetError(f"{where}: {data.name} from row {start} cannot be read ({str(err).splitlines()[0]})") from None
+        target[start : start + len(rows)] = rows
+        found += integrity.chunk_hashes(rows, chunk_len)
+    return found
+
+
 def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
-    source = f[layout.session_group(sid)]
-    doc = json.loads(source.attrs[SESSION_ATTR])
-    validate(doc, layout.SCHEMA_NAME, f"{f.filename} session {sid}")
-    group = root.create_group(layout.session_group(sid))
-    for key, expected in sorted(doc["chunk_hashes"].items()):
-        data = source[key]
-        chunk_len = data.chunks[0] if data.chunks else max(1, data.shape[0])
-        sensor, name = key.split("/")
+    where = f"{f.filename} session {sid}"
+    name = layout.session_group(sid)
+    doc = _json_attr(_object(f, name, h5py.Group), SESSION_ATTR, where)
+    validate(doc, layout.SCHEMA_NAME, where)
+    integrity.check_session_doc(doc, where)
+    arrays = {key: _dataset(f, name, doc, key, where) for key in sorted(doc["chunk_hashes"])}  # all checked before any is read
+    group = root.create_group(name)
+    for key, (data, chunk_len) in arrays.items():
+        sensor, array_name = key.split("/")
         if sensor not in group:  # the sensor group's attributes, as a session folder has them
             group.create_group(sensor, attributes={"info": doc["session"]["sensors"][sensor]})
-        target = group[sensor].create_array(name, shape=data.shape, chunks=(chunk_len, *data.shape[1:]), dtype=data.dtype)
-        step = chunk_len * integrity.BATCH_CHUNKS
-        found: list[str] = []
-        for start in range(0, data.shape[0], step):
-            rows = data[start : start + step]
-            target[start : start + len(rows)] = rows
-            found += integrity.chunk_hashes(rows, chunk_len)
+        # Every chunk stored, even one equal to the fill value: a pack of this dataset must hold them all.
+        target = group[sensor].create_array(array_name, shape=data.shape, chunks=(chunk_len, *data.shape[1:]), dtype=data.dtype,
+                                            config={"write_empty_chunks": True})
+        found, expected = _copy_rows(data, target, chunk_len, where), doc["chunk_hashes"][key]
         if found != expected:
             bad = next((i for i, (a, b) in enumerate(zip(found, expected)) if a != b), min(len(found), len(expected)))
             raise DatasetError(f"{f.filename}: {key} of session {sid} chunk {bad} does not match its stored sha256; the file is damaged")
-    write_attrs(group, doc, f"{f.filename} session {sid}")
+    write_attrs(group, doc, where)
+
+
+@contextlib.contextmanager
+def _built_whole(path: Path) -> Iterator[Path]:
+    """A hidden folder beside `path` to build in, renamed to `path` when the block completes and
+    removed if it fails (outputs.written_whole does this for files)."""
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise DatasetError(f"{path}: already exists and is not empty; choose a new dataset path")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    try:
+        yield tmp
+        os.replace(tmp, path)  # onto an empty folder too
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def import_hdf5(source: str | Path, path: str | Path, *, show_progress: bool = False) -> str | None:
@@ -104,11 +185,13 @@ def import_hdf5(source: str | Path, path: str | Path, *, show_progress: bool = F
     source = Path(source)
     if not source.is_file():
         raise DatasetError(f"{source}: no such HDF5 file")
-    with h5py.File(source, "r") as f:
-        if ROOT_ATTR not in f.attrs:
-            raise DatasetError(f"{source}: not a saeda dataset export (no {ROOT_ATTR!r} attribute at /)")
-        doc = json.loads(f.attrs[ROOT_ATTR])
-        repo = create_repository(path)
+    try:
+        f = h5py.File(source, "r")
+    except OSError as err:
+        raise DatasetError(f"{source}: not an HDF5 file ({str(err).splitlines()[0]})") from None
+    with f, _built_whole(Path(path)) as tmp:
+        doc = _json_attr(f, ROOT_ATTR, str(source))
+        repo = create_repository(tmp)
         session = repo.writable_session(layout.BRANCH)
         root = zarr.open_group(session.store, mode="w")
         write_attrs(root, doc, str(source))
@@ -119,8 +202,8 @@ def import_hdf5(source: str | Path, path: str | Path, *, show_progress: bool = F
             for sid in sorted(doc["sessions"]):
                 _import_session(f, root, sid)
                 progress.advance(bar)
-    release = doc["release"]
-    snapshot = session.commit(f"import {source.name}")
-    if release:
-        repo.create_tag(release["version"], snapshot)
+        release = doc["release"]
+        snapshot = session.commit(f"import {source.name}")
+        if release:
+            repo.create_tag(release["version"], snapshot)
     return release["version"] if release else None

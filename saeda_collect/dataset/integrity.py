@@ -4,23 +4,39 @@ Neither Icechunk nor zarr's default zstd codec notices a flipped byte on read,
 so each chunk's decoded bytes are hashed (sha256) when written and `verify`
 recomputes them. Hashes are of the decoded data, so they hold in a pack or an
 HDF5 export too. A session's content hash is the hash of its chunk hashes.
+
+A pack or an HDF5 file comes from elsewhere: before any chunk of it is read, each
+array is checked against what its session recorded (`check_session_doc`,
+`check_array_layout`), so a claimed shape or chunk size can neither read zeros
+nor allocate what it claims.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import zarr
 
 from saeda_collect.dataset import layout
+from saeda_collect.errors import DatasetError
 from saeda_collect.session import layout as session_layout
+from saeda_collect.validation import validate
 
 BATCH_CHUNKS = 64  # chunks read or written per zarr call (zarr parallelises inside a call)
+BATCH_BYTES = 64 << 20  # and at most about this many decoded bytes per call
+# One decoded chunk: a session's chunks hold about a second of frames (under 1 MiB for
+# today's sensors); a file claiming more is refused before anything is decoded.
+MAX_CHUNK_BYTES = 16 << 20
+# A zarr.json of a pack, or a JSON attribute of an HDF5 export: a session group's grows
+# by about 2 MB per hour of frames (a sha256 per chunk, the windows).
+MAX_METADATA_BYTES = 32 << 20
 
 
 def chunk_hashes(data: np.ndarray, chunk_len: int) -> list[str]:
@@ -29,9 +45,15 @@ def chunk_hashes(data: np.ndarray, chunk_len: int) -> list[str]:
     return [hashlib.sha256(memoryview(data[i : i + chunk_len]).cast("B")).hexdigest() for i in range(0, len(data), chunk_len)]
 
 
+def batch_rows(chunks: tuple[int, ...], itemsize: int) -> int:
+    """Rows per read: whole chunks, at most BATCH_CHUNKS of them and, past one, about BATCH_BYTES."""
+    per_chunk = max(1, math.prod(chunks) * itemsize)
+    return chunks[0] * max(1, min(BATCH_CHUNKS, BATCH_BYTES // per_chunk))
+
+
 def batches(array: zarr.Array) -> Iterator[tuple[int, np.ndarray]]:
     """(first row, rows) of `array` in whole-chunk batches along axis 0."""
-    step = array.chunks[0] * BATCH_CHUNKS
+    step = batch_rows(array.chunks, array.dtype.itemsize)
     for start in range(0, array.shape[0], step):
         yield start, array[start : start + step]
 
@@ -53,6 +75,35 @@ def session_arrays(sensors: list[str]) -> list[str]:
     return [layout.array_key(s, a) for s in sorted(sensors) for a in session_layout.ARRAYS]
 
 
+def check_session_doc(doc: dict[str, Any], source: str) -> None:
+    """Refuse a session group's attributes (already valid against the dataset schema) whose
+    captured attributes are invalid or whose chunk hashes do not list exactly its arrays."""
+    validate(doc["session"], "session", f"{source} captured attributes")
+    want = sorted(session_arrays(list(doc["session"]["sensors"])))
+    if sorted(doc["chunk_hashes"]) != want:
+        raise DatasetError(f"{source}: chunk_hashes lists {sorted(doc['chunk_hashes'])}, expected one entry per array: {want}")
+
+
+def check_array_layout(doc: dict[str, Any], key: str, shape: tuple[int, ...], dtype: np.dtype, chunks: tuple[int, ...], source: str) -> None:
+    """Refuse array `key` of a session (`doc`, passed by `check_session_doc`) unless its dtype and
+    frame shape are its sensor's, a chunk decodes to at most MAX_CHUNK_BYTES and it has one
+    chunk per stored hash. Needs only the metadata: call it before reading any chunk."""
+    sensor, name = key.split("/")
+    info = doc["session"]["sensors"][sensor]
+    want_dtype, frame = (info["dtype"], list(info["shape"])) if name == session_layout.FRAMES else ("int64", [])
+    where = f"{source}: {key}"
+    if str(dtype) != want_dtype:
+        raise DatasetError(f"{where}: dtype {dtype}, but the session records {want_dtype}")
+    if list(shape[1:]) != frame or list(chunks[1:]) != frame:
+        raise DatasetError(f"{where}: frame shape {list(shape[1:])} in chunks of {list(chunks[1:])}, but the session records {frame}")
+    nbytes = chunks[0] * math.prod(frame) * np.dtype(dtype).itemsize
+    if nbytes > MAX_CHUNK_BYTES:
+        raise DatasetError(f"{where}: a chunk of {chunks[0]} rows decodes to {nbytes} bytes, over the {MAX_CHUNK_BYTES >> 20} MiB limit")
+    n_chunks, n_hashes = -(-shape[0] // chunks[0]), len(doc["chunk_hashes"][key])
+    if n_chunks != n_hashes:
+        raise DatasetError(f"{where}: {shape[0]} rows make {n_chunks} chunks of {chunks[0]}, but the version wrote {n_hashes} chunk hashes")
+
+
 @dataclass(frozen=True)
 class Problem:
     session_id: str
@@ -69,26 +120,33 @@ def verify_session(group: zarr.Group, session_id: str, stored: dict[str, list[st
     """Recompute every chunk hash of one session group and compare with `stored`."""
     problems = []
     for key, expected in sorted(stored.items()):
-        name = f"{layout.session_group(session_id)}/{key}"
         try:
             array = group[key]
         except KeyError:
-            problems.append(Problem(session_id, name, None, "missing"))
+            problems.append(Problem(session_id, f"{layout.session_group(session_id)}/{key}", None, "missing"))
             continue
-        n_chunks = -(-array.shape[0] // array.chunks[0])
-        if n_chunks != len(expected):
-            problems.append(Problem(session_id, name, None, f"{n_chunks} chunks, expected {len(expected)}"))
-        for i, found in enumerate(_chunk_hashes_or_errors(array)):
-            if i < len(expected) and found != expected[i]:
-                detail = found[1:] if found.startswith("!") else f"sha256 {found[:12]}... differs from {expected[i][:12]}... written with the version"
-                problems.append(Problem(session_id, name, i, detail))
+        problems += verify_array(array, session_id, key, expected)
+    return problems
+
+
+def verify_array(array: zarr.Array, session_id: str, key: str, expected: list[str]) -> list[Problem]:
+    """Recompute every chunk hash of one array (`key`: "sensor/name") and compare with `expected`."""
+    name = f"{layout.session_group(session_id)}/{key}"
+    problems = []
+    n_chunks = -(-array.shape[0] // array.chunks[0])
+    if n_chunks != len(expected):
+        problems.append(Problem(session_id, name, None, f"{n_chunks} chunks, expected {len(expected)}"))
+    for i, found in enumerate(_chunk_hashes_or_errors(array)):
+        if i < len(expected) and found != expected[i]:
+            detail = found[1:] if found.startswith("!") else f"sha256 {found[:12]}... differs from {expected[i][:12]}... written with the version"
+            problems.append(Problem(session_id, name, i, detail))
     return problems
 
 
 def _chunk_hashes_or_errors(array: zarr.Array) -> Iterator[str]:
     """Each chunk's hash, or "!unreadable ..." for a chunk that fails to decode."""
     length = array.chunks[0]
-    step = length * BATCH_CHUNKS
+    step = batch_rows(array.chunks, array.dtype.itemsize)
     for start in range(0, array.shape[0], step):
         try:
             yield from chunk_hashes(array[start : start + step], length)

@@ -2,22 +2,43 @@
 
 The stored bytes of every key are copied as they are (no re-encoding), so the
 chunk hashes written with the version still verify inside the pack.
+
+A pack comes from elsewhere, so `open_pack` trusts nothing in it before checking:
+its .sha256, then every zip entry (a plain relative name, no link, no duplicate, a
+declared size within what its metadata or chunk can hold: a 2 MB entry inflating to
+1 GiB is refused unread), then the hierarchy against the version's own records
+(every session's arrays present with their sensor's dtype and frame shape, one
+chunk entry per stored hash: zarr would read a missing chunk as zeros), and no
+entry outside it (a re-pack copies every entry).
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import math
+import re
+import stat
+import zipfile
 from pathlib import Path
+from typing import NamedTuple
 
 import zarr
 from rich.progress import Progress
 from zarr.core.buffer import default_buffer_prototype
 
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.integrity import sha256_file
-from saeda_collect.dataset.reader import open_root_of
+from saeda_collect.dataset.integrity import MAX_METADATA_BYTES, check_array_layout, check_session_doc, sha256_file
+from saeda_collect.dataset.repo import read_attrs
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import written_whole
+
+METADATA = "zarr.json"
+# Every part of an entry name: no empty part (a leading "/"), no "..", no "\\" or ":".
+_NAME_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+# What codecs may add to a chunk's bytes, beyond 1/64 of them: zstd's bound is 1/256
+# more plus a header, blosc's 16 bytes, crc32c's 4.
+CODEC_SLACK = 4096
 
 
 async def _copy_keys(source: zarr.abc.store.Store, target: zarr.abc.store.Store, progress: Progress) -> int:
@@ -33,6 +54,8 @@ async def _copy_keys(source: zarr.abc.store.Store, target: zarr.abc.store.Store,
 
 def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -> Path:
     """Write `target` (PATH@VERSION) to `out` (*.zarr.zip) and `out`.sha256; returns the sha256 path."""
+    from saeda_collect.dataset.reader import open_root_of  # reader sits above this module: it opens packs with open_pack
+
     out = Path(out)
     if not out.name.endswith(layout.PACK_SUFFIX):
         raise DatasetError(f"{out}: a pack file name must end with {layout.PACK_SUFFIX}")
@@ -42,8 +65,13 @@ def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -
     sha_path = out.with_name(out.name + ".sha256")
     with written_whole(out) as tmp:
         store = zarr.storage.ZipStore(tmp, mode="w")
-        with Progress(disable=not show_progress, transient=True) as progress:
-            asyncio.run(_copy_keys(root.store, store, progress))
+        try:
+            with Progress(disable=not show_progress, transient=True) as progress:
+                asyncio.run(_copy_keys(root.store, store, progress))
+        except BaseException:
+            with contextlib.suppress(OSError):  # a full disk fails the close too; the temporary file goes anyway
+                store.close()
+            raise
         store.close()
         with written_whole(sha_path) as sha_tmp:  # before the pack's rename: a pack never lacks its hash
             sha_tmp.write_text(f"{sha256_file(tmp)}  {out.name}\n")
@@ -56,7 +84,105 @@ def check_pack(path: str | Path) -> None:
     sha_path = path.with_name(path.name + ".sha256")
     if not sha_path.is_file():
         raise DatasetError(f"{path}: no {sha_path.name} beside it; cannot check the pack's sha256")
-    expected = sha_path.read_text().split()[0]
+    expected = (sha_path.read_text(errors="replace").split() or [""])[0]
     found = sha256_file(path)
     if found != expected:
         raise DatasetError(f"{path}: sha256 {found[:12]}... differs from {expected[:12]}... in {sha_path.name}; the pack is damaged")
+
+
+def open_pack(path: str | Path) -> zarr.Group:
+    """The root group of a pack (read only), once the pack is checked (see the module's doc)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: no such pack file")
+    check_pack(path)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+    except zipfile.BadZipFile as err:
+        raise DatasetError(f"{path}: not a zip file ({err})") from None
+    sizes = _entry_sizes(path, infos)
+    root = _node(path, None, "", zarr.Group)
+    metadata, chunks = _layout(path, root)
+    _check_chunk_entries(path, sizes, chunks)
+    stray = next((name for name in sizes if name not in metadata and name not in chunks), None)
+    if stray is not None:
+        raise DatasetError(f"{path}: entry {stray!r} is not part of the version (no group or array of it has that name); refused")
+    return root
+
+
+def _entry_sizes(path: Path, infos: list[zipfile.ZipInfo]) -> dict[str, int]:
+    """Each entry's declared (inflated) size, once its name, kind and metadata size pass."""
+    sizes: dict[str, int] = {}
+    for info in infos:
+        name = info.filename
+        if not all(_NAME_PART.fullmatch(part) for part in name.split("/")):
+            raise DatasetError(f"{path}: entry {name!r} is not a plain relative name (absolute, '..', a backslash or an odd character); refused")
+        if stat.S_ISLNK(info.external_attr >> 16):
+            raise DatasetError(f"{path}: entry {name!r} is a symbolic link; a pack holds only plain files")
+        if name in sizes:
+            raise DatasetError(f"{path}: entry {name!r} appears twice; a reader could not tell which one is the version's")
+        if name.rpartition("/")[2] == METADATA and info.file_size > MAX_METADATA_BYTES:
+            raise DatasetError(f"{path}: entry {name!r} inflates to {info.file_size} bytes, "
+                               f"over the {MAX_METADATA_BYTES >> 20} MiB limit of a {METADATA}; refused unread")
+        sizes[name] = info.file_size
+    return sizes
+
+
+def _node(path: Path, root: zarr.Group | None, name: str, kind: type) -> zarr.Group | zarr.Array:
+    """Group or array `name` ("" for the root), or the one-line reason it cannot be opened."""
+    what = "group" if kind is zarr.Group else "array"
+    entry = f"{name}/{METADATA}" if name else METADATA
+    try:
+        node = zarr.open_group(zarr.storage.ZipStore(path, mode="r"), mode="r") if root is None else root[name]
+    except (KeyError, FileNotFoundError):
+        raise DatasetError(f"{path}: no {what} {name or '/'} (no entry {entry!r}); the pack is incomplete") from None
+    except (ValueError, TypeError, zipfile.BadZipFile) as err:  # bad JSON, unknown dtype or codec, a failed CRC
+        raise DatasetError(f"{path}: entry {entry!r} is not valid zarr {what} metadata ({str(err).splitlines()[0]})") from None
+    if not isinstance(node, kind):
+        raise DatasetError(f"{path}: {name or '/'} is not a {what} (entry {entry!r})")
+    return node
+
+
+class _Chunk(NamedTuple):
+    array: str  # its array's path in the pack
+    index: int  # along axis 0, the only chunked axis (check_array_layout)
+    nbytes: int  # decoded
+
+
+def _layout(path: Path, root: zarr.Group) -> tuple[set[str], dict[str, _Chunk]]:
+    """The metadata entries of the version's hierarchy, and its chunk entries."""
+    attrs = read_attrs(root, str(path))
+    metadata, chunks = {METADATA, f"{layout.SESSIONS}/{METADATA}"}, {}
+    _node(path, root, layout.SESSIONS, zarr.Group)
+    for sid in sorted(attrs["sessions"]):
+        name = layout.session_group(sid)
+        doc = read_attrs(_node(path, root, name, zarr.Group), f"{path} session {sid}")
+        check_session_doc(doc, f"{path} session {sid}")
+        metadata.add(f"{name}/{METADATA}")
+        for key in sorted(doc["chunk_hashes"]):
+            array = _node(path, root, f"{name}/{key}", zarr.Array)
+            check_array_layout(doc, key, array.shape, array.dtype, array.chunks, f"{path} session {sid}")
+            metadata |= {f"{name}/{key.split('/')[0]}/{METADATA}", f"{array.path}/{METADATA}"}
+            chunks |= _chunk_entries(array)
+    return metadata, chunks
+
+
+def _chunk_entries(array: zarr.Array) -> dict[str, _Chunk]:
+    """Entry name -> the chunk it holds, for every chunk of `array`."""
+    nbytes = math.prod(array.chunks) * array.dtype.itemsize
+    rest = (0,) * (array.ndim - 1)
+    n_chunks = -(-array.shape[0] // array.chunks[0])
+    return {f"{array.path}/{array.metadata.encode_chunk_key((i, *rest))}": _Chunk(array.path, i, nbytes) for i in range(n_chunks)}
+
+
+def _check_chunk_entries(path: Path, sizes: dict[str, int], chunks: dict[str, _Chunk]) -> None:
+    """Every chunk of the version is an entry of the pack, none larger than its chunk can hold encoded."""
+    for name, chunk in chunks.items():
+        if name not in sizes:
+            raise DatasetError(f"{path}: {chunk.array} chunk {chunk.index} is missing (no entry {name!r}); "
+                               "a reader would see zeros there, so the pack is refused")
+        limit = chunk.nbytes + chunk.nbytes // 64 + CODEC_SLACK
+        if sizes[name] > limit:
+            raise DatasetError(f"{path}: entry {name!r} inflates to {sizes[name]} bytes, more than one chunk of {chunk.array} "
+                               f"can hold ({chunk.nbytes} bytes decoded, at most {limit} encoded); refused unread")

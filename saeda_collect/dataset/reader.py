@@ -5,7 +5,9 @@
     pairs = v.window_table(include_unlabelled=True)   # also the windows with no label (label None)
     frames = v.window_frames(sid, window)   # {"lidar": (n, 60, 160) uint16, "radar": (m, 61, 96) uint8}
 
-Array handles are cached, and a window reads only its slice of frames.
+Array handles are cached, and a window reads only its slice of frames. A pack comes
+from elsewhere: it is checked when opened (pack.open_pack), and each of its arrays
+against the version's chunk hashes when first used.
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ import pandas as pd
 import zarr
 
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.integrity import sha256_file
+from saeda_collect.dataset.integrity import sha256_file, verify_array
+from saeda_collect.dataset.pack import open_pack
 from saeda_collect.dataset.repo import open_root, open_snapshot, parse_target, read_attrs
 from saeda_collect.dataset.sessions import windows_from_records
 from saeda_collect.errors import DatasetError
@@ -33,21 +36,15 @@ from saeda_collect.windows import Window
 def open_root_of(target: str) -> tuple[zarr.Group, str | None]:
     """The root group of a target, and the version it names (None for main's head)."""
     if str(target).endswith(layout.PACK_SUFFIX):
-        return _open_pack(target), None
+        return open_pack(target), None
     path, version = parse_target(target)
     return open_root(path, version), version
-
-
-def _open_pack(target: str) -> zarr.Group:
-    if not Path(target).is_file():
-        raise DatasetError(f"{target}: no such pack file")
-    return zarr.open_group(zarr.storage.ZipStore(target, mode="r"), mode="r")
 
 
 def open_version(target: str) -> DatasetVersion:
     """"PATH@1.0.0", "PATH" (main branch head), or a .zarr.zip pack."""
     if str(target).endswith(layout.PACK_SUFFIX):
-        return DatasetVersion(_open_pack(target), str(target))
+        return DatasetVersion(open_pack(target), str(target))
     path, version = parse_target(target)
     root, snapshot = open_snapshot(path, version)
     return DatasetVersion(root, str(target), version, snapshot)
@@ -95,8 +92,18 @@ class DatasetVersion:
     def array(self, session_id: str, sensor: str, name: str = session_layout.FRAMES) -> zarr.Array:
         key = (session_id, layout.array_key(sensor, name))
         if key not in self._arrays:
-            self._arrays[key] = self.root[f"{layout.session_group(session_id)}/{key[1]}"]
+            array = self.root[f"{layout.session_group(session_id)}/{key[1]}"]
+            if self.source.endswith(layout.PACK_SUFFIX):
+                self._check_hashes(session_id, key[1], array)
+            self._arrays[key] = array
         return self._arrays[key]
+
+    def _check_hashes(self, session_id: str, key: str, array: zarr.Array) -> None:
+        """Refuse a pack's array whose data differ from the version's hashes: its .sha256 can be
+        rewritten with it, and its chunks decode without complaint."""
+        problems = verify_array(array, session_id, key, self.session_doc(session_id)["chunk_hashes"][key])
+        if problems:
+            raise DatasetError(f"{self.source}: {problems[0]}; the pack does not hold the data of its version")
 
     def window_frames(self, session_id: str, window: int) -> dict[str, np.ndarray]:
         """The frames of one window per sensor (a slice read, never the whole array)."""
