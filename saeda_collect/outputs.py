@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from saeda_collect.errors import ConfigError
+from saeda_collect.errors import ConfigError, DiskError
 
 
 def refuse_existing(path: Path, force: bool = False) -> None:
@@ -31,3 +32,12 @@ def written_whole(path: str | Path) -> Iterator[Path]:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def check_writable(folder: Path) -> None:
+    """One-line DiskError unless a file can be created in `folder` (read-only, missing, full)."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".saeda-probe-"):
+            pass
+    except OSError as err:
+        raise DiskError(f"{folder}: cannot write there ({err.strerror or err}); pick a writable folder") from None

@@ -23,6 +23,7 @@ from saeda_collect import __version__
 from saeda_collect.dataset import layout
 from saeda_collect.errors import DatasetError
 from saeda_collect.locks import exclusive
+from saeda_collect.outputs import check_writable
 from saeda_collect.tasks import get_task
 from saeda_collect.validation import check_schema_version, schema_version, validate
 from saeda_collect.windows import WindowParams
@@ -78,6 +79,7 @@ def create_repository(path: str | Path) -> icechunk.Repository:
     path = Path(path)
     if path.exists() and any(path.iterdir()):
         raise DatasetError(f"{path}: already exists and is not empty; choose a new dataset path")
+    check_writable(path if path.exists() else path.parent)  # Icechunk panics (206 lines) on a read-only folder
     return icechunk.Repository.create(_storage(path))
 
 

@@ -23,6 +23,7 @@ from saeda_collect.review.capture_stats import log_capture_stats, log_summary
 from saeda_collect.review.pairing import Pairing, default_slop_s, pair_nearest
 from saeda_collect.review.segments import log_windows
 from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
+from saeda_collect.errors import DiskError
 from saeda_collect.outputs import written_whole
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
@@ -36,9 +37,12 @@ def write_review(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with written_whole(out) as tmp:
-        with _stream(item) as rec:  # flushed and closed before the rename
-            rec.save(tmp, default_blueprint=review_blueprint(item, window=window))
-            log_review(rec, item, slop_s=slop_s, progress=progress)
+        try:
+            with _stream(item) as rec:  # flushed and closed before the rename
+                rec.save(tmp, default_blueprint=review_blueprint(item, window=window))
+                log_review(rec, item, slop_s=slop_s, progress=progress)
+        except RuntimeError as err:  # Rerun's file sink died: a full disk or a lost folder
+            raise DiskError(f"{out}: the recording could not be written ({err}); check the free space") from None
     return out
 
 

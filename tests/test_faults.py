@@ -1,0 +1,85 @@
+"""Faults of the machine, not of the input: a read-only folder and a full disk are one line, and leave nothing partial.
+
+The read-only folder is a read-only bind mount and the full disk a 1 MiB tmpfs, both
+real (root in a container may mount them); without root, chmod makes the folder
+read-only instead.
+"""
+
+from __future__ import annotations
+
+import pytest
+from typer.testing import CliRunner
+
+from dataset_helpers import build_dataset, make_session
+from fault_fixtures import FILLER, full_disk, readonly  # noqa: F401 - fixtures
+from saeda_collect.cli.main import app
+from saeda_collect.labels.session_store import SessionLabels
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("faults")
+    ds, sessions = build_dataset(root, ["tiles", "leather"], 20.0)
+    return ds, sessions
+
+
+def one_line_error(*args) -> str:
+    result = runner.invoke(app, [str(a) for a in args])
+    assert result.exit_code != 0, result.output
+    assert "Traceback" not in result.output and len(result.output.strip().splitlines()) == 1, result.output
+    return result.output
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        lambda ds, sessions, out: ["review", sessions[0], "--out", out / "x.rrd"],
+        lambda ds, sessions, out: ["dataset", "pack", f"{ds}@1.0.0", "--out", out / "x.zarr.zip"],
+        lambda ds, sessions, out: ["dataset", "export", f"{ds}@1.0.0", "--out", out / "x.h5"],
+    ],
+    ids=["review", "pack", "export"],
+)
+def test_writing_into_a_read_only_folder_is_one_line(dataset, readonly, command):
+    ds, sessions = dataset
+    _, seal = readonly
+    folder = seal()
+    output = one_line_error(*command(ds, sessions, folder))
+    assert str(folder) in output and not list(folder.iterdir())
+
+
+def test_labelling_a_session_on_a_read_only_folder_is_one_line_and_changes_nothing(readonly):
+    source, seal = readonly
+    session = make_session(source, "tiles", 20.0)
+    folder = seal()
+    sealed = folder / session.name
+    before = SessionLabels(sealed).state(SessionLabels(sealed).session_ids()[0])
+    one_line_error("label", "set", sealed, "--window", 1, "--label", "leather", "--annotator", "ana")
+    assert SessionLabels(sealed).state(SessionLabels(sealed).session_ids()[0]) == before
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        lambda ds, sessions, out: ["review", sessions[0], "--out", out / "x.rrd"],
+        lambda ds, sessions, out: ["dataset", "pack", f"{ds}@1.0.0", "--out", out / "x.zarr.zip"],
+    ],
+    ids=["review", "pack"],
+)
+def test_a_full_disk_is_one_line_and_leaves_no_partial_file(dataset, full_disk, command):
+    ds, sessions = dataset
+    output = one_line_error(*command(ds, sessions, full_disk))
+    assert "No space left on device" in output or "check the free space" in output
+    assert [p.name for p in full_disk.iterdir()] == [FILLER]  # neither the output nor its temporary file
+
+
+def test_a_dataset_in_a_read_only_folder_is_one_line(dataset, readonly, tmp_path):
+    """Icechunk panicked with 206 lines creating a repository on a read-only folder."""
+    ds, _ = dataset
+    export = tmp_path / "x.h5"
+    assert runner.invoke(app, ["dataset", "export", f"{ds}@1.0.0", "--out", str(export)]).exit_code == 0
+    _, seal = readonly
+    folder = seal()
+    assert "cannot write there" in one_line_error("dataset", "init", folder / "new", "--task", "floor")
+    assert "cannot write there" in one_line_error("dataset", "import", export, folder / "copy")
