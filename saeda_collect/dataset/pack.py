@@ -69,7 +69,7 @@ def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -
             with Progress(disable=not show_progress, transient=True) as progress:
                 asyncio.run(_copy_keys(root.store, store, progress))
         except BaseException:
-            with contextlib.suppress(OSError):  # a full disk fails the close too; the temporary file goes anyway
+            with contextlib.suppress(Exception):  # closing a half-written zip can fail too (a full disk); the temporary file goes anyway
                 store.close()
             raise
         store.close()
