@@ -70,7 +70,7 @@ def test_labelling_a_session_on_a_read_only_folder_is_one_line_and_changes_nothi
 def test_a_full_disk_is_one_line_and_leaves_no_partial_file(dataset, full_disk, command):
     ds, sessions = dataset
     output = one_line_error(*command(ds, sessions, full_disk))
-    assert "No space left on device" in output or "check the free space" in output
+    assert any(reason in output for reason in ("No space left on device", "check the free space", "MB free"))
     assert [p.name for p in full_disk.iterdir()] == [FILLER]  # neither the output nor its temporary file
 
 
@@ -83,3 +83,12 @@ def test_a_dataset_in_a_read_only_folder_is_one_line(dataset, readonly, tmp_path
     folder = seal()
     assert "cannot write there" in one_line_error("dataset", "init", folder / "new", "--task", "floor")
     assert "cannot write there" in one_line_error("dataset", "import", export, folder / "copy")
+
+
+def test_an_export_that_cannot_fit_is_refused_before_writing(dataset, full_disk):
+    """HDF5 cannot recover from a full disk mid-write (the process crashed at exit), so
+    export checks the free space for the uncompressed arrays first."""
+    ds, _ = dataset
+    output = one_line_error("dataset", "export", f"{ds}@1.0.0", "--out", full_disk / "x.h5")
+    assert "the export needs up to" in output and "MB free" in output
+    assert [p.name for p in full_disk.iterdir()] == [FILLER]

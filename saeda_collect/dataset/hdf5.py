@@ -34,7 +34,7 @@ from rich.progress import Progress
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.dataset.repo import create_repository, read_attrs, write_attrs
-from saeda_collect.errors import DatasetError
+from saeda_collect.errors import DatasetError, DiskError
 from saeda_collect.session import layout as session_layout
 from saeda_collect.validation import validate
 from saeda_collect.outputs import written_whole
@@ -65,6 +65,7 @@ def export_hdf5(target: str, out: str | Path, *, show_progress: bool = False) ->
     if out.exists():
         raise DatasetError(f"{out}: already exists; remove it or choose another name")
     version = open_version(target)
+    _check_free_space(version, out)
     with written_whole(out) as tmp, h5py.File(tmp, "w") as f, Progress(disable=not show_progress, transient=True) as progress:
         f.attrs[ROOT_ATTR] = json.dumps(version.attrs)
         bar = progress.add_task("exporting", total=len(version.sessions()))
@@ -142,6 +143,19 @@ def _copy_rows(data: h5py.Dataset, target: zarr.Array, chunk_len: int, where: st
         target[start : start + len(rows)] = rows
         found += integrity.chunk_hashes(rows, chunk_len)
     return found
+
+
+def _check_free_space(version: DatasetVersion, out: Path) -> None:
+    """Refuse before writing when the disk cannot hold the uncompressed arrays: HDF5 cannot
+    recover from a full disk mid-write (its objects fail to close, and the process then
+    crashed at exit in trials)."""
+    need = sum(
+        version.array(sid, sensor, name).nbytes
+        for sid in version.sessions() for sensor in sorted(version.session_doc(sid)["session"]["sensors"]) for name in session_layout.ARRAYS
+    )  # fmt: skip
+    free = shutil.disk_usage(out.parent if out.parent.exists() else Path.cwd()).free
+    if free < need:
+        raise DiskError(f"{out}: the export needs up to {need / 1e6:.1f} MB (the arrays uncompressed) and {out.parent} has {free / 1e6:.1f} MB free")
 
 
 def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:

@@ -8,6 +8,7 @@ Everything is sent as columns (`send_columns`), a batch of frames per call, so a
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -36,6 +37,7 @@ def write_review(
     """Write `item` as an .rrd file at `out` (with its default blueprint); returns the path."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    _check_free_space(item, out)
     with written_whole(out) as tmp:
         try:
             with _stream(item) as rec:  # flushed and closed before the rename
@@ -44,6 +46,17 @@ def write_review(
         except RuntimeError as err:  # Rerun's file sink died: a full disk or a lost folder
             raise DiskError(f"{out}: the recording could not be written ({err}); check the free space") from None
     return out
+
+
+def _check_free_space(item: ReviewItem, out: Path) -> None:
+    """Refuse before writing when the disk cannot hold the session's raw frames (about
+    what the recording holds): Rerun's file sink on a disk that fills can hang the save
+    (seen in trials) instead of failing."""
+    session = item.session
+    need = sum(session.frames(s).nbytes for s in session.sensors)
+    free = shutil.disk_usage(out.parent).free
+    if free < need:
+        raise DiskError(f"{out}: the recording needs about {need / 1e6:.1f} MB (the raw frames) and {out.parent} has {free / 1e6:.1f} MB free")
 
 
 @contextmanager
