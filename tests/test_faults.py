@@ -10,6 +10,7 @@ from __future__ import annotations
 import pytest
 from typer.testing import CliRunner
 
+from cli_checks import refused
 from dataset_helpers import build_dataset, make_session
 from fault_fixtures import FILLER, full_disk, readonly  # noqa: F401 - fixtures
 from saeda_collect.cli.main import app
@@ -26,10 +27,7 @@ def dataset(tmp_path_factory):
 
 
 def one_line_error(*args) -> str:
-    result = runner.invoke(app, [str(a) for a in args])
-    assert result.exit_code != 0, result.output
-    assert "Traceback" not in result.output and len(result.output.strip().splitlines()) == 1, result.output
-    return result.output
+    return refused(list(args))
 
 
 @pytest.mark.parametrize(

@@ -20,23 +20,13 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from cli_checks import refused
 from dataset_helpers import build_dataset
 from saeda_collect.cli.main import app
 from saeda_collect.dataset.hdf5 import ROOT_ATTR, SESSION_ATTR
 
 runner = CliRunner()
 Items = dict[str, bytes]
-
-
-def refused(args: list[Any], names: list[str]) -> str:
-    """Run the CLI; it must exit 2 with one line naming every one of `names`."""
-    result = runner.invoke(app, [str(a) for a in args])
-    out = result.output
-    assert isinstance(result.exception, SystemExit) and result.exit_code == 2, f"crashed or passed ({result.exception!r}):\n{out}"
-    assert "Traceback" not in out and out.strip().count("\n") == 0, out
-    for name in names:
-        assert name in out, f"{name!r} not in {out!r}"
-    return out
 
 
 @pytest.fixture(scope="module")
