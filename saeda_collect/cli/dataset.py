@@ -155,14 +155,10 @@ def diff_cmd(a: str = TARGET, b: str = TARGET) -> None:
 @app.command("verify")
 def verify_cmd(target: str = TARGET) -> None:
     """Recompute the sha256 of every array chunk and compare with the hashes written with the version."""
-    from saeda_collect.dataset import layout
     from saeda_collect.dataset.integrity import verify_root
-    from saeda_collect.dataset.pack import check_pack
     from saeda_collect.dataset.reader import open_root_of
 
-    if target.endswith(layout.PACK_SUFFIX):
-        check_pack(target)
-    problems = verify_root(open_root_of(target)[0], target)
+    problems = verify_root(open_root_of(target)[0], target)  # a pack's open checks its .sha256 first
     for problem in problems:
         typer.echo(str(problem))
     if problems:
