@@ -24,7 +24,6 @@ SESSIONS = "sessions"
 SPLITS = ("train", "val", "test")
 DROPPED = "dropped"  # a window straddling a block boundary between two splits
 VERSION_PATTERN = r"[0-9]+\.[0-9]+\.[0-9]+\Z"  # with re.match: \Z, as $ matches before a newline
-PACK_SUFFIX = ".zarr.zip"
 
 
 def session_group(session_id: str) -> str:

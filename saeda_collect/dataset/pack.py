@@ -32,6 +32,7 @@ from saeda_collect.dataset.integrity import MAX_METADATA_BYTES, check_array_layo
 from saeda_collect.dataset.repo import read_attrs
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import written_whole
+from saeda_collect.targets import PACK_SUFFIX
 
 METADATA = "zarr.json"
 # Every part of an entry name: no empty part (a leading "/"), no "..", no "\\" or ":".
@@ -57,8 +58,8 @@ def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -
     from saeda_collect.dataset.reader import open_root_of  # reader sits above this module: it opens packs with open_pack
 
     out = Path(out)
-    if not out.name.endswith(layout.PACK_SUFFIX):
-        raise DatasetError(f"{out}: a pack file name must end with {layout.PACK_SUFFIX}")
+    if not out.name.endswith(PACK_SUFFIX):
+        raise DatasetError(f"{out}: a pack file name must end with {PACK_SUFFIX}")
     if out.exists():
         raise DatasetError(f"{out}: already exists; remove it or choose another name")
     root, _ = open_root_of(target)

@@ -24,30 +24,38 @@ import zarr
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.integrity import sha256_file, verify_array
 from saeda_collect.dataset.pack import open_pack
-from saeda_collect.dataset.repo import open_root, open_snapshot, parse_target, read_attrs
+from saeda_collect.dataset.repo import open_root, open_snapshot, read_attrs
 from saeda_collect.dataset.sessions import windows_from_records
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import LabelState
 from saeda_collect.session import layout as session_layout
+from saeda_collect.targets import PACK, PACK_SUFFIX, SESSION, Target, resolve
 from saeda_collect.tasks import Task, get_task
 from saeda_collect.windows import Window
 
 
 def open_root_of(target: str) -> tuple[zarr.Group, str | None]:
     """The root group of a target, and the version it names (None for main's head)."""
-    if str(target).endswith(layout.PACK_SUFFIX):
+    named = _dataset_target(target)
+    if named.kind == PACK:
         return open_pack(target), None
-    path, version = parse_target(target)
-    return open_root(path, version), version
+    return open_root(named.path, named.version), named.version
 
 
 def open_version(target: str) -> DatasetVersion:
     """"PATH@1.0.0", "PATH" (main branch head), or a .zarr.zip pack."""
-    if str(target).endswith(layout.PACK_SUFFIX):
+    named = _dataset_target(target)
+    if named.kind == PACK:
         return DatasetVersion(open_pack(target), str(target))
-    path, version = parse_target(target)
-    root, snapshot = open_snapshot(path, version)
-    return DatasetVersion(root, str(target), version, snapshot)
+    root, snapshot = open_snapshot(named.path, named.version)
+    return DatasetVersion(root, str(target), named.version, snapshot)
+
+
+def _dataset_target(target: str) -> Target:
+    named = resolve(target, error=DatasetError)
+    if named.kind == SESSION:
+        raise DatasetError(f"{target}: a session folder, not a dataset; add it to one with `saeda dataset add DATASET {target}`")
+    return named
 
 
 class DatasetVersion:
@@ -58,7 +66,7 @@ class DatasetVersion:
         self.attrs: dict[str, Any] = read_attrs(root, source)
         self.task: Task = get_task(self.attrs["task"])
         release = self.attrs["release"]
-        self.version: str | None = version or (release["version"] if release and source.endswith(layout.PACK_SUFFIX) else None)
+        self.version: str | None = version or (release["version"] if release and source.endswith(PACK_SUFFIX) else None)
         self.stats: dict[str, Any] = self.attrs["stats"]
         self._docs: dict[str, dict[str, Any]] = {}
         self._arrays: dict[tuple[str, str], zarr.Array] = {}
@@ -93,7 +101,7 @@ class DatasetVersion:
         key = (session_id, layout.array_key(sensor, name))
         if key not in self._arrays:
             array = self.root[f"{layout.session_group(session_id)}/{key[1]}"]
-            if self.source.endswith(layout.PACK_SUFFIX):
+            if self.source.endswith(PACK_SUFFIX):
                 self._check_hashes(session_id, key[1], array)
             self._arrays[key] = array
         return self._arrays[key]

@@ -52,14 +52,6 @@ def now_iso() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
-def parse_target(target: str) -> tuple[Path, str | None]:
-    """'PATH@1.0.0' -> (PATH, '1.0.0'); 'PATH' -> (PATH, None) meaning main's head."""
-    path, sep, version = str(target).rpartition("@")
-    if not sep or "/" in version:
-        return Path(target), None
-    return Path(path), version
-
-
 def _storage(path: Path) -> icechunk.Storage:
     return icechunk.local_filesystem_storage(str(path.resolve()))
 

@@ -16,10 +16,10 @@ import numpy as np
 from saeda_collect.errors import LabelError, SessionError
 from saeda_collect.labels import LabelChange, LabelState, load_session_labels
 from saeda_collect.session.reader import Session
+from saeda_collect.targets import SESSION, resolve
 from saeda_collect.tasks import label_text
 from saeda_collect.windows import Window, compute_windows
 
-PACK_SUFFIX = ".zarr.zip"
 
 
 class SessionLike(Protocol):
@@ -88,13 +88,10 @@ def window_views(windows: list[Window], state: LabelState) -> list[WindowView]:
 
 def open_review(target: str | Path, *, session_id: str | None = None, label: str | None = None) -> ReviewItem:
     """The session to show for TARGET; SessionError/DatasetError name what is wrong."""
-    text = str(target)
-    path = Path(text)
-    if (path / "zarr.json").is_file():
-        return _from_session_folder(path, session_id, label)
-    if text.endswith(PACK_SUFFIX) or "@" in path.name or path.is_dir():
-        return _from_dataset(text, session_id, label)
-    raise SessionError(f"{text}: no such session folder, dataset (PATH or PATH@VERSION) or pack ({PACK_SUFFIX})")
+    named = resolve(target, error=SessionError)
+    if named.kind == SESSION:
+        return _from_session_folder(named.path, session_id, label)
+    return _from_dataset(named.text, session_id, label)
 
 
 def _from_session_folder(path: Path, session_id: str | None, label: str | None) -> ReviewItem:
