@@ -109,3 +109,14 @@ def test_frames_far_faster_than_real_time_are_written_several_chunks_at_once(tmp
     assert writer.frames_written("lidar") == batch  # one flush of MAX_BATCH_CHUNKS chunks
     session = Session(writer.close())
     np.testing.assert_array_equal(session.counter("lidar"), np.arange(batch))
+
+
+def test_a_backdated_writer_stamps_a_recording_written_faster_than_real_time(tmp_path):
+    from saeda_collect.session.verify import verify
+
+    radar = _info((4, 5), 8.0, "uint8")
+    writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors={"radar": radar}, task="floor", label="tiles")
+    t0 = writer.backdate(10.0)
+    for i in range(80):  # 10 s at 8 fps, written at once
+        writer.add("radar", Frame(np.zeros(radar.shape, np.uint8), t0 + int(i * 1e9 / 8), i))
+    assert verify(writer.close()) == []

@@ -46,7 +46,7 @@ def frames_for(sensor: str, t: np.ndarray, rng: np.random.Generator) -> np.ndarr
 
 def build_session(out: Path, seconds: float) -> Path:
     writer = SessionWriter(out, rig=simulated_rig(), sensors=SENSORS, task="floor", label="tiles")
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = writer.backdate(seconds + 1)  # written faster than real time
     rng = np.random.default_rng(0)
     for sensor, info in SENSORS.items():
         t = np.arange(int(seconds * info.fps)) / info.fps + rng.uniform(0, 2e-3, int(seconds * info.fps))

@@ -206,6 +206,13 @@ class SessionWriter:
             pass  # metadata can't be written either: `saeda session repair` trims it later
         raise ChunkWriteError(f"{self.path}: could not write {sensor} frames from {stored}: {err}") from err
 
+    def backdate(self, seconds: float) -> int:
+        """Start the clock `seconds` ago and return the start, for a recording written
+        faster than real time (synthesised, or replayed from elsewhere): stamps taken from
+        it at the nominal rate then end before `close()` stamps the stop, as verify wants."""
+        self.attrs["clock"]["start_monotonic_ns"] = time.monotonic_ns() - int(seconds * 1e9)
+        return self.attrs["clock"]["start_monotonic_ns"]
+
     def frames_written(self, sensor: str) -> int:
         return self._stored[sensor]
 
