@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from dataset_helpers import build_dataset
 from saeda_collect.dataset import open_version
@@ -39,3 +40,28 @@ def test_regression_targets(tmp_path):
     table = open_version(f"{path}@1.0.0").window_table()
     assert set(zip(table.label, table.target)) <= {("240", 30.0), ("1000", 9.2)}
     assert not any(math.isnan(t) for t in table.target)
+
+
+def test_the_frames_cache_gives_the_same_windows_keyed_by_the_versions_content(tmp_path, monkeypatch):
+    from saeda_collect.dataset import frames_cache, tag_version
+    from saeda_collect.labels import LabelRequest, open_label_target, set_labels
+
+    path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=20)
+    plain, cached = open_version(f"{path}@1.0.0"), open_version(f"{path}@1.0.0", frames_cache=tmp_path / "cache")
+    for sid in plain.sessions():
+        for w in range(5):
+            a, b = plain.window_frames(sid, w), cached.window_frames(sid, w)
+            assert a.keys() == b.keys() and all(np.array_equal(a[s], b[s]) for s in a)
+            assert all(not b[s].flags.writeable for s in b)  # views of the read-only map
+    entries = sorted(p.relative_to(tmp_path / "cache") for p in (tmp_path / "cache").rglob("*.npy"))
+    assert len(entries) == 4 and {e.parts[0] for e in entries} == {plain.snapshot_id} and not list((tmp_path / "cache").rglob("*.partial"))
+    monkeypatch.setattr(frames_cache, "batches", lambda *a: pytest.fail("decoded again"))
+    again = open_version(f"{path}@1.0.0", frames_cache=tmp_path / "cache")
+    assert np.array_equal(again.window_frames(plain.sessions()[0], 2)["lidar"], plain.window_frames(plain.sessions()[0], 2)["lidar"])
+    monkeypatch.undo()
+    target = open_label_target(str(path))
+    set_labels(target, [LabelRequest("leather", session_id=target.session_ids()[0], window=1)], "ana")
+    tag_version(path, "1.1.0", "one label")
+    newer = open_version(f"{path}@1.1.0", frames_cache=tmp_path / "cache")
+    newer.window_frames(newer.sessions()[0], 0)
+    assert {p.name for p in (tmp_path / "cache").iterdir()} == {plain.snapshot_id, newer.snapshot_id}  # a new snapshot, a new entry

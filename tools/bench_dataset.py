@@ -9,8 +9,9 @@ uint16 @ 17 fps, radar (61, 96) uint8 @ 8 fps), then side by side on the same di
    against a plain zarr-python copy of the same arrays (target <= 1.5x);
 2. size: the repository against the raw session folders (target <= 1.1x);
 3. a second version that changes one label (target: adds < 1% to the repository);
-4. random window reads per second from the tagged version, next to slicing the same
-   frames from in-memory numpy arrays.
+4. random window reads per second from the tagged version, from its frames cache
+   (`open_version(..., frames_cache=DIR)`, decoded once into memory maps), next to
+   slicing the same frames from in-memory numpy arrays.
 
 Nothing is asserted; it prints what it measured.
 """
@@ -57,7 +58,7 @@ def frames_of(sensor: str, label: str, t: np.ndarray, seed: int) -> np.ndarray:
 
 def write_session(out: Path, label: str, minutes: float, seed: int) -> Path:
     writer = SessionWriter(out, rig=simulated_rig(), sensors=SENSORS, task="floor", label=label)
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = writer.backdate(minutes * 60 + 1)  # written faster than real time
     rng = np.random.default_rng(seed)
     for sensor, info in SENSORS.items():
         n = int(minutes * 60 * info.fps)
@@ -92,22 +93,30 @@ def timed(fn, *args, **kwargs) -> tuple[float, object]:
     return time.perf_counter() - start, result
 
 
-def read_rates(target: str, n_reads: int, seed: int) -> tuple[float, float]:
-    """Random window reads per second: from the dataset, and from in-memory numpy arrays."""
+def read_rates(target: str, n_reads: int, seed: int, cache: Path) -> tuple[float, float, float, float]:
+    """Random window reads per second (each window copied out): from the dataset, from
+    its frames cache (and the seconds the cache took to build), and from in-memory numpy arrays."""
     version = open_version(target)
     table = version.window_table()
     picks = np.random.default_rng(seed).integers(0, len(table), n_reads)
     rows = [(table.session_id.iat[i], int(table.window.iat[i])) for i in picks]
-    start = time.perf_counter()
-    for sid, window in rows:
-        version.window_frames(sid, window)
-    dataset_rate = n_reads / (time.perf_counter() - start)
+    dataset_rate = reads_per_s(version, rows)
+    cached = open_version(target, frames_cache=cache)
+    build_s, _ = timed(lambda: [cached.window_frames(sid, 0) for sid in cached.sessions()])  # decodes each session once
+    cached_rate = reads_per_s(cached, rows)
     memory = {(sid, s): version.session(sid).frames(s)[:] for sid in version.sessions() for s in SENSORS}
     spans = {(sid, w.id): w.spans for sid in version.sessions() for w in version.windows(sid)}
     start = time.perf_counter()
     for sid, window in rows:
         {s: memory[sid, s][span.start : span.stop].copy() for s, span in spans[sid, window].items()}
-    return dataset_rate, n_reads / (time.perf_counter() - start)
+    return dataset_rate, cached_rate, build_s, n_reads / (time.perf_counter() - start)
+
+
+def reads_per_s(version, rows: list[tuple[str, int]]) -> float:
+    start = time.perf_counter()
+    for sid, window in rows:
+        {s: np.array(frames) for s, frames in version.window_frames(sid, window).items()}
+    return len(rows) / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -131,11 +140,11 @@ def main() -> None:
     set_labels(target, [LabelRequest("wet_tiles" if "wet_tiles" not in sid else "tiles", session_id=sid, window=3)], "bench")
     tag_version(ds, "1.1.0", "one label changed")
     size_2 = du(ds)
-    dataset_rate, memory_rate = read_rates(f"{ds}@1.1.0", args.reads, seed=0)
-    report(args.minutes, raw, copy_s, add_s, tag_s, size_1, size_2, dataset_rate, memory_rate)
+    rates = read_rates(f"{ds}@1.1.0", args.reads, seed=0, cache=work / "frames-cache")
+    report(args.minutes, raw, copy_s, add_s, tag_s, size_1, size_2, *rates)
 
 
-def report(minutes, raw, copy_s, add_s, tag_s, size_1, size_2, dataset_rate, memory_rate) -> None:
+def report(minutes, raw, copy_s, add_s, tag_s, size_1, size_2, dataset_rate, cached_rate, build_s, memory_rate) -> None:
     table = Table("figure", "dataset", "reference", "ratio", "target", title=f"8 floor sessions x {minutes:g} min")
     table.add_row("build: init + add (s)", f"{add_s:.2f}", f"{copy_s:.2f} plain zarr copy", f"{add_s / copy_s:.2f}x", "<= 1.5x")
     table.add_row("build + tag 1.0.0 with stats (s)", f"{add_s + tag_s:.2f}", f"{copy_s:.2f} plain zarr copy", f"{(add_s + tag_s) / copy_s:.2f}x", "")
@@ -143,6 +152,8 @@ def report(minutes, raw, copy_s, add_s, tag_s, size_1, size_2, dataset_rate, mem
     table.add_row("version 1.1.0, one label (kB added)", f"{(size_2 - size_1) / 1e3:.1f}", f"{size_1 / 1e6:.1f} MB repository",
                   f"{100 * (size_2 - size_1) / size_1:.4f}%", "< 1%")
     table.add_row("random window reads/s", f"{dataset_rate:.0f}", f"{memory_rate:.0f} in-memory numpy", f"{dataset_rate / memory_rate:.3f}x", "")
+    table.add_row("random window reads/s, frames cache", f"{cached_rate:.0f}", f"{memory_rate:.0f} in-memory numpy", f"{cached_rate / memory_rate:.3f}x", ">= 0.5x")
+    table.add_row("frames cache build (s)", f"{build_s:.2f}", f"{add_s:.2f} dataset build", f"{build_s / add_s:.2f}x", "")
     Console(width=160).print(table)
 
 

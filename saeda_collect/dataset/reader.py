@@ -23,6 +23,7 @@ import zarr
 
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.integrity import sha256_file, verify_array
+from saeda_collect.dataset.frames_cache import mapped_frames
 from saeda_collect.dataset.pack import open_pack
 from saeda_collect.dataset.repo import open_root, open_snapshot, read_attrs
 from saeda_collect.dataset.sessions import windows_from_records
@@ -42,13 +43,15 @@ def open_root_of(target: str) -> tuple[zarr.Group, str | None]:
     return open_root(named.path, named.version), named.version
 
 
-def open_version(target: str) -> DatasetVersion:
-    """"PATH@1.0.0", "PATH" (main branch head), or a .zarr.zip pack."""
+def open_version(target: str, *, frames_cache: str | Path | None = None) -> DatasetVersion:
+    """"PATH@1.0.0", "PATH" (main branch head), or a .zarr.zip pack. With `frames_cache`
+    (a folder), `window_frames` reads memory-mapped frames decoded once (frames_cache.py)."""
     named = _dataset_target(target)
+    cache = None if frames_cache is None else Path(frames_cache)
     if named.kind == PACK:
-        return DatasetVersion(open_pack(target), str(target))
+        return DatasetVersion(open_pack(target), str(target), frames_cache=cache)
     root, snapshot = open_snapshot(named.path, named.version)
-    return DatasetVersion(root, str(target), named.version, snapshot)
+    return DatasetVersion(root, str(target), named.version, snapshot, frames_cache=cache)
 
 
 def _dataset_target(target: str) -> Target:
@@ -61,8 +64,10 @@ def _dataset_target(target: str) -> Target:
 class DatasetVersion:
     """One version of a dataset, read only."""
 
-    def __init__(self, root: zarr.Group, source: str, version: str | None = None, snapshot_id: str | None = None) -> None:
-        self.root, self.source, self.snapshot_id = root, source, snapshot_id
+    def __init__(
+        self, root: zarr.Group, source: str, version: str | None = None, snapshot_id: str | None = None, *, frames_cache: Path | None = None
+    ) -> None:
+        self.root, self.source, self.snapshot_id, self.frames_cache = root, source, snapshot_id, frames_cache
         self.attrs: dict[str, Any] = read_attrs(root, source)
         self.task: Task = get_task(self.attrs["task"])
         release = self.attrs["release"]
@@ -70,6 +75,7 @@ class DatasetVersion:
         self.stats: dict[str, Any] = self.attrs["stats"]
         self._docs: dict[str, dict[str, Any]] = {}
         self._arrays: dict[tuple[str, str], zarr.Array] = {}
+        self._mapped: dict[tuple[str, str], np.ndarray] = {}  # (session, sensor) -> frames cache map
 
     @cached_property
     def content_key(self) -> str:
@@ -114,9 +120,17 @@ class DatasetVersion:
             raise DatasetError(f"{self.source}: {problems[0]}; the pack does not hold the data of its version")
 
     def window_frames(self, session_id: str, window: int) -> dict[str, np.ndarray]:
-        """The frames of one window per sensor (a slice read, never the whole array)."""
+        """The frames of one window per sensor: a slice read (never the whole array), or a
+        read-only view of the memory-mapped frames cache."""
         record = self.session_doc(session_id)["windows"][window]
-        return {s: self.array(session_id, s)[span["start"] : span["stop"]] for s, span in record["spans"].items()}
+        return {s: self._frames(session_id, s)[span["start"] : span["stop"]] for s, span in record["spans"].items()}
+
+    def _frames(self, session_id: str, sensor: str) -> zarr.Array | np.ndarray:
+        if self.frames_cache is None:
+            return self.array(session_id, sensor)
+        if (session_id, sensor) not in self._mapped:  # mapped once per version object
+            self._mapped[session_id, sensor] = mapped_frames(self.frames_cache, self.content_key, session_id, sensor, self.array(session_id, sensor))
+        return self._mapped[session_id, sensor]
 
     def window_table(self, include_low_quality: bool = False, include_unlabelled: bool = False) -> pd.DataFrame:
         """One row per window in a split (dropped windows are left out), sessions in id order.
