@@ -74,7 +74,7 @@ class LidarRenderer:
         self.codes = np.where(spot, S.LIDAR_SATURATED, S.LIDAR_LOW_AMPLITUDE).astype(np.uint16)
 
     def frame(self, t: float) -> np.ndarray:
-        scene, (rows, cols) = self.scene, self.shape
+        scene, cols = self.scene, self.shape[1]
         c, h = scene.col(t), scene.height(t)
         key = mix(t, self.salt)
         depth = self.range_factor * h
