@@ -79,8 +79,8 @@ def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -
     return sha_path
 
 
-def check_pack(path: str | Path) -> None:
-    """Compare a pack with its .sha256 file; DatasetError names both when they differ."""
+def check_pack(path: str | Path) -> str:
+    """Compare a pack with its .sha256 file and return the sha256; DatasetError names both when they differ."""
     path = Path(path)
     sha_path = path.with_name(path.name + ".sha256")
     if not sha_path.is_file():
@@ -89,14 +89,15 @@ def check_pack(path: str | Path) -> None:
     found = sha256_file(path)
     if found != expected:
         raise DatasetError(f"{path}: sha256 {found[:12]}... differs from {expected[:12]}... in {sha_path.name}; the pack is damaged")
+    return found
 
 
-def open_pack(path: str | Path) -> zarr.Group:
-    """The root group of a pack (read only), once the pack is checked (see the module's doc)."""
+def open_pack(path: str | Path) -> tuple[zarr.Group, str]:
+    """The root group of a pack (read only) and its sha256, once the pack is checked (see the module's doc)."""
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"{path}: no such pack file")
-    check_pack(path)
+    sha256 = check_pack(path)
     try:
         with zipfile.ZipFile(path) as zf:
             infos = zf.infolist()
@@ -109,7 +110,7 @@ def open_pack(path: str | Path) -> zarr.Group:
     stray = next((name for name in sizes if name not in metadata and name not in chunks), None)
     if stray is not None:
         raise DatasetError(f"{path}: entry {stray!r} is not part of the version (no group or array of it has that name); refused")
-    return root
+    return root, sha256
 
 
 def _entry_sizes(path: Path, infos: list[zipfile.ZipInfo]) -> dict[str, int]:

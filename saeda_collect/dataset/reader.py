@@ -22,7 +22,7 @@ import pandas as pd
 import zarr
 
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.integrity import sha256_file, verify_array
+from saeda_collect.dataset.integrity import verify_array
 from saeda_collect.dataset.frames_cache import mapped_frames
 from saeda_collect.dataset.pack import open_pack
 from saeda_collect.dataset.repo import open_root, open_snapshot, read_attrs
@@ -39,7 +39,7 @@ def open_root_of(target: str) -> tuple[zarr.Group, str | None]:
     """The root group of a target, and the version it names (None for main's head)."""
     named = _dataset_target(target)
     if named.kind == PACK:
-        return open_pack(target), None
+        return open_pack(target)[0], None
     return open_root(named.path, named.version), named.version
 
 
@@ -49,7 +49,8 @@ def open_version(target: str, *, frames_cache: str | Path | None = None) -> Data
     named = _dataset_target(target)
     cache = None if frames_cache is None else Path(frames_cache)
     if named.kind == PACK:
-        return DatasetVersion(open_pack(target), str(target), frames_cache=cache)
+        root, sha256 = open_pack(target)
+        return DatasetVersion(root, str(target), content_key=f"sha256-{sha256}", frames_cache=cache)
     root, snapshot = open_snapshot(named.path, named.version)
     return DatasetVersion(root, str(target), named.version, snapshot, frames_cache=cache)
 
@@ -65,9 +66,17 @@ class DatasetVersion:
     """One version of a dataset, read only."""
 
     def __init__(
-        self, root: zarr.Group, source: str, version: str | None = None, snapshot_id: str | None = None, *, frames_cache: Path | None = None
+        self,
+        root: zarr.Group,
+        source: str,
+        version: str | None = None,
+        snapshot_id: str | None = None,
+        *,
+        content_key: str | None = None,
+        frames_cache: Path | None = None,
     ) -> None:
         self.root, self.source, self.snapshot_id, self.frames_cache = root, source, snapshot_id, frames_cache
+        self._content_key = content_key or snapshot_id
         self.attrs: dict[str, Any] = read_attrs(root, source)
         self.task: Task = get_task(self.attrs["task"])
         release = self.attrs["release"]
@@ -77,11 +86,13 @@ class DatasetVersion:
         self._arrays: dict[tuple[str, str], zarr.Array] = {}
         self._mapped: dict[tuple[str, str], np.ndarray] = {}  # (session, sensor) -> frames cache map
 
-    @cached_property
+    @property
     def content_key(self) -> str:
-        """What names this version's content (its Icechunk snapshot id, or a pack's sha256,
-        hashed on first use): anything derived from it can be cached under it."""
-        return self.snapshot_id or f"sha256-{sha256_file(Path(self.source))}"
+        """What names this version's content (its Icechunk snapshot id, or the sha256 its
+        pack was checked against when opened): anything derived from it can be cached under it."""
+        if self._content_key is None:
+            raise DatasetError(f"{self.source}: opened without its snapshot id; open it with open_version to cache what is derived from it")
+        return self._content_key
 
     def sessions(self) -> list[str]:
         return sorted(self.attrs["sessions"])
