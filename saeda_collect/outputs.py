@@ -1,14 +1,15 @@
-"""Output files appear whole or not at all: written under a temporary name, renamed when complete.
+"""Outputs appear whole or not at all: written under a temporary name, renamed when complete.
 
-A kill or a full disk mid-write leaves only a hidden `.NAME.PID.partial` file beside
-the output (removed on any exception we see), never a partial file under the final
-name that a re-run would refuse or a reader would trust.
+A kill or a full disk mid-write leaves only a hidden `.NAME.PID.partial` file or folder
+beside the output (removed on any exception we see), never a partial output under the
+final name that a re-run would refuse or a reader would trust.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,14 +25,28 @@ def refuse_existing(path: Path, force: bool = False) -> None:
 
 @contextlib.contextmanager
 def written_whole(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside `path`; on a clean exit rename it to `path`."""
+    """Yield a temporary path beside `path` (write a file or build a folder there); on a
+    clean exit rename it to `path` (onto an empty folder too), else remove it."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
     try:
         yield tmp
         os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    finally:  # only what exists: unlinking nothing on a read-only folder would hide the first error
+        if tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
+        elif tmp.exists():
+            tmp.unlink()
+
+
+def check_free_space(out: Path, what: str, need: int, counted: str) -> None:
+    """One-line DiskError before writing `out` (`what`: "the export") when its folder has
+    less than `need` bytes free (`counted`: what they are): for writers that cannot fail
+    cleanly on a disk that fills mid-write."""
+    folder = out.parent if out.parent.exists() else Path.cwd()
+    free = shutil.disk_usage(folder).free
+    if free < need:
+        raise DiskError(f"{out}: {what} needs up to {need / 1e6:.1f} MB ({counted}) and {folder} has {free / 1e6:.1f} MB free")
 
 
 def check_writable(folder: Path) -> None:

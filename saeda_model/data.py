@@ -15,9 +15,9 @@ again (a new snapshot is a new key).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
-import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import DatasetError
+from saeda_collect.outputs import written_whole
 from saeda_model.rows import Rows
 from saeda_model.transform import WindowTransform
 
@@ -160,21 +161,20 @@ class WindowDataset(Dataset):
 
     def _write_cache(self, on_batch: Callable[[int], None] | None) -> None:
         """Stream the DataLoader's batches into one .npy per sensor (memory: one batch),
-        written under a temporary name and renamed when complete."""
+        each written whole (outputs.written_whole: renamed when complete, else removed)."""
         self.cache_folder.mkdir(parents=True, exist_ok=True)  # type: ignore[union-attr]
-        tmp = {s: self._cache_file(s).with_suffix(f".{os.getpid()}.tmp") for s in self.sensors}
-        out = {s: np.lib.format.open_memmap(tmp[s], mode="w+", dtype=np.float32, shape=(len(self), *self.transform.input_shape(s))) for s in self.sensors}
-        done = 0
-        for images, _ in paired_loader(self, batch_size=DECODE_BATCH, shuffle=False):
-            for s in self.sensors:
-                out[s][done : done + len(images[s])] = images[s].numpy()
-            done += len(images[self.sensors[0]])
-            if on_batch is not None:
-                on_batch(done)
-        for s in self.sensors:
-            out[s].flush()
-            del out[s]
-            os.replace(tmp[s], self._cache_file(s))
+        with contextlib.ExitStack() as files:
+            tmp = {s: files.enter_context(written_whole(self._cache_file(s))) for s in self.sensors}
+            out = {s: np.lib.format.open_memmap(tmp[s], mode="w+", dtype=np.float32, shape=(len(self), *self.transform.input_shape(s))) for s in self.sensors}
+            done = 0
+            for images, _ in paired_loader(self, batch_size=DECODE_BATCH, shuffle=False):
+                for s in self.sensors:
+                    out[s][done : done + len(images[s])] = images[s].numpy()
+                done += len(images[self.sensors[0]])
+                if on_batch is not None:
+                    on_batch(done)
+            for mapped in out.values():
+                mapped.flush()
 
 
 def _collate(batch: list[tuple[dict[str, torch.Tensor], Any]]) -> tuple[dict[str, torch.Tensor], list[Any]]:

@@ -11,13 +11,13 @@ entry and an entry never goes stale.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import zarr
 
 from saeda_collect.dataset.integrity import batches
+from saeda_collect.outputs import written_whole
 
 
 def mapped_frames(folder: Path, content_key: str, session_id: str, sensor: str, array: zarr.Array) -> np.ndarray:
@@ -38,13 +38,8 @@ def _matches(path: Path, array: zarr.Array) -> bool:
 
 def _write(path: Path, array: zarr.Array) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.partial")
-    out = np.lib.format.open_memmap(tmp, mode="w+", dtype=array.dtype, shape=array.shape)
-    try:
+    with written_whole(path) as tmp:
+        out = np.lib.format.open_memmap(tmp, mode="w+", dtype=array.dtype, shape=array.shape)
         for start, rows in batches(array):
             out[start : start + len(rows)] = rows
         out.flush()
-        del out
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)

@@ -18,11 +18,7 @@ so a refused file leaves nothing behind.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import shutil
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -34,10 +30,10 @@ from rich.progress import Progress
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.dataset.repo import create_repository, read_attrs, write_attrs
-from saeda_collect.errors import DatasetError, DiskError
+from saeda_collect.errors import DatasetError
+from saeda_collect.outputs import check_free_space, written_whole
 from saeda_collect.session import layout as session_layout
 from saeda_collect.validation import validate
-from saeda_collect.outputs import written_whole
 
 ROOT_ATTR = "saeda_dataset"
 SESSION_ATTR = "saeda_dataset_session"
@@ -65,7 +61,7 @@ def export_hdf5(target: str, out: str | Path, *, show_progress: bool = False) ->
     if out.exists():
         raise DatasetError(f"{out}: already exists; remove it or choose another name")
     version = open_version(target)
-    _check_free_space(version, out)
+    check_free_space(out, "the export", _array_bytes(version), "the arrays uncompressed")
     with written_whole(out) as tmp, h5py.File(tmp, "w") as f, Progress(disable=not show_progress, transient=True) as progress:
         f.attrs[ROOT_ATTR] = json.dumps(version.attrs)
         bar = progress.add_task("exporting", total=len(version.sessions()))
@@ -145,17 +141,13 @@ def _copy_rows(data: h5py.Dataset, target: zarr.Array, chunk_len: int, where: st
     return found
 
 
-def _check_free_space(version: DatasetVersion, out: Path) -> None:
-    """Refuse before writing when the disk cannot hold the uncompressed arrays: HDF5 cannot
-    recover from a full disk mid-write (its objects fail to close, and the process then
-    crashed at exit in trials)."""
-    need = sum(
+def _array_bytes(version: DatasetVersion) -> int:
+    """The decoded bytes of every array of the version: at most what an export writes (its
+    objects fail to close on a full disk, and the process then crashed at exit in trials)."""
+    return sum(
         version.array(sid, sensor, name).nbytes
         for sid in version.sessions() for sensor in sorted(version.session_doc(sid)["session"]["sensors"]) for name in session_layout.ARRAYS
     )  # fmt: skip
-    free = shutil.disk_usage(out.parent if out.parent.exists() else Path.cwd()).free
-    if free < need:
-        raise DiskError(f"{out}: the export needs up to {need / 1e6:.1f} MB (the arrays uncompressed) and {out.parent} has {free / 1e6:.1f} MB free")
 
 
 def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
@@ -180,18 +172,6 @@ def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
     write_attrs(group, doc, where)
 
 
-@contextlib.contextmanager
-def _built_whole(path: Path) -> Iterator[Path]:
-    """A hidden folder beside `path` to build in, renamed to `path` when the block completes and
-    removed if it fails (outputs.written_whole does this for files)."""
-    if path.exists() and (not path.is_dir() or any(path.iterdir())):
-        raise DatasetError(f"{path}: already exists and is not empty; choose a new dataset path")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    try:
-        yield tmp
-        os.replace(tmp, path)  # onto an empty folder too
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def import_hdf5(source: str | Path, path: str | Path, *, show_progress: bool = False) -> str | None:
@@ -199,11 +179,14 @@ def import_hdf5(source: str | Path, path: str | Path, *, show_progress: bool = F
     source = Path(source)
     if not source.is_file():
         raise DatasetError(f"{source}: no such HDF5 file")
+    path = Path(path)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise DatasetError(f"{path}: already exists and is not empty; choose a new dataset path")
     try:
         f = h5py.File(source, "r")
     except OSError as err:
         raise DatasetError(f"{source}: not an HDF5 file ({str(err).splitlines()[0]})") from None
-    with f, _built_whole(Path(path)) as tmp:
+    with f, written_whole(path) as tmp:  # built under a hidden name: a refused file leaves nothing
         doc = _json_attr(f, ROOT_ATTR, str(source))
         repo = create_repository(tmp)
         session = repo.writable_session(layout.BRANCH)

@@ -8,7 +8,6 @@ Everything is sent as columns (`send_columns`), a batch of frames per call, so a
 
 from __future__ import annotations
 
-import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -25,7 +24,7 @@ from saeda_collect.review.pairing import Pairing, default_slop_s, pair_nearest
 from saeda_collect.review.segments import log_windows
 from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
 from saeda_collect.errors import DiskError
-from saeda_collect.outputs import written_whole
+from saeda_collect.outputs import check_free_space, written_whole
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
 RADAR_COLORMAP = "inferno"
@@ -37,7 +36,7 @@ def write_review(
     """Write `item` as an .rrd file at `out` (with its default blueprint); returns the path."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _check_free_space(item, out)
+    check_free_space(out, "the recording", _raw_bytes(item), "about the raw frames")
     with written_whole(out) as tmp:
         try:
             with _stream(item) as rec:  # flushed and closed before the rename
@@ -48,15 +47,10 @@ def write_review(
     return out
 
 
-def _check_free_space(item: ReviewItem, out: Path) -> None:
-    """Refuse before writing when the disk cannot hold the session's raw frames (about
-    what the recording holds): Rerun's file sink on a disk that fills can hang the save
-    (seen in trials) instead of failing."""
-    session = item.session
-    need = sum(session.frames(s).nbytes for s in session.sensors)
-    free = shutil.disk_usage(out.parent).free
-    if free < need:
-        raise DiskError(f"{out}: the recording needs about {need / 1e6:.1f} MB (the raw frames) and {out.parent} has {free / 1e6:.1f} MB free")
+def _raw_bytes(item: ReviewItem) -> int:
+    """The session's raw frames, about what its recording holds: Rerun's file sink on a disk
+    that fills can hang the save (seen in trials) instead of failing."""
+    return sum(item.session.frames(s).nbytes for s in item.session.sensors)
 
 
 @contextmanager
