@@ -53,7 +53,8 @@ class DatasetLabels(VersionLabels):
         super().__init__(DatasetVersion(open_root(self.path), str(self.path)))
 
     def commit(self, changes: dict[str, list[LabelChange]], message: str) -> None:
-        """Apply every change and commit once; refused if the branch moved since it was read."""
+        """Apply every change and commit once, rebased onto what others committed since it was
+        read (a window another writer set to another label meanwhile is a LabelError)."""
         for session_id in changes:
             self._check(session_id)
         with writing(self.path, message) as root:

@@ -54,8 +54,8 @@ class Session:
         """A clock spanning more than MAX_SESSION_S would make windowing and review run for ever."""
         clock = self.attrs["clock"]
         stop = clock.get("stop_monotonic_ns")
-        if stop is not None and (stop - clock["start_monotonic_ns"]) / 1e9 > MAX_SESSION_S:
-            span = (stop - clock["start_monotonic_ns"]) / 1e9
+        span = None if stop is None else (stop - clock["start_monotonic_ns"]) / 1e9
+        if span is not None and span > MAX_SESSION_S:
             raise SessionError(f"{self.path}: clock spans {span:.3g} s, more than a session can ({MAX_SESSION_S} s); the attributes are damaged")
 
     @property

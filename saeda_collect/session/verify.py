@@ -49,14 +49,12 @@ def _check_arrays(session: Session, sensor: str) -> list[str]:
 
 
 def _damaged_chunks(session: Session, sensor: str) -> list[str]:
+    """Chunks that do not decode; called once `_check_arrays` found every chunk on disk."""
     problems = []
     for name in layout.ARRAYS:
         array = session.array(sensor, name)
-        need = -(-array.shape[0] // array.chunks[0])
-        problems += _check_chunks(array, f"{sensor}/{name}", min(need, chunks_on_disk(array, session.path / sensor / name)))
+        problems += _check_chunks(array, f"{sensor}/{name}", -(-array.shape[0] // array.chunks[0]))
     return problems
-
-
 
 
 def _check_chunks(array: zarr.Array, name: str, n_chunks: int) -> list[str]:
