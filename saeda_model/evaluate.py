@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import reprlib
 import types
 import typing
@@ -84,12 +83,7 @@ def checked_config(run_dir: str | Path) -> dict[str, Any]:
     """config.json of a run folder, the fields that evaluate and predict use checked:
     ConfigError naming the file and the field."""
     path = Path(run_dir) / CONFIG
-    try:
-        config = read_config(run_dir)
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ConfigError(f"{path}: not a JSON document in UTF-8 ({e}); the run folder is damaged") from None
-    except AttributeError:  # read_config asks the document for its format before knowing it is an object
-        raise ConfigError(f"{path}: not a JSON object; the run folder is damaged") from None
+    config = read_config(run_dir)  # JSON, UTF-8, an object, the run format
     dataset = config.get("dataset")
     if not isinstance(dataset, dict):
         raise ConfigError(f"{path}: dataset: {reprlib.repr(dataset)}, expected a dict")

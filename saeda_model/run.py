@@ -263,7 +263,12 @@ def read_config(run_dir: str | Path) -> dict[str, Any]:
     path = Path(run_dir) / CONFIG
     if not path.is_file():
         raise ConfigError(f"{run_dir}: not a run folder (no {CONFIG}); train one with `saeda train ... --out {run_dir}`")
-    doc = json.loads(path.read_text())
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(f"{path}: not a JSON document in UTF-8 ({e}); the run folder is damaged") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: not a JSON object; the run folder is damaged")
     if doc.get("format") != RUN_FORMAT:
         raise ConfigError(f"{path}: format {doc.get('format')!r}, expected {RUN_FORMAT!r}")
     return doc
