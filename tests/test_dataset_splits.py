@@ -96,3 +96,18 @@ def test_block_edges_drop_at_most_a_tenth_of_a_session_of_a_minute_or_more():
             for item in items:
                 assert {s for s in splits[item.session_id] if s != "dropped"} == {"train", "val", "test"}
                 assert splits[item.session_id].count("dropped") <= 0.10 * n_windows, (n_windows, seed)
+
+
+def test_no_block_is_emptied_by_its_edges_so_a_short_session_keeps_train_windows():
+    """Five windows in three blocks of 2, 1 and 2 left the middle block nothing (its
+    window straddles the next edge): a 20 s session could lose every train window, and
+    a dataset of two such sessions had no train statistics (a flaky test found it)."""
+    for n_windows in range(3, 20):
+        for seed in range(30):
+            items = [SplitInput(f"s{label}", label, _windows(n_windows)) for label in "abc"]
+            splits, _ = assign_splits(items, SplitParams(seed=seed))
+            _assert_no_leak(items, splits)
+            for item in items:
+                assert "train" in splits[item.session_id], (n_windows, seed, splits[item.session_id])
+                if n_windows >= 5:  # room for three blocks that each keep a window
+                    assert {s for s in splits[item.session_id] if s != "dropped"} == {"train", "val", "test"}, (n_windows, seed)

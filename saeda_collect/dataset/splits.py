@@ -68,7 +68,8 @@ def _block_splits(item: SplitInput, params: SplitParams) -> list[str]:
     starts = np.array([w.start_s for w in windows])
     # Block edges sit at window starts: a window straddles an edge only if it overlaps
     # the next one, so an edge between two splits drops ceil(length / stride) - 1 windows.
-    edge_rows = np.unique(np.round(np.linspace(0, len(windows), _n_blocks(windows, params) + 1)).astype(int))
+    per_edge = _per_edge(windows)
+    edge_rows = _edge_rows(len(windows), _n_blocks(len(windows), per_edge, params), per_edge)
     edges = np.append(starts[edge_rows[:-1]], windows[-1].end_s)
     block_split = _assignment(len(edges) - 1, params, _rng(params, item.session_id))
     splits = []
@@ -80,16 +81,28 @@ def _block_splits(item: SplitInput, params: SplitParams) -> list[str]:
     return splits
 
 
-def _n_blocks(windows: list[Window], params: SplitParams) -> int:
+def _per_edge(windows: list[Window]) -> int:
+    """Windows an edge between two splits drops: those overlapping the next block's first."""
+    if len(windows) < 2:
+        return 0
+    stride = float(np.median(np.diff([w.start_s for w in windows])))
+    return max(0, int(np.ceil((windows[0].end_s - windows[0].start_s) / stride - 1e-9)) - 1)
+
+
+def _n_blocks(n: int, per_edge: int, params: SplitParams) -> int:
     """As many blocks as `params.n_blocks` allows while the edges drop at most
     MAX_DROPPED of the windows (even if every edge parts two splits), at least three
-    (one per split) and at most one per window."""
-    per_edge = 0
-    if len(windows) > 1:
-        stride = float(np.median(np.diff([w.start_s for w in windows])))
-        per_edge = max(0, int(np.ceil((windows[0].end_s - windows[0].start_s) / stride - 1e-9)) - 1)
-    by_drops = 1 + int(MAX_DROPPED * len(windows) // per_edge) if per_edge else params.n_blocks
-    return min(len(windows), max(3, min(params.n_blocks, by_drops)))
+    (one per split) where every block can still keep a window (see `_edge_rows`)."""
+    by_drops = 1 + int(MAX_DROPPED * n // per_edge) if per_edge else params.n_blocks
+    return min((n + per_edge) // (per_edge + 1), max(3, min(params.n_blocks, by_drops)))
+
+
+def _edge_rows(n: int, n_blocks: int, per_edge: int) -> np.ndarray:
+    """First window of each block, and n: every block but the last is `per_edge` windows
+    longer, as its edge may drop that many, so that each keeps about as many as the others."""
+    kept = np.diff(np.round(np.linspace(0, n - (n_blocks - 1) * per_edge, n_blocks + 1)).astype(int))
+    sizes = kept + np.r_[np.full(n_blocks - 1, per_edge), 0]
+    return np.r_[0, np.cumsum(sizes)]
 
 
 def assign_splits(items: list[SplitInput], params: SplitParams) -> tuple[dict[str, list[str]], dict[str, Any]]:
