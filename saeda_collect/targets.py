@@ -1,7 +1,8 @@
 """What a TARGET names, decided in one place for every command that takes one.
 
 A session folder (it holds `zarr.json`), a pack (`*.zarr.zip`), a released version
-(`PATH@TAG`), or a dataset repository (a folder: main's head). Opening the thing is
+(`PATH@TAG`), or a dataset repository (a folder: main's head); a dataset or version
+may also live on S3 (`s3://BUCKET/PREFIX[@TAG]`, see dataset/storage.py). Opening the thing is
 each caller's business (a session, a dataset version, labels); naming it is here, so
 `label`, `review`, `dataset` and `train` read a TARGET alike.
 """
@@ -14,6 +15,7 @@ from pathlib import Path
 from saeda_collect.errors import SaedaError
 
 PACK_SUFFIX = ".zarr.zip"
+S3_SCHEME = "s3://"
 SESSION, DATASET, VERSION, PACK = "session folder", "dataset", "released version", "pack"
 
 
@@ -21,8 +23,13 @@ SESSION, DATASET, VERSION, PACK = "session folder", "dataset", "released version
 class Target:
     text: str  # as the user gave it
     kind: str  # SESSION, DATASET, VERSION or PACK
-    path: Path  # the folder or file (for VERSION: the dataset folder)
+    where: str  # the folder, file or s3:// prefix (for VERSION: the dataset's)
     version: str | None = None  # the tag of a VERSION
+
+    @property
+    def path(self) -> Path:
+        """The local folder or file (a session folder, a pack, a dataset on this machine)."""
+        return Path(self.where)
 
     @property
     def released(self) -> bool:
@@ -34,13 +41,16 @@ def resolve(text: str | Path, *, error: type[SaedaError] = SaedaError) -> Target
     """The Target `text` names; `error` (one line) where it names nothing."""
     text = str(text)
     path = Path(text)
+    if text.startswith(S3_SCHEME):  # checked when opened: a wrong bucket or prefix is the storage's to say
+        repo, at, tag = text.rpartition("@")
+        return Target(text, VERSION, repo, tag) if at and tag and "/" not in tag else Target(text, DATASET, text)
     if (path / "zarr.json").is_file():
-        return Target(text, SESSION, path)
+        return Target(text, SESSION, text)
     if text.endswith(PACK_SUFFIX):
-        return Target(text, PACK, path)
+        return Target(text, PACK, text)
     repo, at, tag = text.rpartition("@")
     if at and tag and "/" not in tag:
-        return Target(text, VERSION, Path(repo), tag)
+        return Target(text, VERSION, repo, tag)
     if path.is_dir():
-        return Target(text, DATASET, path)
-    raise error(f"{text}: no such session folder, dataset (PATH or PATH@VERSION) or pack (*{PACK_SUFFIX})")
+        return Target(text, DATASET, text)
+    raise error(f"{text}: no such session folder, dataset (PATH, PATH@VERSION or s3://BUCKET/PREFIX[@VERSION]) or pack (*{PACK_SUFFIX})")

@@ -30,12 +30,15 @@ def make_session(out: Path, label: str, seconds: float = 30.0, *, task: str = "f
     return writer.close()
 
 
-def build_dataset(root: Path, labels: list[str], seconds: float = 30.0, *, task: str = "floor", tag: str | None = "1.0.0") -> tuple[Path, list[Path]]:
-    """A dataset at root/ds holding one session per label (seeded frames), tagged `tag`."""
+def build_dataset(
+    root: Path, labels: list[str], seconds: float = 30.0, *, task: str = "floor", tag: str | None = "1.0.0", at: str | None = None
+) -> tuple[Path | str, list[Path]]:
+    """A dataset at `at` (default root/ds; `s3://...` too) holding one session per label
+    (seeded frames), tagged `tag`."""
     from saeda_collect.dataset import add_sessions, init_dataset, tag_version
 
     sessions = [make_session(root / "sessions", label, seconds, task=task, seed=i) for i, label in enumerate(labels)]
-    path = root / "ds"
+    path = at or root / "ds"
     init_dataset(path, task)
     add_sessions(path, sessions)
     if tag:

@@ -1,6 +1,8 @@
 """Many processes writing one dataset or one session folder at once: all succeed or fail cleanly, nothing is lost.
 
-Real concurrent `saeda` processes (one per writer), started together.
+Real concurrent `saeda` processes (one per writer), started together; datasets in a
+folder (writers take turns on a file lock) and on S3 (Icechunk's conditional commits:
+the loser of a race re-applies its change to the new head).
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ def run_all(commands: list[list[str]]) -> list[subprocess.CompletedProcess]:
     return out
 
 
-def test_eight_concurrent_adds_and_two_taggers_lose_nothing(tmp_path):
-    ds, _ = build_dataset(tmp_path, ["tiles"], 12.0, tag=None)
+def test_eight_concurrent_adds_and_two_taggers_lose_nothing(tmp_path, dataset_at):
+    ds, _ = build_dataset(tmp_path, ["tiles"], 12.0, tag=None, at=dataset_at("ds"))
     labels = ["wooden_floor", "thin_carpet", "thick_carpet", "leather", "wet_wooden_floor", "wet_tiles", "wet_leather", "tiles"]
     sessions = [make_session(tmp_path / "new", label, 12.0, seed=100 + i) for i, label in enumerate(labels[:WRITERS])]
     results = run_all([["dataset", "add", ds, s] for s in sessions])
@@ -41,6 +43,26 @@ def test_eight_concurrent_adds_and_two_taggers_lose_nothing(tmp_path):
     refused = next(r for r in taggers if r.returncode)
     assert "already exists" in refused.stderr and "Traceback" not in refused.stderr
     assert len(open_version(f"{ds}@1.0.0").sessions()) == WRITERS + 1
+
+
+def test_concurrent_label_sets_on_one_dataset_all_land_and_a_real_conflict_names_its_window(tmp_path, dataset_at):
+    ds, _ = build_dataset(tmp_path, ["tiles"], 40.0, tag=None, at=dataset_at("ds"))
+    sid = open_version(ds).sessions()[0]
+    disjoint = [["label", "set", ds, "--session", sid, "--window", w, "--label", "leather", "--annotator", f"a{w}"] for w in range(WRITERS)]
+    clash = [["label", "set", ds, "--session", sid, "--window", 10, "--label", label, "--annotator", label] for label in ("wet_tiles", "thin_carpet")]
+    results = run_all(disjoint + clash)
+    assert all(r.returncode == 0 for r in results[:WRITERS]), [r.stderr[-500:] for r in results[:WRITERS] if r.returncode]
+    state = open_version(ds).labels(sid)
+    assert {w: state.label(w) for w in range(WRITERS)} == {w: "leather" for w in range(WRITERS)}
+    codes = sorted(r.returncode for r in results[WRITERS:])
+    window_10 = [c for c in state.history if c.window == 10]
+    if codes == [0, 2]:  # they overlapped: the later one found the other's label and applied nothing
+        refused = next(r for r in results[WRITERS:] if r.returncode)
+        assert "window 10" in refused.stderr and "by another writer meanwhile" in refused.stderr and "Traceback" not in refused.stderr
+        assert len(window_10) == 1
+    else:  # one ran after the other had finished: both applied, in order
+        assert codes == [0, 0] and len(window_10) == 2
+    assert len(state.history) == WRITERS + len(window_10) and state.label(10) == window_10[-1].new
 
 
 def test_concurrent_label_sets_on_one_session_folder_all_land(tmp_path):

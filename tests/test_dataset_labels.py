@@ -1,4 +1,4 @@
-"""Labelling a dataset's main branch: one commit per call, history kept, released by a new tag."""
+"""Labelling a dataset's main branch: one commit per call, history kept, released by a new tag; in a folder and on S3."""
 
 import pytest
 from typer.testing import CliRunner
@@ -17,8 +17,8 @@ def _commits(path):
     return len(list(open_repository(path).ancestry(branch="main")))
 
 
-def test_label_changes_commit_once_and_release_as_new_version(tmp_path):
-    path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=30)
+def test_label_changes_commit_once_and_release_as_new_version(tmp_path, dataset_at):
+    path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=30, at=dataset_at("ds"))
     target = open_label_target(str(path))
     tiles = next(s for s in target.session_ids() if "tiles" in s)
     commits = _commits(path)
@@ -48,8 +48,8 @@ def test_label_changes_commit_once_and_release_as_new_version(tmp_path):
         open_label_target(f"{path}@1.0.0")
 
 
-def test_label_cli_on_dataset_then_tag(tmp_path):
-    path, _ = build_dataset(tmp_path, ["leather"], seconds=15)
+def test_label_cli_on_dataset_then_tag(tmp_path, dataset_at):
+    path, _ = build_dataset(tmp_path, ["leather"], seconds=15, at=dataset_at("ds"))
     sid = open_version(str(path)).sessions()[0]
     result = runner.invoke(app, ["label", "set", str(path), "--session", sid, "--window", "1", "--label", "wet_leather", "--annotator", "bob"])
     assert result.exit_code == 0, result.output
@@ -59,10 +59,10 @@ def test_label_cli_on_dataset_then_tag(tmp_path):
     assert open_version(f"{path}@1.0.0").labels(sid).label(1) == "leather"
 
 
-def test_label_show_reads_a_released_version_and_a_pack_but_set_refuses_them(tmp_path):
+def test_label_show_reads_a_released_version_and_a_pack_but_set_refuses_them(tmp_path, dataset_at):
     from dataset_helpers import build_dataset
 
-    ds, _ = build_dataset(tmp_path, ["tiles", "leather"], 20.0)
+    ds, _ = build_dataset(tmp_path, ["tiles", "leather"], 20.0, at=dataset_at("ds"))
     pack = tmp_path / "ds-1.0.0.zarr.zip"
     assert CliRunner().invoke(app, ["dataset", "pack", f"{ds}@1.0.0", "--out", str(pack)]).exit_code == 0
     head = CliRunner().invoke(app, ["label", "show", str(ds)])

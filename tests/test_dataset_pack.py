@@ -43,8 +43,8 @@ print(json.dumps({"version": root.attrs["release"]["version"], "sum": int(frames
 """
 
 
-def test_pack_reads_with_plain_zarr(tmp_path):
-    path, _ = build_dataset(tmp_path, ["tiles"], seconds=12)
+def test_pack_reads_with_plain_zarr(tmp_path, dataset_at):
+    path, _ = build_dataset(tmp_path, ["tiles"], seconds=12, at=dataset_at("ds"))
     out = tmp_path / "floor-1.0.0.zarr.zip"
     result = runner.invoke(app, ["dataset", "pack", f"{path}@1.0.0", "-o", str(out)])
     assert result.exit_code == 0, result.output
@@ -65,13 +65,14 @@ def test_pack_reads_with_plain_zarr(tmp_path):
     assert runner.invoke(app, ["dataset", "verify", str(out)]).exit_code == 2
 
 
-def test_hdf5_round_trip(tmp_path):
-    path, _ = build_dataset(tmp_path, ["tiles", "wet_tiles"], seconds=20)
+def test_hdf5_round_trip(tmp_path, dataset_at):
+    path, _ = build_dataset(tmp_path, ["tiles", "wet_tiles"], seconds=20, at=dataset_at("ds"))
     h5 = tmp_path / "floor.h5"
     assert runner.invoke(app, ["dataset", "export", f"{path}@1.0.0", "--format", "hdf5", "-o", str(h5)]).exit_code == 0
-    result = runner.invoke(app, ["dataset", "import", str(h5), str(tmp_path / "copy")])
+    copy = dataset_at("copy")
+    result = runner.invoke(app, ["dataset", "import", str(h5), copy])
     assert result.exit_code == 0, result.output
-    a, b = open_version(f"{path}@1.0.0"), open_version(f"{tmp_path / 'copy'}@1.0.0")
+    a, b = open_version(f"{path}@1.0.0"), open_version(f"{copy}@1.0.0")
     assert a.sessions() == b.sessions()
     assert a.window_table().equals(b.window_table())  # windows, labels, splits
     assert a.stats == b.stats
@@ -80,4 +81,4 @@ def test_hdf5_round_trip(tmp_path):
         for sensor in ("lidar", "radar"):
             np.testing.assert_array_equal(a.session(sid).frames(sensor)[:], b.session(sid).frames(sensor)[:])
             np.testing.assert_array_equal(a.session(sid).stamps_ns(sensor), b.session(sid).stamps_ns(sensor))
-    assert runner.invoke(app, ["dataset", "verify", f"{tmp_path / 'copy'}@1.0.0"]).exit_code == 0
+    assert runner.invoke(app, ["dataset", "verify", f"{copy}@1.0.0"]).exit_code == 0

@@ -1,4 +1,4 @@
-"""The reading API: window table, window frames (slices), sessions duck-typed like Session."""
+"""The reading API: window table, window frames (slices), sessions duck-typed like Session; in a folder and on S3."""
 
 import math
 
@@ -10,8 +10,8 @@ from saeda_collect.dataset import open_version
 from saeda_collect.session.reader import Session
 
 
-def test_window_table_frames_and_sessions(tmp_path):
-    path, sessions = build_dataset(tmp_path, ["tiles", "leather"], seconds=20)
+def test_window_table_frames_and_sessions(tmp_path, dataset_at):
+    path, sessions = build_dataset(tmp_path, ["tiles", "leather"], seconds=20, at=dataset_at("ds"))
     v = open_version(f"{path}@1.0.0")
     assert v.version == "1.0.0" and v.task.name == "floor" and set(v.stats) == {"lidar", "radar"}
     table = v.window_table()
@@ -42,11 +42,11 @@ def test_regression_targets(tmp_path):
     assert not any(math.isnan(t) for t in table.target)
 
 
-def test_the_frames_cache_gives_the_same_windows_keyed_by_the_versions_content(tmp_path, monkeypatch):
+def test_the_frames_cache_gives_the_same_windows_keyed_by_the_versions_content(tmp_path, monkeypatch, dataset_at):
     from saeda_collect.dataset import frames_cache, tag_version
     from saeda_collect.labels import LabelRequest, open_label_target, set_labels
 
-    path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=20)
+    path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=20, at=dataset_at("ds"))
     plain, cached = open_version(f"{path}@1.0.0"), open_version(f"{path}@1.0.0", frames_cache=tmp_path / "cache")
     for sid in plain.sessions():
         for w in range(5):
@@ -55,10 +55,10 @@ def test_the_frames_cache_gives_the_same_windows_keyed_by_the_versions_content(t
             assert all(not b[s].flags.writeable for s in b)  # views of the read-only map
     entries = sorted(p.relative_to(tmp_path / "cache") for p in (tmp_path / "cache").rglob("*.npy"))
     assert len(entries) == 4 and {e.parts[0] for e in entries} == {plain.snapshot_id} and not list((tmp_path / "cache").rglob("*.partial"))
-    monkeypatch.setattr(frames_cache, "batches", lambda *a: pytest.fail("decoded again"))
-    again = open_version(f"{path}@1.0.0", frames_cache=tmp_path / "cache")
-    assert np.array_equal(again.window_frames(plain.sessions()[0], 2)["lidar"], plain.window_frames(plain.sessions()[0], 2)["lidar"])
-    monkeypatch.undo()
+    with monkeypatch.context() as patched:
+        patched.setattr(frames_cache, "batches", lambda *a: pytest.fail("decoded again"))
+        again = open_version(f"{path}@1.0.0", frames_cache=tmp_path / "cache")
+        assert np.array_equal(again.window_frames(plain.sessions()[0], 2)["lidar"], plain.window_frames(plain.sessions()[0], 2)["lidar"])
     target = open_label_target(str(path))
     set_labels(target, [LabelRequest("leather", session_id=target.session_ids()[0], window=1)], "ana")
     tag_version(path, "1.1.0", "one label")

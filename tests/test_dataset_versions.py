@@ -1,4 +1,4 @@
-"""Datasets through the CLI: init, add (idempotent, task checked), tag (never rewritten), list, info."""
+"""Datasets through the CLI: init, add (idempotent, task checked), tag (never rewritten), list, info; in a folder and on S3."""
 
 import json
 
@@ -22,8 +22,8 @@ def _commits(path):
     return len(list(open_repository(path).ancestry(branch="main")))
 
 
-def test_init_add_tag_list_info(tmp_path):
-    ds = tmp_path / "ds"
+def test_init_add_tag_list_info(tmp_path, dataset_at):
+    ds = dataset_at("ds")
     a, b = (make_session(tmp_path / "s", label, 20, seed=i) for i, label in enumerate(["tiles", "leather"]))
     assert _run("dataset", "init", ds, "--task", "floor").exit_code == 0
     result = _run("dataset", "add", ds, a, b)
@@ -58,8 +58,8 @@ def test_init_add_tag_list_info(tmp_path):
     assert _run("dataset", "info", f"{ds}@9.9.9").exit_code == 2
 
 
-def test_provenance_and_newer_schema_refused(tmp_path):
-    ds = tmp_path / "ds"
+def test_provenance_and_newer_schema_refused(tmp_path, dataset_at):
+    ds = dataset_at("ds")
     s = make_session(tmp_path / "s", "tiles", 10)
     assert _run("dataset", "init", ds, "--task", "floor").exit_code == 0
     assert _run("dataset", "add", ds, s).exit_code == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import typer
@@ -10,6 +11,7 @@ from typer.core import TyperGroup
 from saeda_collect.errors import SaedaError
 
 EXIT_ERROR = 2
+storage_failed = False  # set once a command has failed on the dataset storage (see main.main)
 
 
 class SaedaGroup(TyperGroup):
@@ -26,6 +28,21 @@ class SaedaGroup(TyperGroup):
         except OSError as err:
             typer.echo(f"error: {os_error_text(err)}", err=True)
             raise typer.Exit(code=EXIT_ERROR) from None
+        except Exception as err:
+            if not _is_storage_error(err):
+                raise
+            from saeda_collect.dataset.storage import error_line
+
+            typer.echo(f"error: {error_line(err, 'dataset storage')}", err=True)
+            global storage_failed
+            storage_failed = True
+            raise typer.Exit(code=EXIT_ERROR) from None
+
+
+def _is_storage_error(err: Exception) -> bool:
+    """An Icechunk storage failure mid-command (S3 went away): imported only where a dataset was opened."""
+    icechunk = sys.modules.get("icechunk")
+    return icechunk is not None and isinstance(err, icechunk.IcechunkError)
 
 
 def os_error_text(err: OSError) -> str:

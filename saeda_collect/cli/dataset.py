@@ -1,6 +1,7 @@
 """`saeda dataset init|add|tag|list|info|diff|verify|pack|export|import`.
 
-TARGET is "PATH@VERSION" (a released tag), "PATH" (main's head) or a .zarr.zip pack.
+TARGET is "PATH@VERSION" (a released tag), "PATH" (main's head) or a .zarr.zip pack;
+a dataset PATH may be a folder or s3://BUCKET/PREFIX (AWS_* environment variables).
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from saeda_collect.errors import DatasetError
 from saeda_collect.tasks import label_text
 
 app = make_app("dataset commands: init, add, tag, list, info, diff, verify, pack, export, import")
-TARGET = typer.Argument(..., help="PATH@VERSION, PATH (main's head) or a .zarr.zip pack")
+TARGET = typer.Argument(..., help="PATH@VERSION, PATH (main's head) or a .zarr.zip pack; PATH: a folder or s3://BUCKET/PREFIX")
+DATASET = typer.Argument(..., help="dataset repository: a folder or s3://BUCKET/PREFIX")
 JSON = typer.Option(False, "--json", help="print JSON")
 
 
@@ -28,7 +30,7 @@ def _console() -> Console:
 
 @app.command("init")
 def init_cmd(
-    path: Path = typer.Argument(..., help="new dataset repository folder"),
+    path: str = typer.Argument(..., help="new dataset repository: a folder or s3://BUCKET/PREFIX"),
     task: str = typer.Option(..., "--task", help="floor, sandpaper or activity"),
     length: float = typer.Option(5.0, "--length", help="window length, seconds"),
     stride: float = typer.Option(3.0, "--stride", help="window stride, seconds"),
@@ -44,7 +46,7 @@ def init_cmd(
 
 
 @app.command("add")
-def add_cmd(path: Path = typer.Argument(..., help="dataset repository"), sessions: list[Path] = typer.Argument(..., help="session folders")) -> None:
+def add_cmd(path: str = DATASET, sessions: list[Path] = typer.Argument(..., help="session folders")) -> None:
     """Copy sessions in (one commit); a session already there is skipped."""
     from saeda_collect.dataset import add_sessions
     from saeda_collect.session.reader import Session
@@ -57,12 +59,12 @@ def add_cmd(path: Path = typer.Argument(..., help="dataset repository"), session
         typer.echo(f"added {sid}")
     for sid in report.skipped:
         typer.echo(f"skipped {sid} (already in the dataset, same content)")
-    _say_dropped(str(path))
+    _say_dropped(path)
 
 
 @app.command("tag")
 def tag_cmd(
-    path: Path = typer.Argument(..., help="dataset repository"),
+    path: str = DATASET,
     version: str = typer.Argument(..., help="new version, MAJOR.MINOR.PATCH"),
     message: str = typer.Option(..., "--message", "-m", help="what this version is"),
 ) -> None:
@@ -82,7 +84,7 @@ def _say_dropped(target: str) -> None:
 
 
 @app.command("list")
-def list_cmd(path: Path = typer.Argument(..., help="dataset repository"), as_json: bool = JSON) -> None:
+def list_cmd(path: str = DATASET, as_json: bool = JSON) -> None:
     """Released versions with their messages, dates and window counts."""
     from dataclasses import asdict
 
@@ -192,7 +194,7 @@ def export_cmd(
 
 @app.command("import")
 def import_cmd(source: Path = typer.Argument(..., help="HDF5 file written by `saeda dataset export`"),
-               path: Path = typer.Argument(..., help="new dataset repository folder")) -> None:
+               path: str = typer.Argument(..., help="new dataset repository: a folder or s3://BUCKET/PREFIX")) -> None:
     """Create a dataset from an HDF5 export (tagged with the version it came from)."""
     from saeda_collect.dataset.hdf5 import import_hdf5
 

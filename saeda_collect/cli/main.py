@@ -6,7 +6,10 @@ heavy imports (torch, rerun) happen inside the commands that need them.
 
 from __future__ import annotations
 
-from saeda_collect.cli import capture, dataset, demo, devices, label, label_here, model, review, session, windows
+import os
+import sys
+
+from saeda_collect.cli import capture, common, dataset, demo, devices, label, label_here, model, review, session, windows
 from saeda_collect.cli.common import make_app
 
 app = make_app("saeda: capture lidar + radar sessions, curate datasets, review in Rerun, train SAEDA.")
@@ -20,3 +23,17 @@ app.add_typer(dataset.app, name="dataset")
 review.register(app)
 model.register(app)
 demo.register(app)
+
+
+def main() -> None:
+    """The `saeda` console script."""
+    try:
+        app()
+    except SystemExit:
+        if common.storage_failed:
+            # Icechunk requests still in flight would panic (a Rust backtrace) once Python
+            # finalises: leave at once, the one-line error already said what failed.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(common.EXIT_ERROR)
+        raise

@@ -16,18 +16,19 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import icechunk
 import zarr
 
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.copy import copy_array
-from saeda_collect.dataset.repo import now_iso, read_attrs, write_attrs, writing
+from saeda_collect.dataset.repo import Draft, commit_change, new_fork, now_iso, open_root, read_attrs, write_attrs
 from saeda_collect.dataset.sessions import new_session_doc, read_session_doc, resplit, write_session_doc
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import load_session_labels
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import verify
-from saeda_collect.windows import WindowParams, compute_windows
+from saeda_collect.windows import Window, WindowParams, compute_windows
 
 ProgressFn = Callable[[str, int], None]  # (session id, frames copied since last call)
 
@@ -57,8 +58,11 @@ def _check(session: Session, task: str, doc: dict[str, Any]) -> bool:
     return False
 
 
-def _copy(session: Session, root: zarr.Group, progress: ProgressFn | None) -> dict[str, list[str]]:
-    group = root.create_group(layout.session_group(session.session_id))
+def _upload(path: str | Path, session: Session, progress: ProgressFn | None) -> tuple[icechunk.ForkSession, dict[str, list[str]]]:
+    """The session's arrays, written once into a fork of the dataset (outside the writers'
+    turn: uploads run at once); returns it and the arrays' chunk hashes."""
+    fork = new_fork(path)
+    group = zarr.open_group(fork.store, mode="r+").create_group(layout.session_group(session.session_id))
     hashes = {}
     for sensor in session.sensors:
         sub = group.create_group(sensor, attributes=dict(session.root[sensor].attrs))
@@ -69,7 +73,7 @@ def _copy(session: Session, root: zarr.Group, progress: ProgressFn | None) -> di
                 hashes[key] = copy_array(session.root[key], sub, name, on_rows)
             except (ValueError, RuntimeError) as err:  # a codec's failure: a checksum mismatch or a damaged block
                 raise DatasetError(f"{session.path}: {key} is damaged ({err}); nothing was added, see `saeda session verify {session.path}`") from None
-    return hashes
+    return fork, hashes
 
 
 def _labels(session: Session, params: WindowParams) -> dict[str, Any]:
@@ -96,31 +100,53 @@ def _entry(session: Session, content_hash: str, n_windows: int) -> dict[str, Any
     }
 
 
+@dataclass
+class _Upload:
+    """A new session, uploaded, with everything its entry needs except the dataset's head."""
+
+    session: Session
+    fork: icechunk.ForkSession
+    hashes: dict[str, list[str]]
+    windows: list[Window]
+    labels: dict[str, Any]
+
+
 def add_sessions(path: str | Path, session_paths: Sequence[str | Path], progress: ProgressFn | None = None) -> AddReport:
-    """Add sessions to main's head of the dataset at `path`, as ONE commit (or none if nothing is new)."""
-    report = AddReport()
+    """Add sessions to main's head of the dataset at `path`, as ONE commit (or none if nothing is new).
+
+    Each new session's arrays are uploaded once, then the commit is tried on the head
+    (and on another writer's newer head: `repo.commit_change`), checking each session again.
+    """
     sessions = [Session(p) for p in session_paths]
-    with writing(path, "add sessions " + ", ".join(s.session_id for s in sessions)) as root:
-        doc = read_attrs(root, str(path))
-        params = WindowParams.from_dict(doc["window_params"])
-        new: dict[str, Session] = {}
-        for session in sessions:
-            if session.session_id not in new and _check(session, doc["task"], doc):
-                new[session.session_id] = session
-            else:
-                report.skipped.append(session.session_id)
-        if not new:
-            return report
-        session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
-        for sid, session in new.items():
-            hashes = _copy(session, root, progress)
-            windows = compute_windows(session, params)
-            labels = _labels(session, params)
-            chash = integrity.content_hash(hashes)
-            session_docs[sid] = new_session_doc(session.attrs, chash, hashes, windows, labels)
-            write_session_doc(root, sid, session_docs[sid])
-            doc["sessions"][sid] = _entry(session, chash, len(windows))
-            report.added.append(sid)
-        resplit(root, doc, session_docs)
-        write_attrs(root, doc, str(path))
-    return report
+    doc = read_attrs(open_root(path), str(path))
+    params = WindowParams.from_dict(doc["window_params"])
+    unique = list({s.session_id: s for s in sessions}.values())
+    checked = [(s, compute_windows(s, params), _labels(s, params)) for s in unique if _check(s, doc["task"], doc)]
+    uploads = [_Upload(s, *_upload(path, s, progress), windows, labels) for s, windows, labels in checked]
+    added, _ = commit_change(path, "add sessions " + ", ".join(s.session_id for s in unique), lambda draft: _add(draft, uploads, str(path)))
+    ids = [s.session_id for s in sessions]
+    return AddReport(added, [sid for i, sid in enumerate(ids) if sid not in added or sid in ids[:i]])
+
+
+def _add(draft: Draft, uploads: list[_Upload], source: str) -> list[str]:
+    """One try: the uploads not in the head meanwhile become entries, and the splits are
+    redrawn; returns the ids added."""
+    added = []
+    doc = read_attrs(draft.root, source)
+    session_docs = {sid: read_session_doc(draft.root, sid) for sid in doc["sessions"]}
+    for up in uploads:
+        sid, chash = up.session.session_id, integrity.content_hash(up.hashes)
+        if sid in doc["sessions"]:  # another writer added it since we looked
+            if doc["sessions"][sid]["content_hash"] != chash:
+                raise DatasetError(f"{up.session.path}: a different session with id {sid} was added to the dataset meanwhile; it cannot be replaced")
+            continue
+        draft.include(up.fork)
+        session_docs[sid] = new_session_doc(up.session.attrs, chash, up.hashes, up.windows, up.labels)
+        write_session_doc(draft.root, sid, session_docs[sid])
+        doc["sessions"][sid] = _entry(up.session, chash, len(up.windows))
+        added.append(sid)
+    if added:
+        resplit(draft.root, doc, session_docs)
+        write_attrs(draft.root, doc, source)
+    return added
+

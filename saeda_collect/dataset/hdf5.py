@@ -18,6 +18,8 @@ so a refused file leaves nothing behind.
 
 from __future__ import annotations
 
+import contextlib
+
 import json
 from pathlib import Path
 from typing import Any
@@ -30,6 +32,7 @@ from rich.progress import Progress
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.dataset.repo import create_repository, read_attrs, write_attrs
+from saeda_collect.dataset.storage import location
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import check_free_space, written_whole
 from saeda_collect.session import layout as session_layout
@@ -179,16 +182,18 @@ def import_hdf5(source: str | Path, path: str | Path, *, show_progress: bool = F
     source = Path(source)
     if not source.is_file():
         raise DatasetError(f"{source}: no such HDF5 file")
-    path = Path(path)
-    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+    where = location(path)
+    if not where.is_s3 and where.path.exists() and (not where.path.is_dir() or any(where.path.iterdir())):
         raise DatasetError(f"{path}: already exists and is not empty; choose a new dataset path")
     try:
         f = h5py.File(source, "r")
     except OSError as err:
         raise DatasetError(f"{source}: not an HDF5 file ({str(err).splitlines()[0]})") from None
-    with f, written_whole(path) as tmp:  # built under a hidden name: a refused file leaves nothing
+    # A folder is built under a hidden name, so a refused file leaves nothing; on S3 nothing
+    # is visible before the one commit (a killed import leaves an empty repository, reused).
+    with f, (contextlib.nullcontext(where) if where.is_s3 else written_whole(where.path)) as target:
         doc = _json_attr(f, ROOT_ATTR, str(source))
-        repo = create_repository(tmp)
+        repo = create_repository(target)
         session = repo.writable_session(layout.BRANCH)
         root = zarr.open_group(session.store, mode="w")
         write_attrs(root, doc, str(source))

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from saeda_collect.dataset.repo import open_root, read_attrs, write_attrs, writing
+import zarr
+
+from saeda_collect.dataset.repo import commit_change, open_root, read_attrs, write_attrs
 from saeda_collect.dataset.sessions import read_session_doc, resplit, write_session_doc
 from saeda_collect.errors import LabelError
 from saeda_collect.labels import LabelChange, LabelState, apply_changes
@@ -49,22 +51,25 @@ class DatasetLabels(VersionLabels):
     """The labels of every session on main's head of the dataset at `path`."""
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        super().__init__(DatasetVersion(open_root(self.path), str(self.path)))
+        self.path = str(path)  # a folder or s3://BUCKET/PREFIX
+        super().__init__(DatasetVersion(open_root(self.path), self.path))
 
     def commit(self, changes: dict[str, list[LabelChange]], message: str) -> None:
         """Apply every change and commit once, rebased onto what others committed since it was
         read (a window another writer set to another label meanwhile is a LabelError)."""
         for session_id in changes:
             self._check(session_id)
-        with writing(self.path, message) as root:
-            doc = read_attrs(root, str(self.path))
-            session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
-            for sid, session_changes in changes.items():
-                stored = LabelState.from_dict(session_docs[sid]["labels"], f"{self.path} session {sid} labels")
-                mine = rebase_changes(stored, session_changes, str(self.path))  # onto what others committed meanwhile
-                session_docs[sid]["labels"] = apply_changes(stored, mine).to_dict()
-                write_session_doc(root, sid, session_docs[sid])
-            resplit(root, doc, session_docs)
-            write_attrs(root, doc, str(self.path))
-        self._head = DatasetVersion(open_root(self.path), str(self.path))
+        commit_change(self.path, message, lambda draft: self._apply(draft.root, changes))
+        self._head = DatasetVersion(open_root(self.path), self.path)
+
+    def _apply(self, root: zarr.Group, changes: dict[str, list[LabelChange]]) -> None:
+        """One try: the changes rebased onto the head (another writer's, after a lost race)."""
+        doc = read_attrs(root, self.path)
+        session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
+        for sid, session_changes in changes.items():
+            stored = LabelState.from_dict(session_docs[sid]["labels"], f"{self.path} session {sid} labels")
+            mine = rebase_changes(stored, session_changes, self.path)
+            session_docs[sid]["labels"] = apply_changes(stored, mine).to_dict()
+            write_session_doc(root, sid, session_docs[sid])
+        resplit(root, doc, session_docs)
+        write_attrs(root, doc, self.path)

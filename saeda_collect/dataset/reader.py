@@ -40,7 +40,7 @@ def open_root_of(target: str) -> tuple[zarr.Group, str | None]:
     named = _dataset_target(target)
     if named.kind == PACK:
         return open_pack(target)[0], None
-    return open_root(named.path, named.version), named.version
+    return open_root(named.where, named.version), named.version
 
 
 def open_version(target: str, *, frames_cache: str | Path | None = None) -> DatasetVersion:
@@ -51,7 +51,7 @@ def open_version(target: str, *, frames_cache: str | Path | None = None) -> Data
     if named.kind == PACK:
         root, sha256 = open_pack(target)
         return DatasetVersion(root, str(target), content_key=f"sha256-{sha256}", frames_cache=cache)
-    root, snapshot = open_snapshot(named.path, named.version)
+    root, snapshot = open_snapshot(named.where, named.version)
     return DatasetVersion(root, str(target), named.version, snapshot, frames_cache=cache)
 
 

@@ -1,35 +1,48 @@
 """Create and open dataset repositories; read and write their root attributes.
 
-A dataset is an Icechunk repository on the local disk. Every change is made in
-one writable Icechunk session and lands as ONE commit on `main`, so a process
-killed half-way leaves the previous commit as it was. A version is a tag.
+A dataset is an Icechunk repository in a local folder or under an S3 prefix
+(storage.py). Every change is made in one writable Icechunk session and lands as
+ONE commit on `main`, so a process killed half-way leaves the previous commit as
+it was. A version is a tag.
+
+Concurrent writers: a change is a function of main's head (`commit_change`). Where
+another writer committed first (S3: Icechunk's conditional commit fails), the
+change runs again on the new head, after a random backoff, so changes to
+different sessions or windows all land. Bulk data (a session's arrays) is written
+once, into a fork, and merged into each try (`new_fork`): only the small
+attributes are recomputed.
 """
 
 from __future__ import annotations
 
 import copy
+import random
 import re
-from collections.abc import Iterator
-from contextlib import contextmanager
+import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import icechunk
 import zarr
 
 from saeda_collect import __version__
 from saeda_collect.dataset import layout
+from saeda_collect.dataset.storage import Location, location, storage_errors
 from saeda_collect.errors import DatasetError
-from saeda_collect.locks import exclusive
 from saeda_collect.outputs import check_writable
 from saeda_collect.tasks import get_task
 from saeda_collect.validation import check_schema_version, schema_version, validate
 from saeda_collect.windows import WindowParams
 
-# Icechunk warns on every open that local storage is not for concurrent writers; we have one.
+# Icechunk warns on every open that local storage is not for concurrent writers: ours take turns.
 icechunk.set_logs_filter("error")
+COMMIT_TRIES = 50  # a writer that lost this many races in a row reports it instead of spinning
+_BACKOFF_S = (0.05, 2.0)  # first and longest pause between tries (random up to the doubling bound)
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -52,27 +65,36 @@ def now_iso() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
-def _storage(path: Path) -> icechunk.Storage:
-    return icechunk.local_filesystem_storage(str(path.resolve()))
+def open_repository(path: str | Path | Location) -> icechunk.Repository:
+    where = location(path)
+    if not where.holds_repository():
+        raise DatasetError(f"{where}: not a dataset repository; create one with `saeda dataset init {where} --task TASK`")
+    with storage_errors(str(where)):
+        return icechunk.Repository.open(where.storage(), config=where.config())
 
 
-def open_repository(path: str | Path) -> icechunk.Repository:
-    path = Path(path)
-    if not (path / "refs").is_dir():
-        raise DatasetError(f"{path}: not a dataset repository; create one with `saeda dataset init {path} --task TASK`")
-    try:
-        return icechunk.Repository.open(_storage(path))
-    except icechunk.IcechunkError as err:
-        raise DatasetError(f"{path}: cannot open the dataset repository: {str(err).splitlines()[0]}") from None
-
-
-def create_repository(path: str | Path) -> icechunk.Repository:
+def create_repository(path: str | Path | Location) -> icechunk.Repository:
     """A new, empty Icechunk repository at `path` (which must not exist or be empty)."""
-    path = Path(path)
-    if path.exists() and any(path.iterdir()):
-        raise DatasetError(f"{path}: already exists and is not empty; choose a new dataset path")
-    check_writable(path if path.exists() else path.parent)  # Icechunk panics (206 lines) on a read-only folder
-    return icechunk.Repository.create(_storage(path))
+    where = location(path)
+    if where.is_s3:
+        if where.holds_repository():
+            return _empty_repository(where)
+    else:
+        local = where.path
+        if local.exists() and any(local.iterdir()):
+            raise DatasetError(f"{local}: already exists and is not empty; choose a new dataset path")
+        check_writable(local if local.exists() else local.parent)  # Icechunk panics (206 lines) on a read-only folder
+    with storage_errors(str(where)):
+        return icechunk.Repository.create(where.storage(), config=where.config())
+
+
+def _empty_repository(where: Location) -> icechunk.Repository:
+    """The repository at `where` if a killed init or import left it empty (Icechunk's first
+    commit only), so that running it again completes; a dataset there is refused."""
+    repo = open_repository(where)
+    if len(list(repo.ancestry(branch=layout.BRANCH))) > 1:
+        raise DatasetError(f"{where}: already holds a dataset; choose a new prefix")
+    return repo
 
 
 def init_dataset(
@@ -100,27 +122,52 @@ def init_dataset(
     session.commit(f"init dataset for task {task}")
 
 
-@contextmanager
-def writing(path: str | Path, message: str) -> Iterator[zarr.Group]:
-    """Yield main's root group for writing; commit everything as ONE commit on a clean exit.
+@dataclass
+class Draft:
+    """One try at a change: main's head, writable."""
 
-    On an exception nothing is committed. A commit with no change is skipped. Writers
-    take turns (`locks.exclusive`): each one reads the head the previous one committed.
+    session: icechunk.Session
+    root: zarr.Group
+
+    def include(self, fork: icechunk.ForkSession) -> None:
+        """Add what was written into `fork` (new arrays) to this try."""
+        self.session.merge(fork)
+
+
+def new_fork(path: str | Path) -> icechunk.ForkSession:
+    """A session to write bulk data into once, outside the writers' turn; a Draft includes it.
+    Only new nodes may be written into it: merging it into a newer head overwrites theirs."""
+    return open_repository(path).writable_session(layout.BRANCH).fork()
+
+
+def commit_change(path: str | Path, message: str, change: Callable[[Draft], T]) -> tuple[T, str | None]:
+    """Apply `change` to main's head and commit it as ONE commit; returns its result and the
+    new snapshot id (None: the change changed nothing, so nothing was committed).
+
+    `change` re-reads what it depends on from the draft: where another writer committed
+    first it runs again on their head. An exception commits nothing.
     """
-    with exclusive(path):
-        repo = open_repository(path)
-        session = repo.writable_session(layout.BRANCH)
-        yield zarr.open_group(session.store, mode="r+")
-        if session.has_uncommitted_changes:
-            session.commit(message)
+    where = location(path)
+    with where.writers():
+        repo = open_repository(where)
+        for attempt in range(COMMIT_TRIES):
+            session = repo.writable_session(layout.BRANCH)
+            result = change(Draft(session, zarr.open_group(session.store, mode="r+")))
+            if not session.has_uncommitted_changes:
+                return result, None
+            try:
+                return result, session.commit(message)
+            except icechunk.ConflictError:
+                time.sleep(random.uniform(0, min(_BACKOFF_S[0] * 2**attempt, _BACKOFF_S[1])))
+    raise DatasetError(f"{where}: other writers committed first {COMMIT_TRIES} times in a row; nothing of this command was applied, run it again")
 
 
-def open_root(path: str | Path, version: str | None = None) -> zarr.Group:
+def open_root(path: str | Path | Location, version: str | None = None) -> zarr.Group:
     """The root group of `version` (a tag), or of main's head, read only."""
     return open_snapshot(path, version)[0]
 
 
-def open_snapshot(path: str | Path, version: str | None = None) -> tuple[zarr.Group, str]:
+def open_snapshot(path: str | Path | Location, version: str | None = None) -> tuple[zarr.Group, str]:
     """The root group of `version` (a tag) or of main's head, read only, and its snapshot id
     (what a cache of anything derived from it is keyed by)."""
     repo = open_repository(path)

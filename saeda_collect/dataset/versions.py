@@ -14,15 +14,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import icechunk
 import zarr
 from rich.progress import Progress
 
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.repo import check_version_name, now_iso, open_repository, read_attrs, write_attrs, writing
+from saeda_collect.dataset.repo import Draft, check_version_name, commit_change, now_iso, open_repository, read_attrs, write_attrs
+from saeda_collect.dataset.storage import location
 from saeda_collect.dataset.sessions import read_session_doc, windows_from_records
 from saeda_collect.dataset.stats import train_stats
 from saeda_collect.errors import DatasetError
-from saeda_collect.locks import exclusive
 from saeda_collect.validation import check_text
 
 MAX_TAG_CHARS = 128
@@ -64,20 +65,31 @@ def refresh_stats(root: zarr.Group, doc: dict[str, Any], *, show_progress: bool 
 def tag_version(path: str | Path, version: str, message: str, *, show_progress: bool = False) -> str:
     """Release main's head as `version`; returns the tagged snapshot id. An existing tag is refused."""
     _check_tag(path, version, message)
-    with exclusive(path):  # two taggers of one version: the second finds the tag and is refused
-        repo = open_repository(path)
-        if version in repo.list_tags():
-            raise DatasetError(f"{path}: version {version} already exists and a released version is never rewritten; tag a new version")
-        with writing(path, f"release {version}: {message}") as root:
-            doc = read_attrs(root, str(path))
-            if not doc["sessions"]:
-                raise DatasetError(f"{path}: the dataset has no sessions; add some with `saeda dataset add` before tagging")
-            refresh_stats(root, doc, show_progress=show_progress)
-            doc["release"] = {"version": version, "message": message, "at": now_iso()}
-            write_attrs(root, doc, str(path))
-        snapshot = repo.lookup_branch(layout.BRANCH)
-        repo.create_tag(version, snapshot)
+    where = location(path)
+    repo = open_repository(where)
+
+    def release(draft: Draft) -> None:
+        _check_new_tag(repo, path, version)  # again on every try: another tagger may have won meanwhile
+        doc = read_attrs(draft.root, str(path))
+        if not doc["sessions"]:
+            raise DatasetError(f"{path}: the dataset has no sessions; add some with `saeda dataset add` before tagging")
+        refresh_stats(draft.root, doc, show_progress=show_progress)
+        doc["release"] = {"version": version, "message": message, "at": now_iso()}
+        write_attrs(draft.root, doc, str(path))
+
+    with where.writers():  # on a folder, tagging is one turn; on S3, Icechunk refuses a second tag
+        _, snapshot = commit_change(where, f"release {version}: {message}", release)
+        try:
+            repo.create_tag(version, snapshot)
+        except icechunk.IcechunkError:
+            _check_new_tag(repo, path, version)  # lost the race to another tagger: say so
+            raise
     return snapshot
+
+
+def _check_new_tag(repo: icechunk.Repository, path: str | Path, version: str) -> None:
+    if version in repo.list_tags():
+        raise DatasetError(f"{path}: version {version} already exists and a released version is never rewritten; tag a new version")
 
 
 def _check_tag(path: str | Path, version: str, message: str) -> None:

@@ -21,7 +21,7 @@ def open_label_target(target: str, *, read_only: bool = False) -> LabelTarget:
     from saeda_collect.dataset.labels import DatasetLabels, VersionLabels
 
     if not named.released:
-        return DatasetLabels(named.path)
+        return DatasetLabels(named.where)
     if read_only:
         return VersionLabels(open_version(target))
-    raise LabelError(f"{target}: labels of a released version are never rewritten; label the branch ({named.path}), then tag a new version")
+    raise LabelError(f"{target}: labels of a released version are never rewritten; label the branch ({named.where}), then tag a new version")

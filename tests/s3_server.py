@@ -1,0 +1,75 @@
+"""A real S3 server on 127.0.0.1 for the tests (moto's), and datasets on it.
+
+The server speaks the S3 wire protocol (conditional writes included, which Icechunk's
+commits rely on); nothing reaches the network. It checks every request's signature
+against the IAM key it issued at start, so wrong credentials are refused as by AWS.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import socket
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import logging
+
+import boto3
+from moto import settings as moto_settings
+from moto.server import ThreadedMotoServer
+
+REGION = "us-east-1"
+_buckets = itertools.count()
+logging.getLogger("werkzeug").setLevel(logging.ERROR)  # one line per request otherwise
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class S3Server:
+    url: str
+    key_id: str
+    secret: str
+
+    def env(self) -> dict[str, str]:
+        """The AWS variables saeda reads, pointing at this server."""
+        return {"AWS_ACCESS_KEY_ID": self.key_id, "AWS_SECRET_ACCESS_KEY": self.secret, "AWS_REGION": REGION, "AWS_ENDPOINT_URL": self.url}
+
+    def client(self):
+        return boto3.client("s3", endpoint_url=self.url, region_name=REGION, aws_access_key_id=self.key_id, aws_secret_access_key=self.secret)
+
+    def new_bucket(self) -> str:
+        name = f"lab-{next(_buckets)}-{os.getpid()}"
+        self.client().create_bucket(Bucket=name)
+        return name
+
+
+@contextmanager
+def s3_server() -> Iterator[tuple[ThreadedMotoServer, S3Server]]:
+    """Start moto's server on a free port, issue an IAM key, and stop the server after.
+    (moto's request count is per process: one such server per test process.)"""
+    moto_settings.INITIAL_NO_AUTH_ACTION_COUNT = 3  # the three calls that make the IAM user
+    port = free_port()
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=port, verbose=False)
+    server.start()
+    try:
+        url = f"http://127.0.0.1:{port}"
+        yield server, S3Server(url, *_issue_keys(url))
+    finally:
+        server.stop()
+
+
+def _issue_keys(url: str) -> tuple[str, str]:
+    iam = boto3.client("iam", endpoint_url=url, region_name=REGION, aws_access_key_id="bootstrap", aws_secret_access_key="bootstrap")
+    iam.create_user(UserName="lab")
+    policy = {"Version": "2012-10-17", "Statement": [{"Effect": "Allow", "Action": "*", "Resource": "*"}]}
+    iam.put_user_policy(UserName="lab", PolicyName="all", PolicyDocument=json.dumps(policy))
+    key = iam.create_access_key(UserName="lab")["AccessKey"]
+    return key["AccessKeyId"], key["SecretAccessKey"]
