@@ -1,6 +1,6 @@
 """Benchmark datasets: build time, size, a label-only version, random window reads.
 
-    python tools/bench_dataset.py [--minutes 5] [--reads 500] [--keep DIR]
+    python tools/bench_dataset.py [--minutes 5] [--reads 500] [--keep DIR] [--s3]
 
 Writes 8 floor sessions of `--minutes` each (simulated frames: lidar (60, 160)
 uint16 @ 17 fps, radar (61, 96) uint8 @ 8 fps), then side by side on the same disk:
@@ -13,13 +13,20 @@ uint16 @ 17 fps, radar (61, 96) uint8 @ 8 fps), then side by side on the same di
    (`open_version(..., frames_cache=DIR)`, decoded once into memory maps), next to
    slicing the same frames from in-memory numpy arrays.
 
+With `--s3` the same dataset is also built on S3 (moto's server on 127.0.0.1, in this
+process: a stand-in for the protocol, not for AWS's latency or bandwidth) and a second
+table puts the S3 rows beside the folder's: build, size, reads/s and the S3 requests
+one window read costs.
+
 Nothing is asserted; it prints what it measured.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -124,6 +131,7 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=5.0, help="minutes per surface (8 surfaces)")
     parser.add_argument("--reads", type=int, default=500, help="random window reads")
     parser.add_argument("--keep", type=Path, default=None, help="work here and keep the files (default: a temp dir)")
+    parser.add_argument("--s3", action="store_true", help="also build and read it on S3 (moto's server on 127.0.0.1)")
     args = parser.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="saeda-bench-dataset-", dir=os.environ.get("TMPDIR")))
     work.mkdir(parents=True, exist_ok=True)
@@ -131,17 +139,69 @@ def main() -> None:
                 enumerate(track(FLOOR.labels, description="writing sessions"))]
     raw = du(work / "sessions")
     copy_s = plain_copy(sessions, work / "plain")
-    ds = work / "dataset"
+    ds = str(work / "dataset")
+    add_s, tag_s, size_1, size_2 = build(ds, sessions, lambda: du(Path(ds)))
+    rates = read_rates(f"{ds}@1.1.0", args.reads, seed=0, cache=work / "frames-cache")
+    report(args.minutes, raw, copy_s, add_s, tag_s, size_1, size_2, *rates)
+    if args.s3:
+        s3_rows(args, sessions, work, (add_s + tag_s, size_2, *rates))
+
+
+def build(ds: str, sessions: list[Path], size) -> tuple[float, float, int, int]:
+    """Seconds to init + add and to tag 1.0.0, and the size after 1.0.0 and after a
+    one-label 1.1.0."""
     add_s, _ = timed(lambda: (init_dataset(ds, "floor"), add_sessions(ds, sessions)))
     tag_s, _ = timed(tag_version, ds, "1.0.0", "bench")
-    size_1 = du(ds)
-    target = open_label_target(str(ds))
+    size_1 = size()
+    target = open_label_target(ds)
     sid = target.session_ids()[0]
     set_labels(target, [LabelRequest("wet_tiles" if "wet_tiles" not in sid else "tiles", session_id=sid, window=3)], "bench")
     tag_version(ds, "1.1.0", "one label changed")
-    size_2 = du(ds)
-    rates = read_rates(f"{ds}@1.1.0", args.reads, seed=0, cache=work / "frames-cache")
-    report(args.minutes, raw, copy_s, add_s, tag_s, size_1, size_2, *rates)
+    return add_s, tag_s, size_1, size()
+
+
+class RequestCount(logging.Handler):
+    """S3 GET requests served, counted from the test server's request log."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.gets = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.gets += "GET /" in record.getMessage()  # the server colours its lines: match inside
+
+
+def s3_rows(args, sessions: list[Path], work: Path, folder: tuple) -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from s3_server import s3_server  # moto, from the test extra
+
+    with s3_server() as (_, server):
+        os.environ.update(server.env())
+        bucket = server.new_bucket()
+        ds = f"s3://{bucket}/dataset"
+        objects = lambda: sum(o["Size"] for page in server.client().get_paginator("list_objects_v2").paginate(Bucket=bucket)
+                              for o in page.get("Contents", []))  # fmt: skip
+        add_s, tag_s, _, size_2 = build(ds, sessions, objects)
+        counter, log = RequestCount(), logging.getLogger("werkzeug")
+        log.handlers, log.propagate = [counter], False  # counted, not printed
+        log.setLevel(logging.INFO)
+        version = open_version(f"{ds}@1.1.0")
+        table = version.window_table()
+        picks = np.random.default_rng(1).integers(0, len(table), args.reads)
+        rows = [(table.session_id.iat[i], int(table.window.iat[i])) for i in picks]
+        counter.gets = 0
+        direct = reads_per_s(version, rows)
+        gets_per_read = counter.gets / len(rows)
+        log.setLevel(logging.ERROR)
+        _, cached, cache_s, _ = read_rates(f"{ds}@1.1.0", args.reads, seed=0, cache=work / "frames-cache-s3")
+    table = Table("figure", "S3 (moto, 127.0.0.1)", "folder", "ratio", title="the same dataset on S3 and in a folder")
+    f_build, f_size, f_direct, f_cached, f_cache_s, _ = folder
+    for name, a, b, fmt in [("build: init + add + tag (s)", add_s + tag_s, f_build, "{:.2f}"), ("size with 1.1.0 (MB)", size_2 / 1e6, f_size / 1e6, "{:.1f}"),
+                            ("random window reads/s", direct, f_direct, "{:.0f}"), ("random window reads/s, frames cache", cached, f_cached, "{:.0f}"),
+                            ("frames cache build (s)", cache_s, f_cache_s, "{:.2f}")]:  # fmt: skip
+        table.add_row(name, fmt.format(a), fmt.format(b), f"{a / b:.2f}x")
+    table.add_row("S3 GET requests per window read (first read of each array included)", f"{gets_per_read:.2f}", "-", "")
+    Console(width=160).print(table)
 
 
 def report(minutes, raw, copy_s, add_s, tag_s, size_1, size_2, dataset_rate, cached_rate, build_s, memory_rate) -> None:
