@@ -26,5 +26,10 @@ def test_demo_runs_the_whole_loop(tmp_path):
         metrics = json.loads((out / "runs" / method / "metrics.json").read_text())
         assert metrics["labels"] and 0.0 <= metrics["accuracy"] <= 1.0
         assert (out / "runs" / method / "model.pt").is_file()
+    lines = result.output.splitlines()  # not a terminal: paths and commands must still come whole, one per line
+    assert any(f"(rerun {out / 'review.rrd'})" in line for line in lines)
+    assert any(f"saeda predict {out / 'runs' / 'saeda'} --live --simulate" in line for line in lines)
+    again = runner.invoke(app, ["demo", "--out", str(out)])  # a second demo never mixes with (or deletes) the first
+    assert again.exit_code == 2 and "already holds files" in again.output
     text = " ".join(result.output.split())
     assert "simulated data" in text.lower() and "target-only" in text and str(out / "review.rrd") in text

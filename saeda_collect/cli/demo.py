@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
-from saeda_collect.errors import DeviceError
+from saeda_collect.errors import ConfigError, DeviceError
 
 DEMO_TASK, DEMO_SECONDS = "floor", 60.0  # 60 s per class: ~12 windows, 8 of them train
 DEMO_METHODS = "saeda,distill,target-only,source-only,coral,dann"  # VADA and APE: in `saeda sweep` (the slowest fits)
@@ -32,7 +31,7 @@ CAPTURE = "from saeda_collect.cli.main import app; app()"
 
 
 def demo(
-    out: Optional[Path] = typer.Option(None, "--out", help="folder for everything the demo writes (default: a new temporary folder)"),
+    out: Path = typer.Option(Path("saeda-demo"), "--out", help="new (or empty) folder for everything the demo writes"),
     seconds: float = typer.Option(DEMO_SECONDS, "--seconds", help="length of each simulated session (one per class)"),
     methods: str = typer.Option(DEMO_METHODS, "--methods", help="methods to compare, comma-separated"),
     labelled_per_class: int = typer.Option(5, "--labelled-per-class", help="labelled radar windows per class"),
@@ -43,9 +42,10 @@ def demo(
     """Capture, curate, review and train on the simulated rig: SAEDA lidar -> radar vs the baselines."""
     from rich.console import Console
 
-    out = out or Path(tempfile.mkdtemp(prefix="saeda-demo-"))
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):  # never mix two demos, never delete anything
+        raise ConfigError(f"--out {out}: already holds files (an earlier demo?); remove it or pick a new folder with --out")
     out.mkdir(parents=True, exist_ok=True)
-    console = Console()
+    console = Console(soft_wrap=True)  # paths and commands stay on one line, whatever the width
     began = time.perf_counter()
     console.print(f"[bold]saeda demo[/bold] in {out}: SIMULATED sensors and surfaces; no figure here is a real-world measurement")
     sessions = capture_all(console, out / "sessions", seconds)
