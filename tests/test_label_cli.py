@@ -143,3 +143,8 @@ def test_label_a_dataset_branch_by_session_id(app, tmp_path):
     labels = {s["session_id"]: [w["label"] for w in s["windows"]] for s in shown["sessions"]}
     assert labels[sid] == ["tiles", "wet_tiles", "tiles"] and set(labels[sessions[1].name]) == {"leather"}
 
+
+
+def test_label_import_help_lists_the_optional_columns(app):
+    result = _run(app, "label", "import", "--help")
+    assert result.exit_code == 0 and "session_id, note, annotator" in " ".join(result.output.split())

@@ -106,13 +106,16 @@ def test_repair_after_a_kill_between_resize_and_chunk_write(tmp_path):
     assert any("missing on disk" in p for p in verify(path))
 
     report = repair(path)
-    assert {(f.sensor, f.kept, f.trimmed) for f in report.sensors} == {("lidar", 51, 17), ("radar", 24, 0)}
+    # lidar: 136 frames claimed, 68 in frames only, 51 in all three; radar: 72 claimed, 24 everywhere
+    assert {(f.sensor, f.kept, f.trimmed, f.unwritten) for f in report.sensors} == {("lidar", 51, 17, 68), ("radar", 24, 0, 48)}
     assert verify(path) == []
     session = Session(path)
     assert [session.n_frames(s) for s in ("lidar", "radar")] == [51, 24]
     np.testing.assert_array_equal(session.counter("lidar"), np.arange(51))
     trimmed = {e["sensor"]: e["trimmed"] for e in session.events if e["kind"] == "repaired"}
     assert trimmed == {"lidar": 17, "radar": 0}
+    detail = next(e["detail"] for e in session.events if e["kind"] == "repaired" and e["sensor"] == "lidar")
+    assert "trimmed 17 whose chunks" in detail and "68 that the arrays' shape counted but no chunk held" in detail
     assert not list(path.rglob("*.partial"))
 
 

@@ -54,7 +54,7 @@ def set_command(
 
 @app.command("import")
 def import_command(
-    file: str = typer.Argument(..., help="CSV file: label, window or start_s+end_s, [session_id, note, annotator]"),
+    file: str = typer.Argument(..., help="CSV file: label, window or start_s+end_s, optional session_id, note, annotator"),
     target: str = typer.Option(..., "--target", help="session folder or dataset repository"),
     annotator: Optional[str] = ANNOTATOR,
 ) -> None:

@@ -78,5 +78,5 @@ def repair_cmd(path: Path = typer.Argument(..., help="session folder left in sta
         typer.echo(f"{path}: status is {report.status_before!r}; nothing to repair")
         return
     for fix in report.sensors:
-        typer.echo(f"{fix.sensor}: kept {fix.kept} frames, trimmed {fix.trimmed}")
+        typer.echo(f"{fix.sensor}: {fix.describe()}")
     typer.echo(f"repaired: {path}")

@@ -30,6 +30,12 @@ class SensorRepair:
     sensor: str
     kept: int  # frames kept
     trimmed: int  # frames on disk in some of frames/stamps/counter but not all
+    unwritten: int  # frames the arrays' shape claimed (grown ahead) that no chunk held
+
+
+    def describe(self) -> str:
+        return (f"kept {self.kept} frames, trimmed {self.trimmed} whose chunks were not in all three arrays "
+                f"and {self.unwritten} that the arrays' shape counted but no chunk held")
 
 
 @dataclass(frozen=True)
@@ -74,11 +80,11 @@ def _repair_sensor(root: zarr.Group, path: Path, sensor: str) -> SensorRepair:
     # Frames each array holds on disk; a last chunk shorter than chunk_len (written
     # by close()) counts up to the array's shape, which close() set exactly.
     present = [min(chunks_on_disk(a, path / sensor / name) * chunk_len, a.shape[0]) for name, a in arrays.items()]
-    kept = min(present)
+    kept, claimed = min(present), max(a.shape[0] for a in arrays.values())
     for array in arrays.values():
         if array.shape[0] != kept:
             array.resize((kept, *array.shape[1:]))  # also drops chunks beyond `kept`
-    return SensorRepair(sensor, kept, max(present) - kept)
+    return SensorRepair(sensor, kept, max(present) - kept, claimed - max(present))
 
 
 def _last_stamp(root: zarr.Group, sensors: list[str]) -> int | None:
@@ -110,8 +116,7 @@ def repair(path: str | Path) -> RepairReport:
         attrs["stats"][fix.sensor]["frames"] = fix.kept
         attrs["events"].append({
             "sensor": fix.sensor, "kind": "repaired", "t_s": end_s or 0.0, "trimmed": fix.trimmed, "kept": fix.kept,
-            "detail": f"kept {fix.kept} frames, trimmed {fix.trimmed} whose chunks were not in all three arrays; "
-                      "frames buffered in memory at the kill (at most 1 s) are lost",
+            "detail": f"{fix.describe()}; frames buffered in memory at the kill (at most 1 s) are lost",
         })
     attrs["status"] = layout.STATUS_REPAIRED
     validate(attrs, "session", str(path))
