@@ -38,10 +38,13 @@ def test_verify_reports_flipped_byte_with_array_and_chunk(tmp_path):
 KILLED_ADD = """
 import sys, time
 from saeda_collect.dataset import add_sessions
-def stall(session_id, n):
-    open(sys.argv[3], "w").write(session_id)  # tell the parent we are half-way, then wait to be killed
+def stall(n):
+    open(sys.argv[3], "w").write(str(n))  # tell the parent we are half-way, then wait to be killed
     time.sleep(60)
-add_sessions(sys.argv[1], [sys.argv[2]], progress=stall)
+class Stall:
+    def task(self, description, total):
+        return stall
+add_sessions(sys.argv[1], [sys.argv[2]], progress=Stall())
 """
 
 

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
+from collections.abc import Iterator
 from typing import Any
 
 import typer
 from typer.core import TyperGroup
 
 from saeda_collect.errors import SaedaError
+from saeda_collect.progress import Advance, Progress
 
 EXIT_ERROR = 2
 storage_failed = False  # set once a command has failed on the dataset storage (see main.main)
@@ -49,6 +52,27 @@ def os_error_text(err: OSError) -> str:
     """'FILE: reason' from an OSError (the reason alone where it names no file)."""
     reason = err.strerror or str(err)
     return f"{err.filename}: {reason}" if err.filename else reason
+
+
+@contextlib.contextmanager
+def progress_bars(enabled: bool = True) -> Iterator[Progress]:
+    """Rich progress bars for a library call's tasks (saeda_collect.progress), gone when done;
+    on stderr and only where it is a terminal, so output piped or captured stays clean."""
+    from rich.console import Console
+    from rich.progress import Progress as Bars
+
+    console = Console(stderr=True)
+    with Bars(console=console, disable=not (enabled and console.is_terminal), transient=True) as bars:
+        yield _Bars(bars)
+
+
+class _Bars:
+    def __init__(self, bars: Any) -> None:
+        self._bars = bars
+
+    def task(self, description: str, total: float) -> Advance:
+        task_id = self._bars.add_task(description, total=total)
+        return lambda done: self._bars.advance(task_id, done)
 
 
 def make_app(help_text: str) -> typer.Typer:

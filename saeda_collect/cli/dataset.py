@@ -11,10 +11,9 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import Progress
 from rich.table import Table
 
-from saeda_collect.cli.common import make_app
+from saeda_collect.cli.common import make_app, progress_bars
 from saeda_collect.errors import DatasetError
 from saeda_collect.tasks import label_text
 
@@ -49,12 +48,9 @@ def init_cmd(
 def add_cmd(path: str = DATASET, sessions: list[Path] = typer.Argument(..., help="session folders")) -> None:
     """Copy sessions in (one commit); a session already there is skipped."""
     from saeda_collect.dataset import add_sessions
-    from saeda_collect.session.reader import Session
 
-    total = sum(Session(p).n_frames(s) for p in sessions for s in Session(p).sensors)
-    with Progress(transient=True) as progress:
-        bar = progress.add_task("adding sessions", total=total)
-        report = add_sessions(path, sessions, progress=lambda _sid, n: progress.advance(bar, n))
+    with progress_bars() as progress:
+        report = add_sessions(path, sessions, progress=progress)
     for sid in report.added:
         typer.echo(f"added {sid}")
     for sid in report.skipped:
@@ -71,7 +67,8 @@ def tag_cmd(
     """Release main's head as VERSION (with splits and train statistics); a tag is never rewritten."""
     from saeda_collect.dataset import tag_version
 
-    snapshot = tag_version(path, version, message, show_progress=True)
+    with progress_bars() as progress:
+        snapshot = tag_version(path, version, message, progress=progress)
     typer.echo(f"tagged {path}@{version} (snapshot {snapshot})")
     _say_dropped(f"{path}@{version}")
 
@@ -173,7 +170,8 @@ def pack_cmd(target: str = TARGET, out: Path = typer.Option(..., "--out", "-o", 
     """Write a plain Zarr v3 zip of one version plus its .sha256."""
     from saeda_collect.dataset.pack import pack_version
 
-    sha = pack_version(target, out, show_progress=True)
+    with progress_bars() as progress:
+        sha = pack_version(target, out, progress=progress)
     typer.echo(f"wrote {out} and {sha}")
 
 
@@ -188,7 +186,8 @@ def export_cmd(
 
     if fmt != "hdf5":
         raise DatasetError(f"--format {fmt!r}: only hdf5 is supported")
-    export_hdf5(target, out, show_progress=True)
+    with progress_bars() as progress:
+        export_hdf5(target, out, progress=progress)
     typer.echo(f"wrote {out}")
 
 
@@ -198,5 +197,6 @@ def import_cmd(source: Path = typer.Argument(..., help="HDF5 file written by `sa
     """Create a dataset from an HDF5 export (tagged with the version it came from)."""
     from saeda_collect.dataset.hdf5 import import_hdf5
 
-    version = import_hdf5(source, path, show_progress=True)
+    with progress_bars() as progress:
+        version = import_hdf5(source, path, progress=progress)
     typer.echo(f"imported {source} into {path}" + (f"@{version}" if version else ""))

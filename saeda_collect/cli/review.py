@@ -14,6 +14,7 @@ from typing import Optional
 
 import typer
 
+from saeda_collect.cli.common import progress_bars
 from saeda_collect.errors import ConfigError
 from saeda_collect.outputs import refuse_existing
 
@@ -52,11 +53,13 @@ def review_command(
     slop_s = None if slop_ms is None else slop_ms / 1e3
     _print_listing(item.session.session_id, item.others)
     if spawn:
-        spawn_review(item, window=window, slop_s=slop_s, port=port)
+        with progress_bars() as progress:
+            spawn_review(item, window=window, slop_s=slop_s, port=port, progress=progress)
         typer.echo(f"streamed {item.session.session_id} into the Rerun viewer")
         return
     began = time.perf_counter()
-    path = write_review(item, out, window=window, slop_s=slop_s, progress=sys.stdout.isatty())
+    with progress_bars(enabled=sys.stdout.isatty()) as progress:
+        path = write_review(item, out, window=window, slop_s=slop_s, progress=progress)
     counts = ", ".join(f"{item.session.n_frames(s)} {s}" for s in item.session.sensors)
     typer.echo(f"wrote {path} ({counts} frames, {len(item.windows)} windows) in {time.perf_counter() - began:.1f} s; open it with: rerun {path}")
 

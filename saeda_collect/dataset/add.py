@@ -11,7 +11,7 @@ aborts the commit, naming the session and array.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -25,12 +25,12 @@ from saeda_collect.dataset.repo import Draft, commit_change, new_fork, now_iso, 
 from saeda_collect.dataset.sessions import new_session_doc, read_session_doc, resplit, write_session_doc
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import load_session_labels
+from saeda_collect.progress import SILENT, Advance, Progress
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import verify
 from saeda_collect.windows import Window, WindowParams, compute_windows
 
-ProgressFn = Callable[[str, int], None]  # (session id, frames copied since last call)
 
 
 @dataclass
@@ -58,7 +58,7 @@ def _check(session: Session, task: str, doc: dict[str, Any]) -> bool:
     return False
 
 
-def _upload(path: str | Path, session: Session, progress: ProgressFn | None) -> tuple[icechunk.ForkSession, dict[str, list[str]]]:
+def _upload(path: str | Path, session: Session, advance: Advance) -> tuple[icechunk.ForkSession, dict[str, list[str]]]:
     """The session's arrays, written once into a fork of the dataset (outside the writers'
     turn: uploads run at once); returns it and the arrays' chunk hashes."""
     fork = new_fork(path)
@@ -67,7 +67,7 @@ def _upload(path: str | Path, session: Session, progress: ProgressFn | None) -> 
     for sensor in session.sensors:
         sub = group.create_group(sensor, attributes=dict(session.root[sensor].attrs))
         for name in session_layout.ARRAYS:
-            on_rows = (lambda n: progress(session.session_id, n)) if progress and name == session_layout.FRAMES else None
+            on_rows = advance if name == session_layout.FRAMES else None
             key = layout.array_key(sensor, name)
             try:
                 hashes[key] = copy_array(session.root[key], sub, name, on_rows)
@@ -111,7 +111,7 @@ class _Upload:
     labels: dict[str, Any]
 
 
-def add_sessions(path: str | Path, session_paths: Sequence[str | Path], progress: ProgressFn | None = None) -> AddReport:
+def add_sessions(path: str | Path, session_paths: Sequence[str | Path], progress: Progress = SILENT) -> AddReport:
     """Add sessions to main's head of the dataset at `path`, as ONE commit (or none if nothing is new).
 
     Each new session's arrays are uploaded once, then the commit is tried on the head
@@ -122,7 +122,8 @@ def add_sessions(path: str | Path, session_paths: Sequence[str | Path], progress
     params = WindowParams.from_dict(doc["window_params"])
     unique = list({s.session_id: s for s in sessions}.values())
     checked = [(s, compute_windows(s, params), _labels(s, params)) for s in unique if _check(s, doc["task"], doc)]
-    uploads = [_Upload(s, *_upload(path, s, progress), windows, labels) for s, windows, labels in checked]
+    advance = progress.task("adding sessions (frames)", sum(s.n_frames(sensor) for s, _, _ in checked for sensor in s.sensors))
+    uploads = [_Upload(s, *_upload(path, s, advance), windows, labels) for s, windows, labels in checked]
     added, _ = commit_change(path, "add sessions " + ", ".join(s.session_id for s in unique), lambda draft: _add(draft, uploads, str(path)))
     ids = [s.session_id for s in sessions]
     return AddReport(added, [sid for i, sid in enumerate(ids) if sid not in added or sid in ids[:i]])

@@ -27,7 +27,6 @@ from typing import Any
 import h5py
 import numpy as np
 import zarr
-from rich.progress import Progress
 
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.reader import DatasetVersion, open_version
@@ -35,6 +34,7 @@ from saeda_collect.dataset.repo import create_repository, read_attrs, write_attr
 from saeda_collect.dataset.storage import location
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import check_free_space, written_whole
+from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session import layout as session_layout
 from saeda_collect.validation import validate
 
@@ -58,16 +58,16 @@ def _write_windows(group: h5py.Group, version: DatasetVersion, session_id: str) 
         windows[f"{sensor}_stop"] = np.array([r["spans"][sensor]["stop"] for r in records], dtype=np.int64)
 
 
-def export_hdf5(target: str, out: str | Path, *, show_progress: bool = False) -> Path:
+def export_hdf5(target: str, out: str | Path, *, progress: Progress = SILENT) -> Path:
     """Write the version `target` to the HDF5 file `out` (which must not exist)."""
     out = Path(out)
     if out.exists():
         raise DatasetError(f"{out}: already exists; remove it or choose another name")
     version = open_version(target)
     check_free_space(out, "the export", _array_bytes(version), "the arrays uncompressed")
-    with written_whole(out) as tmp, h5py.File(tmp, "w") as f, Progress(disable=not show_progress, transient=True) as progress:
+    with written_whole(out) as tmp, h5py.File(tmp, "w") as f:
         f.attrs[ROOT_ATTR] = json.dumps(version.attrs)
-        bar = progress.add_task("exporting", total=len(version.sessions()))
+        advance = progress.task("exporting", len(version.sessions()))
         for sid in version.sessions():
             doc = version.session_doc(sid)
             group = f.create_group(layout.session_group(sid))
@@ -80,7 +80,7 @@ def export_hdf5(target: str, out: str | Path, *, show_progress: bool = False) ->
                     for start, rows in integrity.batches(array):
                         data[start : start + len(rows)] = rows
             _write_windows(group, version, sid)
-            progress.advance(bar)
+            advance(1)
     return out
 
 
@@ -177,7 +177,7 @@ def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
 
 
 
-def import_hdf5(source: str | Path, path: str | Path, *, show_progress: bool = False) -> str | None:
+def import_hdf5(source: str | Path, path: str | Path, *, progress: Progress = SILENT) -> str | None:
     """Create the dataset `path` from an exported HDF5 file; returns the version tagged (if any)."""
     source = Path(source)
     if not source.is_file():
@@ -199,11 +199,10 @@ def import_hdf5(source: str | Path, path: str | Path, *, show_progress: bool = F
         write_attrs(root, doc, str(source))
         read_attrs(root, str(source))  # refuses a newer major schema version
         root.create_group(layout.SESSIONS)
-        with Progress(disable=not show_progress, transient=True) as progress:
-            bar = progress.add_task("importing", total=len(doc["sessions"]))
-            for sid in sorted(doc["sessions"]):
-                _import_session(f, root, sid)
-                progress.advance(bar)
+        advance = progress.task("importing", len(doc["sessions"]))
+        for sid in sorted(doc["sessions"]):
+            _import_session(f, root, sid)
+            advance(1)
         release = doc["release"]
         snapshot = session.commit(f"import {source.name}")
         if release:

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import NamedTuple
 
 import zarr
-from rich.progress import Progress
 from zarr.core.buffer import default_buffer_prototype
 
 from saeda_collect.dataset import layout
@@ -32,6 +31,7 @@ from saeda_collect.dataset.integrity import MAX_METADATA_BYTES, check_array_layo
 from saeda_collect.dataset.repo import read_attrs
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import written_whole
+from saeda_collect.progress import SILENT, Progress
 from saeda_collect.targets import PACK_SUFFIX
 
 METADATA = "zarr.json"
@@ -44,16 +44,16 @@ CODEC_SLACK = 4096
 
 async def _copy_keys(source: zarr.abc.store.Store, target: zarr.abc.store.Store, progress: Progress) -> int:
     keys = [k async for k in source.list()]
-    bar = progress.add_task("packing", total=len(keys))
+    advance = progress.task("packing", len(keys))
     prototype = default_buffer_prototype()
     for key in keys:
         value = await source.get(key, prototype)
         await target.set(key, value)
-        progress.advance(bar)
+        advance(1)
     return len(keys)
 
 
-def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -> Path:
+def pack_version(target: str, out: str | Path, *, progress: Progress = SILENT) -> Path:
     """Write `target` (PATH@VERSION) to `out` (*.zarr.zip) and `out`.sha256; returns the sha256 path."""
     from saeda_collect.dataset.reader import open_root_of  # reader sits above this module: it opens packs with open_pack
 
@@ -67,8 +67,7 @@ def pack_version(target: str, out: str | Path, *, show_progress: bool = False) -
     with written_whole(out) as tmp:
         store = zarr.storage.ZipStore(tmp, mode="w")
         try:
-            with Progress(disable=not show_progress, transient=True) as progress:
-                asyncio.run(_copy_keys(root.store, store, progress))
+            asyncio.run(_copy_keys(root.store, store, progress))
         except BaseException:
             with contextlib.suppress(Exception):  # closing a half-written zip can fail too (a full disk); the temporary file goes anyway
                 store.close()

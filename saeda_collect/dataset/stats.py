@@ -9,13 +9,13 @@ labelled or not: the statistics describe the frames a model is trained on.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import zarr
 
 from saeda_collect.dataset import layout
+from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.windows import Window
@@ -74,21 +74,26 @@ class _Histogram:
 
 def train_stats(
     sessions: dict[str, tuple[zarr.Group, dict[str, Any], list[Window], list[str]]],
-    on_frames: Callable[[int], None] | None = None,
+    progress: Progress = SILENT,
 ) -> dict[str, dict[str, Any]]:
-    """Statistics per modality over the train windows of every session.
+    """Statistics per modality over the train windows of every session (each frame once,
+    though windows overlap).
 
     `sessions` maps id -> (session group, its original attributes, windows, split per window).
     """
+    work = [
+        (group, attrs, sensor, frame_ranges(windows, splits, sensor))
+        for _, (group, attrs, windows, splits) in sorted(sessions.items())
+        for sensor in sorted(attrs["sensors"])
+    ]
+    advance = progress.task("statistics of the train split", sum(hi - lo for *_, ranges in work for lo, hi in ranges))
     hists: dict[str, _Histogram] = {}
-    for _, (group, attrs, windows, splits) in sorted(sessions.items()):
-        for sensor in sorted(attrs["sensors"]):
-            semantics = sensor_semantics(attrs, sensor)
-            frames = group[layout.array_key(sensor, session_layout.FRAMES)]
-            for lo, hi in frame_ranges(windows, splits, sensor):
-                for start in range(lo, hi, 512):
-                    block = frames[start : min(start + 512, hi)]
-                    hists.setdefault(semantics.modality, _Histogram()).add(block, semantics.invalid_min)
-                    if on_frames is not None:
-                        on_frames(len(block))
+    for group, attrs, sensor, ranges in work:
+        semantics = sensor_semantics(attrs, sensor)
+        frames = group[layout.array_key(sensor, session_layout.FRAMES)]
+        for lo, hi in ranges:
+            for start in range(lo, hi, 512):
+                block = frames[start : min(start + 512, hi)]
+                hists.setdefault(semantics.modality, _Histogram()).add(block, semantics.invalid_min)
+                advance(len(block))
     return {kind: h.summary() for kind, h in sorted(hists.items())}

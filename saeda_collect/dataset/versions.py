@@ -16,7 +16,6 @@ from typing import Any
 
 import icechunk
 import zarr
-from rich.progress import Progress
 
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.repo import Draft, check_version_name, commit_change, now_iso, open_repository, read_attrs, write_attrs
@@ -24,6 +23,7 @@ from saeda_collect.dataset.storage import location
 from saeda_collect.dataset.sessions import read_session_doc, windows_from_records
 from saeda_collect.dataset.stats import train_stats
 from saeda_collect.errors import DatasetError
+from saeda_collect.progress import SILENT, Progress
 from saeda_collect.validation import check_text
 
 MAX_TAG_CHARS = 128
@@ -45,7 +45,7 @@ def _stats_key(session_docs: dict[str, dict[str, Any]]) -> str:
     return hashlib.sha256(json.dumps(key).encode()).hexdigest()
 
 
-def refresh_stats(root: zarr.Group, doc: dict[str, Any], *, show_progress: bool = False) -> None:
+def refresh_stats(root: zarr.Group, doc: dict[str, Any], *, progress: Progress = SILENT) -> None:
     """Recompute `doc["stats"]` over the train split where sessions or splits changed."""
     session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
     key = _stats_key(session_docs)
@@ -55,14 +55,11 @@ def refresh_stats(root: zarr.Group, doc: dict[str, Any], *, show_progress: bool 
         sid: (root[layout.session_group(sid)], d["session"], windows_from_records(d["windows"]), d["splits"])
         for sid, d in session_docs.items()
     }
-    total = sum(sum(w.spans[s].stop - w.spans[s].start for w in inputs[sid][2] for s in w.spans) for sid in inputs)
-    with Progress(disable=not show_progress, transient=True) as progress:
-        bar = progress.add_task("statistics of the train split", total=total)
-        doc["stats"] = train_stats(inputs, on_frames=lambda n: progress.advance(bar, n))
+    doc["stats"] = train_stats(inputs, progress)
     doc["stats_key"] = key
 
 
-def tag_version(path: str | Path, version: str, message: str, *, show_progress: bool = False) -> str:
+def tag_version(path: str | Path, version: str, message: str, *, progress: Progress = SILENT) -> str:
     """Release main's head as `version`; returns the tagged snapshot id. An existing tag is refused."""
     _check_tag(path, version, message)
     where = location(path)
@@ -73,7 +70,7 @@ def tag_version(path: str | Path, version: str, message: str, *, show_progress: 
         doc = read_attrs(draft.root, str(path))
         if not doc["sessions"]:
             raise DatasetError(f"{path}: the dataset has no sessions; add some with `saeda dataset add` before tagging")
-        refresh_stats(draft.root, doc, show_progress=show_progress)
+        refresh_stats(draft.root, doc, progress=progress)
         doc["release"] = {"version": version, "message": message, "at": now_iso()}
         write_attrs(draft.root, doc, str(path))
 

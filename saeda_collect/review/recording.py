@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
-from rich.progress import Progress
 
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.review import paths
@@ -25,13 +24,14 @@ from saeda_collect.review.segments import log_windows
 from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
 from saeda_collect.errors import DiskError
 from saeda_collect.outputs import check_free_space, written_whole
+from saeda_collect.progress import SILENT, Progress
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
 RADAR_COLORMAP = "inferno"
 
 
 def write_review(
-    item: ReviewItem, out: str | Path, *, window: int | None = None, slop_s: float | None = None, progress: bool = False
+    item: ReviewItem, out: str | Path, *, window: int | None = None, slop_s: float | None = None, progress: Progress = SILENT
 ) -> Path:
     """Write `item` as an .rrd file at `out` (with its default blueprint); returns the path."""
     out = Path(out)
@@ -64,12 +64,11 @@ def _stream(item: ReviewItem) -> Iterator[rr.RecordingStream]:
         rec.disconnect()
 
 
-def log_review(rec: rr.RecordingStream, item: ReviewItem, *, slop_s: float | None = None, progress: bool = False) -> None:
+def log_review(rec: rr.RecordingStream, item: ReviewItem, *, slop_s: float | None = None, progress: Progress = SILENT) -> None:
     """Log everything a review shows into `rec` (any sink: file, memory, viewer)."""
     session = item.session
-    with Progress(disable=not progress, transient=True) as bar:
-        for sensor in session.sensors:
-            log_frames(rec, session, sensor, bar)
+    for sensor in session.sensors:
+        log_frames(rec, session, sensor, progress)
     pairing = pair_sensors(session, slop_s)
     if pairing is not None:
         log_pairing(rec, session, *pairing)
@@ -78,7 +77,7 @@ def log_review(rec: rr.RecordingStream, item: ReviewItem, *, slop_s: float | Non
     log_summary(rec, item, None if pairing is None else pairing[2])
 
 
-def log_frames(rec: rr.RecordingStream, session: SessionLike, sensor: str, bar: Progress) -> None:
+def log_frames(rec: rr.RecordingStream, session: SessionLike, sensor: str, progress: Progress = SILENT) -> None:
     """Every frame of `sensor`, in batches; uint16 frames are depth (mm), others power."""
     frames = session.frames(sensor)
     times = frame_times(session, sensor)
@@ -88,7 +87,7 @@ def log_frames(rec: rr.RecordingStream, session: SessionLike, sensor: str, bar: 
     height, width = frames.shape[1:3]
     depth = np.dtype(frames.dtype) == np.uint16
     rec.log(paths.image(sensor), _static_image(width, height, depth), static=True)
-    task = bar.add_task(f"{sensor} frames", total=n)
+    advance = progress.task(f"{sensor} frames", n)
     for start in range(0, n, BATCH_FRAMES):
         stop = min(n, start + BATCH_FRAMES)
         batch = np.asarray(frames[start:stop])
@@ -99,7 +98,7 @@ def log_frames(rec: rr.RecordingStream, session: SessionLike, sensor: str, bar: 
         ]
         archetype = rr.DepthImage if depth else rr.Image
         rec.send_columns(paths.image(sensor), indexes=indexes, columns=archetype.columns(buffer=buffer.reshape(stop - start, -1).view(np.uint8)))
-        bar.advance(task, stop - start)
+        advance(stop - start)
 
 
 def _static_image(width: int, height: int, depth: bool) -> rr.DepthImage | rr.Image:

@@ -20,6 +20,7 @@ import rerun as rr
 from saeda_collect.errors import SaedaError
 from saeda_collect.review import paths
 from saeda_collect.review.blueprint import review_blueprint
+from saeda_collect.progress import SILENT, Progress
 from saeda_collect.review.recording import log_review
 from saeda_collect.review.source import ReviewItem
 
@@ -55,7 +56,9 @@ def _listening(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
-def spawn_review(item: ReviewItem, *, window: int | None = None, slop_s: float | None = None, port: int = DEFAULT_PORT) -> None:
+def spawn_review(
+    item: ReviewItem, *, window: int | None = None, slop_s: float | None = None, port: int = DEFAULT_PORT, progress: Progress = SILENT
+) -> None:
     """Spawn a native viewer and stream the review into it."""
     check_viewer_can_start()
     if shutil.which("rerun") is None:  # rr.spawn looks the viewer up on PATH only
@@ -67,7 +70,7 @@ def spawn_review(item: ReviewItem, *, window: int | None = None, slop_s: float |
         rec.spawn(port=port, default_blueprint=blueprint)
         if not _listening(port):
             raise ViewerError(f"the Rerun viewer did not start listening on port {port}; {_fallback()}")
-        log_review(rec, item, slop_s=slop_s, progress=True)
+        log_review(rec, item, slop_s=slop_s, progress=progress)
         rec.flush()
     except RuntimeError as err:  # the SDK's own error when the viewer goes away mid-stream
         if isinstance(err, ViewerError):
