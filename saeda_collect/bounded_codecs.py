@@ -1,5 +1,8 @@
 """zstd and blosc decoders that refuse a chunk declaring more bytes than its array's chunk holds.
 
+They override zarr's private per-chunk decode hook (`zarr_private.DECODE_HOOK`, checked
+against the installed zarr by tests/test_zarr_private.py).
+
 A 98 KB zstd chunk declaring 3 GiB pushed `train` to 3.5 GB: the decoder allocates what
 the frame header declares before zarr compares it with the chunk's shape. Both formats
 state the decoded size up front (zstd's frame content size, blosc's header nbytes), so

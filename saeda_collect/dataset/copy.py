@@ -11,10 +11,9 @@ import asyncio
 from collections.abc import Callable
 
 import zarr
-from zarr.core.buffer import default_buffer_prototype
-from zarr.core.sync import sync
 
 from saeda_collect.dataset.integrity import batches, chunk_hashes
+from saeda_collect.zarr_private import buffer_prototype, sync
 
 
 def _same_codecs(source: zarr.Array, group: zarr.Group, name: str) -> zarr.Array:
@@ -26,7 +25,7 @@ def _same_codecs(source: zarr.Array, group: zarr.Group, name: str) -> zarr.Array
 
 async def _copy_chunks(source: zarr.Array, target: zarr.Array, first: int, count: int) -> None:
     """Copy the stored objects of chunks first..first+count-1 along axis 0 (others are 0)."""
-    prototype = default_buffer_prototype()
+    prototype = buffer_prototype()
     rest = (0,) * (len(source.shape) - 1)
 
     async def one(i: int) -> None:

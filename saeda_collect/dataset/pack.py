@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import NamedTuple
 
 import zarr
-from zarr.core.buffer import default_buffer_prototype
 
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.integrity import MAX_METADATA_BYTES, check_array_layout, check_session_doc, sha256_file
@@ -32,6 +31,7 @@ from saeda_collect.dataset.repo import read_attrs
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import written_whole
 from saeda_collect.progress import SILENT, Progress
+from saeda_collect.zarr_private import buffer_prototype
 from saeda_collect.targets import PACK_SUFFIX
 
 METADATA = "zarr.json"
@@ -45,7 +45,7 @@ CODEC_SLACK = 4096
 async def _copy_keys(source: zarr.abc.store.Store, target: zarr.abc.store.Store, progress: Progress) -> int:
     keys = [k async for k in source.list()]
     advance = progress.task("packing", len(keys))
-    prototype = default_buffer_prototype()
+    prototype = buffer_prototype()
     for key in keys:
         value = await source.get(key, prototype)
         await target.set(key, value)

@@ -25,7 +25,8 @@ import google_crc32c
 import numpy as np
 import zarr
 from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, ZstdCodec
-from zarr.core.buffer import default_buffer_prototype
+
+from saeda_collect.zarr_private import buffer_prototype, compressor_encoder
 
 # Frames, by bytes per sample. uint8 radar power: plain zstd (ratio ~4, ~0.15 ms a chunk).
 # uint16 lidar depth: zstd-3 (ratio 2.9) costs ~1.5 ms a 17-frame chunk, too much for the
@@ -79,12 +80,11 @@ class ChunkEncoder:
 
 def _encoder(codec: Any, array: zarr.Array) -> Any:
     """The encode function of one zarr bytes-to-bytes codec."""
-    if isinstance(codec, ZstdCodec):
-        return codec._zstd_codec.encode
-    if isinstance(codec, BloscCodec):
-        return codec._blosc_codec.encode
     if isinstance(codec, Crc32cCodec):
         return _append_crc32c
+    encode = compressor_encoder(codec)
+    if encode is not None:
+        return encode
     raise ValueError(f"{array.path}: compressor {codec!r} is not one the writer encodes (zstd, blosc, crc32c)")
 
 
@@ -96,7 +96,7 @@ def _append_crc32c(data: Any) -> bytes:
 
 async def store_all(store: Any, items: list[tuple[str, bytes]]) -> None:
     """Write every (key, bytes) to `store` concurrently."""
-    prototype = default_buffer_prototype()
+    prototype = buffer_prototype()
     await run_all(store.set(key, prototype.buffer.from_bytes(data)) for key, data in items)
 
 

@@ -34,7 +34,6 @@ from typing import Any
 
 import numpy as np
 import zarr
-from zarr.core.sync import sync
 
 from saeda_collect import __version__
 from saeda_collect.config import RigConfig
@@ -44,6 +43,7 @@ from saeda_collect.session import layout
 from saeda_collect.session.chunks import COLUMN_COMPRESSORS, ChunkEncoder, frame_compressors, run_all, store_all
 from saeda_collect.tasks import label_text
 from saeda_collect.validation import check_text, schema_version, validate
+from saeda_collect.zarr_private import sync
 
 
 @dataclass

@@ -1,0 +1,55 @@
+"""The contract saeda relies on from zarr-python's private API (saeda_collect/zarr_private.py).
+
+Each test names one private piece; a zarr release that changes it fails here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import zarr
+from zarr.codecs import BloscCodec, ZstdCodec
+
+from saeda_collect.zarr_private import DECODE_HOOK, buffer_prototype, compressor_encoder, sync
+
+
+def test_sync_runs_a_coroutine_on_zarrs_loop():
+    async def answer() -> int:
+        return 42
+
+    assert sync(answer()) == 42
+
+
+def test_buffer_prototype_wraps_and_returns_bytes():
+    assert buffer_prototype().buffer.from_bytes(b"chunk").to_bytes() == b"chunk"
+
+
+@pytest.mark.parametrize("codec", [ZstdCodec(level=3), BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle")])
+def test_the_inner_compressor_encodes_chunks_that_zarr_decodes(codec):
+    store = zarr.storage.MemoryStore()
+    array = zarr.create_array(store, shape=(4, 8), chunks=(2, 8), dtype="uint16", compressors=(codec,))
+    data = np.arange(32, dtype="<u2").reshape(4, 8)
+    encode = compressor_encoder(codec)
+    for i in range(2):
+        raw = encode(np.ascontiguousarray(data[2 * i : 2 * i + 2]).reshape(-1).view(np.uint8))
+        key = array.metadata.encode_chunk_key((i, 0))
+        sync(store.set(key, buffer_prototype().buffer.from_bytes(bytes(raw))))
+    np.testing.assert_array_equal(array[:], data)
+    assert compressor_encoder(zarr.codecs.Crc32cCodec()) is None
+
+
+@pytest.mark.parametrize("codec_class", [ZstdCodec, BloscCodec])
+def test_zarr_decodes_every_chunk_through_the_hook_bounded_codecs_override(codec_class, monkeypatch):
+    calls = []
+    original = getattr(codec_class, DECODE_HOOK)
+
+    def counted(self, *args, **kwargs):
+        calls.append(type(self).__name__)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(codec_class, DECODE_HOOK, counted)
+    store = zarr.storage.MemoryStore()
+    zarr.create_array(store, shape=(6,), chunks=(2,), dtype="uint8", compressors=(codec_class(),))[:] = np.arange(6, dtype="uint8")
+    array = zarr.open_array(store, mode="r")  # read as any stored array is: codecs from the registry
+    assert list(array[:]) == list(range(6)) and len(calls) == 3  # one per chunk, through saeda's bounded subclass
+    assert all(name.startswith("Bounded") for name in calls)
