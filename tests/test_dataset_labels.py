@@ -8,7 +8,8 @@ from saeda_collect.cli.main import app
 from saeda_collect.dataset import open_version, tag_version
 from saeda_collect.dataset.repo import open_repository
 from saeda_collect.errors import LabelError
-from saeda_collect.labels import LabelRequest, open_label_target, set_labels
+from saeda_collect.dataset.labels import open_label_target
+from saeda_collect.labels import LabelRequest, set_labels
 
 runner = CliRunner()
 

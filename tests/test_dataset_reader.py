@@ -44,7 +44,8 @@ def test_regression_targets(tmp_path):
 
 def test_the_frames_cache_gives_the_same_windows_keyed_by_the_versions_content(tmp_path, monkeypatch, dataset_at):
     from saeda_collect.dataset import frames_cache, tag_version
-    from saeda_collect.labels import LabelRequest, open_label_target, set_labels
+    from saeda_collect.dataset.labels import open_label_target
+    from saeda_collect.labels import LabelRequest, set_labels
 
     path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=20, at=dataset_at("ds"))
     plain, cached = open_version(f"{path}@1.0.0"), open_version(f"{path}@1.0.0", frames_cache=tmp_path / "cache")

@@ -1,6 +1,5 @@
 """Kill, interrupt and damage real capture processes and sessions; repair and verify them."""
 
-import os
 import signal
 import subprocess
 import sys

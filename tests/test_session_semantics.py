@@ -11,7 +11,7 @@ from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.devices.hps3d.driver import HPS3DSensor
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
-from saeda_collect.devices.simulated import SimulatedSensor
+from saeda_collect.simulation.sensor import SimulatedSensor
 from saeda_collect.devices.walabot.driver import WalabotSensor
 from saeda_collect.errors import SessionError
 from saeda_collect.session.catalog import describe

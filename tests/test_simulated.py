@@ -7,7 +7,7 @@ import pytest
 
 from saeda_collect.config import SensorConfig, simulated_rig
 from saeda_collect.devices.registry import make_sensor
-from saeda_collect.devices.simulated import SimulatedSensor
+from saeda_collect.simulation.sensor import SimulatedSensor
 from saeda_collect.errors import ConfigError, DeviceNotFoundError, LabelError
 from saeda_collect.simulation import features as F
 from saeda_collect.simulation import make_renderer, render_frames

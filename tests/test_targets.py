@@ -7,7 +7,7 @@ import pytest
 from dataset_helpers import build_dataset
 from saeda_collect.dataset import open_version
 from saeda_collect.errors import DatasetError, LabelError
-from saeda_collect.labels import open_label_target
+from saeda_collect.dataset.labels import open_label_target
 from saeda_collect.targets import DATASET, PACK, SESSION, VERSION, resolve
 
 

@@ -41,7 +41,8 @@ from saeda_collect.config import simulated_rig
 from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
 from saeda_collect.dataset.integrity import batches
 from saeda_collect.devices.base import Frame, SensorInfo
-from saeda_collect.labels import LabelRequest, open_label_target, set_labels
+from saeda_collect.dataset.labels import open_label_target
+from saeda_collect.labels import LabelRequest, set_labels
 from saeda_collect.session import layout
 from saeda_collect.session.reader import Session
 from saeda_collect.session.writer import SessionWriter

@@ -14,7 +14,7 @@ from typing import Any, Optional
 import typer
 
 from saeda_collect.errors import LabelError
-from saeda_collect.labels import LabelChange, LabelRequest, LabelTarget, open_label_target, read_label_csv, set_labels
+from saeda_collect.labels import LabelChange, LabelRequest, LabelTarget, read_label_csv, set_labels
 from saeda_collect.cli.common import make_app
 from saeda_collect.tasks import label_text
 
@@ -49,7 +49,7 @@ def set_command(
     common = {"label": label, "session_id": session, "note": note}
     ids: list[Optional[int]] = list(window) if window else [None]
     requests = [LabelRequest(window=w, start_s=start_s, end_s=end_s, **common) for w in ids]
-    _label(open_label_target(target), requests, annotator)
+    _label(_open(target), requests, annotator)
 
 
 @app.command("import")
@@ -60,7 +60,13 @@ def import_command(
 ) -> None:
     """Apply a label CSV file: every row is checked first, and nothing is written unless all are valid."""
     requests = read_label_csv(file)
-    _label(open_label_target(target), requests, annotator, message=f"import {file}")
+    _label(_open(target), requests, annotator, message=f"import {file}")
+
+
+def _open(target: str, *, read_only: bool = False) -> LabelTarget:
+    from saeda_collect.dataset.labels import open_label_target  # icechunk: only where a label command runs
+
+    return open_label_target(target, read_only=read_only)
 
 
 def _label(target: LabelTarget, requests: list[LabelRequest], annotator: Optional[str], message: str = "") -> None:
@@ -91,7 +97,7 @@ def show_command(
     history: bool = typer.Option(False, "--history", help="also list every change: when, who, old, new, note"),
 ) -> None:
     """The current label of every window, and (--history) every change made."""
-    opened = open_label_target(target, read_only=True)
+    opened = _open(target, read_only=True)
     docs = [_session_doc(opened, sid) for sid in opened.session_ids()]
     if as_json:
         typer.echo(json.dumps({"task": opened.task.name, "sessions": docs}, indent=2))

@@ -29,7 +29,7 @@ def here_command(
     note: str = typer.Option("", "--note", help="why, kept in the history"),
 ) -> None:
     """Label the window under the viewer's time cursor (on the session_time timeline)."""
-    from saeda_collect.labels import open_label_target
+    from saeda_collect.dataset.labels import open_label_target
     from saeda_collect.review.cursor import DEFAULT_VIEWER_URL, label_under_cursor, read_cursor, read_viewer_state
 
     url = viewer or DEFAULT_VIEWER_URL

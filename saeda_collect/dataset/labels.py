@@ -1,5 +1,6 @@
 """Label windows on a dataset's main branch: a LabelTarget for `saeda label set DATASET ...`
-(and, read only, a released version or a pack for `saeda label show`).
+(and, read only, a released version or a pack for `saeda label show`); and
+`open_label_target`, which opens whatever an annotator names (a session folder too).
 
 All changes of one call land as ONE Icechunk commit; `saeda dataset tag` then
 releases them as a new version. Released tags are never touched.
@@ -14,9 +15,10 @@ import zarr
 from saeda_collect.dataset.repo import commit_change, open_root, read_attrs, write_attrs
 from saeda_collect.dataset.sessions import read_session_doc, resplit, write_session_doc
 from saeda_collect.errors import LabelError
-from saeda_collect.labels import LabelChange, LabelState, apply_changes
+from saeda_collect.labels import LabelChange, LabelState, LabelTarget, SessionLabels, apply_changes
 from saeda_collect.labels.model import rebase_changes
-from saeda_collect.dataset.reader import DatasetVersion
+from saeda_collect.dataset.reader import DatasetVersion, open_version
+from saeda_collect.targets import SESSION, resolve
 from saeda_collect.tasks import Task
 from saeda_collect.windows import Window
 
@@ -73,3 +75,19 @@ class DatasetLabels(VersionLabels):
             write_session_doc(root, sid, session_docs[sid])
         resplit(root, doc, session_docs)
         write_attrs(root, doc, self.path)
+
+
+def open_label_target(target: str, *, read_only: bool = False) -> LabelTarget:
+    """A session folder -> SessionLabels; a dataset repository -> DatasetLabels (its branch).
+
+    A released version (PATH@TAG) or a pack is refused for writing (a released tag is
+    never rewritten); with `read_only` (label show) it opens as VersionLabels.
+    """
+    named = resolve(target, error=LabelError)
+    if named.kind == SESSION:
+        return SessionLabels(named.path)
+    if not named.released:
+        return DatasetLabels(named.where)
+    if read_only:
+        return VersionLabels(open_version(target))
+    raise LabelError(f"{target}: labels of a released version are never rewritten; label the branch ({named.where}), then tag a new version")

@@ -14,7 +14,7 @@ from saeda_collect.errors import ConfigError
 DRIVERS: dict[str, str] = {
     "hps3d": "saeda_collect.devices.hps3d.driver:HPS3DSensor",
     "walabot": "saeda_collect.devices.walabot.driver:WalabotSensor",
-    "simulated": "saeda_collect.devices.simulated:SimulatedSensor",
+    "simulated": "saeda_collect.simulation.sensor:SimulatedSensor",
 }
 
 

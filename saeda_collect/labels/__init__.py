@@ -11,7 +11,6 @@ from saeda_collect.labels.model import (
     set_labels,
 )
 from saeda_collect.labels.session_store import SessionLabels, load_session_labels, save_session_labels
-from saeda_collect.labels.target import open_label_target
 
 __all__ = [
     "LabelChange",
@@ -21,7 +20,6 @@ __all__ = [
     "SessionLabels",
     "apply_changes",
     "load_session_labels",
-    "open_label_target",
     "plan_changes",
     "read_label_csv",
     "save_session_labels",
