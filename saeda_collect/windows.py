@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from saeda_collect.errors import ConfigError
-from saeda_collect.session.reader import Session
+from saeda_collect.session.view import SessionView
 
 DEFAULT_LENGTH_S = 5.0
 DEFAULT_STRIDE_S = 3.0  # 40% overlap, as in the paper
@@ -77,8 +77,14 @@ class Window:
         d["reasons"] = list(self.reasons)
         return d
 
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Window:
+        """The window `to_dict` wrote (a dataset's stored windows, validated by its schema)."""
+        spans = {s: SensorSpan(int(v["start"]), int(v["stop"]), float(v["coverage"])) for s, v in d["spans"].items()}
+        return cls(int(d["id"]), float(d["start_s"]), float(d["end_s"]), spans, bool(d["low_quality"]), tuple(d["reasons"]))
 
-def common_span(session: Session) -> tuple[float, float]:
+
+def common_span(session: SessionView) -> tuple[float, float]:
     """[start, end] seconds that every sensor covers; (0, 0) if a sensor has no frames."""
     starts, ends = [], []
     for sensor in session.sensors:
@@ -90,7 +96,7 @@ def common_span(session: Session) -> tuple[float, float]:
     return float(max(starts)), float(min(ends))
 
 
-def _gaps(session: Session, sensor: str) -> list[tuple[float, float]]:
+def _gaps(session: SessionView, sensor: str) -> list[tuple[float, float]]:
     return [(g["start_s"], g["end_s"]) for g in session.stats.get(sensor, {}).get("gaps", [])]
 
 
@@ -103,7 +109,7 @@ def window_starts(first: float, last: float, params: WindowParams) -> np.ndarray
     return first + params.stride_s * np.arange(n)
 
 
-def compute_windows(session: Session, params: WindowParams = WindowParams()) -> list[Window]:
+def compute_windows(session: SessionView, params: WindowParams = WindowParams()) -> list[Window]:
     """Every window of the session, in time order, ids 0, 1, 2, ...
 
     Per sensor a window holds the frames that arrived in [start, end) and their

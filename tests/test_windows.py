@@ -82,3 +82,10 @@ def test_params_round_trip_and_window_at(tmp_path):
     assert window_at(windows, 4.1).id == 1
     assert window_at(windows, 18.0) is None
     assert windows[0].to_dict()["spans"]["radar"] == {"start": 0, "stop": 40, "coverage": 1.0}
+
+
+def test_a_window_reads_back_what_to_dict_wrote():
+    from saeda_collect.windows import SensorSpan, Window
+
+    window = Window(3, 9.0, 14.0, {"lidar": SensorSpan(153, 238, 1.0), "radar": SensorSpan(72, 112, 0.85)}, True, ("radar coverage 0.85",))
+    assert Window.from_dict(window.to_dict()) == window

@@ -13,7 +13,6 @@ against the version's chunk hashes when first used.
 from __future__ import annotations
 
 import math
-from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ from saeda_collect.dataset.sessions import windows_from_records
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import LabelState
 from saeda_collect.session import layout as session_layout
+from saeda_collect.session.view import SessionView
 from saeda_collect.targets import PACK, PACK_SUFFIX, SESSION, Target, resolve
 from saeda_collect.tasks import Task, get_task
 from saeda_collect.windows import Window
@@ -180,43 +180,13 @@ class DatasetVersion:
         return DatasetSession(self, session_id)
 
 
-class DatasetSession:
-    """A session inside a dataset, duck-typed like saeda_collect.session.reader.Session."""
+class DatasetSession(SessionView):
+    """A session inside a dataset version, read as a session folder is (SessionView)."""
 
     def __init__(self, version: DatasetVersion, session_id: str) -> None:
-        self._version, self.session_id = version, session_id
+        self._version = version
         self.attrs: dict[str, Any] = version.session_doc(session_id)["session"]
         self.path = f"{version.source}#{session_id}"
 
-    task = property(lambda self: self.attrs["task"])
-    label = property(lambda self: self.attrs["label"])
-    status = property(lambda self: self.attrs["status"])
-    sensors = property(lambda self: sorted(self.attrs["sensors"]))
-    start_ns = property(lambda self: int(self.attrs["clock"]["start_monotonic_ns"]))
-    stats = property(lambda self: self.attrs["stats"])
-    events = property(lambda self: self.attrs["events"])
-
-    def info(self, sensor: str) -> dict[str, Any]:
-        return self.attrs["sensors"][sensor]
-
-    def fps(self, sensor: str) -> float:
-        return float(self.info(sensor)["fps"])
-
-    def frames(self, sensor: str) -> zarr.Array:
-        return self._version.array(self.session_id, sensor)
-
-    @cached_property
-    def _stamps(self) -> dict[str, np.ndarray]:
-        return {s: self._version.array(self.session_id, s, session_layout.STAMPS)[:] for s in self.sensors}
-
-    def stamps_ns(self, sensor: str) -> np.ndarray:
-        return self._stamps[sensor]
-
-    def seconds(self, sensor: str) -> np.ndarray:
-        return (self._stamps[sensor] - self.start_ns) / 1e9
-
-    def counter(self, sensor: str) -> np.ndarray:
-        return self._version.array(self.session_id, sensor, session_layout.COUNTER)[:]
-
-    def n_frames(self, sensor: str) -> int:
-        return self._version.array(self.session_id, sensor, session_layout.STAMPS).shape[0]
+    def array(self, sensor: str, name: str) -> zarr.Array:
+        return self._version.array(self.session_id, sensor, name)

@@ -15,7 +15,7 @@ from saeda_collect.dataset import layout
 from saeda_collect.dataset.repo import SplitParams, read_attrs, write_attrs
 from saeda_collect.dataset.splits import SplitInput, assign_splits
 from saeda_collect.validation import schema_version
-from saeda_collect.windows import SensorSpan, Window
+from saeda_collect.windows import Window
 
 
 def window_records(windows: list[Window]) -> list[dict[str, Any]]:
@@ -23,14 +23,7 @@ def window_records(windows: list[Window]) -> list[dict[str, Any]]:
 
 
 def windows_from_records(records: list[dict[str, Any]]) -> list[Window]:
-    return [
-        Window(
-            r["id"], r["start_s"], r["end_s"],
-            {s: SensorSpan(int(d["start"]), int(d["stop"]), float(d["coverage"])) for s, d in r["spans"].items()},
-            r["low_quality"], tuple(r["reasons"]),
-        )
-        for r in records
-    ]
+    return [Window.from_dict(r) for r in records]
 
 
 def new_session_doc(

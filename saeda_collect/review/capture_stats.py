@@ -16,14 +16,15 @@ import rerun as rr
 
 from saeda_collect.review import paths
 from saeda_collect.review.pairing import Pairing
-from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
+from saeda_collect.review.source import ReviewItem, frame_times
+from saeda_collect.session.view import SessionView
 from saeda_collect.tasks import label_text
 
 RATE_BIN_S = 1.0
 _WARN_KINDS = {"unplug", "gap", "disk_full", "error", "timeout"}
 
 
-def log_capture_stats(rec: rr.RecordingStream, session: SessionLike) -> None:
+def log_capture_stats(rec: rr.RecordingStream, session: SessionView) -> None:
     for sensor in session.sensors:
         seconds = np.asarray(session.seconds(sensor), dtype=np.float64)
         if seconds.size:

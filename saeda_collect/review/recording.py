@@ -21,7 +21,8 @@ from saeda_collect.review.blueprint import review_blueprint
 from saeda_collect.review.capture_stats import log_capture_stats, log_summary
 from saeda_collect.review.pairing import Pairing, default_slop_s, pair_nearest
 from saeda_collect.review.segments import log_windows
-from saeda_collect.review.source import ReviewItem, SessionLike, frame_times
+from saeda_collect.review.source import ReviewItem, frame_times
+from saeda_collect.session.view import SessionView
 from saeda_collect.errors import DiskError
 from saeda_collect.outputs import check_free_space, written_whole
 from saeda_collect.progress import SILENT, Progress
@@ -77,7 +78,7 @@ def log_review(rec: rr.RecordingStream, item: ReviewItem, *, slop_s: float | Non
     log_summary(rec, item, None if pairing is None else pairing[2])
 
 
-def log_frames(rec: rr.RecordingStream, session: SessionLike, sensor: str, progress: Progress = SILENT) -> None:
+def log_frames(rec: rr.RecordingStream, session: SessionView, sensor: str, progress: Progress = SILENT) -> None:
     """Every frame of `sensor`, in batches; uint16 frames are depth (mm), others power."""
     frames = session.frames(sensor)
     times = frame_times(session, sensor)
@@ -133,7 +134,7 @@ def colormap_power(power: np.ndarray) -> np.ndarray:
     return _LUT[np.asarray(power, dtype=np.uint8)]
 
 
-def pair_sensors(session: SessionLike, slop_s: float | None) -> tuple[str, str, Pairing] | None:
+def pair_sensors(session: SessionView, slop_s: float | None) -> tuple[str, str, Pairing] | None:
     """Pair the slowest sensor (radar) with the fastest (lidar); None with fewer than two sensors."""
     if len(session.sensors) < 2:
         return None
@@ -143,7 +144,7 @@ def pair_sensors(session: SessionLike, slop_s: float | None) -> tuple[str, str, 
     return own, other, pair_nearest(session.seconds(own), session.seconds(other), slop)
 
 
-def log_pairing(rec: rr.RecordingStream, session: SessionLike, own: str, other: str, pairing: Pairing) -> None:
+def log_pairing(rec: rr.RecordingStream, session: SessionView, own: str, other: str, pairing: Pairing) -> None:
     """Per `own` frame: the partner's offset, a line naming the partner, a lane while unpaired."""
     times = frame_times(session, own)
     if times.size == 0:

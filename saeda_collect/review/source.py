@@ -9,42 +9,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from saeda_collect.errors import LabelError, SessionError
 from saeda_collect.labels import LabelChange, LabelState, load_session_labels
 from saeda_collect.session.reader import Session
+from saeda_collect.session.view import SessionView
 from saeda_collect.targets import SESSION, resolve
 from saeda_collect.tasks import label_text
 from saeda_collect.windows import Window, compute_windows
 
-
-
-class SessionLike(Protocol):
-    """What the recording reads of a session (Session, or a dataset's view of one)."""
-
-    @property
-    def session_id(self) -> str: ...
-    @property
-    def task(self) -> str: ...
-    @property
-    def label(self) -> str | None: ...
-    @property
-    def sensors(self) -> list[str]: ...
-    @property
-    def stats(self) -> dict[str, Any]: ...
-    @property
-    def events(self) -> list[dict[str, Any]]: ...
-    def fps(self, sensor: str) -> float: ...
-    def frames(self, sensor: str) -> Any: ...
-    @property
-    def start_ns(self) -> int: ...
-    def stamps_ns(self, sensor: str) -> Any: ...
-    def seconds(self, sensor: str) -> Any: ...
-    def counter(self, sensor: str) -> Any: ...
-    def n_frames(self, sensor: str) -> int: ...
 
 
 @dataclass(frozen=True)
@@ -64,13 +40,13 @@ class WindowView:
 class ReviewItem:
     """One session ready to log: the session, its windows, and where it came from."""
 
-    session: SessionLike
+    session: SessionView
     windows: list[WindowView]
     origin: str
     others: list[str] = field(default_factory=list)  # "id (label)" of the sessions not shown
 
 
-def frame_times(session: SessionLike, sensor: str) -> np.ndarray:
+def frame_times(session: SessionView, sensor: str) -> np.ndarray:
     """Arrival times from session start as timedelta64[ns]: exact, where float seconds would round."""
     return (np.asarray(session.stamps_ns(sensor), dtype=np.int64) - session.start_ns).astype("timedelta64[ns]")
 

@@ -8,16 +8,15 @@ timeline shows and `saeda label` takes.
 
 from __future__ import annotations
 
-from functools import cached_property
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import zarr
 
 from saeda_collect.errors import SessionError
 from saeda_collect.session import layout
 from saeda_collect.session.confined import refuse_links
+from saeda_collect.session.view import SessionView
 from saeda_collect.validation import check_schema_version, validate
 
 
@@ -34,8 +33,8 @@ def open_session_group(path: Path, *, writable: bool) -> zarr.Group:
 MAX_SESSION_S = 7 * 24 * 3600  # a week: far beyond a lab capture, small enough to window
 
 
-class Session:
-    """An open session (read only). `Session(path)` validates its attributes."""
+class Session(SessionView):
+    """An open session folder (read only). `Session(path)` validates its attributes."""
 
     def __init__(self, path: str | Path, *, validate_attrs: bool = True) -> None:
         self.path = Path(path)
@@ -58,71 +57,7 @@ class Session:
         if span is not None and span > MAX_SESSION_S:
             raise SessionError(f"{self.path}: clock spans {span:.3g} s, more than a session can ({MAX_SESSION_S} s); the attributes are damaged")
 
-    @property
-    def session_id(self) -> str:
-        return self.attrs["session_id"]
-
-    @property
-    def status(self) -> str:
-        return self.attrs["status"]
-
-    @property
-    def task(self) -> str:
-        return self.attrs["task"]
-
-    @property
-    def label(self) -> str | None:
-        """The label given at capture; None for a session captured --unlabelled."""
-        return self.attrs["label"]
-
-    @property
-    def sensors(self) -> list[str]:
-        return sorted(self.attrs["sensors"])
-
-    @property
-    def start_ns(self) -> int:
-        return int(self.attrs["clock"]["start_monotonic_ns"])
-
-    def info(self, sensor: str) -> dict[str, Any]:
-        return self.attrs["sensors"][sensor]
-
-    def fps(self, sensor: str) -> float:
-        return float(self.info(sensor)["fps"])
-
-    def frames(self, sensor: str) -> zarr.Array:
-        """The (N, *shape) frame array, lazily read from disk."""
-        return self._array(sensor, layout.FRAMES)
-
-    @cached_property
-    def _stamps(self) -> dict[str, np.ndarray]:
-        return {s: self._array(s, layout.STAMPS)[:] for s in self.sensors}
-
-    def stamps_ns(self, sensor: str) -> np.ndarray:
-        return self._stamps[sensor]
-
-    def seconds(self, sensor: str) -> np.ndarray:
-        """Frame arrival times in seconds from the session's start."""
-        return (self._stamps[sensor] - self.start_ns) / 1e9
-
-    def counter(self, sensor: str) -> np.ndarray:
-        return self._array(sensor, layout.COUNTER)[:]
-
-    def n_frames(self, sensor: str) -> int:
-        return self._array(sensor, layout.STAMPS).shape[0]
-
-    @property
-    def stats(self) -> dict[str, Any]:
-        return self.attrs["stats"]
-
-    @property
-    def events(self) -> list[dict[str, Any]]:
-        return self.attrs["events"]
-
     def array(self, sensor: str, name: str) -> zarr.Array:
-        """Any of the sensor's arrays by layout name (frames, stamps_ns, counter)."""
-        return self._array(sensor, name)
-
-    def _array(self, sensor: str, name: str) -> zarr.Array:
         try:
             return self.root[f"{sensor}/{name}"]
         except KeyError:

@@ -1,0 +1,88 @@
+"""What every reader sees of a session, wherever it is stored.
+
+A session folder (`reader.Session`) and a session inside a dataset version
+(`dataset.reader.DatasetSession`) differ only in where the attributes and the arrays
+come from; both subclass `SessionView`, which derives every accessor from `attrs`
+and `array(sensor, name)`. Windows, the review and training read any of them.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import zarr
+
+from saeda_collect.session import layout
+
+
+class SessionView:
+    """A session, read only: subclasses set `attrs` and `path` and implement `array`."""
+
+    attrs: dict[str, Any]
+    path: Any  # the folder, or "DATASET@VERSION#SESSION" for a session in a dataset
+
+    def array(self, sensor: str, name: str) -> zarr.Array:
+        """One of the sensor's arrays by layout name (frames, stamps_ns, counter)."""
+        raise NotImplementedError
+
+    @property
+    def session_id(self) -> str:
+        return self.attrs["session_id"]
+
+    @property
+    def status(self) -> str:
+        return self.attrs["status"]
+
+    @property
+    def task(self) -> str:
+        return self.attrs["task"]
+
+    @property
+    def label(self) -> str | None:
+        """The label given at capture; None for a session captured --unlabelled."""
+        return self.attrs["label"]
+
+    @property
+    def sensors(self) -> list[str]:
+        return sorted(self.attrs["sensors"])
+
+    @property
+    def start_ns(self) -> int:
+        return int(self.attrs["clock"]["start_monotonic_ns"])
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        return self.attrs["stats"]
+
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        return self.attrs["events"]
+
+    def info(self, sensor: str) -> dict[str, Any]:
+        return self.attrs["sensors"][sensor]
+
+    def fps(self, sensor: str) -> float:
+        return float(self.info(sensor)["fps"])
+
+    def frames(self, sensor: str) -> zarr.Array:
+        """The (N, *shape) frame array, read lazily (slice it to load)."""
+        return self.array(sensor, layout.FRAMES)
+
+    @cached_property
+    def _stamps(self) -> dict[str, np.ndarray]:
+        return {s: self.array(s, layout.STAMPS)[:] for s in self.sensors}
+
+    def stamps_ns(self, sensor: str) -> np.ndarray:
+        return self._stamps[sensor]
+
+    def seconds(self, sensor: str) -> np.ndarray:
+        """Frame arrival times in seconds from the session's start."""
+        return (self._stamps[sensor] - self.start_ns) / 1e9
+
+    def counter(self, sensor: str) -> np.ndarray:
+        return self.array(sensor, layout.COUNTER)[:]
+
+    def n_frames(self, sensor: str) -> int:
+        return self.array(sensor, layout.STAMPS).shape[0]
