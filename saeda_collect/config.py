@@ -79,7 +79,7 @@ def arena_shape(arena: dict[str, list[float]], profile: str, image: str) -> tupl
     try:
         full = tuple(bins(arena[a]) for a in axes)
     except KeyError as missing:
-        raise ConfigError(f"arena: field {missing.args[0]} is required for profile {profile!r}") from None
+        raise ConfigError(f"arena: field {missing.args[0]} is required for profile {profile!r}") from missing
     return full if image == "3d" else full[1:]
 
 
@@ -98,7 +98,7 @@ def rig_from_dict(data: dict[str, Any], source: str) -> RigConfig:
     try:
         validate(data, "rig", source)
     except SchemaError as err:
-        raise ConfigError(str(err)) from None
+        raise ConfigError(str(err)) from err
     for name, spec in data["sensors"].items():
         if "port" in spec:
             check_port(spec["port"], f"{source}: sensors.{name}.port")
@@ -119,10 +119,10 @@ def load_rig(path: str | Path) -> RigConfig:
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: rig file not found") from None
+    except FileNotFoundError as err:
+        raise ConfigError(f"{path}: rig file not found") from err
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+        raise ConfigError(f"{path}: not valid TOML: {err}") from err
     return rig_from_dict(data, str(path))
 
 

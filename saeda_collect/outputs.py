@@ -55,4 +55,4 @@ def check_writable(folder: Path) -> None:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".saeda-probe-"):
             pass
     except OSError as err:
-        raise DiskError(f"{folder}: cannot write there ({err.strerror or err}); pick a writable folder") from None
+        raise DiskError(f"{folder}: cannot write there ({err.strerror or err}); pick a writable folder") from err

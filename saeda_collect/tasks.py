@@ -77,5 +77,5 @@ TASKS: dict[str, Task] = {t.name: t for t in (FLOOR, SANDPAPER, ACTIVITY)}
 def get_task(name: str) -> Task:
     try:
         return TASKS[name]
-    except KeyError:
-        raise LabelError(f"unknown task {name!r}; expected one of: {', '.join(TASKS)}") from None
+    except KeyError as err:
+        raise LabelError(f"unknown task {name!r}; expected one of: {', '.join(TASKS)}") from err

@@ -9,6 +9,7 @@ import zarr
 
 from labelled_sessions import make_session
 from saeda_collect.errors import LabelError, SchemaError
+from saeda_collect.dataset.labels import open_label_target
 from saeda_collect.labels import (
     LabelChange,
     LabelRequest,
@@ -16,7 +17,6 @@ from saeda_collect.labels import (
     SessionLabels,
     apply_changes,
     load_session_labels,
-    open_label_target,
     plan_changes,
     read_label_csv,
     set_labels,

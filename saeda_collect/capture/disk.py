@@ -41,7 +41,7 @@ def check_writable(out_dir: Path) -> None:
         with tempfile.NamedTemporaryFile(dir=out_dir, prefix=".saeda-write-test-"):
             pass
     except OSError as err:
-        raise DiskError(f"--out {out_dir}: not writable ({err.strerror or err}); choose a folder you can write to") from None
+        raise DiskError(f"--out {out_dir}: not writable ({err.strerror or err}); choose a folder you can write to") from err
 
 
 def check_space(out_dir: Path, sensors: Mapping[str, SensorInfo], duration_s: float | None) -> None:

@@ -72,7 +72,7 @@ def _upload(path: str | Path, session: Session, advance: Advance) -> tuple[icech
             try:
                 hashes[key] = copy_array(session.root[key], sub, name, on_rows)
             except (ValueError, RuntimeError) as err:  # a codec's failure: a checksum mismatch or a damaged block
-                raise DatasetError(f"{session.path}: {key} is damaged ({err}); nothing was added, see `saeda session verify {session.path}`") from None
+                raise DatasetError(f"{session.path}: {key} is damaged ({err}); nothing was added, see `saeda session verify {session.path}`") from err
     return fork, hashes
 
 

@@ -116,7 +116,7 @@ def _json_attr(node: Any, name: str, source: str) -> dict[str, Any]:
     try:
         doc = json.loads(value)
     except json.JSONDecodeError as err:
-        raise DatasetError(f"{source}: attribute {name!r} at {node.name} is not JSON ({err})") from None
+        raise DatasetError(f"{source}: attribute {name!r} at {node.name} is not JSON ({err})") from err
     if not isinstance(doc, dict):
         raise DatasetError(f"{source}: attribute {name!r} at {node.name} must hold a JSON object, not {type(doc).__name__}")
     return doc
@@ -138,7 +138,7 @@ def _copy_rows(data: h5py.Dataset, target: zarr.Array, chunk_len: int, where: st
         try:
             rows = data[start : start + step]
         except OSError as err:  # a filter that fails or is missing
-            raise DatasetError(f"{where}: {data.name} from row {start} cannot be read ({str(err).splitlines()[0]})") from None
+            raise DatasetError(f"{where}: {data.name} from row {start} cannot be read ({str(err).splitlines()[0]})") from err
         target[start : start + len(rows)] = rows
         found += integrity.chunk_hashes(rows, chunk_len)
     return found
@@ -188,7 +188,7 @@ def import_hdf5(source: str | Path, path: str | Path, *, progress: Progress = SI
     try:
         f = h5py.File(source, "r")
     except OSError as err:
-        raise DatasetError(f"{source}: not an HDF5 file ({str(err).splitlines()[0]})") from None
+        raise DatasetError(f"{source}: not an HDF5 file ({str(err).splitlines()[0]})") from err
     # A folder is built under a hidden name, so a refused file leaves nothing; on S3 nothing
     # is visible before the one commit (a killed import leaves an empty repository, reused).
     with f, (contextlib.nullcontext(where) if where.is_s3 else written_whole(where.path)) as target:

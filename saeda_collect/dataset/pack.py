@@ -101,7 +101,7 @@ def open_pack(path: str | Path) -> tuple[zarr.Group, str]:
         with zipfile.ZipFile(path) as zf:
             infos = zf.infolist()
     except zipfile.BadZipFile as err:
-        raise DatasetError(f"{path}: not a zip file ({err})") from None
+        raise DatasetError(f"{path}: not a zip file ({err})") from err
     sizes = _entry_sizes(path, infos)
     root = _node(path, None, "", zarr.Group)
     metadata, chunks = _layout(path, root)
@@ -136,10 +136,10 @@ def _node(path: Path, root: zarr.Group | None, name: str, kind: type) -> zarr.Gr
     entry = f"{name}/{METADATA}" if name else METADATA
     try:
         node = zarr.open_group(zarr.storage.ZipStore(path, mode="r"), mode="r") if root is None else root[name]
-    except (KeyError, FileNotFoundError):
-        raise DatasetError(f"{path}: no {what} {name or '/'} (no entry {entry!r}); the pack is incomplete") from None
+    except (KeyError, FileNotFoundError) as err:
+        raise DatasetError(f"{path}: no {what} {name or '/'} (no entry {entry!r}); the pack is incomplete") from err
     except (ValueError, TypeError, zipfile.BadZipFile) as err:  # bad JSON, unknown dtype or codec, a failed CRC
-        raise DatasetError(f"{path}: entry {entry!r} is not valid zarr {what} metadata ({str(err).splitlines()[0]})") from None
+        raise DatasetError(f"{path}: entry {entry!r} is not valid zarr {what} metadata ({str(err).splitlines()[0]})") from err
     if not isinstance(node, kind):
         raise DatasetError(f"{path}: {name or '/'} is not a {what} (entry {entry!r})")
     return node

@@ -141,7 +141,7 @@ def _check_reachable(endpoint: str | None, region: str, where: str) -> None:
         socket.create_connection((url.hostname or "", port), timeout=CONNECT_TIMEOUT_S).close()
     except OSError as err:
         name = "AWS_ENDPOINT_URL" if endpoint else "AWS_REGION"
-        raise DatasetError(f"{where}: cannot reach {url.scheme}://{url.hostname}:{port} ({err.strerror or err}); check {name} and the network") from None
+        raise DatasetError(f"{where}: cannot reach {url.scheme}://{url.hostname}:{port} ({err.strerror or err}); check {name} and the network") from err
 
 
 def error_line(err: Exception, where: str) -> str:

@@ -22,7 +22,7 @@ def make_sensor(config: SensorConfig) -> Sensor:
     """Build (without opening) the driver the rig names for this sensor."""
     try:
         target = DRIVERS[config.driver]
-    except KeyError:
-        raise ConfigError(f"sensors.{config.name}.driver: unknown driver {config.driver!r}; expected one of {sorted(DRIVERS)}") from None
+    except KeyError as err:
+        raise ConfigError(f"sensors.{config.name}.driver: unknown driver {config.driver!r}; expected one of {sorted(DRIVERS)}") from err
     module_name, class_name = target.split(":")
     return getattr(import_module(module_name), class_name)(config)

@@ -35,9 +35,9 @@ def read_label_csv(path: str | Path) -> list[LabelRequest]:
             _check_header(path, reader.fieldnames)
             requests = [_request(path, _first_line(reader.line_num, raw), raw) for raw in reader]
     except OSError as err:
-        raise LabelError(f"{path}: cannot read label file ({err.strerror}); check the path") from None
+        raise LabelError(f"{path}: cannot read label file ({err.strerror}); check the path") from err
     except (csv.Error, UnicodeDecodeError) as err:
-        raise LabelError(f"{path}: not a readable CSV file ({err}); save it as UTF-8 CSV") from None
+        raise LabelError(f"{path}: not a readable CSV file ({err}); save it as UTF-8 CSV") from err
     if not requests:
         raise LabelError(f"{path}: no rows under the header; nothing to label")
     return requests

@@ -44,7 +44,7 @@ def write_review(
                 rec.save(tmp, default_blueprint=review_blueprint(item, window=window))
                 log_review(rec, item, slop_s=slop_s, progress=progress)
         except RuntimeError as err:  # Rerun's file sink died: a full disk or a lost folder
-            raise DiskError(f"{out}: the recording could not be written ({err}); check the free space") from None
+            raise DiskError(f"{out}: the recording could not be written ({err}); check the free space") from err
     return out
 
 

@@ -75,7 +75,7 @@ def spawn_review(
     except RuntimeError as err:  # the SDK's own error when the viewer goes away mid-stream
         if isinstance(err, ViewerError):
             raise
-        raise ViewerError(f"the Rerun viewer closed the connection ({str(err).splitlines()[0]}); {_fallback()}") from None
+        raise ViewerError(f"the Rerun viewer closed the connection ({str(err).splitlines()[0]}); {_fallback()}") from err
     finally:
         with contextlib.suppress(RuntimeError):  # closing a dead connection only repeats the error
             rec.disconnect()

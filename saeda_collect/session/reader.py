@@ -27,7 +27,7 @@ def open_session_group(path: Path, *, writable: bool) -> zarr.Group:
     try:
         return zarr.open_group(zarr.storage.LocalStore(path, read_only=not writable), mode="r+" if writable else "r")
     except (ValueError, TypeError, KeyError, OSError) as err:  # JSONDecodeError is a ValueError
-        raise SessionError(f"{path}: its zarr.json cannot be read as a session ({type(err).__name__}: {err}); the folder is damaged") from None
+        raise SessionError(f"{path}: its zarr.json cannot be read as a session ({type(err).__name__}: {err}); the folder is damaged") from err
 
 
 MAX_SESSION_S = 7 * 24 * 3600  # a week: far beyond a lab capture, small enough to window
@@ -60,5 +60,5 @@ class Session(SessionView):
     def array(self, sensor: str, name: str) -> zarr.Array:
         try:
             return self.root[f"{sensor}/{name}"]
-        except KeyError:
-            raise SessionError(f"{self.path}: sensor {sensor!r} has no array {name!r}") from None
+        except KeyError as err:
+            raise SessionError(f"{self.path}: sensor {sensor!r} has no array {name!r}") from err

@@ -75,7 +75,7 @@ def _repair_sensor(root: zarr.Group, path: Path, sensor: str) -> SensorRepair:
     try:
         arrays = {name: root[f"{sensor}/{name}"] for name in layout.ARRAYS}
     except KeyError as missing:
-        raise SessionError(f"{path}: sensor {sensor!r} has no array {missing.args[0]!r}; the session cannot be repaired") from None
+        raise SessionError(f"{path}: sensor {sensor!r} has no array {missing.args[0]!r}; the session cannot be repaired") from missing
     chunk_len = arrays[layout.STAMPS].chunks[0]
     # Frames each array holds on disk; a last chunk shorter than chunk_len (written
     # by close()) counts up to the array's shape, which close() set exactly.

@@ -66,7 +66,7 @@ class HPS3DSensor(Sensor):
         try:
             self._serial = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=self.POLL_S, write_timeout=self.timeout_s)
         except (serial.SerialException, OSError) as err:
-            raise DeviceNotFoundError(f"{self.port}: cannot open the HPS-3D port ({err}); check the cable and sensors.{self.config.name}.port") from None
+            raise DeviceNotFoundError(f"{self.port}: cannot open the HPS-3D port ({err}); check the cable and sensors.{self.config.name}.port") from err
         try:
             self._startup()
         except BaseException:
@@ -196,7 +196,7 @@ class HPS3DSensor(Sensor):
         except (serial.SerialException, OSError):
             pass
         self._serial = None
-        raise DeviceNotFoundError(f"{self.port}: HPS-3D unplugged or port vanished ({err}); reconnect it, then reopen") from None
+        raise DeviceNotFoundError(f"{self.port}: HPS-3D unplugged or port vanished ({err}); reconnect it, then reopen") from err
 
     # -- commands -------------------------------------------------------------------
     def _query(self, cmd: int, address: int, rw: int, value: bytes = b"") -> p.Reply:

@@ -108,8 +108,8 @@ class _Worker:
     def call(self, fn: Callable[[], T], timeout_s: float) -> T:
         try:
             return self.submit(fn).result(timeout=timeout_s)
-        except FutureTimeout:
-            raise DeviceTimeoutError(f"Walabot: the device thread did not answer within {timeout_s:.0f} s; unplug and replug the Walabot") from None
+        except FutureTimeout as err:
+            raise DeviceTimeoutError(f"Walabot: the device thread did not answer within {timeout_s:.0f} s; unplug and replug the Walabot") from err
 
     def shutdown(self) -> None:
         self._jobs.put(None)
@@ -175,13 +175,13 @@ class WalabotSensor(Sensor):
         while True:
             try:
                 item = frames.get(timeout=_POLL_S)
-            except queue.Empty:
+            except queue.Empty as err:
                 if self._stop.is_set() and (self._stream is None or self._stream.done()):
                     return
                 if time.monotonic() > deadline:
                     raise DeviceTimeoutError(
                         f"sensors.{self.config.name}: no Walabot frame for {self.options.timeout_s} s (timeout_s); check the USB cable"
-                    ) from None
+                    ) from err
                 continue
             if item is _END:
                 return
@@ -197,8 +197,8 @@ class WalabotSensor(Sensor):
         if stream is not None and threading.current_thread() is not getattr(self._worker, "thread", None):
             try:
                 stream.result(timeout=self._answer_s(self.options.timeout_s))
-            except FutureTimeout:
-                raise DeviceTimeoutError(f"sensors.{self.config.name}: the Walabot did not stop within {self._answer_s(self.options.timeout_s):.0f} s") from None
+            except FutureTimeout as err:
+                raise DeviceTimeoutError(f"sensors.{self.config.name}: the Walabot did not stop within {self._answer_s(self.options.timeout_s):.0f} s") from err
 
     def close(self) -> None:
         """Stop, Disconnect and Clean; safe to call twice, and open() works again after it."""
@@ -252,8 +252,8 @@ class WalabotSensor(Sensor):
     def _constant(self, name: str, option: str) -> Any:
         try:
             return getattr(self._sdk, name)
-        except AttributeError:
-            raise DeviceError(f"sensors.{self.config.name}.{option}: this Walabot SDK has no {name}; choose another {option} or update the SDK") from None
+        except AttributeError as err:
+            raise DeviceError(f"sensors.{self.config.name}.{option}: this Walabot SDK has no {name}; choose another {option} or update the SDK") from err
 
     def _dev_open(self) -> None:
         self._sdk = sdk = walabot_sdk.load_sdk()
