@@ -119,6 +119,7 @@ def test_s3_paths_are_checked_before_any_request():
     assert str(location("s3://lab-data/floor/ds/")) == "s3://lab-data/floor/ds"
 
 
+@pytest.mark.train
 def test_train_and_review_read_a_version_on_s3_and_no_secret_reaches_the_run(tmp_path, s3_env):
     from typer.testing import CliRunner
 

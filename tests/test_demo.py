@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from typer.testing import CliRunner
 
 from saeda_collect.cli.main import app
@@ -13,6 +15,7 @@ from saeda_collect.tasks import FLOOR
 runner = CliRunner()
 
 
+@pytest.mark.train
 def test_demo_runs_the_whole_loop(tmp_path):
     out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--seconds", "20", "--methods", "saeda,distill,target-only", "--epochs", "2", "--size", "8x8"]

@@ -106,6 +106,7 @@ def commands(pack: Path, sid: str, tmp_path: Path) -> dict[str, list[Any]]:
 # 1. Checked against its own hashes: a missing chunk is an error naming session, array and chunk.
 
 
+@pytest.mark.train
 def test_a_pack_missing_a_chunk_is_refused_by_every_reader(made, tmp_path):
     """`train` on a pack with a missing chunk trained on zeros: now no reader opens it."""
     pack = crafted(made, tmp_path, lambda items, s: items.pop(f"{s}/lidar/frames/c/3/0/0"))
@@ -243,6 +244,7 @@ def test_metadata_failing_its_zip_crc_is_refused_in_one_line(made, tmp_path):
     refused(["dataset", "info", pack], [str(pack), "'zarr.json'", "CRC"])
 
 
+@pytest.mark.train
 def test_train_refuses_a_broken_pack_before_training(made, tmp_path):
     pack = crafted(made, tmp_path, BROKEN_PACKS["unknown dtype"][0])
     refused(["train", pack, "--out", tmp_path / "run"], [str(pack), "lidar/frames/zarr.json"])

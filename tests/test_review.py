@@ -202,3 +202,13 @@ def test_the_window_under_cursor_panel_names_the_window_label_here_picks(clean):
         text = texts[int(np.searchsorted(times, t + 1e-9, side="right")) - 1]
         chosen = window_at(windows, float(t))
         assert f"| **{chosen.id}** (here) |" in text and f"--window {chosen.id} " in text, t
+
+
+@pytest.mark.train  # matplotlib comes with the trainer's extra
+def test_the_radar_colormap_table_is_matplotlibs_inferno():
+    import matplotlib
+
+    from saeda_collect.review.colormap import LUT, NAME
+
+    expected = (matplotlib.colormaps[NAME](np.arange(256))[:, :3] * 255).round().astype(np.uint8)
+    np.testing.assert_array_equal(LUT, expected)

@@ -143,6 +143,7 @@ def test_bad_options_fail_with_one_line_naming_the_value():
         make_sensor(SensorConfig("sonar", "simulated", 10.0, {}))
 
 
+@pytest.mark.train
 def test_lidar_beats_radar_on_floors_and_radar_beats_lidar_on_sandpaper():
     plan = F.SessionPlan(sessions_per_class=4, duration_s=24.0, seed=11)
     score = {}

@@ -21,6 +21,7 @@ from saeda_collect.review.blueprint import review_blueprint
 from saeda_collect.review.capture_stats import log_capture_stats, log_summary
 from saeda_collect.review.pairing import Pairing, default_slop_s, pair_nearest
 from saeda_collect.review.segments import log_windows
+from saeda_collect.review import colormap
 from saeda_collect.review.source import ReviewItem, frame_times
 from saeda_collect.session.view import SessionView
 from saeda_collect.errors import DiskError
@@ -28,7 +29,6 @@ from saeda_collect.outputs import check_free_space, written_whole
 from saeda_collect.progress import SILENT, Progress
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
-RADAR_COLORMAP = "inferno"
 
 
 def write_review(
@@ -117,21 +117,9 @@ def mask_invalid_depth(depth_mm: np.ndarray) -> np.ndarray:
     return out
 
 
-def _colormap_lut() -> np.ndarray:
-    import matplotlib  # only here: a review is the one place that colormaps radar power
-
-    return (matplotlib.colormaps[RADAR_COLORMAP](np.arange(256))[:, :3] * 255).round().astype(np.uint8)
-
-
-_LUT: np.ndarray | None = None
-
-
 def colormap_power(power: np.ndarray) -> np.ndarray:
     """uint8 power (N, H, W) -> RGB (N, H, W, 3) through the radar colormap."""
-    global _LUT
-    if _LUT is None:
-        _LUT = _colormap_lut()
-    return _LUT[np.asarray(power, dtype=np.uint8)]
+    return colormap.LUT[np.asarray(power, dtype=np.uint8)]
 
 
 def pair_sensors(session: SessionView, slop_s: float | None) -> tuple[str, str, Pairing] | None:
