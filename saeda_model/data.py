@@ -10,7 +10,9 @@ decoded split is written there instead, streamed into one .npy per sensor under 
 version's content key (Icechunk snapshot id or pack sha256) and the transform, and
 memory-mapped: `arrays` then returns `Rows` that training reads a minibatch at a time,
 so a split whose images exceed RAM trains; later runs map it instead of decoding
-again (a new snapshot is a new key).
+again (a new snapshot is a new key). Under torchrun each rank decodes its share of a
+split (a DistributedSampler) and the shares are gathered, so every rank holds every
+window; with a cache folder each node's first rank writes it and the others map it.
 """
 
 from __future__ import annotations
@@ -24,11 +26,12 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import written_whole
+from saeda_model.distributed import decode_sampler, leader_first, union, world_size
 from saeda_model.rows import Rows
 from saeda_model.transform import WindowTransform
 
@@ -132,15 +135,19 @@ class WindowDataset(Dataset):
         """Decode every window now through the DataLoader (the path training reads by),
         or map them from the cache folder where an earlier decode left them."""
         if self.cache_folder is not None and len(self):
-            if not self._map_cached():
-                self._write_cache(on_batch)
-                self._map_cached()
+            with leader_first():  # under torchrun: one writer per node, the other ranks map its files
+                if not self._map_cached():
+                    self._write_cache(on_batch)
+                    self._map_cached()
             if on_batch is not None:
                 on_batch(len(self))
             return
-        for done, _ in enumerate(paired_loader(self, batch_size=DECODE_BATCH, shuffle=False), start=1):
+        # under torchrun each rank decodes its share, then every rank holds them all
+        loader = paired_loader(self, batch_size=DECODE_BATCH, shuffle=False, sampler=decode_sampler(self))
+        for done, _ in enumerate(loader, start=1):
             if on_batch is not None:
-                on_batch(min(done * DECODE_BATCH, len(self)))
+                on_batch(min(done * DECODE_BATCH * world_size(), len(self)))
+        self._cache = union(self._cache)
 
     def _cache_file(self, sensor: str) -> Path:
         return self.cache_folder / f"{sensor}.npy"  # type: ignore[operator]
@@ -182,7 +189,8 @@ def _collate(batch: list[tuple[dict[str, torch.Tensor], Any]]) -> tuple[dict[str
     return {s: torch.stack([item[0][s] for item in batch]) for s in sensors}, [item[1] for item in batch]
 
 
-def paired_loader(dataset: WindowDataset, *, batch_size: int = 32, shuffle: bool = True, seed: int = 0) -> DataLoader:
-    """Minibatches ({sensor: (B, C, H, W)}, [labels]) holding the same windows in every sensor."""
+def paired_loader(dataset: WindowDataset, *, batch_size: int = 32, shuffle: bool = True, seed: int = 0, sampler: Sampler | None = None) -> DataLoader:
+    """Minibatches ({sensor: (B, C, H, W)}, [labels]) holding the same windows in every sensor
+    (of `sampler`'s items, e.g. one rank's share, where given)."""
     generator = torch.Generator().manual_seed(seed)
-    return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, generator=generator, collate_fn=_collate)
+    return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, sampler=sampler, generator=generator, collate_fn=_collate)

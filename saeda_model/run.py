@@ -38,6 +38,7 @@ import pandas as pd
 from saeda_collect import __version__
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import ConfigError, DatasetError, DiskError
+from saeda_model import distributed
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import collapse_warnings
 from saeda_model.transform import ViewSpec, WindowTransform
@@ -279,6 +280,7 @@ def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData
         "format": RUN_FORMAT,
         "saeda_version": __version__,
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "world_size": distributed.world_size(),
         "spec": spec.to_dict(),
         "dataset": {"target": version.source, "version": version.version, "task": version.task.name,
                     "kind": version.task.kind, "window_params": version.attrs.get("window_params")},
@@ -315,14 +317,16 @@ def train_run(
 ) -> RunResult:
     """Train `spec` and write its run folder `out` (new, or an empty folder; checked
     before training, and appearing only when complete: see `partial_run_folder`);
-    `cache`: a folder for decoded windows (see `WindowDataset`)."""
+    `cache`: a folder for decoded windows (see `WindowDataset`). Under torchrun every rank
+    trains (saeda_model.distributed) and rank 0 alone writes the run folder; the others
+    return files []."""
     from saeda_model.evaluate import score, write_predictions
 
     if spec.method == "fusion":  # fit(X_a, y, X_b): there is no source/target split to fit on
         raise ConfigError("--method fusion needs both sensors at inference: it is the 'radar + lidar' column of `saeda sweep`")
     out = Path(out)
     started = time.perf_counter()
-    with partial_run_folder(out) as folder:
+    with distributed.process_group(spec.params.get("device", "cpu")), main_rank_folder(out) as folder:
         version = open_version(spec.dataset)
         model = new_method(spec, version.task.kind, progress)
         transform = run_transform(version, spec)
@@ -334,6 +338,8 @@ def train_run(
         metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
         features = model.embed_target(data.x_test)
         metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, features)
+        if folder is None:
+            return RunResult(out, metrics, time.perf_counter() - started, [])
         try:
             write_json(folder / CONFIG, run_config(version, spec, model, data, transform))
             write_json(folder / METRICS, metrics)
@@ -348,6 +354,18 @@ def train_run(
             raise DiskError(f"--out {out}: writing the run failed ({e.strerror or e}); free some space or pick another folder") from None
     files = sorted(p.name for p in out.iterdir())
     return RunResult(out, metrics, time.perf_counter() - started, files)
+
+
+@contextlib.contextmanager
+def main_rank_folder(out: Path) -> Iterator[Path | None]:
+    """`partial_run_folder` on rank 0; the other ranks of a torchrun job check --out as
+    rank 0 does (so they fail alike) and get None: they never create or touch it."""
+    if distributed.is_main():
+        with partial_run_folder(out) as folder:
+            yield folder
+        return
+    check_out(out)
+    yield None
 
 
 def check_out(out: Path) -> None:

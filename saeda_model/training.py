@@ -5,7 +5,9 @@ of the training rows, and stopping when the held-out loss has not improved by
 `min_delta` for `patience` epochs (or at `max_epochs`). The best weights (lowest
 held-out loss) are restored at the end. Design note: at the paper's lr 1e-4 the
 autoencoders need many more steps than a fixed short schedule gives, so every
-stage trains to convergence of a held-out loss.
+stage trains to convergence of a held-out loss. Under torchrun every rank runs this
+loop on the same global minibatches and the methods' losses spread each forward over
+the ranks (saeda_model.distributed).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from saeda_model.distributed import all_mean, average_gradients
 from saeda_model.rows import ScaledRows, take
 
 
@@ -98,6 +101,7 @@ def train(
         train_loss, steps = _epoch(modules, loss_fn, tensors, cfg, opt, rng)
         hist["steps"] += steps
         val_loss = evaluate(modules, loss_fn, val_tensors, cfg.batch_size) if val_tensors else train_loss
+        train_loss, val_loss = all_mean(train_loss), all_mean(val_loss)  # under torchrun every rank stops alike
         hist["train"].append(train_loss)
         hist["val"].append(val_loss)
         hist["epochs"] = epoch
@@ -132,6 +136,7 @@ def _epoch(modules, loss_fn: LossFn, tensors, cfg: TrainConfig, opt: torch.optim
         loss = loss_fn(tuple(t[idx] for t in tensors), True)
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        average_gradients(p for group in opt.param_groups for p in group["params"])
         opt.step()
         total += float(loss.detach()) * len(idx)
     return total / len(order), len(starts)

@@ -102,18 +102,40 @@ def train_command(
     protocol: str = PROTOCOL,
     hide_sessions: int = HIDE,
     cache: Optional[Path] = CACHE,
+    device: str = typer.Option("cpu", "--device", help="cpu, or cuda (under torchrun: one GPU per process, nccl)"),
 ) -> None:
-    """Train one method and write a run folder (config, metrics, pictures, checkpoint)."""
+    """Train one method and write a run folder (config, metrics, pictures, checkpoint).
+
+    Under torchrun (torchrun --nproc_per_node=N "$(command -v saeda)" train ...) the N
+    processes train one model on the same global minibatches, each its share of every
+    batch; rank 0 writes the run folder and draws the progress bars."""
+    from saeda_model import distributed
     from saeda_model.run import RunSpec, train_run
 
-    spec = RunSpec(dataset, source, target, method, labelled_per_class or None, seed, epochs, view_spec(view, size), parse_params(param),
+    params = parse_params(param) | ({} if device == "cpu" else {"device": check_device(device)})
+    spec = RunSpec(dataset, source, target, method, labelled_per_class or None, seed, epochs, view_spec(view, size), params,
                    protocol, hide_sessions)  # fmt: skip
-    with training_progress() as (progress, on_window):
-        result = train_run(spec, out, progress=progress, on_window=on_window, cache=cache)
+    with distributed.process_group(params.get("device", "cpu")):
+        if not distributed.is_main():  # the other ranks train silently: rank 0 reports
+            train_run(spec, out, cache=cache)
+            return
+        with training_progress() as (progress, on_window):
+            result = train_run(spec, out, progress=progress, on_window=on_window, cache=cache)
     for warning in result.metrics.get("warnings", []):
         typer.echo(f"warning: {warning}", err=True)
     typer.echo(f"{method} {source} -> {target}: {_summary(result.metrics)} in {result.seconds:.1f} s")
     typer.echo(f"run folder: {result.out} ({', '.join(result.files)})")
+
+
+def check_device(device: str) -> str:
+    """'cuda' where this machine has a CUDA GPU; anything else is a ConfigError."""
+    import torch
+
+    if device != "cuda":
+        raise ConfigError(f"--device {device!r}: use cpu or cuda")
+    if not torch.cuda.is_available():
+        raise ConfigError("--device cuda: torch sees no CUDA GPU on this machine (a CPU build of torch, or no driver); use --device cpu")
+    return device
 
 
 def _summary(metrics: dict[str, Any]) -> str:

@@ -14,7 +14,10 @@ held-out loss is the same supervised mean on held-out source and held-out labell
 target rows (each split like every other method's, `training.split_indices`; under
 10 labelled target rows none is held out and the training ones stand in); the
 adaptation terms are left out of it because an adversarial term is no quantity to
-minimise. Each method logs its terms per epoch into history["adaptation"].
+minimise. Each method logs its terms per epoch into history["adaptation"]. Under
+torchrun the encoders' forward is spread over the ranks (`distributed.spread`); what
+reads the gathered features (head, discriminators) and VADA's and APE's perturbation
+terms run on the whole global batch on every rank, alike.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from saeda_model.distributed import spread
 from saeda_model.methods.base import FitData, Method, threads
 from saeda_model.training import batched, split_indices, train
 
@@ -144,9 +148,9 @@ class AdaptationMethod(Method):
         enc_s, enc_t = self.nets["encoder_source"], self.nets["encoder_target"]
         xs, xt = data.xs[si], data.xt[ti]
         return Step(
-            xs, data.ys[si], data.gs[si], enc_s(xs),
-            xt, data.yt[ti], data.gt[ti], enc_t(xt),
-            xu, enc_t(xu), progress,
+            xs, data.ys[si], data.gs[si], spread(enc_s, xs),
+            xt, data.yt[ti], data.gt[ti], spread(enc_t, xt),
+            xu, spread(enc_t, xu), progress,
         )  # fmt: skip
 
     def _held_out_loss(self, data: FitData, si: torch.Tensor, t_rows: np.ndarray) -> torch.Tensor:
@@ -154,6 +158,6 @@ class AdaptationMethod(Method):
         (all of it each call: evaluate() weights the batches, so the target term
         enters the mean once)."""
         ti = torch.from_numpy(t_rows)
-        zs = self.nets["encoder_source"](data.xs[si])
-        zt = self.nets["encoder_target"](data.xt[ti])
+        zs = spread(self.nets["encoder_source"], data.xs[si])
+        zt = spread(self.nets["encoder_target"], data.xt[ti])
         return 0.5 * (self._supervised_loss(zs, data.ys[si], data.gs[si]) + self._supervised_loss(zt, data.yt[ti], data.gt[ti]))

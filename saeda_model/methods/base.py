@@ -37,6 +37,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from saeda_collect.errors import SaedaError
+from saeda_model.distributed import spread
 from saeda_model.nets import BOTTLENECK_ACTIVATIONS, Encoder, NetConfig, make_head
 from saeda_model.rows import Rows, ScaledRows
 from saeda_model.scaling import Scaler
@@ -454,7 +455,7 @@ class Method:
         targets = self.fitted.targets
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
-            return targets.loss(forward(batch[0]), batch[1])
+            return targets.loss(spread(forward, batch[0]), batch[1])
 
         cfg = self.train_config(lr, **overrides)
         hist = train(modules, loss_fn, [x, y], cfg, rng, stage=stage, progress=self.progress, val_tensors=val_tensors)

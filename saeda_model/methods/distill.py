@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from saeda_model.adaptation_losses import distillation_loss
+from saeda_model.distributed import spread
 from saeda_model.methods.base import FitData, Method, ModelError
 from saeda_model.training import batched, train
 
@@ -69,9 +70,9 @@ class Distill(Method):
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
             (rows,) = batch
-            paired = distillation_loss(self._target_outputs(data.xu[rows]), taught[rows], task=self.task, temperature=c["temperature"])
+            paired = distillation_loss(spread(self._target_outputs, data.xu[rows]), taught[rows], task=self.task, temperature=c["temperature"])
             ti = torch.from_numpy(rng.integers(0, len(data.xt), size=cfg.batch_size)) if training else torch.arange(len(data.xt))
-            labelled = targets.loss(self._target_outputs(data.xt[ti]), data.yt[ti])
+            labelled = targets.loss(spread(self._target_outputs, data.xt[ti]), data.yt[ti])
             return labelled + c["distill_weight"] * paired
 
         modules = [self.nets["encoder"], self.nets["head"]]

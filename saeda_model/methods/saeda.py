@@ -41,6 +41,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from saeda_model.distributed import spread
 from saeda_model.losses import bce_reconstruction, classwise_mmd, gaussian_mmd, linear_mmd
 from saeda_model.methods.base import FitData, Method, ModelError, threads
 from saeda_model.nets import AutoEncoder
@@ -122,13 +123,13 @@ class SAEDA(Method):
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
             si, ti = batch
             xs, xt = data.xs[si], data.xt[ti]
-            zs, rs = ae_s(xs)
-            zt, rt = ae_t(xt)
+            zs, rs = spread(ae_s, xs)
+            zt, rt = spread(ae_t, xt)
             align = _mmd(kind, zs, data.gs[si], zt, data.gt[ti])
             recon_t = bce_reconstruction(rt, xt)
             if training and xu is not None:
                 xu_b = xu[torch.from_numpy(rng.integers(0, len(xu), size=bs))]
-                recon_t = 0.5 * (recon_t + bce_reconstruction(ae_t(xu_b)[1], xu_b))
+                recon_t = 0.5 * (recon_t + bce_reconstruction(spread(ae_t, xu_b)[1], xu_b))
             return bce_reconstruction(rs, xs) + recon_t + beta * align
 
         idx = [torch.from_numpy(s_idx), torch.from_numpy(t_idx)]

@@ -27,6 +27,7 @@ from typing import Any
 import torch
 
 from saeda_model.adaptation_losses import conditional_entropy, domain_accuracy, domain_bce, vat_loss
+from saeda_model.distributed import average_gradients
 from saeda_model.methods.adaptation import AdaptationMethod, Step, rms_radius
 from saeda_model.methods.base import ModelError
 from saeda_model.nets import make_head
@@ -88,6 +89,7 @@ class VADA(AdaptationMethod):
         d_source, d_target = disc(zs), disc(zt)
         loss = domain_bce(d_source, d_target)
         loss.backward()
+        average_gradients(disc.parameters())  # under torchrun: alike on every rank, also where float round-off differs
         self._disc_opt.step()
         # the main step's backward also reaches the discriminator; zeroed above next time
         self.log("domain_bce", loss.detach())
