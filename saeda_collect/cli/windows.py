@@ -9,7 +9,6 @@ from typing import Any, Optional
 import typer
 
 from saeda_collect.labels import load_session_labels
-from saeda_collect.labels.model import LabelState
 from saeda_collect.session.reader import Session
 from saeda_collect.tasks import label_text
 from saeda_collect.windows import Window, WindowParams, compute_windows
@@ -34,7 +33,7 @@ def windows_command(
     state = load_session_labels(session)
     params = _params(state.window_params, length, stride, min_coverage)
     windows = compute_windows(session, params)
-    labels = window_labels(state, params, windows)
+    labels = state.labels_under(params, windows) or [UNKNOWN_LABEL] * len(windows)
     if as_json:
         typer.echo(json.dumps(_document(session, params, windows, labels), indent=2))
         return
@@ -48,15 +47,6 @@ def windows_command(
 def _params(stored: WindowParams, length: float | None, stride: float | None, min_coverage: float | None) -> WindowParams:
     given = {"length_s": length, "stride_s": stride, "min_coverage": min_coverage}
     return replace(stored, **{k: v for k, v in given.items() if v is not None})
-
-
-def window_labels(state: LabelState, params: WindowParams, windows: list[Window]) -> list[str | None]:
-    """Current label per window (None: no label). Window ids only match the labels' own windowing
-    (length and stride); under another one a window's label is known only while nothing was overridden."""
-    same = (params.length_s, params.stride_s) == (state.window_params.length_s, state.window_params.stride_s)
-    if same or not state.overrides:
-        return [state.label(w.id) if same else state.default for w in windows]
-    return [UNKNOWN_LABEL] * len(windows)
 
 
 def _document(session: Session, params: WindowParams, windows: list[Window], labels: list[str | None]) -> dict[str, Any]:

@@ -58,6 +58,15 @@ class LabelState:
         """The window's current label; None where it has none."""
         return self.overrides.get(window, self.default)
 
+    def labels_under(self, params: WindowParams, windows: list[Window]) -> list[str | None] | None:
+        """Each window's current label (None: no label) under the windowing `params`; None
+        where that cannot be known: ids match only the labels' own windowing (length and
+        stride), and under another one only while no window was relabelled."""
+        same = (params.length_s, params.stride_s) == (self.window_params.length_s, self.window_params.stride_s)
+        if same or not self.overrides:
+            return [self.label(w.id) if same else self.default for w in windows]
+        return None
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, with schema id and version; valid against labels.schema.json."""
         return {
