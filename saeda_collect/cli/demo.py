@@ -24,8 +24,9 @@ from saeda_collect.errors import ConfigError, DeviceError
 
 DEMO_TASK, DEMO_SECONDS = "floor", 60.0  # 60 s per class: ~12 windows, 8 of them train
 DEMO_METHODS = "saeda,distill,target-only,source-only,coral,dann"  # VADA and APE: in `saeda sweep` (the slowest fits)
-# The paper's lr 1e-4 needs ~5x more epochs than 1e-3 to converge (design notes);
-# the demo caps epochs to stay within minutes, so SAEDA's autoencoders get 1e-3.
+# The paper's lr 1e-4 needs several times more epochs than 1e-3 to converge
+# (docs/decisions.md); the demo caps epochs to stay within minutes, so SAEDA's
+# autoencoders get 1e-3.
 DEMO_EPOCHS, DEMO_PARAMS = 60, {"saeda": {"lr": 1e-3}}
 CAPTURE = "from saeda_collect.cli.main import app; app()"
 

@@ -204,8 +204,8 @@ class FitData:
 
 @contextlib.contextmanager
 def threads(n: int) -> Iterator[None]:
-    """Run torch on n intra-op threads, then restore. These nets are small: on a busy
-    2-core machine two threads ran a training step ~60x slower than one."""
+    """Run torch on n intra-op threads, then restore. These nets are small, so one thread
+    is the default: more threads mostly add synchronisation (docs/decisions.md)."""
     before = torch.get_num_threads()
     torch.set_num_threads(n)
     try:
@@ -276,8 +276,7 @@ class Method:
         min_delta: float = 1e-4,
         val_fraction: float = 0.15,
         # "quantile" (1st-99th percentile per channel): radar windows carry rare bright
-        # bins that, with "minmax", squeeze the rest into a sliver of [0, 1]; radar-only
-        # accuracy on the simulated floor data 0.41 with minmax, 0.57 with quantile.
+        # bins that, with "minmax", squeeze the rest into a sliver of [0, 1] (docs/decisions.md).
         scaling: str = "quantile",
         device: str = "cpu",
         n_threads: int = 1,

@@ -20,15 +20,11 @@ Extension (not in the paper): `X_target_unlabelled`, if given, also enters the t
 reconstruction term of stage 2 (each training step adds an equal-sized batch of
 unlabelled windows); it never enters the MMD, which needs labels.
 
-Measured weakness (simulated floor data, 5 labels/class, 5 seeds; README): SAEDA is
-below TargetOnly in both directions. The class-wise MMD shrinks both ReLU bottlenecks
-(mean norm 0.5-1), units die, and the stage-3 head reaches only 0.5-0.7 held-out
-source accuracy on most seeds; see history["bottleneck_norm"] and
-history["head_source"]["score"]. `bottleneck_activation="leaky_relu"` (not the
-paper's) keeps the units alive: source head 0.98-0.99, accuracy lidar -> radar
-0.32 -> 0.43 (equal to TargetOnly, half its spread), radar -> lidar 0.68 -> 0.78
-(TargetOnly 0.90). beta 0.05-1, a hidden layer in the head, a scale-invariant MMD or
-leaving out the unlabelled target did not help in trials.
+A known weakness: the class-wise MMD can shrink both ReLU bottlenecks until units die,
+and the stage-3 head then fits the source poorly; history["bottleneck_norm"] and
+history["head_source"]["score"] show it, and `bottleneck_activation="leaky_relu"` (not the
+paper's) keeps the units alive. What was measured, and what did not help, is in
+docs/decisions.md ("figures moved out of the code").
 
 Held-out rows of stage 2 are pairs; with few target labels their target halves are
 resampled copies of training windows, so that loss tracks convergence, not target
@@ -70,13 +66,11 @@ class SAEDA(Method):
         min_delta: float = 1e-3,
         **kwargs,
     ) -> None:
-        # Defaults that depart from the paper (lr 1e-4, no stated schedule), measured on
-        # the simulated floor dataset (464 source windows, 2 cores): at 1e-4 the
-        # autoencoders had not converged after 4 min of one fit; at 1e-3 the held-out
-        # loss flattens by ~40 epochs. The paper says it tuned lr. min_delta 1e-3 on a
-        # held-out loss of ~0.5-1 stops at the plateau instead of creeping for 100 more
-        # epochs of 1e-4 gains. Heads: lr 1e-3 (at 1e-2 the source head fit the source
-        # to 0.95 but transferred worse, 0.61 vs 0.65 test, and the fine-tune diverged).
+        # Defaults that depart from the paper (lr 1e-4, no stated schedule): at 1e-4 the
+        # autoencoders do not converge within minutes of a fit (the paper says it tuned
+        # lr); min_delta 1e-3 stops at the plateau of a held-out loss of order 1; the heads
+        # keep lr 1e-3 (higher fit the source better and transferred worse). Measured
+        # figures: docs/decisions.md ("figures moved out of the code").
         if mmd not in MMD_KINDS:
             raise ModelError(f"mmd={mmd!r}: use one of {', '.join(MMD_KINDS)}")
         if beta < 0:
@@ -101,8 +95,7 @@ class SAEDA(Method):
         head[0].fit(zs)
         # Stage 3 stops on a held-out split of the source (head_select="source", the
         # paper's), or on the labelled target windows seen through the frozen target
-        # encoder ("target"); on the simulated floor data "target" stopped after 2
-        # epochs and scored 0.35 (lidar -> radar, 5 labels/class) against 0.65.
+        # encoder ("target", which stopped too early in trials: docs/decisions.md).
         val = [zt, data.yt] if c["head_select"] == "target" else None
         self._fit_head(zs, data.ys, rng, "head_source", c["head_lr"], val)
         self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)
