@@ -59,14 +59,20 @@ class ModelError(SaedaError, ValueError):
 TASKS = ("classification", "regression")
 
 
+# Regression targets with more distinct values than this are continuous: the class-wise
+# terms (SAEDA's matching and MMD) then group them into this many equal-count bins.
+MAX_GROUPS = 16
+
+
 @dataclass(frozen=True)
 class Targets:
     """Fitted encoding of one task's labels."""
 
     task: str
-    levels: tuple[Any, ...]  # classes, or the unique regression values (groups)
+    levels: tuple[Any, ...]  # classes, or the regression groups: unique values, or bin medians
     mean: float = 0.0
     std: float = 1.0
+    edges: tuple[float, ...] = ()  # continuous regression: inner edges of the group bins
 
     @classmethod
     def fit(cls, task: str, *ys: np.ndarray) -> Targets:
@@ -80,8 +86,13 @@ class Targets:
         if task == "classification":
             return cls(task, tuple(levels.tolist()))
         y = _as_float(y)
-        std = float(y.std()) or 1.0
-        return cls(task, tuple(np.unique(y).tolist()), float(y.mean()), std)
+        std, values = float(y.std()) or 1.0, np.unique(y)
+        if len(values) <= MAX_GROUPS:  # discrete targets (the sandpaper grits): a group per value
+            return cls(task, tuple(values.tolist()), float(y.mean()), std)
+        edges = np.unique(np.quantile(y, np.arange(1, MAX_GROUPS) / MAX_GROUPS))
+        bins = np.digitize(y, edges)
+        medians = tuple(float(np.median(y[bins == b])) for b in range(len(edges) + 1))
+        return cls(task, medians, float(y.mean()), std, tuple(edges.tolist()))
 
     @property
     def n_outputs(self) -> int:
@@ -95,8 +106,11 @@ class Targets:
         return torch.from_numpy(y.astype(np.float32).reshape(-1, 1))
 
     def groups(self, y: np.ndarray) -> torch.Tensor:
-        """Integer group ids for class-wise alignment: class codes or unique-value index."""
+        """Integer group ids for class-wise alignment: class codes, unique-value index, or
+        (continuous regression targets) the bin of each value."""
         y = np.asarray(y).ravel()
+        if self.edges:
+            return torch.from_numpy(np.digitize(_as_float(y), np.asarray(self.edges)).astype(np.int64))
         return torch.from_numpy(self._codes(y if self.task == "classification" else _as_float(y)))
 
     def loss(self, outputs: torch.Tensor, encoded: torch.Tensor) -> torch.Tensor:
@@ -113,7 +127,7 @@ class Targets:
         return out[:, 0].double().numpy() * self.std + self.mean
 
     def to_dict(self) -> dict[str, Any]:
-        return {"task": self.task, "levels": list(self.levels), "mean": self.mean, "std": self.std}
+        return {"task": self.task, "levels": list(self.levels), "mean": self.mean, "std": self.std, "edges": list(self.edges)}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Targets:
@@ -127,7 +141,10 @@ class Targets:
         mean, std = _finite([d.get("mean"), d.get("std")], "fitted.targets.mean/std", 2)
         if std <= 0:
             raise ModelError(f"fitted.targets.std: {std}, expected > 0")
-        return cls(d["task"], tuple(levels), mean, std)
+        edges = d.get("edges", [])  # absent in checkpoints from before continuous targets
+        if not isinstance(edges, list) or len(edges) >= MAX_GROUPS or edges != sorted(_finite(edges, "fitted.targets.edges", len(edges))):
+            raise ModelError(f"fitted.targets.edges: {reprlib.repr(edges)}, expected fewer than {MAX_GROUPS} increasing numbers")
+        return cls(d["task"], tuple(levels), mean, std, tuple(float(e) for e in edges))
 
     def _codes(self, y: np.ndarray) -> np.ndarray:
         levels = np.asarray(self.levels)

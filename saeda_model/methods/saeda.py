@@ -184,7 +184,8 @@ def match_classes(gs: np.ndarray, gt: np.ndarray, rng: np.random.Generator) -> t
     of stage 2 (listed in the returned info)."""
     shared = np.intersect1d(gs, gt)
     if len(shared) == 0:
-        raise ModelError("source and labelled target share no class: SAEDA aligns classes, give target labels of source classes")
+        raise ModelError("source and labelled target share no class (for regression: no target value or range of values): "
+                         "SAEDA aligns classes, give target labels of the source's classes or range")
     s_parts, t_parts = [], []
     for k in shared:
         s, t = np.flatnonzero(gs == k), np.flatnonzero(gt == k)
