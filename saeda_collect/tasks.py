@@ -25,6 +25,7 @@ class Task:
     labels: tuple[str, ...]
     # Regression target per label (micrometres for sandpaper); empty for classification.
     targets: dict[str, float]
+    unit: str = ""  # of the regression targets (and so of a regression model's predictions)
 
     def check_label(self, label: str) -> str:
         if label not in self.labels:
@@ -62,6 +63,7 @@ SANDPAPER = Task(
     kind="regression",
     labels=tuple(SANDPAPER_ROUGHNESS_UM),
     targets=dict(SANDPAPER_ROUGHNESS_UM),
+    unit="um",
 )
 
 ACTIVITY = Task(

@@ -20,6 +20,7 @@ from sklearn import metrics as skm
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError, DatasetError, SaedaError
 from saeda_collect.session.reader import Session
+from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
 from saeda_model.run import CHECKPOINT, CONFIG, METHODS, RunSpec, read_config
@@ -51,9 +52,12 @@ def headline(metrics: dict[str, Any]) -> float:
     return float(metrics["r2"] if metrics["kind"] == "regression" else metrics["accuracy"])
 
 
-def write_predictions(path: Path, table: pd.DataFrame, y_true: np.ndarray, y_pred: np.ndarray) -> None:
+def write_predictions(path: Path, table: pd.DataFrame, y_true: np.ndarray, y_pred: np.ndarray, unit: str = "") -> None:
+    """One row per test window; regression values carry their `unit` in a column."""
     out = table[["session_id", "window", "start_s", "end_s"]].copy()
     out["truth"], out["prediction"] = y_true, y_pred
+    if unit:
+        out["unit"] = unit
     out.to_csv(path, index=False)
 
 
@@ -161,4 +165,6 @@ def predict_session(run_dir: str | Path, session_path: str | Path) -> pd.DataFra
         raise ConfigError(f"{session.path} is a {session.task} session; the run {run_dir} predicts {config['dataset']['task']}")
     table, images = session_images(session, spec.target, transform.restricted([spec.target]))
     table["prediction"] = model.predict(images)
+    if get_task(session.task).unit:
+        table["unit"] = get_task(session.task).unit
     return table

@@ -343,7 +343,7 @@ def train_run(
         try:
             write_json(folder / CONFIG, run_config(version, spec, model, data, transform))
             write_json(folder / METRICS, metrics)
-            write_predictions(folder / PREDICTIONS, data.test_table, data.y_test, y_pred)
+            write_predictions(folder / PREDICTIONS, data.test_table, data.y_test, y_pred, version.task.unit)
             model.save(folder / CHECKPOINT)
             if pictures:
                 from saeda_model.pictures import run_pictures

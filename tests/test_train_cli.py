@@ -183,6 +183,7 @@ def test_regression_runs_report_r2_and_a_prediction_picture(tmp_path):
     assert (run / "predictions.png").is_file() and (run / "tsne.png").is_file()
     predictions = pd.read_csv(run / "predictions.csv")
     assert set(predictions["truth"]) <= {59.5, 23.1, 9.2}  # ISO 6344 roughness of grits 120, 320, 1000
+    assert set(predictions["unit"]) == {"um"}  # micrometres, beside every value
     assert metrics["mae"] == pytest.approx((predictions["truth"] - predictions["prediction"]).abs().mean())
 
 
