@@ -11,14 +11,16 @@ The five columns of the paper's tables, for any dataset version:
   concatenated bottlenecks, one head) on paired windows with all labels: the upper
   bound transfer tries to approach.
 
-Outputs in --out: cells.csv (every fit, with macro F1 or MSE beside the score),
-table.csv / table.json (mean, std over seeds), columns.csv / columns.json (the five
-columns), curve.png.
+Outputs in --out: grid.json (the grid, for --resume), cells.csv (every fit, with
+macro F1 or MSE beside the score, rewritten as each fit finishes; a failed fit is a
+row with status "failed" and its error), table.csv / table.json (mean, std over
+seeds), columns.csv / columns.json (the five columns), curve.png.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -28,14 +30,18 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from saeda_collect.dataset.reader import open_version
+from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import ConfigError
+from saeda_collect.outputs import written_whole
 from saeda_model.data import WindowDataset
 from saeda_model.evaluate import headline, score
 from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
 from saeda_model.transform import ViewSpec, WindowTransform
 
 REFERENCE_BUDGET = 5
+GRID, CELLS = "grid.json", "cells.csv"
+KEYS = ["direction", "method", "budget"]
+CELL_COLUMNS = ("direction", "method", "budget", "seed", "score", "macro_f1", "mse", "seconds", "status", "error")
 
 
 @dataclass(frozen=True)
@@ -96,64 +102,133 @@ class SweepResult:
     seconds: float
 
 
-class Sweeper:
-    """Runs the cells of a grid over splits decoded once."""
+@dataclass(frozen=True)
+class Cell:
+    """One fit of a sweep: its table column ("lidar -> radar", "radar alone", "lidar + radar") and run."""
 
-    def __init__(self, grid: SweepGrid, train: WindowDataset, test: WindowDataset, kind: str, on_cell: Any = None, val: WindowDataset | None = None) -> None:
-        self.grid, self.train, self.test, self.kind, self.on_cell, self.val = grid, train, test, kind, on_cell, val
-        self.rows: list[dict[str, Any]] = []
+    column: str
+    spec: RunSpec
 
-    def cell(self, column: str, spec: RunSpec) -> None:
-        began = time.perf_counter()
-        data = run_arrays(self.train, self.test, spec, self.val)
-        model = fit_method(new_method(spec, self.kind), data)
-        self.record(column, spec, score(self.kind, data.y_test, model.predict(data.x_test)), began)
+    @property
+    def key(self) -> tuple[str, str, int, int]:
+        """(direction, method, budget, seed): the cell's row in cells.csv."""
+        return self.column, self.spec.method, self.spec.labelled_per_class or 0, self.spec.seed
 
-    def fusion_cell(self, a: str, b: str, seed: int) -> None:
-        """Both sensors at inference: Fusion on the paired train windows, all labels."""
-        began = time.perf_counter()
-        spec = self.grid.spec((a, b), "fusion", None, seed, protocol="paper")
-        rows = np.flatnonzero(self.train.labelled)
-        model = new_method(spec, self.kind).fit(self.train.arrays(a, rows), self.train.labels(rows), self.train.arrays(b, rows))
-        y_pred = model.predict(self.test.arrays(a), self.test.arrays(b))
-        self.record(f"{a} + {b}", spec, score(self.kind, self.test.labels(), y_pred), began)
 
-    def record(self, column: str, spec: RunSpec, metrics: dict[str, Any], began: float) -> None:
-        value = headline(metrics)
-        budget = spec.labelled_per_class or 0
-        extra = {"mse": metrics["mse"]} if metrics["kind"] == "regression" else {"macro_f1": metrics["macro_f1"]}
-        self.rows.append({"direction": column, "method": spec.method, "budget": budget, "seed": spec.seed,
-                          "score": value, **extra, "seconds": round(time.perf_counter() - began, 2)})  # fmt: skip
-        if self.on_cell is not None:
-            self.on_cell(self.rows[-1])
+def grid_cells(grid: SweepGrid) -> list[Cell]:
+    """Every cell of `grid`, in table order: the budget cells, then the five columns' cells."""
+    g = grid
+    cells = [Cell(f"{d[0]} -> {d[1]}", g.spec(d, m, b, seed)) for d in g.directions for m in g.methods for b in g.budgets for seed in range(g.seeds)]
+    if not g.columns:
+        return cells
+    cells += [Cell(f"{s} alone", g.spec((s, s), "target-only", None, seed, protocol="paper")) for s in g.sensors for seed in range(g.seeds)]
+    if len(g.sensors) >= 2:
+        a, b = g.sensors[:2]
+        cells += [Cell(f"{a} + {b}", g.spec((a, b), "fusion", None, seed, protocol="paper")) for seed in range(g.seeds)]
+    return cells
 
-    def budget_cells(self) -> None:
-        g = self.grid
-        for direction in g.directions:
-            for method in g.methods:
-                for budget in g.budgets:
-                    for seed in range(g.seeds):
-                        self.cell(f"{direction[0]} -> {direction[1]}", g.spec(direction, method, budget, seed))
 
-    def column_cells(self) -> None:
-        g = self.grid
-        for sensor in g.sensors:
-            for seed in range(g.seeds):
-                self.cell(f"{sensor} alone", g.spec((sensor, sensor), "target-only", None, seed, protocol="paper"))
-        if len(g.sensors) >= 2:
-            for seed in range(g.seeds):
-                self.fusion_cell(g.sensors[0], g.sensors[1], seed)
+@dataclass(frozen=True)
+class Splits:
+    """The decoded windows every cell of a sweep fits on, and the task kind."""
 
-    def n_cells(self) -> int:
-        g = self.grid
-        extra = g.seeds * (len(g.sensors) + (1 if len(g.sensors) >= 2 else 0)) if g.columns else 0
-        return len(g.directions) * len(g.methods) * len(g.budgets) * g.seeds + extra
+    train: WindowDataset
+    val: WindowDataset | None
+    test: WindowDataset
+    kind: str
+
+
+def decode_sweep(version: DatasetVersion, sensors: list[str], view: ViewSpec, on_window: Any = None, cache: Path | None = None) -> Splits:
+    transform = WindowTransform.for_version(version, sensors, view)
+    train, val, test = decode_splits(version, transform, on_window, cache=cache)
+    return Splits(train, val, test, version.task.kind)
+
+
+def fit_cell(splits: Splits, cell: Cell) -> dict[str, Any]:
+    """Fit and score one cell: its cells.csv row."""
+    began = time.perf_counter()
+    spec, s = cell.spec, splits
+    if spec.method == "fusion":  # both sensors at inference: Fusion on the paired train windows, all labels
+        a, b, rows = spec.source, spec.target, np.flatnonzero(s.train.labelled)
+        model = new_method(spec, s.kind).fit(s.train.arrays(a, rows), s.train.labels(rows), s.train.arrays(b, rows))
+        metrics = score(s.kind, s.test.labels(), model.predict(s.test.arrays(a), s.test.arrays(b)))
+    else:
+        data = run_arrays(s.train, s.test, spec, s.val)
+        model = fit_method(new_method(spec, s.kind), data)
+        metrics = score(s.kind, data.y_test, model.predict(data.x_test))
+    extra = {"mse": metrics["mse"]} if metrics["kind"] == "regression" else {"macro_f1": metrics["macro_f1"]}
+    return _row(cell) | {"score": headline(metrics), **extra, "seconds": round(time.perf_counter() - began, 2)}
+
+
+def failed_row(cell: Cell, error: str) -> dict[str, Any]:
+    """The cells.csv row of a fit that failed (after its retry): no score, the error's one line."""
+    return _row(cell) | {"score": float("nan"), "status": "failed", "error": error}
+
+
+def _row(cell: Cell) -> dict[str, Any]:
+    return dict(zip(("direction", "method", "budget", "seed"), cell.key))
+
+
+def cells_frame(rows: list[dict[str, Any]], grid: SweepGrid) -> pd.DataFrame:
+    """cells.csv in table order, whatever order the fits finished in; "status" and
+    "error" only where a fit failed (else the columns of an in-process sweep)."""
+    order = {c.key: i for i, c in enumerate(grid_cells(grid))}
+    frame = pd.DataFrame(sorted(rows, key=lambda r: order[_key(r)]))
+    if "status" in frame:
+        frame = frame.fillna({"status": "ok", "error": ""})
+    return frame[[c for c in CELL_COLUMNS if c in frame]]
+
+
+def _key(row: dict[str, Any]) -> tuple[str, str, int, int]:
+    return row["direction"], row["method"], int(row["budget"]), int(row["seed"])
+
+
+class CellLog:
+    """The sweep folder's cells.csv, rewritten whole (temp file + rename) after each
+    finished fit: a killed sweep keeps its finished cells for --resume. The folder and
+    its grid.json appear with the first finished fit."""
+
+    def __init__(self, out: Path, grid: SweepGrid, rows: list[dict[str, Any]]) -> None:
+        self.out, self.grid, self.rows = out, grid, rows
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.rows.append(row)
+        self.out.mkdir(parents=True, exist_ok=True)
+        if not (self.out / GRID).exists():
+            with written_whole(self.out / GRID) as tmp:
+                write_json(tmp, _grid_doc(self.grid))
+        with written_whole(self.out / CELLS) as tmp:
+            cells_frame(self.rows, self.grid).to_csv(tmp, index=False)
+
+
+def finished_rows(out: Path, grid: SweepGrid, resume: bool) -> list[dict[str, Any]]:
+    """The rows --resume keeps (its fits are skipped; failed ones are fitted again);
+    a used --out without --resume, or with another grid, is refused."""
+    if not out.exists() or not any(out.iterdir()):
+        return []
+    if not resume:
+        raise ConfigError(f"--out {out}: already exists and is not empty; pick a new folder (or --resume a sweep there)")
+    try:
+        saved = json.loads((out / GRID).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(f"--out {out}: no readable {GRID} to resume from ({e})") from None
+    if saved != json.loads(json.dumps(_grid_doc(grid))):
+        raise ConfigError(f"--resume {out}: that sweep's grid ({out / GRID}) differs from this one; use the same options or a new --out")
+    if not (out / CELLS).exists():
+        return []
+    done = pd.read_csv(out / CELLS)
+    if "status" in done:
+        done = done[done["status"] != "failed"].drop(columns=["status", "error"])
+    return done.to_dict("records")
 
 
 def aggregate(cells: pd.DataFrame) -> pd.DataFrame:
-    """Mean and std (over seeds) of the score per direction, method and budget."""
-    agg = cells.groupby(["direction", "method", "budget"], sort=True)["score"].agg(["mean", "std", "count"]).reset_index()
+    """Mean and std (over seeds) of the score per direction, method and budget; where a
+    fit failed, "count" is the seeds that fitted and "failed" those that did not."""
+    agg = cells.groupby(KEYS, sort=True)["score"].agg(["mean", "std", "count"]).reset_index()
     agg["std"] = agg["std"].fillna(0.0)
+    if "status" in cells:
+        agg["failed"] = cells["status"].eq("failed").groupby([cells[k] for k in KEYS], sort=True).sum().to_numpy()
     return agg
 
 
@@ -172,39 +247,67 @@ def five_columns(table: pd.DataFrame, grid: SweepGrid) -> pd.DataFrame:
 
 def _cell(table: pd.DataFrame, direction: str, method: str, budget: int) -> str:
     hit = table[(table["direction"] == direction) & (table["method"] == method) & (table["budget"] == budget)]
-    return "" if hit.empty else f"{hit['mean'].iloc[0]:.3f} ± {hit['std'].iloc[0]:.3f}"
+    return "" if hit.empty else mean_std(hit.iloc[0])
 
 
-def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress: bool = True, cache: Path | None = None) -> SweepResult:
+def mean_std(row: Any) -> str:
+    """"0.812 ± 0.031", marked where seeds failed: "0.812 ± 0.031 (1 failed)"."""
+    failed = int(row.get("failed", 0))
+    return f"{row['mean']:.3f} ± {row['std']:.3f}" + (f" ({failed} failed)" if failed else "")
+
+
+def run_sweep(
+    grid: SweepGrid,
+    out: str | Path,
+    *,
+    console: Any = None,
+    progress: bool = True,
+    cache: Path | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+) -> SweepResult:
     """Run every cell of `grid`, write the tables and the curve to `out`, print them;
-    `cache`: a folder for decoded windows (see `WindowDataset`)."""
+    `cache`: a folder for decoded windows (see `WindowDataset`). The fits run in this
+    process, or on the dask cluster at `scheduler`, or on `workers` local processes
+    (saeda_model/cluster.py); `resume`: skip the cells `out`'s cells.csv already holds."""
     from rich.console import Console
 
     from saeda_model.pictures import curve_picture
 
+    if scheduler is not None and workers is not None:
+        raise ConfigError("--scheduler and --workers: give one (an existing dask cluster, or N local worker processes)")
     console = console or Console()
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
-        raise ConfigError(f"--out {out}: already exists and is not empty; pick a new folder")
+    log = CellLog(out, grid, finished_rows(out, grid, resume))
     began = time.perf_counter()
     version = open_version(grid.dataset)
     kind = version.task.kind
     for method in grid.methods:  # bad settings fail before any window is decoded
         new_method(grid.spec(grid.directions[0], method, None, 0), kind)
-    transform = WindowTransform.for_version(version, grid.sensors, grid.view)
+    done = {_key(r) for r in log.rows}
+    todo = [c for c in grid_cells(grid) if c.key not in done]
     with sweep_bars(console, enabled=progress) as (on_window, on_cell_factory):
-        train, val, test = decode_splits(version, transform, on_window, cache=cache)
-        sweeper = Sweeper(grid, train, test, kind, val=val)
-        sweeper.on_cell = on_cell_factory(sweeper.n_cells())
-        sweeper.budget_cells()
-        if grid.columns:
-            sweeper.column_cells()
-    out.mkdir(parents=True, exist_ok=True)
-    cells = pd.DataFrame(sweeper.rows)
+        on_cell = on_cell_factory(len(todo))
+
+        def finished(row: dict[str, Any]) -> None:
+            log.add(row)
+            on_cell(row)
+
+        if todo and (scheduler is not None or workers is not None):
+            from saeda_model.cluster import fit_on_cluster, sweep_client
+
+            with sweep_client(scheduler, workers) as client:
+                fit_on_cluster(client, grid, todo, finished, cache=cache)
+        elif todo:
+            splits = decode_sweep(version, grid.sensors, grid.view, on_window, cache)
+            for cell in todo:
+                finished(fit_cell(splits, cell))
+    cells = cells_frame(log.rows, grid)
     table = aggregate(cells)
     columns = five_columns(table, grid) if grid.columns else None
     metric = "R^2" if kind == "regression" else "accuracy"
-    files = write_outputs(out, cells, table, columns, {"grid": _grid_doc(grid), "metric": metric, "version": version.version})
+    files = write_outputs(out, table, columns, {"grid": _grid_doc(grid), "metric": metric, "version": version.version})
     curve_rows = table[table["direction"].str.contains("->")].to_dict("records")
     curve_picture(out / "curve.png", curve_rows, metric, f"{version.task.name} ({version.source}): {metric} vs labelled target windows")
     files.append(out / "curve.png")
@@ -215,14 +318,13 @@ def run_sweep(grid: SweepGrid, out: str | Path, *, console: Any = None, progress
 def _grid_doc(grid: SweepGrid) -> dict[str, Any]:
     return {"dataset": grid.dataset, "methods": list(grid.methods), "budgets": list(grid.budgets), "seeds": grid.seeds,
             "directions": [list(d) for d in grid.directions], "epochs": grid.epochs, "view": grid.view.to_dict(),
-            "params": grid.params, "protocol": grid.protocol, "hidden_sessions": grid.hidden_sessions}  # fmt: skip
+            "params": grid.params, "protocol": grid.protocol, "hidden_sessions": grid.hidden_sessions, "columns": grid.columns}  # fmt: skip
 
 
-def write_outputs(out: Path, cells: pd.DataFrame, table: pd.DataFrame, columns: pd.DataFrame | None, meta: dict[str, Any]) -> list[Path]:
-    cells.to_csv(out / "cells.csv", index=False)
+def write_outputs(out: Path, table: pd.DataFrame, columns: pd.DataFrame | None, meta: dict[str, Any]) -> list[Path]:
     table.to_csv(out / "table.csv", index=False)
     write_json(out / "table.json", meta | {"rows": table.to_dict("records")})
-    files = [out / "cells.csv", out / "table.csv", out / "table.json"]
+    files = [out / GRID, out / CELLS, out / "table.csv", out / "table.json"]
     if columns is not None:
         columns.to_csv(out / "columns.csv", index=False)
         write_json(out / "columns.json", meta | {"rows": columns.to_dict("records")})
@@ -248,7 +350,8 @@ def sweep_bars(console: Any, *, enabled: bool = True) -> Iterator[tuple[Any, Any
             task = bars.add_task("fits", total=total)
 
             def on_cell(row: dict[str, Any]) -> None:
-                bars.update(task, advance=1, description=f"{row['direction']} {row['method']} k={row['budget']} seed {row['seed']}: {row['score']:.3f}")
+                result = "failed" if row.get("status") == "failed" else f"{row['score']:.3f}"
+                bars.update(task, advance=1, description=f"{row['direction']} {row['method']} k={row['budget']} seed {row['seed']}: {result}")
 
             return on_cell
 
@@ -265,7 +368,7 @@ def print_tables(console: Any, table: pd.DataFrame, columns: pd.DataFrame | None
     for name in ("direction", "method", *map(str, sizes)):
         t.add_column(name)
     for (direction, method), group in budgets.groupby(["direction", "method"], sort=True):
-        cells = {int(r.budget): f"{r.mean:.3f} ± {r.std:.3f}" for r in group.itertuples()}
+        cells = {int(r["budget"]): mean_std(r) for _, r in group.iterrows()}
         t.add_row(direction, method, *(cells.get(int(b), "") for b in sizes))
     console.print(t)
     if columns is not None:

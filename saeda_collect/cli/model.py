@@ -202,10 +202,19 @@ def sweep_command(
     protocol: str = PROTOCOL,
     hide_sessions: int = HIDE,
     cache: Optional[Path] = CACHE,
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="run the fits on this dask.distributed cluster, tcp://HOST:PORT (its workers must see the dataset)"),
+    workers: Optional[int] = typer.Option(None, "--workers", help="run the fits on N local worker processes (one thread each), started and stopped here"),
+    resume: bool = typer.Option(False, "--resume", help="--out holds an unfinished sweep of the same grid: fit only the cells missing from its cells.csv (and the failed ones)"),
 ) -> None:
     """The label-budget question: every method x budget x seed x direction, as a table and a curve."""
     from saeda_model.sweep import SweepGrid, run_sweep
 
     grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size),
                            params=parse_method_params(param), protocol=protocol, hidden_sessions=hide_sessions)  # fmt: skip
-    run_sweep(grid, out, cache=cache)
+    result = run_sweep(grid, out, cache=cache, scheduler=scheduler, workers=workers, resume=resume)
+    if "status" in result.cells:
+        failed = result.cells[result.cells["status"] == "failed"]
+        for row in failed.itertuples():
+            typer.echo(f"failed: {row.direction} {row.method} k={row.budget} seed {row.seed}: {row.error}", err=True)
+        typer.echo(f"{len(failed)} of {len(result.cells)} fits failed (rows with status 'failed' in {out / 'cells.csv'}); --resume fits them again", err=True)
+        raise typer.Exit(1)

@@ -1,0 +1,100 @@
+"""`saeda sweep --scheduler / --workers`: the sweep's fits on a dask.distributed cluster.
+
+Only the dataset target (a path string) and each cell's RunSpec travel: every worker
+process opens the version itself and decodes the splits once, memoised
+(`worker_splits`), for all the fits it runs, so nothing big goes through the
+scheduler. A fit that raises is run once more (retries=1); one whose worker dies is
+run once more elsewhere (allowed-failures 1 on the local cluster), then KilledWorker.
+Either way it comes back as a failed row, never dropped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import dask
+from distributed import Client, KilledWorker, LocalCluster, as_completed
+
+from saeda_collect.dataset.reader import open_version
+from saeda_collect.errors import ConfigError
+from saeda_collect.targets import VERSION, resolve
+from saeda_model.sweep import Cell, Splits, SweepGrid, decode_sweep, failed_row, fit_cell
+from saeda_model.transform import ViewSpec
+
+CONNECT_S = 10
+# Retry a fit once after its worker dies, then KilledWorker; one task per worker at a
+# time (the default 1.1 queues a second one there), so a dying worker takes down only
+# the fit it was running.
+LOCAL_CONFIG = {"distributed.scheduler.allowed-failures": 1, "distributed.scheduler.worker-saturation": 1.0}
+# dask starts workers with MALLOC_TRIM_THRESHOLD_=65536: a torch fit then spent most of
+# its time in the kernel handing memory back (sys 24 s against 2 s, 2.2x the wall time).
+UNSET_ENVIRON = "MALLOC_TRIM_THRESHOLD_"
+
+
+@contextlib.contextmanager
+def sweep_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
+    """A client of the cluster at `scheduler`, or of `workers` local processes started
+    now (one thread each, no dashboard, on 127.0.0.1) and stopped on exit."""
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=CONNECT_S)
+        except (OSError, TimeoutError, ValueError) as e:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({str(e).splitlines()[0]})") from None
+        with client:
+            yield client
+        return
+    if workers is None or workers < 1:
+        raise ConfigError(f"--workers {workers}: give a number of worker processes >= 1")
+    environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items() if k != UNSET_ENVIRON}
+    with dask.config.set(LOCAL_CONFIG | {"distributed.nanny.pre-spawn-environ": environ}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1")
+    with cluster, Client(cluster) as client:
+        yield client
+
+
+def fit_on_cluster(client: Client, grid: SweepGrid, cells: list[Cell], on_row: Callable[[dict[str, Any]], None], *, cache: Path | None = None) -> None:
+    """Fit `cells` on the cluster; `on_row(row)` as each finishes (a failed row for one that failed)."""
+    target, folder = worker_target(grid.dataset), None if cache is None else str(Path(cache).resolve())
+    futures = {
+        client.submit(fit_remote, target, tuple(grid.sensors), grid.view, folder, cell, retries=1, pure=False): cell for cell in cells
+    }  # fmt: skip
+    for future in as_completed(futures):
+        try:
+            row = future.result()
+        except Exception as e:  # the fit's own error (raised twice), or KilledWorker
+            row = failed_row(futures[future], error_line(e))
+        on_row(row)
+
+
+def fit_remote(target: str, sensors: tuple[str, ...], view: ViewSpec, cache: str | None, cell: Cell) -> dict[str, Any]:
+    """On a worker: one cell's row, on the splits this process decoded for the first of its fits."""
+    return fit_cell(worker_splits(target, sensors, view, cache), cell)
+
+
+@functools.lru_cache(maxsize=2)
+def worker_splits(target: str, sensors: tuple[str, ...], view: ViewSpec, cache: str | None) -> Splits:
+    """The decoded splits, once per worker process and dataset/view/cache (2: the
+    sweeps of one long-lived cluster may alternate)."""
+    return decode_sweep(open_version(target), list(sensors), view, cache=None if cache is None else Path(cache))
+
+
+def worker_target(dataset: str) -> str:
+    """`dataset` as the workers should open it: a local path made absolute (their working
+    folder may differ); URLs as given."""
+    if "://" in dataset:
+        return dataset
+    named = resolve(dataset, error=ConfigError)
+    path = str(named.path.resolve())
+    return f"{path}@{named.version}" if named.kind == VERSION else path
+
+
+def error_line(error: BaseException) -> str:
+    """One line for cells.csv and the terminal."""
+    if isinstance(error, KilledWorker):
+        return f"KilledWorker: its worker died on each of {error.allowed_failures + 1} tries"
+    lines = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {lines[0]}" if lines else type(error).__name__
