@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from saeda_collect.cli.model import view_spec
+from saeda_model.options import view_spec
 from saeda_collect.dataset import open_version
 from saeda_model.run import RunSpec, decode_splits, run_transform
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import pandas as pd
 from rich.console import Console
 
-from saeda_collect.cli.demo import build_version, capture_all
-from saeda_collect.cli.model import parse_method_params
+from saeda_collect.demo_data import build_version, capture_all
+from saeda_model.options import parse_method_params
 from saeda_model.transform import ViewSpec, parse_size
 from saeda_model.sweep import SweepGrid, run_sweep
 

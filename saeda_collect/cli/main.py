@@ -1,16 +1,21 @@
 """The `saeda` command: one typer app per command group, mounted here.
 
 Command bodies live in the group modules and only call library functions;
-heavy imports (torch, rerun) happen inside the commands that need them.
+heavy imports (torch, rerun) happen inside the commands that need them. Other
+packages add commands through the `saeda.commands` entry point group (the trainer's:
+saeda_model.cli), so this side never imports them.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+from importlib.metadata import entry_points
 
-from saeda_collect.cli import capture, common, dataset, demo, devices, label, label_here, model, review, session, windows
+from saeda_collect.cli import capture, common, dataset, devices, label, label_here, review, session, windows
 from saeda_collect.cli.common import make_app
+
+COMMAND_PLUGINS = "saeda.commands"  # entry points: register(app) functions
 
 app = make_app("saeda: capture lidar + radar sessions, curate datasets, review in Rerun, train SAEDA.")
 devices.register(app)
@@ -21,8 +26,8 @@ label_here.register(label.app)
 app.add_typer(label.app, name="label")
 app.add_typer(dataset.app, name="dataset")
 review.register(app)
-model.register(app)
-demo.register(app)
+for plugin in entry_points(group=COMMAND_PLUGINS):
+    plugin.load()(app)
 
 
 def main() -> None:

@@ -1,7 +1,7 @@
 """`saeda train | evaluate | predict | sweep`: the trainer side on the command line.
 
-Command bodies only parse options and call saeda_model (imported inside the
-commands: torch is heavy and the lab side never needs it).
+Command bodies only parse options and call the library (imported inside the commands:
+torch is heavy, and on a lab install absent; see saeda_model/cli/__init__.py).
 """
 
 from __future__ import annotations
@@ -28,45 +28,6 @@ PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE 
 PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, every train window a pair; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")
 CACHE = typer.Option(None, "--cache", help="folder for decoded windows, keyed by the version's snapshot: later runs on the same version skip decoding")
 HIDE = typer.Option(0, "--hide-sessions", help="--protocol rig: treat this many labelled train sessions per class as unlabelled (their labels hidden), to compare pairs with labels")
-
-
-def register(app: typer.Typer) -> None:
-    """Add the top-level train/evaluate/predict/sweep commands to the root app."""
-    app.command("train")(train_command)
-    app.command("evaluate")(evaluate_command)
-    app.command("predict")(predict_command)
-    app.command("sweep")(sweep_command)
-
-
-def parse_params(items: list[str]) -> dict[str, Any]:
-    """['beta=0.5', 'mmd="global"'] -> {'beta': 0.5, 'mmd': 'global'} (bare words are strings)."""
-    params: dict[str, Any] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--param {item!r}: write KEY=VALUE, e.g. --param beta=0.5")
-        try:
-            params[key.strip()] = json.loads(value)
-        except json.JSONDecodeError:
-            params[key.strip()] = value
-    return params
-
-
-def parse_method_params(items: list[str]) -> dict[str, dict[str, Any]]:
-    """['saeda.lr=1e-3'] -> {'saeda': {'lr': 0.001}} (settings of one method in a sweep)."""
-    out: dict[str, dict[str, Any]] = {}
-    for item in items:
-        method, sep, rest = item.partition(".")
-        if not sep or not method:
-            raise ConfigError(f"--param {item!r}: write METHOD.KEY=VALUE, e.g. --param saeda.lr=1e-3")
-        out.setdefault(method, {}).update(parse_params([rest]))
-    return out
-
-
-def view_spec(view: str, size: str | None) -> Any:
-    from saeda_model.transform import ViewSpec, parse_size
-
-    return ViewSpec(view, parse_size(size))
 
 
 @contextlib.contextmanager
@@ -110,6 +71,7 @@ def train_command(
     processes train one model on the same global minibatches, each its share of every
     batch; rank 0 writes the run folder and draws the progress bars."""
     from saeda_model import distributed
+    from saeda_model.options import parse_params, view_spec
     from saeda_model.run import RunSpec, train_run
 
     params = parse_params(param) | ({} if device == "cpu" else {"device": check_device(device)})
@@ -207,6 +169,7 @@ def sweep_command(
     resume: bool = typer.Option(False, "--resume", help="--out holds an unfinished sweep of the same grid: fit only the cells missing from its cells.csv (and the failed ones)"),
 ) -> None:
     """The label-budget question: every method x budget x seed x direction, as a table and a curve."""
+    from saeda_model.options import parse_method_params, view_spec
     from saeda_model.sweep import SweepGrid, run_sweep
 
     grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size),

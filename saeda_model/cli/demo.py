@@ -12,23 +12,21 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import typer
 
-from saeda_collect.errors import ConfigError, DeviceError
+from saeda_collect.demo_data import build_version, capture_all
+from saeda_collect.errors import ConfigError
 
-DEMO_TASK, DEMO_SECONDS = "floor", 60.0  # 60 s per class: ~12 windows, 8 of them train
+DEMO_SECONDS = 60.0  # 60 s per class: ~12 windows, 8 of them train
 DEMO_METHODS = "saeda,distill,target-only,source-only,coral,dann"  # VADA and APE: in `saeda sweep` (the slowest fits)
 # The paper's lr 1e-4 needs several times more epochs than 1e-3 to converge
 # (docs/decisions.md); the demo caps epochs to stay within minutes, so SAEDA's
 # autoencoders get 1e-3.
 DEMO_EPOCHS, DEMO_PARAMS = 60, {"saeda": {"lr": 1e-3}}
-CAPTURE = "from saeda_collect.cli.main import app; app()"
 
 
 def demo(
@@ -60,48 +58,6 @@ def demo(
     console.print(f"runs:      {out / 'runs'}   (saeda evaluate {out / 'runs' / 'saeda'})")
     console.print(f"radar-only robot: saeda predict {out / 'runs' / 'saeda'} --live --simulate --label wet_tiles --duration 20")
     console.print(f"done in {time.perf_counter() - began:.0f} s. Figures are on simulated data.")
-
-
-def capture_all(console: Any, folder: Path, seconds: float, sessions_per_class: int = 1) -> list[Path]:
-    """`sessions_per_class` `saeda capture --simulate` processes per class, all at once.
-
-    Each session has its own seed, hence its own scene; with 3 or more per class the
-    dataset splits whole sessions, so test windows come from scenes never trained on.
-    """
-    from saeda_collect.session.verify import verify
-    from saeda_collect.tasks import get_task
-
-    labels = get_task(DEMO_TASK).labels
-    runs = [(label, i + len(labels) * k) for k in range(sessions_per_class) for i, label in enumerate(labels)]
-    console.print(f"1/4 capturing {len(runs)} simulated {DEMO_TASK} sessions of {seconds:g} s in parallel ...")
-    procs = []
-    for label, seed in runs:
-        cmd = [sys.executable, "-c", CAPTURE, "capture", "--simulate", "--task", DEMO_TASK, "--label", label,
-               "--duration", str(seconds), "--out", str(folder), "--seed", str(seed), "--quiet"]  # fmt: skip
-        procs.append((label, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
-    paths = []
-    for label, proc in procs:
-        stdout, stderr = proc.communicate()
-        if proc.returncode != 0:
-            raise DeviceError(f"simulated capture of {label!r} failed: {stderr.strip().splitlines()[-1] if stderr.strip() else proc.returncode}")
-        path = Path(stdout.strip().splitlines()[-1])
-        problems = verify(path)
-        console.print(f"    {label:<17} {path.name}  verify: {'ok' if not problems else problems}")
-        paths.append(path)
-    return paths
-
-
-def build_version(console: Any, path: Path, sessions: list[Path]) -> str:
-    from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
-
-    console.print(f"2/4 dataset {path}: init, add {len(sessions)} sessions, tag 1.0.0 ...")
-    init_dataset(path, DEMO_TASK)
-    add_sessions(path, sessions)
-    tag_version(path, "1.0.0", "saeda demo: simulated floor sessions")
-    target = f"{path}@1.0.0"
-    counts = open_version(target).window_table()["split"].value_counts().to_dict()
-    console.print("    windows per split: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
-    return target
 
 
 def write_review_file(console: Any, dataset: str, path: Path) -> Path:
@@ -137,8 +93,3 @@ def print_results(console: Any, rows: list[dict[str, Any]], per_class: int) -> N
     for r in rows:
         table.add_row(r["method"], f"{r['accuracy']:.3f}", f"{r['macro_f1']:.3f}", f"{r['seconds']:.0f}", str(r["run"]))
     console.print(table)
-
-
-def register(app: typer.Typer) -> None:
-    """Add `saeda demo` to the root app."""
-    app.command("demo")(demo)
