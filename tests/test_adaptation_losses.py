@@ -62,6 +62,7 @@ def test_entropy_matches_numpy_and_is_maximal_for_uniform_rows() -> None:
     assert float(conditional_entropy(torch.zeros(3, 5, dtype=torch.float64))) == pytest.approx(np.log(5))
 
 
+@pytest.mark.slow
 def test_gradient_reversal_is_identity_forward_and_minus_lambda_backward() -> None:
     x = t(np.random.default_rng(3).normal(size=(4, 3))).requires_grad_(True)
     upstream = t(np.random.default_rng(4).normal(size=(4, 3)))

@@ -16,6 +16,8 @@ import pytest
 from saeda_model.baselines import APE, CORAL, DANN, VADA, SourceOnly, TargetOnly
 from saeda_model.methods.base import Method, ModelError
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 CLASSES = np.array(["tiles", "carpet", "wet_tiles"])
 SETTINGS = dict(bottleneck=16, max_epochs=12, patience=100, seed=0, batch_size=16)
 METHODS = {m.__name__: m for m in (SourceOnly, TargetOnly, CORAL, DANN, VADA, APE)}

@@ -39,6 +39,7 @@ def replace_chunk(session: Path, sensor: str, index: int, payload: bytes) -> Non
     ("radar", lambda n: numcodecs.Zstd(level=19).encode(np.zeros(n, np.uint8).tobytes())),  # uint8 frames: zstd
     ("lidar", lambda n: numcodecs.Blosc(cname="zstd", clevel=9, shuffle=numcodecs.Blosc.BITSHUFFLE).encode(np.zeros(n, np.uint8).tobytes())),
 ])  # fmt: skip
+@pytest.mark.slow
 def test_a_chunk_declaring_gigabytes_is_refused_without_inflating_it(tmp_path, sensor, encode):
     session = make_session(tmp_path, "tiles", 5.0)
     payload = encode(BOMB if sensor == "radar" else 1 << 30)  # blosc declares at most 2 GiB

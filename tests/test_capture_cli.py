@@ -39,6 +39,7 @@ def _capture(out, *extra, duration="1.2"):
     return runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "wet_tiles", "--duration", duration, "--out", str(out), *extra])
 
 
+@pytest.mark.slow
 def test_capture_writes_one_session_that_list_info_verify_show(tmp_path, fake_drivers):
     result = _capture(tmp_path, "--operator", "ana", "--note", "hall B")
     assert result.exit_code == 0, result.output
@@ -61,6 +62,7 @@ def test_capture_writes_one_session_that_list_info_verify_show(tmp_path, fake_dr
     assert runner.invoke(app, ["session", "verify", str(folder)]).exit_code == 0
 
 
+@pytest.mark.slow
 def test_quiet_capture_prints_only_the_session_path(tmp_path, fake_drivers):
     result = _capture(tmp_path, "--quiet", duration="0.5")
     assert result.exit_code == 0
@@ -97,6 +99,7 @@ def _first_frames(session):
     return {s: session.frames(s)[:3] for s in session.sensors}
 
 
+@pytest.mark.slow
 def test_each_simulated_capture_draws_its_own_seed_and_records_it(tmp_path):
     a, b = (_simulated_capture(tmp_path / name) for name in "ab")
     seeds = [json.loads(runner.invoke(app, ["session", "info", str(s.path), "--json"]).output)["simulation"]["seed"] for s in (a, b)]

@@ -7,6 +7,8 @@ the loser of a race re-applies its change to the new head).
 
 from __future__ import annotations
 
+import pytest
+
 import subprocess
 import sys
 from pathlib import Path
@@ -29,6 +31,7 @@ def run_all(commands: list[list[str]]) -> list[subprocess.CompletedProcess]:
     return out
 
 
+@pytest.mark.slow
 def test_eight_concurrent_adds_and_two_taggers_lose_nothing(tmp_path, dataset_at):
     ds, _ = build_dataset(tmp_path, ["tiles"], 12.0, tag=None, at=dataset_at("ds"))
     labels = ["wooden_floor", "thin_carpet", "thick_carpet", "leather", "wet_wooden_floor", "wet_tiles", "wet_leather", "tiles"]
@@ -45,6 +48,7 @@ def test_eight_concurrent_adds_and_two_taggers_lose_nothing(tmp_path, dataset_at
     assert len(open_version(f"{ds}@1.0.0").sessions()) == WRITERS + 1
 
 
+@pytest.mark.slow
 def test_concurrent_label_sets_on_one_dataset_all_land_and_a_real_conflict_names_its_window(tmp_path, dataset_at):
     ds, _ = build_dataset(tmp_path, ["tiles"], 40.0, tag=None, at=dataset_at("ds"))
     sid = open_version(ds).sessions()[0]
@@ -65,6 +69,7 @@ def test_concurrent_label_sets_on_one_dataset_all_land_and_a_real_conflict_names
     assert len(state.history) == WRITERS + len(window_10) and state.label(10) == window_10[-1].new
 
 
+@pytest.mark.slow
 def test_concurrent_label_sets_on_one_session_folder_all_land(tmp_path):
     session = make_session(tmp_path, "tiles", 40.0)
     results = run_all([["label", "set", session, "--window", w, "--label", "leather", "--annotator", f"a{w}"] for w in range(WRITERS)])
@@ -73,6 +78,7 @@ def test_concurrent_label_sets_on_one_session_folder_all_land(tmp_path):
     assert state.overrides == {w: "leather" for w in range(WRITERS)} and len(state.history) == WRITERS
 
 
+@pytest.mark.slow
 def test_a_real_conflict_fails_the_later_writer_naming_the_window_and_keeps_the_rest(tmp_path):
     session = make_session(tmp_path, "tiles", 40.0)
     results = run_all([["label", "set", session, "--window", 3, "--label", label, "--annotator", label] for label in ("leather", "wet_tiles")])

@@ -13,6 +13,8 @@ from saeda_collect.errors import DatasetError
 from saeda_model.data import WindowDataset, paired_loader
 from saeda_model.transform import SensorInput, ViewSpec, WindowTransform, frames_to_image, grid_indices, parse_size
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 
 def sensor(mean: float, std: float, invalid_min: int | None = None) -> SensorInput:
     return SensorInput("test", 10.0, (4, 4), "uint16", invalid_min, mean, std)

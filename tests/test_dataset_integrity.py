@@ -1,5 +1,6 @@
 """verify finds a flipped byte (array and chunk); a process killed mid-add leaves the last commit intact."""
 
+import pytest
 import os
 import signal
 import subprocess
@@ -48,6 +49,7 @@ add_sessions(sys.argv[1], [sys.argv[2]], progress=Stall())
 """
 
 
+@pytest.mark.slow
 def test_killed_add_leaves_previous_state(tmp_path):
     path, _ = build_dataset(tmp_path, ["tiles"], seconds=10, tag=None)
     before = open_version(str(path)).window_table()

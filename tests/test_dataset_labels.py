@@ -18,6 +18,7 @@ def _commits(path):
     return len(list(open_repository(path).ancestry(branch="main")))
 
 
+@pytest.mark.slow
 def test_label_changes_commit_once_and_release_as_new_version(tmp_path, dataset_at):
     path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=30, at=dataset_at("ds"))
     target = open_label_target(str(path))
@@ -49,6 +50,7 @@ def test_label_changes_commit_once_and_release_as_new_version(tmp_path, dataset_
         open_label_target(f"{path}@1.0.0")
 
 
+@pytest.mark.slow
 def test_label_cli_on_dataset_then_tag(tmp_path, dataset_at):
     path, _ = build_dataset(tmp_path, ["leather"], seconds=15, at=dataset_at("ds"))
     sid = open_version(str(path)).sessions()[0]
@@ -60,6 +62,7 @@ def test_label_cli_on_dataset_then_tag(tmp_path, dataset_at):
     assert open_version(f"{path}@1.0.0").labels(sid).label(1) == "leather"
 
 
+@pytest.mark.slow
 def test_label_show_reads_a_released_version_and_a_pack_but_set_refuses_them(tmp_path, dataset_at):
     from dataset_helpers import build_dataset
 

@@ -1,5 +1,6 @@
 """A pack is plain Zarr v3 read without saeda; an HDF5 export imports back to the same dataset."""
 
+import pytest
 import hashlib
 import json
 import subprocess
@@ -43,6 +44,7 @@ print(json.dumps({"version": root.attrs["release"]["version"], "sum": int(frames
 """
 
 
+@pytest.mark.slow
 def test_pack_reads_with_plain_zarr(tmp_path, dataset_at):
     path, _ = build_dataset(tmp_path, ["tiles"], seconds=12, at=dataset_at("ds"))
     out = tmp_path / "floor-1.0.0.zarr.zip"
@@ -65,6 +67,7 @@ def test_pack_reads_with_plain_zarr(tmp_path, dataset_at):
     assert runner.invoke(app, ["dataset", "verify", str(out)]).exit_code == 2
 
 
+@pytest.mark.slow
 def test_hdf5_round_trip(tmp_path, dataset_at):
     path, _ = build_dataset(tmp_path, ["tiles", "wet_tiles"], seconds=20, at=dataset_at("ds"))
     h5 = tmp_path / "floor.h5"

@@ -10,6 +10,7 @@ from saeda_collect.dataset import open_version
 from saeda_collect.session.reader import Session
 
 
+@pytest.mark.slow
 def test_window_table_frames_and_sessions(tmp_path, dataset_at):
     path, sessions = build_dataset(tmp_path, ["tiles", "leather"], seconds=20, at=dataset_at("ds"))
     v = open_version(f"{path}@1.0.0")
@@ -35,6 +36,7 @@ def test_window_table_frames_and_sessions(tmp_path, dataset_at):
         assert [w.id for w in v.windows(sid)] == list(range(5))
 
 
+@pytest.mark.slow
 def test_regression_targets(tmp_path):
     path, _ = build_dataset(tmp_path, ["240", "1000"], seconds=12, task="sandpaper")
     table = open_version(f"{path}@1.0.0").window_table()
@@ -42,6 +44,7 @@ def test_regression_targets(tmp_path):
     assert not any(math.isnan(t) for t in table.target)
 
 
+@pytest.mark.slow
 def test_the_frames_cache_gives_the_same_windows_keyed_by_the_versions_content(tmp_path, monkeypatch, dataset_at):
     from saeda_collect.dataset import frames_cache, tag_version
     from saeda_collect.dataset.labels import open_label_target

@@ -1,5 +1,6 @@
 """Splits: by session where classes have enough sessions, else by time block; never leaking frames."""
 
+import pytest
 import itertools
 
 import numpy as np
@@ -57,6 +58,7 @@ def test_session_splits_when_every_class_has_three_sessions():
         assert set().union(*per_session) == {"train", "val", "test"}  # stratified
 
 
+@pytest.mark.slow
 def test_stored_splits_and_train_stats(tmp_path):
     path, _ = build_dataset(tmp_path, ["tiles", "leather"], seconds=40)
     v = open_version(f"{path}@1.0.0")
@@ -84,6 +86,7 @@ def test_stored_splits_and_train_stats(tmp_path):
     assert abs(stats["q99"] - np.quantile(pixels, 0.99)) <= 1
 
 
+@pytest.mark.slow
 def test_block_edges_drop_at_most_a_tenth_of_a_session_of_a_minute_or_more():
     """Six sessions of 20-30 s once lost 43% of their windows at block edges. Edges now
     sit at window starts and the block count keeps the worst case (every edge between
@@ -98,6 +101,7 @@ def test_block_edges_drop_at_most_a_tenth_of_a_session_of_a_minute_or_more():
                 assert splits[item.session_id].count("dropped") <= 0.10 * n_windows, (n_windows, seed)
 
 
+@pytest.mark.slow
 def test_no_block_is_emptied_by_its_edges_so_a_short_session_keeps_train_windows():
     """Five windows in three blocks of 2, 1 and 2 left the middle block nothing (its
     window straddles the next edge): a 20 s session could lose every train window, and

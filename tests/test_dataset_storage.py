@@ -34,6 +34,7 @@ def one_line_error(result: subprocess.CompletedProcess, *needles: str) -> str:
     return lines[0]
 
 
+@pytest.mark.slow
 def test_wrong_bucket_credentials_and_endpoint_are_one_line_each_and_no_secret_is_printed(tmp_path, s3_env):
     bucket = s3_env.new_bucket()
     ds, _ = build_dataset(tmp_path, ["tiles"], 10.0, at=f"s3://{bucket}/ds")
@@ -56,6 +57,7 @@ def test_wrong_bucket_credentials_and_endpoint_are_one_line_each_and_no_secret_i
     assert "not-the-secret" not in one_line_error(saeda("label", "show", f"{ds}@1.0.0", env=env | cases[0][0]))
 
 
+@pytest.mark.slow
 def test_a_server_that_stops_mid_add_leaves_the_version_and_a_rerun_completes(tmp_path, s3_env):
     from s3_server import ThreadedMotoServer
 
@@ -87,6 +89,7 @@ def _chunks(s3, bucket: str) -> int:
     return s3.client().list_objects_v2(Bucket=bucket, Prefix="ds/chunks/").get("KeyCount", 0)
 
 
+@pytest.mark.slow
 def test_a_commit_that_loses_a_race_is_applied_again_to_the_winners_head(tmp_path, dataset_at):
     ds, _ = build_dataset(tmp_path, ["tiles"], 10.0, tag=None, at=dataset_at("ds"))
     tries = []
@@ -120,6 +123,7 @@ def test_s3_paths_are_checked_before_any_request():
 
 
 @pytest.mark.train
+@pytest.mark.slow
 def test_train_and_review_read_a_version_on_s3_and_no_secret_reaches_the_run(tmp_path, s3_env):
     from typer.testing import CliRunner
 

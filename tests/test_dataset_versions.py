@@ -1,5 +1,6 @@
 """Datasets through the CLI: init, add (idempotent, task checked), tag (never rewritten), list, info; in a folder and on S3."""
 
+import pytest
 import json
 
 import zarr
@@ -22,6 +23,7 @@ def _commits(path):
     return len(list(open_repository(path).ancestry(branch="main")))
 
 
+@pytest.mark.slow
 def test_init_add_tag_list_info(tmp_path, dataset_at):
     ds = dataset_at("ds")
     a, b = (make_session(tmp_path / "s", label, 20, seed=i) for i, label in enumerate(["tiles", "leather"]))
@@ -58,6 +60,7 @@ def test_init_add_tag_list_info(tmp_path, dataset_at):
     assert _run("dataset", "info", f"{ds}@9.9.9").exit_code == 2
 
 
+@pytest.mark.slow
 def test_provenance_and_newer_schema_refused(tmp_path, dataset_at):
     ds = dataset_at("ds")
     s = make_session(tmp_path / "s", "tiles", 10)

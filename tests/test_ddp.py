@@ -24,6 +24,8 @@ from typer.testing import CliRunner
 from model_datasets import build_dataset
 from saeda_collect.cli.main import app
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 SAEDA = Path(sys.executable).with_name("saeda")  # the console script, as `torchrun "$(command -v saeda)"` runs it
 COMMON = ["--epochs", "20", "--param", "patience=2", "--size", "8x8"]  # small and short, yet each method has a stage that stops on convergence
 CASES = {
@@ -36,6 +38,7 @@ CASES = {
 # losses within 2e-6 relative and weights within 1.3e-5 after 30 epochs. 1e-4 relative
 # leaves a 50x margin; a test window near a decision boundary may flip, so one may.
 RTOL = 1e-4
+ATOL = 1e-6  # a loss that has fallen near 0 (a teacher at 1e-4) differs relatively more by the same round-off
 
 
 def torchrun(args: list[str], out: Path) -> subprocess.Popen:
@@ -73,7 +76,7 @@ def test_two_ranks_train_what_one_process_trains(dataset: Path, method: str, tmp
     for name in h1:
         same = ("epochs", "best_epoch", "stopped", "steps")
         assert {k: h2[name][k] for k in same} == {k: h1[name][k] for k in same}, name
-        np.testing.assert_allclose(h2[name]["val"], h1[name]["val"], rtol=RTOL, err_msg=name)
+        np.testing.assert_allclose(h2[name]["val"], h1[name]["val"], rtol=RTOL, atol=ATOL, err_msg=name)
     m1, m2 = (json.loads((r / "metrics.json").read_text()) for r in (one, two))
     assert abs(m2["accuracy"] - m1["accuracy"]) <= 1 / m1["n"]
     p1, p2 = (pd.read_csv(r / "predictions.csv") for r in (one, two))

@@ -16,6 +16,7 @@ runner = CliRunner()
 
 
 @pytest.mark.train
+@pytest.mark.slow
 def test_demo_runs_the_whole_loop(tmp_path):
     out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--seconds", "20", "--methods", "saeda,distill,target-only", "--epochs", "2", "--size", "8x8"]

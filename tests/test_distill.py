@@ -42,6 +42,7 @@ def test_distillation_kl_matches_the_formula():
     assert float(distillation_kl(t, t, 3.0)) == pytest.approx(0.0, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_pairs_carry_the_teacher_to_the_student_beyond_target_only(pairs):
     xs, xt, y, lab, rest, (_, xt_test, y_test) = pairs
     m = Distill(seed=0, **FAST).fit(xs, y, xt[lab], y[lab], xt[rest], X_source_paired=xs[rest])
@@ -51,6 +52,7 @@ def test_pairs_carry_the_teacher_to_the_student_beyond_target_only(pairs):
     assert distill > target_only + 0.1 and m.history["student"]["teacher_agreement"] > 0.8
 
 
+@pytest.mark.slow
 def test_same_seed_same_predictions_and_checkpoint_round_trip(pairs, tmp_path: Path):
     xs, xt, y, lab, rest, (_, xt_test, _) = pairs
     small = dict(max_epochs=3, bottleneck=8)
@@ -62,6 +64,7 @@ def test_same_seed_same_predictions_and_checkpoint_round_trip(pairs, tmp_path: P
     assert isinstance(again, Distill) and np.array_equal(again.embed_target(xt_test), a.embed_target(xt_test))
 
 
+@pytest.mark.slow
 def test_regression_student_follows_the_teacher_on_pairs(pairs):
     xs, xt, y, lab, rest, (_, xt_test, y_test) = pairs
     roughness = np.array([59.5, 30.0, 23.1, 9.2])

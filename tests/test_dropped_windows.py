@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import re
 
 from typer.testing import CliRunner
@@ -20,6 +22,7 @@ def run(*args) -> str:
     return result.output
 
 
+@pytest.mark.slow
 def test_dropped_windows_are_said_by_add_tag_label_set_and_diff(tmp_path):
     ds, sessions = build_dataset(tmp_path, ["tiles", "leather"], 30.0, tag=None)  # one session a class: time blocks
     extra = make_session(tmp_path / "more", "wooden_floor", 30.0, seed=7)

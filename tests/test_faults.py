@@ -16,6 +16,8 @@ from fault_fixtures import FILLER, full_disk, readonly  # noqa: F401 - fixtures
 from saeda_collect.cli.main import app
 from saeda_collect.labels.session_store import SessionLabels
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 runner = CliRunner()
 
 

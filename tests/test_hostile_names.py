@@ -28,6 +28,8 @@ from saeda_collect.session.reader import Session
 from saeda_collect.validation import load_schema
 from saeda_collect.windows import WindowParams
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 runner = CliRunner()
 SCHEMAS = ("rig", "session", "labels", "dataset")
 

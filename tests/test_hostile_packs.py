@@ -229,6 +229,7 @@ BROKEN_PACKS: dict[str, tuple[Callable[[Items, str], None], list[str]]] = {
 
 
 @pytest.mark.parametrize("case", sorted(BROKEN_PACKS))
+@pytest.mark.slow
 def test_a_broken_pack_is_refused_in_one_line(made, tmp_path, case):
     change, names = BROKEN_PACKS[case]
     pack = crafted(made, tmp_path, change)

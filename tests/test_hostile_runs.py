@@ -23,6 +23,8 @@ from saeda_collect.cli.main import app
 from saeda_model.methods.base import MAX_BOTTLENECK, MAX_THREADS
 from saeda_model.transform import MAX_IMAGE_SIDE, MAX_IMAGE_VALUES, MAX_WINDOW_FRAMES
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 runner = CliRunner()
 TRAIN = ["--method", "saeda", "--labelled-per-class", "2", "--epochs", "2", "--size", "8x8"]
 

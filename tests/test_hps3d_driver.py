@@ -189,6 +189,7 @@ def test_timeout_names_the_port(emu: HPS3DEmulator) -> None:
     assert wait_for(lambda: emu.commands[-1] == IDLE)
 
 
+@pytest.mark.slow
 def test_bytes_without_a_valid_frame_time_out(emu: HPS3DEmulator) -> None:
     """timeout_s counts time without a valid frame: noise and corrupt frames time out as silence does."""
     with sensor(emu.path, timeout_s=0.5) as s:

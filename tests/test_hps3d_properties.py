@@ -8,6 +8,8 @@ fake header claims has arrived and nothing may stay pending.
 
 from __future__ import annotations
 
+import pytest
+
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -111,6 +113,7 @@ def assert_checked_packet(raw: bytes) -> None:
 
 @SETTINGS
 @given(stream=hostile, chunk=chunk_sizes)
+@pytest.mark.slow
 def test_packet_framer_takes_any_stream(stream: bytes, chunk: int) -> None:
     """Never raises, yields only checked packets, and accounts for every byte: each one is
     in a packet or counted as discarded, none left pending (no stall)."""
@@ -123,6 +126,7 @@ def test_packet_framer_takes_any_stream(stream: bytes, chunk: int) -> None:
 
 @SETTINGS
 @given(parts=st.lists(noise_then_packet().filter(no_packet_but_its_own), min_size=1, max_size=6), chunk=chunk_sizes)
+@pytest.mark.slow
 def test_packets_in_noise_are_all_recovered(parts: list[tuple[bytes, bytes]], chunk: int) -> None:
     """Each valid packet comes out, in order, whatever noise comes before it."""
     stream = b"".join(junk + raw for junk, raw in parts)
@@ -132,6 +136,7 @@ def test_packets_in_noise_are_all_recovered(parts: list[tuple[bytes, bytes]], ch
 
 @SETTINGS
 @given(stream=hostile, chunk=chunk_sizes)
+@pytest.mark.slow
 def test_command_framer_takes_any_stream(stream: bytes, chunk: int) -> None:
     framer = p.CommandFramer()
     tail = bytes(0xFF + 3)  # longer than any span a command LEN can claim

@@ -69,6 +69,7 @@ def test_set_by_window_then_range_keeps_history(app, session):
         (["--window", 1, "--label", "leather", "--session", "other"], "unknown session id 'other'"),
     ],
 )
+@pytest.mark.slow
 def test_bad_set_is_one_line_and_writes_nothing(app, session, args, message):
     result = _run(app, "label", "set", session, *args)
     assert result.exit_code == 2
@@ -127,6 +128,7 @@ def test_session_windows_of_a_short_session(app, tmp_path):
     assert result.exit_code == 0 and "0 windows" in result.stdout
 
 
+@pytest.mark.slow
 def test_label_a_dataset_branch_by_session_id(app, tmp_path):
     from saeda_collect.dataset.add import add_sessions
     from saeda_collect.dataset.repo import init_dataset

@@ -155,6 +155,7 @@ def test_label_here_labels_the_window_under_the_cursor_with_history(tmp_path, mo
         (_recording("x", app_id="other_app"), ("--label", "lava"), "error: viewer cursor at 8.500 s: label 'lava' is not in task 'floor'"),
     ],
 )
+@pytest.mark.slow
 def test_label_here_refuses_in_one_line(tmp_path, monkeypatch, recording, args, message):
     session = make_session(tmp_path)
     _fake_viewer(monkeypatch, _state(recording))
@@ -208,6 +209,7 @@ def _wait_for_timeline(viewer: ViewerClient, end_ns: int, timeout_s: float = 10.
     pytest.fail(f"the viewer never showed session_time up to {end_ns} ns: {viewer.get_state()}")
 
 
+@pytest.mark.slow
 def test_label_here_against_a_real_headless_viewer(tmp_path, monkeypatch):
     """Needs Mesa's Vulkan driver (`apt-get install -y mesa-vulkan-drivers`); fails, never skips, without it."""
     monkeypatch.setenv("WGPU_BACKEND", "vulkan")  # Mesa's GL path fails: "Failed to get render context"

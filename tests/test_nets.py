@@ -9,6 +9,7 @@ from saeda_model.scaling import Scaler, match_shape
 
 
 @pytest.mark.parametrize("shape", [(1, 4, 4), (1, 8, 8), (2, 6, 10), (3, 5, 7), (1, 29, 59)])
+@pytest.mark.slow
 def test_autoencoder_keeps_any_input_shape(shape) -> None:
     cfg = NetConfig(in_shape=shape, bottleneck=12)
     z, logits = AutoEncoder(cfg)(torch.rand(3, *shape))

@@ -34,6 +34,7 @@ def test_collapse_warnings_name_one_class_and_dead_units():
 
 
 @pytest.mark.parametrize("n", [4, 12])
+@pytest.mark.slow
 def test_tsne_runs_on_few_distinct_windows(n):
     x = np.random.default_rng(n).normal(size=(n, 5))
     assert pictures.embed_2d(x).shape == (n, 2)

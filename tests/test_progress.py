@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from collections import defaultdict
 
 from dataset_helpers import make_session
@@ -26,6 +28,7 @@ class Recorded:
         return bool(self.totals) and all(self.done[d] == t for d, t in self.totals.items())
 
 
+@pytest.mark.slow
 def test_add_tag_pack_export_import_and_review_report_every_unit_and_print_nothing(tmp_path, capsys):
     sessions = [make_session(tmp_path / "s", label, 12.0, seed=i) for i, label in enumerate(["tiles", "leather"])]
     ds = tmp_path / "ds"

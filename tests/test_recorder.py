@@ -25,6 +25,7 @@ def _kinds(events, sensor):
     return [e["kind"] for e in events if e["sensor"] == sensor]
 
 
+@pytest.mark.slow
 def test_unplug_and_reconnect_leave_a_gap_while_the_other_sensor_records(tmp_path):
     sensors = fake_pair(unplug_at_s=0.6, unplug_for_s=0.5)
     updates = []
@@ -48,6 +49,7 @@ def test_unplug_and_reconnect_leave_a_gap_while_the_other_sensor_records(tmp_pat
     assert any(not u.sensors["radar"].connected for u in updates)
 
 
+@pytest.mark.slow
 def test_a_sensor_that_does_not_come_back_is_lost_and_the_other_keeps_recording(tmp_path):
     sensors = fake_pair(unplug_at_s=0.4, unplug_for_s=60.0, reconnect_s=0.5)
     # Radar is lost at ~0.9 s (0.4 s + 0.5 s of retries); 2.5 s leaves the lidar a wide
@@ -81,6 +83,7 @@ def test_a_full_queue_drops_and_counts_frames_instead_of_blocking(tmp_path, monk
     assert verify(result.path) == []
 
 
+@pytest.mark.slow
 def test_device_drops_and_discarded_bytes_from_the_driver_are_stored(tmp_path):
     sensors = {"lidar": FakeSensor("lidar", 50, drops_every=5)}
     result = _record(tmp_path, sensors, 1.0)
@@ -90,6 +93,7 @@ def test_device_drops_and_discarded_bytes_from_the_driver_are_stored(tmp_path):
     assert stats["discarded_bytes"] == sensors["lidar"].stats().discarded_bytes == 7 * stats["device_drops"]
 
 
+@pytest.mark.slow
 def test_disk_full_mid_capture_stops_cleanly_with_what_was_written(tmp_path, monkeypatch):
     real_set = zarr.storage.LocalStore.set
     chunks = []
@@ -131,6 +135,7 @@ def test_unwritable_out_folder_fails_before_any_sensor_opens(tmp_path):
     assert sensors["radar"].opens == 0
 
 
+@pytest.mark.slow
 def test_request_stop_finishes_a_complete_session(tmp_path):
     sensors = fake_pair()
     recorder = Recorder(sensors, tmp_path, rig=fake_rig(sensors), task="floor", label="tiles", duration_s=None,
@@ -143,6 +148,7 @@ def test_request_stop_finishes_a_complete_session(tmp_path):
     assert verify(result.path) == []
 
 
+@pytest.mark.slow
 def test_simulated_radar_unplug_leaves_a_gap_and_a_jump_in_its_counter(tmp_path):
     import dataclasses
 

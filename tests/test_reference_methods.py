@@ -31,6 +31,7 @@ def test_one_domain_methods_keep_label_kind_and_shapes(cls) -> None:
     assert m.history["supervised"]["epochs"] >= 1 and len(m.history["supervised"]["val"]) >= 1
 
 
+@pytest.mark.slow
 def test_target_only_learns_the_target_and_source_only_transfers_by_resizing() -> None:
     Xs, ys = toy(90, (1, 8, 8), 0)
     Xt, yt = toy(60, (1, 5, 12), 1)
@@ -50,6 +51,7 @@ def test_same_seed_same_predictions_other_seed_other_weights() -> None:
     assert np.array_equal(a, b) and not np.allclose(a, c)
 
 
+@pytest.mark.slow
 def test_regression_targets_are_standardised_and_returned_in_label_units() -> None:
     rng = np.random.default_rng(0)
     grit = rng.choice([59.5, 30.0, 23.1, 15.1, 9.2], 80)
@@ -62,6 +64,7 @@ def test_regression_targets_are_standardised_and_returned_in_label_units() -> No
     assert targets.mean == pytest.approx(grit.mean()) and targets.std == pytest.approx(grit.std())
 
 
+@pytest.mark.slow
 def test_fusion_uses_both_sensors_and_round_trips(tmp_path: Path) -> None:
     Xa, y = toy(60, (1, 8, 8), 0)
     Xb = toy(60, (2, 6, 10), 5)[0] + 0.0

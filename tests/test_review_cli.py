@@ -8,6 +8,8 @@ from typer.testing import CliRunner
 
 from saeda_collect.cli.main import app
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 runner = CliRunner()
 
 

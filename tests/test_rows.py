@@ -103,6 +103,7 @@ print((peak[0] - before) * 1024, xs.nbytes + xt.nbytes, len(predicted))
 """
 
 
+@pytest.mark.slow
 def test_a_fit_on_memory_mapped_windows_never_holds_them(tmp_path):
     """Distill over memory-mapped source windows and pairs (147 MB of images): the
     process's anonymous memory grows by far less than the images (scaling them all at

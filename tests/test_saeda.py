@@ -10,6 +10,8 @@ import torch
 from saeda_model import SAEDA, Method, ModelError, TargetOnly
 from saeda_model.methods.saeda import match_classes
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 K = 4  # classes
 TINY = dict(max_epochs=2, head_max_epochs=5, bottleneck=8, seed=0)
 

@@ -94,6 +94,7 @@ def test_frames_match_info_with_ordered_stamps_and_counters(new_sensor):
     assert sensor.stats().crc_errors == 0
 
 
+@pytest.mark.slow
 def test_stop_from_another_thread_ends_frames_and_close_twice_then_open_again(new_sensor):
     sensor = new_sensor()
     sensor.open()

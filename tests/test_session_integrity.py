@@ -48,6 +48,7 @@ def flip_byte(path: Path, offset: int) -> None:
 
 
 @pytest.mark.parametrize(("sensor", "name"), [("lidar", "frames"), ("radar", "frames"), ("radar", "stamps_ns")])
+@pytest.mark.slow
 def test_verify_names_the_chunk_whose_bytes_changed(session, sensor, name):
     assert verify(session) == []
     flip_byte(chunk_path(session, sensor, name, 2), 10)
@@ -128,6 +129,7 @@ def fewer_frames_than_stamps(session: Path) -> None:
         (fewer_frames_than_stamps, "radar/stamps_ns: 48 entries but frames has 40"),
     ],
 )
+@pytest.mark.slow
 def test_add_refuses_what_verify_rejects_with_the_reason(session, tmp_path, damage, reason):
     ds = dataset(tmp_path)
     damage(session)
@@ -245,6 +247,7 @@ def test_claims_beyond_the_data_are_refused_without_reading_them(session, tmp_pa
     "metadata",
     [b"{not json", b"{}", b"[]", b'{"zarr_format": 3, "node_type": "array"}', b'{"zarr_format": 3, "node_type": "group", "attributes": 5}', b"\xff\xfe\x00"],
 )
+@pytest.mark.slow
 def test_a_broken_zarr_json_is_one_line_everywhere_and_list_shows_the_good_sessions(session, pristine, tmp_path, metadata):
     (session / "zarr.json").write_bytes(metadata)
     for command in ("verify", "repair", "info"):

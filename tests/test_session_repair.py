@@ -41,6 +41,7 @@ def _wait_for_chunks(out: Path, proc: subprocess.Popen, timeout_s: float = 20.0)
     raise AssertionError("capture produced no chunk in time")
 
 
+@pytest.mark.slow
 def test_sigkill_loses_at_most_one_second_per_sensor_and_repair_makes_it_valid(tmp_path):
     proc = _start_capture(tmp_path, 60)
     path = _wait_for_chunks(tmp_path, proc)
@@ -66,6 +67,7 @@ def test_sigkill_loses_at_most_one_second_per_sensor_and_repair_makes_it_valid(t
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
 def test_sigint_and_sigterm_finish_the_session_cleanly(tmp_path, sig):
     proc = _start_capture(tmp_path, 60)
     path = _wait_for_chunks(tmp_path, proc)

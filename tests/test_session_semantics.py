@@ -71,6 +71,7 @@ def test_recorded_semantics_are_read_back(tmp_path):
     assert (info["modality"], info["units"], info["invalid_min"]) == ("lidar", "mm", INVALID_MIN)
 
 
+@pytest.mark.slow
 def test_a_session_in_the_old_format_still_reads_and_its_semantics_are_derived(tmp_path):
     path = _session(tmp_path, seconds=30)  # long enough for train blocks of its own
     _to_old_format(path)

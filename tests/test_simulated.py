@@ -72,6 +72,7 @@ def test_same_seeds_give_identical_frames_and_render_frames_agrees(name):
     assert not np.array_equal(np.stack(a), np.stack(other))
 
 
+@pytest.mark.slow
 def test_realtime_pacing_holds_the_frame_rate_without_drift():
     s = sensor("lidar", surface="leather")
     frames = stream(s, 18)  # 17 intervals at 17 fps: ~1 s
@@ -144,6 +145,7 @@ def test_bad_options_fail_with_one_line_naming_the_value():
 
 
 @pytest.mark.train
+@pytest.mark.slow
 def test_lidar_beats_radar_on_floors_and_radar_beats_lidar_on_sandpaper():
     plan = F.SessionPlan(sessions_per_class=4, duration_s=24.0, seed=11)
     score = {}

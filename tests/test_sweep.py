@@ -18,6 +18,8 @@ from saeda_model.run import RunSpec, protocol_rows
 from saeda_model.sweep import SweepGrid, aggregate
 from saeda_model.transform import ViewSpec, WindowTransform
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 runner = CliRunner()
 
 

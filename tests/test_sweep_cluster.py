@@ -19,6 +19,8 @@ from model_datasets import build_dataset
 from saeda_collect.cli.main import app
 from saeda_model import sweep
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 runner = CliRunner()
 HOOKS = str(Path(sweep_worker_hooks.__file__).resolve())
 # 4 budget cells, 2 x 2 "alone" and 2 fusion cells: 10 fits, more than 2 x the workers'

@@ -15,6 +15,8 @@ from saeda_collect.session.reader import Session
 from saeda_collect.windows import WindowParams, compute_windows
 from saeda_model.transform import WindowTransform
 
+pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
+
 runner = CliRunner()
 
 

@@ -46,6 +46,7 @@ def _rig_file(tmp_path):
     return rig
 
 
+@pytest.mark.slow
 def test_capture_unlabelled_from_a_rig_stores_a_null_label(tmp_path, fake_drivers):
     out = tmp_path / "out"
     result = _run("capture", "--rig", _rig_file(tmp_path), "--task", "floor", "--unlabelled", "--duration", "0.6", "--out", out, "--quiet")
@@ -62,6 +63,7 @@ def test_capture_unlabelled_from_a_rig_stores_a_null_label(tmp_path, fake_driver
     assert windows.exit_code == 0, windows.output
 
 
+@pytest.mark.slow
 def test_simulated_unlabelled_capture_renders_the_surface_but_stores_no_label(tmp_path, fake_drivers):
     result = _run("capture", "--simulate", "--task", "floor", "--label", "wet_tiles", "--unlabelled", "--duration", "0.6", "--out", tmp_path, "--quiet")
     assert result.exit_code == 0, result.output
@@ -92,6 +94,7 @@ def test_a_simulated_unlabelled_capture_still_needs_a_surface(tmp_path, fake_dri
     assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_windows_of_an_unlabelled_session_are_labelled_with_history(tmp_path):
     folder = small_session(tmp_path, 20.0, label=None)
     result = _run("label", "set", folder, "--window", 1, "--label", "leather", "--annotator", "ann")
@@ -126,6 +129,7 @@ def test_unlabelled_review_names_the_windows_unlabelled(tmp_path):
     assert "unlabelled -> tiles" in window_table(item.windows)
 
 
+@pytest.mark.slow
 def test_unlabelled_sessions_are_train_pairs_in_a_dataset(tmp_path):
     path = build_dataset(tmp_path, sessions_per_class=3, seconds=12.0, unlabelled_per_class=1)
     v = open_version(f"{path}@1.0.0")
@@ -153,6 +157,7 @@ def test_unlabelled_sessions_are_train_pairs_in_a_dataset(tmp_path):
     assert text.exit_code == 0 and f"{len(pairs)} unlabelled window(s)" in text.output
 
 
+@pytest.mark.slow
 def test_labelling_a_window_of_an_unlabelled_session_makes_it_a_labelled_train_window(tmp_path):
     labelled = [make_session(tmp_path / "s", "tiles", 12.0, seed=i) for i in range(3)]
     pairs = make_session(tmp_path / "s", "wet_tiles", 12.0, seed=9, unlabelled=True)
@@ -175,6 +180,7 @@ def test_labelling_a_window_of_an_unlabelled_session_makes_it_a_labelled_train_w
     assert DatasetLabels(ds).state(sid).label(0) is None
 
 
+@pytest.mark.slow
 def test_regression_windows_without_a_label_have_nan_targets(tmp_path):
     paths = [make_session(tmp_path / "s", "320", 12.0, seed=i, task="sandpaper") for i in range(3)]
     paths.append(make_session(tmp_path / "s", "120", 12.0, seed=9, task="sandpaper", unlabelled=True))

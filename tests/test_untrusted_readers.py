@@ -71,6 +71,7 @@ def test_rig_toml_of_any_text(tmp_path, text):
 
 @SETTINGS
 @given(st.dictionaries(st.text(max_size=10), json_values, max_size=4), st.sampled_from(["hps3d", "walabot", "simulated", "x"]))
+@pytest.mark.slow
 def test_rig_toml_of_any_sensor_table(tmp_path, table, driver):
     sensor = {"driver": driver, **{k: v for k, v in table.items() if isinstance(v, (str, int, float, bool))}}
     lines = ["[sensors.lidar]", *(f"{k} = {json.dumps(v)}" for k, v in sensor.items() if k.isidentifier())]
@@ -86,6 +87,7 @@ def pristine(tmp_path_factory) -> Path:
 
 @SETTINGS
 @given(json_values)
+@pytest.mark.slow
 def test_a_session_whose_attributes_are_anything(pristine, tmp_path, attributes):
     session = tmp_path / "s"
     shutil.rmtree(session, ignore_errors=True)
@@ -99,6 +101,7 @@ def test_a_session_whose_attributes_are_anything(pristine, tmp_path, attributes)
 
 @SETTINGS
 @given(json_values)
+@pytest.mark.slow
 def test_window_parameters_of_anything(d):
     refuses_or_reads(WindowParams.from_dict, d)
 

@@ -234,6 +234,7 @@ def test_stop_from_another_thread_ends_frames(fake):
     assert names(fake)[-3:] == ["Stop", "Disconnect", "Clean"]
 
 
+@pytest.mark.slow
 def test_no_frames_within_timeout(fake):
     fake.TRIGGER_DELAY_S = 0.5
     sensor = radar(timeout_s=0.2)
