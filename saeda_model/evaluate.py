@@ -1,4 +1,4 @@
-"""Scores, and a trained run applied to new data: its test split again, or a session.
+"""A trained run applied to new data: its test split again, or a session (scores: metrics.py).
 
     metrics = evaluate_run("runs/saeda-5")                  # re-scores the run's test split
     table = predict_session("runs/saeda-5", "sessions/20261212T...")   # one row per window
@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from sklearn import metrics as skm
 
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError, DatasetError, SaedaError
@@ -23,42 +22,9 @@ from saeda_collect.session.reader import Session
 from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
+from saeda_model.metrics import score
 from saeda_model.run import CHECKPOINT, CONFIG, METHODS, RunSpec, read_config
 from saeda_model.transform import ViewSpec, WindowTransform
-
-
-def score(kind: str, y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, Any]:
-    """Classification: accuracy, macro F1, per-class precision/recall/F1/support and the
-    confusion matrix (rows: truth, columns: prediction, in `labels` order).
-    Regression: R^2, MSE, MAE (label units)."""
-    if kind == "regression":
-        y_true, y_pred = np.asarray(y_true, float), np.asarray(y_pred, float)
-        return {"kind": kind, "n": len(y_true), "r2": float(skm.r2_score(y_true, y_pred)),
-                "mse": float(skm.mean_squared_error(y_true, y_pred)), "mae": float(skm.mean_absolute_error(y_true, y_pred))}  # fmt: skip
-    y_true, y_pred = np.asarray(y_true).astype(str), np.asarray(y_pred).astype(str)
-    labels = sorted(str(v) for v in set(y_true) | set(y_pred))
-    p, r, f, s = skm.precision_recall_fscore_support(y_true, y_pred, labels=labels, zero_division=0)
-    per_class = {lab: {"precision": float(p[i]), "recall": float(r[i]), "f1": float(f[i]), "support": int(s[i])} for i, lab in enumerate(labels)}
-    return {
-        "kind": kind, "n": len(y_true), "accuracy": float(skm.accuracy_score(y_true, y_pred)),
-        "macro_f1": float(skm.f1_score(y_true, y_pred, labels=labels, average="macro", zero_division=0)),
-        "per_class": per_class, "labels": labels,
-        "confusion_matrix": skm.confusion_matrix(y_true, y_pred, labels=labels).tolist(),
-    }  # fmt: skip
-
-
-def headline(metrics: dict[str, Any]) -> float:
-    """The one number a table shows: accuracy, or R^2 for regression."""
-    return float(metrics["r2"] if metrics["kind"] == "regression" else metrics["accuracy"])
-
-
-def write_predictions(path: Path, table: pd.DataFrame, y_true: np.ndarray, y_pred: np.ndarray, unit: str = "") -> None:
-    """One row per test window; regression values carry their `unit` in a column."""
-    out = table[["session_id", "window", "start_s", "end_s"]].copy()
-    out["truth"], out["prediction"] = y_true, y_pred
-    if unit:
-        out["unit"] = unit
-    out.to_csv(path, index=False)
 
 
 def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any], WindowTransform]:

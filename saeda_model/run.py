@@ -320,7 +320,7 @@ def train_run(
     `cache`: a folder for decoded windows (see `WindowDataset`). Under torchrun every rank
     trains (saeda_model.distributed) and rank 0 alone writes the run folder; the others
     return files []."""
-    from saeda_model.evaluate import score, write_predictions
+    from saeda_model.metrics import score, write_predictions
 
     if spec.method == "fusion":  # fit(X_a, y, X_b): there is no source/target split to fit on
         raise ConfigError("--method fusion needs both sensors at inference: it is the 'radar + lidar' column of `saeda sweep`")

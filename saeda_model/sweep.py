@@ -34,7 +34,7 @@ from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import ConfigError
 from saeda_collect.outputs import written_whole
 from saeda_model.data import WindowDataset
-from saeda_model.evaluate import headline, score
+from saeda_model.metrics import headline, score
 from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
 from saeda_model.transform import ViewSpec, WindowTransform
 

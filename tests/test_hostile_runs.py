@@ -265,7 +265,7 @@ def test_train_out_holding_other_files_is_refused_before_training(trained, tmp_p
 def test_a_run_folder_appears_only_when_complete(trained, tmp_path, monkeypatch):
     """While the run is written its folder has a temporary name; a failure (or a kill)
     leaves nothing under the final name, and no temporary folder on failure."""
-    import saeda_model.evaluate
+    import saeda_model.metrics
 
     ds, _, _ = trained
     out = tmp_path / "runs" / "r1"
@@ -275,7 +275,7 @@ def test_a_run_folder_appears_only_when_complete(trained, tmp_path, monkeypatch)
         seen.append(out.exists())
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(saeda_model.evaluate, "write_predictions", fail_while_writing)
+    monkeypatch.setattr(saeda_model.metrics, "write_predictions", fail_while_writing)
     refused(["train", f"{ds}@1.0.0", *TRAIN, "--out", str(out)], ["--out", "r1", "No space left"], after_progress=True)
     assert seen == [False] and not out.exists()
     assert list((tmp_path / "runs").iterdir()) == []
