@@ -115,3 +115,13 @@ def test_no_block_is_emptied_by_its_edges_so_a_short_session_keeps_train_windows
                 assert "train" in splits[item.session_id], (n_windows, seed, splits[item.session_id])
                 if n_windows >= 5:  # room for three blocks that each keep a window
                     assert {s for s in splits[item.session_id] if s != "dropped"} == {"train", "val", "test"}, (n_windows, seed)
+
+
+@pytest.mark.parametrize("n", [19, 33, 98])  # sessions of 60 s, 100 s and 5 min
+def test_block_sizes_follow_the_split_fractions_however_few_blocks_a_session_has(n):
+    items = [SplitInput(f"s{label}", label, _windows(n)) for label in "abcdefgh"]
+    splits, summary = assign_splits(items, SplitParams(seed=3))
+    kept = sum(summary["windows"].values())
+    share = {name: summary["windows"][name] / kept for name in ("train", "val", "test")}
+    assert abs(share["train"] - 0.7) < 0.08 and min(share["val"], share["test"]) > 0.05, share  # not a third each
+    _assert_no_leak(items, splits)

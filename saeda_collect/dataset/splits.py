@@ -69,9 +69,12 @@ def _block_splits(item: SplitInput, params: SplitParams) -> list[str]:
     # Block edges sit at window starts: a window straddles an edge only if it overlaps
     # the next one, so an edge between two splits drops ceil(length / stride) - 1 windows.
     per_edge = _per_edge(windows)
-    edge_rows = _edge_rows(len(windows), _n_blocks(len(windows), per_edge, params), per_edge)
+    block_split = _assignment(_n_blocks(len(windows), per_edge, params), params, _rng(params, item.session_id))
+    # Each block's size is its split's fraction shared among that split's blocks: with the
+    # three blocks of a short session, train still gets 70% of its windows, not a third.
+    weights = [getattr(params, name) / block_split.count(name) for name in block_split]
+    edge_rows = _edge_rows(len(windows), weights, per_edge)
     edges = np.append(starts[edge_rows[:-1]], windows[-1].end_s)
-    block_split = _assignment(len(edges) - 1, params, _rng(params, item.session_id))
     splits = []
     for w in windows:
         lo = int(np.searchsorted(edges, w.start_s, side="right") - 1)
@@ -97,11 +100,14 @@ def _n_blocks(n: int, per_edge: int, params: SplitParams) -> int:
     return min((n + per_edge) // (per_edge + 1), max(3, min(params.n_blocks, by_drops)))
 
 
-def _edge_rows(n: int, n_blocks: int, per_edge: int) -> np.ndarray:
-    """First window of each block, and n: every block but the last is `per_edge` windows
-    longer, as its edge may drop that many, so that each keeps about as many as the others."""
-    kept = np.diff(np.round(np.linspace(0, n - (n_blocks - 1) * per_edge, n_blocks + 1)).astype(int))
-    sizes = kept + np.r_[np.full(n_blocks - 1, per_edge), 0]
+def _edge_rows(n: int, weights: list[float], per_edge: int) -> np.ndarray:
+    """First window of each block, and n: the windows no edge can drop are shared out in
+    proportion to `weights` (at least one each; `_n_blocks` leaves enough), and every
+    block but the last is `per_edge` windows longer, as its edge may drop that many."""
+    free = n - (len(weights) - 1) * per_edge
+    kept = np.maximum(np.diff(np.round(np.cumsum([0.0, *weights]) / sum(weights) * free).astype(int)), 1)
+    kept[np.argmax(kept)] -= kept.sum() - free  # what the floor of one added comes off the largest
+    sizes = kept + np.r_[np.full(len(weights) - 1, per_edge), 0]
     return np.r_[0, np.cumsum(sizes)]
 
 
