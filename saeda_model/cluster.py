@@ -43,7 +43,7 @@ def sweep_client(scheduler: str | None, workers: int | None) -> Iterator[Client]
         try:
             client = Client(scheduler, timeout=CONNECT_S)
         except (OSError, TimeoutError, ValueError) as e:
-            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({str(e).splitlines()[0]})") from None
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({str(e).splitlines()[0]})") from e
         with client:
             yield client
         return

@@ -40,7 +40,7 @@ def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any], WindowTransfor
     try:
         transform = WindowTransform.from_dict(model.inputs, field="inputs")
     except DatasetError as e:
-        raise ConfigError(f"checkpoint {checkpoint}: {e}") from None
+        raise ConfigError(f"checkpoint {checkpoint}: {e}") from e
     if spec.target not in transform.sensors:
         raise ConfigError(f"checkpoint {checkpoint}: inputs.sensors has no {spec.target!r}, the sensor that {Path(run_dir) / CONFIG} spec.target names")
     images, trained = transform.input_shape(spec.target), model.fitted.shapes.get("target")
@@ -80,7 +80,7 @@ def _check_spec(spec: Any, path: Path) -> None:
         ViewSpec.from_dict(spec["view"], field="spec.view")
         RunSpec.from_dict(spec)
     except SaedaError as e:
-        raise ConfigError(f"{path}: {e}") from None
+        raise ConfigError(f"{path}: {e}") from e
 
 
 def _fits(value: Any, hint: Any) -> bool:

@@ -66,12 +66,12 @@ def method_class(name: str) -> type:
     """The class behind a CLI method name, e.g. 'saeda' -> SAEDA."""
     try:
         module, cls = METHODS[name].split(":")
-    except KeyError:
-        raise ConfigError(f"--method {name!r}: use one of {', '.join(METHODS)}") from None
+    except KeyError as err:
+        raise ConfigError(f"--method {name!r}: use one of {', '.join(METHODS)}") from err
     try:
         return getattr(import_module(module), cls)
     except (ImportError, AttributeError) as e:
-        raise ConfigError(f"--method {name!r}: {module}.{cls} is not available in this install ({e})") from None
+        raise ConfigError(f"--method {name!r}: {module}.{cls} is not available in this install ({e})") from e
 
 
 PROTOCOLS = ("paper", "rig")
@@ -135,7 +135,7 @@ def new_method(spec: RunSpec, kind: str, progress: Any = None) -> Any:
     try:
         return cls(**settings, progress=progress)
     except TypeError as e:  # an unknown keyword (Python names it)
-        raise ConfigError(f"--param for {spec.method}: {e}") from None
+        raise ConfigError(f"--param for {spec.method}: {e}") from e
 
 
 @dataclass
@@ -267,7 +267,7 @@ def read_config(run_dir: str | Path) -> dict[str, Any]:
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ConfigError(f"{path}: not a JSON document in UTF-8 ({e}); the run folder is damaged") from None
+        raise ConfigError(f"{path}: not a JSON document in UTF-8 ({e}); the run folder is damaged") from e
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: not a JSON object; the run folder is damaged")
     if doc.get("format") != RUN_FORMAT:
@@ -351,7 +351,7 @@ def train_run(
                 context = f"{spec.method} {spec.source} -> {spec.target}, {version.source}"
                 run_pictures(folder, version.task.kind, type(model).__name__, data, y_pred, features, metrics, context)
         except OSError as e:  # a full disk, mostly
-            raise DiskError(f"--out {out}: writing the run failed ({e.strerror or e}); free some space or pick another folder") from None
+            raise DiskError(f"--out {out}: writing the run failed ({e.strerror or e}); free some space or pick another folder") from e
     files = sorted(p.name for p in out.iterdir())
     return RunResult(out, metrics, time.perf_counter() - started, files)
 
@@ -388,7 +388,7 @@ def partial_run_folder(out: Path) -> Iterator[Path]:
         out.parent.mkdir(parents=True, exist_ok=True)
         partial.mkdir()
     except OSError as e:
-        raise DiskError(f"--out {out}: cannot create a folder in {out.parent} ({e.strerror or e}); pick a writable place") from None
+        raise DiskError(f"--out {out}: cannot create a folder in {out.parent} ({e.strerror or e}); pick a writable place") from e
     try:
         yield partial
     except BaseException:
@@ -397,4 +397,4 @@ def partial_run_folder(out: Path) -> Iterator[Path]:
     try:
         partial.replace(out)  # one rename, also onto an empty folder
     except OSError as e:
-        raise DiskError(f"--out {out}: the finished run could not be moved there ({e.strerror or e}); it is kept in {partial}") from None
+        raise DiskError(f"--out {out}: the finished run could not be moved there ({e.strerror or e}); it is kept in {partial}") from e

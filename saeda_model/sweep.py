@@ -68,8 +68,8 @@ class SweepGrid:
                 raise ConfigError(f"--param {name}.*: method {name!r} is not in this sweep (--methods {','.join(names)})")
         try:
             sizes = tuple(sorted({int(b) for b in budgets.split(",") if b.strip()}))
-        except ValueError:
-            raise ConfigError(f"--budgets {budgets!r}: write whole numbers, e.g. 1,2,5,10,20 (0: every label)") from None
+        except ValueError as err:
+            raise ConfigError(f"--budgets {budgets!r}: write whole numbers, e.g. 1,2,5,10,20 (0: every label)") from err
         pairs = tuple(tuple(p.strip() for p in d.split("->")) for d in directions.split(",") if d.strip())
         if not names or not sizes or min(sizes) < 0 or seeds < 1 or any(len(p) != 2 or p[0] == p[1] for p in pairs):
             raise ConfigError(f"sweep grid: need methods, budgets >= 0, --seeds >= 1 and directions like lidar->radar (got {directions!r})")
@@ -211,7 +211,7 @@ def finished_rows(out: Path, grid: SweepGrid, resume: bool) -> list[dict[str, An
     try:
         saved = json.loads((out / GRID).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ConfigError(f"--out {out}: no readable {GRID} to resume from ({e})") from None
+        raise ConfigError(f"--out {out}: no readable {GRID} to resume from ({e})") from e
     if saved != json.loads(json.dumps(_grid_doc(grid))):
         raise ConfigError(f"--resume {out}: that sweep's grid ({out / GRID}) differs from this one; use the same options or a new --out")
     if not (out / CELLS).exists():

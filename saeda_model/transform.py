@@ -245,7 +245,7 @@ def _window(d: Any, field: str) -> WindowParams:
     try:
         return WindowParams.from_dict(_mapping(d, field))
     except ConfigError as e:
-        raise DatasetError(f"{field}: {e}") from None
+        raise DatasetError(f"{field}: {e}") from e
 
 
 def _mapping(value: Any, field: str) -> Mapping[str, Any]:

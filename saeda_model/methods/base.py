@@ -82,7 +82,7 @@ class Targets:
         try:
             levels = np.unique(y)
         except TypeError as e:
-            raise ModelError(f"labels {y[:5].tolist()}...: labels must be of one sortable kind ({e})") from None
+            raise ModelError(f"labels {y[:5].tolist()}...: labels must be of one sortable kind ({e})") from e
         if task == "classification":
             return cls(task, tuple(levels.tolist()))
         y = _as_float(y)
@@ -159,8 +159,8 @@ class Targets:
 def _as_float(y: np.ndarray) -> np.ndarray:
     try:
         y = np.asarray(y, dtype=np.float64).ravel()
-    except (TypeError, ValueError):
-        raise ModelError("regression labels must be numbers (e.g. roughness in micrometres)") from None
+    except (TypeError, ValueError) as err:
+        raise ModelError("regression labels must be numbers (e.g. roughness in micrometres)") from err
     if not np.all(np.isfinite(y)):
         raise ModelError("regression labels contain NaN or inf: drop or fix those windows")
     return y
@@ -340,7 +340,7 @@ class Method:
         try:
             return TrainConfig(**args)
         except ValueError as e:
-            raise ModelError(str(e)) from None
+            raise ModelError(str(e)) from e
 
     # ---- fit / predict -------------------------------------------------------------
 
@@ -441,7 +441,7 @@ class Method:
         try:
             scalers = {"source": Scaler.fit(_joined(Xs, Xsp), method), "target": Scaler.fit(_joined(Xt, Xu), method)}
         except ValueError as e:
-            raise ModelError(str(e)) from None
+            raise ModelError(str(e)) from e
         self.fitted_ = Fitted({"source": tuple(Xs.shape[1:]), "target": tuple(Xt.shape[1:])}, scalers, targets)
         return FitData(
             self.scale("source", Xs), targets.encode(ys).to(self.device), targets.groups(ys).to(self.device),
@@ -501,7 +501,7 @@ class Method:
         try:
             json.dumps(doc)
         except TypeError as e:
-            raise ModelError(f"checkpoint of {type(self).__name__}: labels and settings must be JSON-able ({e})") from None
+            raise ModelError(f"checkpoint of {type(self).__name__}: labels and settings must be JSON-able ({e})") from e
         doc["weights"] = {k: v.detach().cpu().clone() for k, v in self.nets.state_dict().items()}
         return doc
 
@@ -522,7 +522,7 @@ class Method:
             model.fitted_ = _fitted_for(model, doc["fitted"])
             _check_weights(doc["weights"], _built_tensors(model))
         except ModelError as e:
-            raise ModelError(f"{where}: {e}") from None
+            raise ModelError(f"{where}: {e}") from e
         model.history, model.inputs = doc.get("history", {}), doc.get("inputs")
         with seeded(model.seed):
             model._build()
@@ -545,11 +545,11 @@ def _load(path: Path) -> dict[str, Any]:
         with warnings.catch_warnings():  # torch warns about a foreign file's pickle protocol; the refusal says enough
             warnings.simplefilter("ignore")
             return torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:
+    except pickle.UnpicklingError as err:
         # torch's message advises weights_only=False, which runs the file's code: never that.
-        raise ModelError(f"checkpoint {path}: not a saeda checkpoint (no torch file of tensors and plain values only); nothing in it was loaded or run") from None
+        raise ModelError(f"checkpoint {path}: not a saeda checkpoint (no torch file of tensors and plain values only); nothing in it was loaded or run") from err
     except Exception as e:  # torch raises several types for a damaged or foreign file
-        raise ModelError(f"checkpoint {path}: not a saeda checkpoint ({type(e).__name__}: {_one_line(e)})") from None
+        raise ModelError(f"checkpoint {path}: not a saeda checkpoint ({type(e).__name__}: {_one_line(e)})") from e
 
 
 def _unfitted(cls: type[Method], doc: Any, progress: Progress | None) -> Method:
@@ -566,7 +566,7 @@ def _unfitted(cls: type[Method], doc: Any, progress: Progress | None) -> Method:
     try:
         return klass(**doc["config"], progress=progress)
     except (TypeError, ValueError) as e:  # the constructors' own checks name the setting
-        raise ModelError(f"config: {e}") from None
+        raise ModelError(f"config: {e}") from e
 
 
 def _check_settings(klass: type[Method], config: dict[str, Any]) -> None:
@@ -588,8 +588,8 @@ def _check_device(name: str) -> None:
     try:
         device = torch.device(name)
         torch.empty(0, device=device)  # nothing allocated; raises where the device is missing
-    except (RuntimeError, AssertionError):  # torch asserts on a CUDA device it was built without
-        raise ModelError(f"config.device: {name!r} is not a torch device of this machine (e.g. 'cpu')") from None
+    except (RuntimeError, AssertionError) as err:  # torch asserts on a CUDA device it was built without
+        raise ModelError(f"config.device: {name!r} is not a torch device of this machine (e.g. 'cpu')") from err
     if device.type == "meta":
         raise ModelError("config.device: 'meta' holds no data; use 'cpu' or a GPU")
 

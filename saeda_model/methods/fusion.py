@@ -40,7 +40,7 @@ class Fusion(Method):
         try:
             scalers = {"a": Scaler.fit(X_a, self.config["scaling"]), "b": Scaler.fit(X_b, self.config["scaling"])}
         except ValueError as e:
-            raise ModelError(str(e)) from None
+            raise ModelError(str(e)) from e
         self.fitted_ = Fitted({"a": tuple(X_a.shape[1:]), "b": tuple(X_b.shape[1:])}, scalers, targets)
         x = self._flat(X_a, X_b)
         self.history = {}
