@@ -171,14 +171,3 @@ def batched(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor | Scaled
         return fn(x[:])
     return torch.cat([fn(x[i : i + batch_size]) for i in range(0, len(x), batch_size)])
 
-
-def rich_progress_callback(progress: Any) -> Progress:
-    """A `Progress` that drives a `rich.progress.Progress` (one task per stage)."""
-    tasks: dict[str, Any] = {}
-
-    def update(stage: str, epoch: int, max_epochs: int, train_loss: float, val_loss: float) -> None:
-        if stage not in tasks:
-            tasks[stage] = progress.add_task(stage, total=max_epochs)
-        progress.update(tasks[stage], completed=epoch, description=f"{stage} loss {val_loss:.4f}")
-
-    return update

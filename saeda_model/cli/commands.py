@@ -35,8 +35,6 @@ def training_progress() -> Iterator[tuple[Any, Any]]:
     """(per-epoch callback, per-window callback) drawing rich progress bars."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from saeda_model.training import rich_progress_callback
-
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), transient=False) as bars:
         tasks: dict[str, Any] = {}
 
@@ -45,7 +43,12 @@ def training_progress() -> Iterator[tuple[Any, Any]]:
                 tasks[split] = bars.add_task(f"decode {split} windows", total=total)
             bars.update(tasks[split], completed=done)
 
-        yield rich_progress_callback(bars), on_window
+        def on_epoch(stage: str, epoch: int, max_epochs: int, train_loss: float, val_loss: float) -> None:
+            if stage not in tasks:
+                tasks[stage] = bars.add_task(stage, total=max_epochs)
+            bars.update(tasks[stage], completed=epoch, description=f"{stage} loss {val_loss:.4f}")
+
+        yield on_epoch, on_window
 
 
 def train_command(
