@@ -22,7 +22,7 @@ from distributed import Client, KilledWorker, LocalCluster, as_completed
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError
 from saeda_collect.targets import VERSION, resolve
-from saeda_model.sweep import Cell, Splits, SweepGrid, decode_sweep, failed_row, fit_cell
+from saeda_model.sweep import Cell, FitCells, Splits, SweepGrid, decode_sweep, failed_row, fit_cell
 from saeda_model.transform import ViewSpec
 
 CONNECT_S = 10
@@ -33,6 +33,18 @@ LOCAL_CONFIG = {"distributed.scheduler.allowed-failures": 1, "distributed.schedu
 # dask starts workers with MALLOC_TRIM_THRESHOLD_=65536: a torch fit then spent most of
 # its time in the kernel handing memory back (sys 24 s against 2 s, 2.2x the wall time).
 UNSET_ENVIRON = "MALLOC_TRIM_THRESHOLD_"
+
+
+def cluster_fits(scheduler: str | None, workers: int | None) -> FitCells:
+    """`run_sweep`'s fit_cells on the cluster at `scheduler` or on `workers` local processes."""
+    if scheduler is not None and workers is not None:
+        raise ConfigError("--scheduler and --workers: give one (an existing dask cluster, or N local worker processes)")
+
+    def fit_cells(grid: SweepGrid, cells: list[Cell], on_row: Callable[[dict[str, Any]], None], cache: Path | None) -> None:
+        with sweep_client(scheduler, workers) as client:
+            fit_on_cluster(client, grid, cells, on_row, cache=cache)
+
+    return fit_cells
 
 
 @contextlib.contextmanager

@@ -19,10 +19,9 @@ seeds), columns.csv / columns.json (the five columns), curve.png.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import time
-from collections.abc import Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +32,7 @@ import pandas as pd
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import ConfigError
 from saeda_collect.outputs import written_whole
+from saeda_collect.progress import SILENT, Progress
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import headline, score
 from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
@@ -100,6 +100,7 @@ class SweepResult:
     columns: pd.DataFrame | None
     files: list[Path]
     seconds: float
+    metric: str  # "accuracy", or "R^2" for regression
 
 
 @dataclass(frozen=True)
@@ -256,28 +257,25 @@ def mean_std(row: Any) -> str:
     return f"{row['mean']:.3f} ± {row['std']:.3f}" + (f" ({failed} failed)" if failed else "")
 
 
+# fit_cells(grid, cells, on_row, cache): fit every cell, calling on_row(row) as each finishes
+FitCells = Callable[[SweepGrid, list[Cell], Callable[[dict[str, Any]], None], Path | None], None]
+
+
 def run_sweep(
     grid: SweepGrid,
     out: str | Path,
     *,
-    console: Any = None,
-    progress: bool = True,
+    progress: Progress = SILENT,
     cache: Path | None = None,
-    scheduler: str | None = None,
-    workers: int | None = None,
+    fit_cells: FitCells | None = None,
     resume: bool = False,
 ) -> SweepResult:
-    """Run every cell of `grid`, write the tables and the curve to `out`, print them;
-    `cache`: a folder for decoded windows (see `WindowDataset`). The fits run in this
-    process, or on the dask cluster at `scheduler`, or on `workers` local processes
-    (saeda_model/cluster.py); `resume`: skip the cells `out`'s cells.csv already holds."""
-    from rich.console import Console
-
+    """Run every cell of `grid` and write the tables and the curve to `out`; `cache`: a
+    folder for decoded windows (see `WindowDataset`). The fits run in this process, or
+    through `fit_cells` (a dask cluster: saeda_model/cluster.py); `resume`: skip the cells
+    `out`'s cells.csv already holds."""
     from saeda_model.pictures import curve_picture
 
-    if scheduler is not None and workers is not None:
-        raise ConfigError("--scheduler and --workers: give one (an existing dask cluster, or N local worker processes)")
-    console = console or Console()
     out = Path(out)
     log = CellLog(out, grid, finished_rows(out, grid, resume))
     began = time.perf_counter()
@@ -287,22 +285,18 @@ def run_sweep(
         new_method(grid.spec(grid.directions[0], method, None, 0), kind)
     done = {_key(r) for r in log.rows}
     todo = [c for c in grid_cells(grid) if c.key not in done]
-    with sweep_bars(console, enabled=progress) as (on_window, on_cell_factory):
-        on_cell = on_cell_factory(len(todo))
+    advance = progress.task("fits", len(todo))
 
-        def finished(row: dict[str, Any]) -> None:
-            log.add(row)
-            on_cell(row)
+    def finished(row: dict[str, Any]) -> None:
+        log.add(row)
+        advance(1)
 
-        if todo and (scheduler is not None or workers is not None):
-            from saeda_model.cluster import fit_on_cluster, sweep_client
-
-            with sweep_client(scheduler, workers) as client:
-                fit_on_cluster(client, grid, todo, finished, cache=cache)
-        elif todo:
-            splits = decode_sweep(version, grid.sensors, grid.view, on_window, cache)
-            for cell in todo:
-                finished(fit_cell(splits, cell))
+    if todo and fit_cells is not None:
+        fit_cells(grid, todo, finished, cache)
+    elif todo:
+        splits = decode_sweep(version, grid.sensors, grid.view, window_progress(progress), cache)
+        for cell in todo:
+            finished(fit_cell(splits, cell))
     cells = cells_frame(log.rows, grid)
     table = aggregate(cells)
     columns = five_columns(table, grid) if grid.columns else None
@@ -311,8 +305,21 @@ def run_sweep(
     curve_rows = table[table["direction"].str.contains("->")].to_dict("records")
     curve_picture(out / "curve.png", curve_rows, metric, f"{version.task.name} ({version.source}): {metric} vs labelled target windows")
     files.append(out / "curve.png")
-    print_tables(console, table, columns, metric)
-    return SweepResult(cells, table, columns, files, time.perf_counter() - began)
+    return SweepResult(cells, table, columns, files, time.perf_counter() - began, metric)
+
+
+def window_progress(progress: Progress) -> Callable[[str, int, int], None]:
+    """decode_splits' (split, done, total) reports as a task per split."""
+    advances: dict[str, Any] = {}
+    done_so_far: dict[str, int] = {}
+
+    def on_window(split: str, done: int, total: int) -> None:
+        if split not in advances:
+            advances[split], done_so_far[split] = progress.task(f"decode {split} windows", total), 0
+        advances[split](done - done_so_far[split])
+        done_so_far[split] = done
+
+    return on_window
 
 
 def _grid_doc(grid: SweepGrid) -> dict[str, Any]:
@@ -332,49 +339,3 @@ def write_outputs(out: Path, table: pd.DataFrame, columns: pd.DataFrame | None, 
     return files
 
 
-@contextlib.contextmanager
-def sweep_bars(console: Any, *, enabled: bool = True) -> Iterator[tuple[Any, Any]]:
-    """(per-window callback, factory of the per-cell callback) drawing rich bars."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, console=console, disable=not enabled) as bars:
-        tasks: dict[str, Any] = {}
-
-        def on_window(split: str, done: int, total: int) -> None:
-            if split not in tasks:
-                tasks[split] = bars.add_task(f"decode {split} windows", total=total)
-            bars.update(tasks[split], completed=done)
-
-        def on_cell_factory(total: int) -> Any:
-            task = bars.add_task("fits", total=total)
-
-            def on_cell(row: dict[str, Any]) -> None:
-                result = "failed" if row.get("status") == "failed" else f"{row['score']:.3f}"
-                bars.update(task, advance=1, description=f"{row['direction']} {row['method']} k={row['budget']} seed {row['seed']}: {result}")
-
-            return on_cell
-
-        yield on_window, on_cell_factory
-
-
-def print_tables(console: Any, table: pd.DataFrame, columns: pd.DataFrame | None, metric: str) -> None:
-    """The budget table (mean ± std over seeds) and the five columns, with rich."""
-    from rich.table import Table
-
-    budgets = table[table["direction"].str.contains("->")]
-    t = Table(title=f"{metric}: mean ± std over seeds, by labelled target windows per class")
-    sizes = sorted(budgets["budget"].unique())
-    for name in ("direction", "method", *map(str, sizes)):
-        t.add_column(name)
-    for (direction, method), group in budgets.groupby(["direction", "method"], sort=True):
-        cells = {int(r["budget"]): mean_std(r) for _, r in group.iterrows()}
-        t.add_row(direction, method, *(cells.get(int(b), "") for b in sizes))
-    console.print(t)
-    if columns is not None:
-        c = Table(title=f"{metric}: the paper's five columns")
-        for name in columns.columns:
-            c.add_column(name)
-        for row in columns.itertuples(index=False):
-            c.add_row(*map(str, row))
-        console.print(c)

@@ -23,17 +23,13 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from rich.console import Console
-
-from saeda_model.cluster import fit_on_cluster, sweep_client, worker_splits, worker_target
+from saeda_model.cluster import cluster_fits, fit_on_cluster, sweep_client, worker_splits, worker_target
 from saeda_model.sweep import SweepGrid, grid_cells, run_sweep
 
-QUIET = Console(quiet=True)  # the tables are not the point here
 
-
-def timed_sweep(grid: SweepGrid, out: Path, **where: Any) -> tuple[float, pd.DataFrame]:
+def timed_sweep(grid: SweepGrid, out: Path, workers: int | None = None) -> tuple[float, pd.DataFrame]:
     began = time.perf_counter()
-    result = run_sweep(grid, out, console=QUIET, progress=False, **where)
+    result = run_sweep(grid, out, fit_cells=None if workers is None else cluster_fits(None, workers))
     return time.perf_counter() - began, result.table
 
 

@@ -21,6 +21,8 @@ import pandas as pd
 from rich.console import Console
 
 from saeda_collect.demo_data import build_version, capture_all
+from saeda_collect.cli.common import progress_bars
+from saeda_model.cli.commands import print_tables
 from saeda_model.options import parse_method_params
 from saeda_model.transform import ViewSpec, parse_size
 from saeda_model.sweep import SweepGrid, run_sweep
@@ -65,7 +67,9 @@ def main() -> None:
     grid = SweepGrid.parse(dataset, args.methods, str(args.budget), args.seeds, "lidar->radar,radar->lidar",
                            columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)),
                            params=parse_method_params(args.param))  # fmt: skip
-    result = run_sweep(grid, args.out / "sweep", console=console)  # a new folder: the sweep refuses a used one
+    with progress_bars() as progress:
+        result = run_sweep(grid, args.out / "sweep", progress=progress)  # a new folder: the sweep refuses a used one
+    print_tables(console, result.table, result.columns, result.metric)
     total = time.perf_counter() - began
     text = [
         "# Measured on SIMULATED floor data (not real sensors)",

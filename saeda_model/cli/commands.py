@@ -14,6 +14,7 @@ from typing import Any, Optional
 
 import typer
 
+from saeda_collect.cli.common import progress_bars
 from saeda_collect.errors import ConfigError
 
 SOURCE = typer.Option("lidar", "--source", help="the sensor whose labels are all used")
@@ -172,15 +173,48 @@ def sweep_command(
     resume: bool = typer.Option(False, "--resume", help="--out holds an unfinished sweep of the same grid: fit only the cells missing from its cells.csv (and the failed ones)"),
 ) -> None:
     """The label-budget question: every method x budget x seed x direction, as a table and a curve."""
+    from rich.console import Console
+
     from saeda_model.options import parse_method_params, view_spec
     from saeda_model.sweep import SweepGrid, run_sweep
 
     grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size),
                            params=parse_method_params(param), protocol=protocol, hidden_sessions=hide_sessions)  # fmt: skip
-    result = run_sweep(grid, out, cache=cache, scheduler=scheduler, workers=workers, resume=resume)
+    fit_cells = None
+    if scheduler is not None or workers is not None:
+        from saeda_model.cluster import cluster_fits
+
+        fit_cells = cluster_fits(scheduler, workers)
+    with progress_bars() as progress:
+        result = run_sweep(grid, out, progress=progress, cache=cache, fit_cells=fit_cells, resume=resume)
+    print_tables(Console(), result.table, result.columns, result.metric)  # after the bars, which were on stderr
     if "status" in result.cells:
         failed = result.cells[result.cells["status"] == "failed"]
         for row in failed.itertuples():
             typer.echo(f"failed: {row.direction} {row.method} k={row.budget} seed {row.seed}: {row.error}", err=True)
         typer.echo(f"{len(failed)} of {len(result.cells)} fits failed (rows with status 'failed' in {out / 'cells.csv'}); --resume fits them again", err=True)
         raise typer.Exit(1)
+
+
+def print_tables(console: Any, table: Any, columns: Any, metric: str) -> None:
+    """The budget table (mean ± std over seeds) and the five columns (None: not run), with rich."""
+    from rich.table import Table
+
+    from saeda_model.sweep import mean_std
+
+    budgets = table[table["direction"].str.contains("->")]
+    t = Table(title=f"{metric}: mean ± std over seeds, by labelled target windows per class")
+    sizes = sorted(budgets["budget"].unique())
+    for name in ("direction", "method", *map(str, sizes)):
+        t.add_column(name)
+    for (direction, method), group in budgets.groupby(["direction", "method"], sort=True):
+        cells = {int(r["budget"]): mean_std(r) for _, r in group.iterrows()}
+        t.add_row(direction, method, *(cells.get(int(b), "") for b in sizes))
+    console.print(t)
+    if columns is not None:
+        c = Table(title=f"{metric}: the paper's five columns")
+        for name in columns.columns:
+            c.add_column(name)
+        for row in columns.itertuples(index=False):
+            c.add_row(*map(str, row))
+        console.print(c)
