@@ -84,3 +84,15 @@ def fake_rig(sensors: dict[str, FakeSensor]) -> RigConfig:
 
 def fake_pair(**kwargs) -> dict[str, FakeSensor]:
     return {"radar": FakeSensor("radar", 8, (5, 7), "uint8", **kwargs), "lidar": FakeSensor("lidar", 17, (6, 16), "uint16")}
+
+
+def take_then_stop(sensor: Sensor, n: int) -> list[Frame]:
+    """The first n frames of a started sensor, then stop() and drain the stream to its end:
+    the device thread may queue a frame or two more before stop() reaches it (a loaded
+    host), and those are drained (the recorder keeps them) but not returned."""
+    frames = []
+    for frame in sensor.frames():
+        frames.append(frame)
+        if len(frames) == n:
+            sensor.stop()
+    return frames[:n]

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from capture_fakes import take_then_stop
 from saeda_collect.config import SensorConfig, rig_from_dict, simulated_rig
 from saeda_collect.devices.base import Sensor
 from saeda_collect.devices.hps3d.driver import HPS3DSensor
@@ -69,22 +70,12 @@ def new_sensor(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) 
         yield factory
 
 
-def first(sensor: Sensor, n: int) -> list:
-    """n frames of one frames() stream, then stop() and drain what the device still queued."""
-    frames = []
-    for frame in sensor.frames():
-        frames.append(frame)
-        if len(frames) == n:
-            sensor.stop()
-    return frames[:n]
-
-
 def test_frames_match_info_with_ordered_stamps_and_counters(new_sensor):
     sensor = new_sensor()  # the constructor does no I/O: nothing to open yet
     with sensor:
         info = sensor.info()
         sensor.start()
-        frames = first(sensor, 5)
+        frames = take_then_stop(sensor, 5)
     assert len(frames) == 5
     for frame in frames:
         assert frame.data.shape == tuple(info.shape) and frame.data.dtype == np.dtype(info.dtype)
@@ -109,6 +100,6 @@ def test_stop_from_another_thread_ends_frames_and_close_twice_then_open_again(ne
     sensor.close()
     sensor.open()  # the same object opens again after close
     sensor.start()
-    assert len(first(sensor, 2)) == 2
+    assert len(take_then_stop(sensor, 2)) == 2
     sensor.close()
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from capture_fakes import take_then_stop
 from saeda_collect.config import rig_from_dict
 from saeda_collect.devices.registry import make_sensor
 from saeda_collect.devices.walabot import WalabotSensor
@@ -40,18 +41,6 @@ def radar(**options) -> WalabotSensor:
     return sensor
 
 
-def take(sensor: WalabotSensor, n: int) -> list:
-    """The first n frames, then stop() and drain the stream to its end: the device thread
-    may queue a frame or two more before stop() reaches it (a loaded host), and those are
-    drained (the recorder keeps them) but not returned."""
-    frames = []
-    for frame in sensor.frames():
-        frames.append(frame)
-        if len(frames) == n:
-            sensor.stop()
-    return frames[:n]
-
-
 def names(fake) -> list[str]:
     return [name for name, _, _ in fake.CALLS]
 
@@ -60,7 +49,7 @@ def test_call_order_and_one_device_thread(fake):
     sensor = radar()
     sensor.open()
     sensor.start()
-    frames = take(sensor, 3)
+    frames = take_then_stop(sensor, 3)
     sensor.close()
     calls = names(fake)
     setup = ["Init", "Initialize", "GetInstrumentsList", "ConnectAny", "GetVersion", "SetProfile",
@@ -93,7 +82,7 @@ def test_slice_frames_match_the_sdk_image(fake):
     sensor = radar()
     with sensor:
         sensor.start()
-        frames = take(sensor, 4)
+        frames = take_then_stop(sensor, 4)
     assert sensor.options.shape == (5, 9)
     for n, frame in enumerate(frames):
         assert frame.data.dtype == np.uint8 and frame.data.shape == (5, 9)
@@ -108,7 +97,7 @@ def test_3d_short_range_image_uses_cartesian_arena(fake):
     sensor = radar(profile="short_range_imaging", arena=SHORT_RANGE_ARENA, image="3d")
     with sensor:
         sensor.start()
-        (frame,) = take(sensor, 1)
+        (frame,) = take_then_stop(sensor, 1)
     assert frame.data.shape == (15, 21, 11) == sensor.info().shape
     assert frame.data[2, 3, 4] == fake.pixel(2, 3, 4, 1)
     calls = names(fake)
@@ -122,7 +111,7 @@ def test_shape_disagreeing_with_sdk_is_a_device_error(fake):
     sensor.open()
     sensor.start()
     with pytest.raises(DeviceError, match=r"returned shape \(5, 9\).*gives \(5, 10\)"):
-        take(sensor, 1)
+        take_then_stop(sensor, 1)
     sensor.close()
     assert names(fake)[-3:] == ["Stop", "Disconnect", "Clean"]
 
@@ -142,7 +131,7 @@ def test_unplug_mid_stream_then_reopen(fake):
     fake.UNPLUGGED, fake.UNPLUG_AFTER_TRIGGERS = False, None
     sensor.open()
     sensor.start()
-    again = take(sensor, 2)
+    again = take_then_stop(sensor, 2)
     sensor.close()
     assert [f.counter for f in again] == [3, 4]  # the trigger count continues across the reopen
     assert names(fake).count("Init") == 2 and names(fake)[-3:] == ["Stop", "Disconnect", "Clean"]
@@ -177,7 +166,7 @@ def test_sdk_found_in_vendor_folder(monkeypatch):
         sensor = radar()
         with sensor:
             sensor.start()
-            assert len(take(sensor, 2)) == 2
+            assert len(take_then_stop(sensor, 2)) == 2
         assert sys.modules["WalabotAPI"].__file__ == str(FAKE_DIR / "WalabotAPI.py")
     finally:
         sys.modules.pop("WalabotAPI", None)
@@ -195,7 +184,7 @@ def test_older_sdk_without_initialize_and_clean(fake, monkeypatch):
     sensor = radar()
     with sensor:
         sensor.start()
-        take(sensor, 1)
+        take_then_stop(sensor, 1)
     calls = names(fake)
     assert calls[:2] == ["Init", "GetInstrumentsList"] and calls[-2:] == ["Stop", "Disconnect"]
 
@@ -204,7 +193,7 @@ def test_paces_to_configured_fps(fake):
     sensor = radar(fps=20)  # the fake answers at once: without pacing 9 frames take ~1 ms
     with sensor:
         sensor.start()
-        frames = take(sensor, 9)
+        frames = take_then_stop(sensor, 9)
     gaps_ns = np.diff([f.stamp_ns for f in frames])
     assert 0.95 * 0.05 * 8 < gaps_ns.sum() / 1e9 < 2.0 * 0.05 * 8
     # Pacing invents no drops: every counted one is a whole missed slot in the stamps (a loaded host may stall).
@@ -217,7 +206,7 @@ def test_slow_triggers_count_as_drops(fake):
     sensor = radar(fps=40)
     with sensor:
         sensor.start()
-        take(sensor, 8)
+        take_then_stop(sensor, 8)
     assert 4 <= sensor.stats().device_drops <= 10
 
 
