@@ -70,7 +70,7 @@ def open_repository(path: str | Path | Location) -> icechunk.Repository:
     if not where.holds_repository():
         raise DatasetError(f"{where}: not a dataset repository; create one with `saeda dataset init {where} --task TASK`")
     with storage_errors(str(where)):
-        return icechunk.Repository.open(where.storage(), config=where.config())
+        return icechunk.Repository.open(where.storage, config=where.config())
 
 
 def create_repository(path: str | Path | Location) -> icechunk.Repository:
@@ -85,7 +85,7 @@ def create_repository(path: str | Path | Location) -> icechunk.Repository:
             raise DatasetError(f"{local}: already exists and is not empty; choose a new dataset path")
         check_writable(local if local.exists() else local.parent)  # Icechunk panics (206 lines) on a read-only folder
     with storage_errors(str(where)):
-        return icechunk.Repository.create(where.storage(), config=where.config())
+        return icechunk.Repository.create(where.storage, config=where.config())
 
 
 def _empty_repository(where: Location) -> icechunk.Repository:

@@ -16,6 +16,7 @@ addressing; plain http only where that URL says http://).
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import re
 import socket
@@ -52,6 +53,7 @@ class LocalFolder:
     def __str__(self) -> str:
         return str(self.path)
 
+    @functools.cached_property
     def storage(self) -> icechunk.Storage:
         return icechunk.local_filesystem_storage(str(self.path.resolve()))
 
@@ -76,14 +78,17 @@ class S3Prefix:
     def __str__(self) -> str:
         return f"{S3_SCHEME}{self.bucket}/{self.prefix}"
 
+    @functools.cached_property
     def storage(self) -> icechunk.Storage:
+        """Built once per location: the environment read and the endpoint tried once, though
+        opening a repository asks first whether one is there."""
         settings = s3_settings(str(self))
         _check_reachable(settings["endpoint_url"], settings["region"], str(self))
         return icechunk.s3_storage(bucket=self.bucket, prefix=self.prefix, **settings)
 
     def holds_repository(self) -> bool:
         with storage_errors(str(self)):
-            return bool(icechunk.Repository.exists(self.storage()))
+            return bool(icechunk.Repository.exists(self.storage))
 
     def writers(self) -> ContextManager[None]:
         return contextlib.nullcontext()  # conditional commits: the loser retries (repo.commit_change)
