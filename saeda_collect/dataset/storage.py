@@ -100,15 +100,11 @@ class S3Prefix:
 Location = LocalFolder | S3Prefix
 
 
-def is_s3(text: str | Path) -> bool:
-    return str(text).startswith(S3_SCHEME)
-
-
 def location(text: str | Path | Location) -> Location:
     """The dataset location `text` names: `s3://BUCKET/PREFIX` or a local folder."""
     if isinstance(text, (LocalFolder, S3Prefix)):
         return text
-    if not is_s3(text):
+    if not str(text).startswith(S3_SCHEME):
         return LocalFolder(text)
     bucket, _, prefix = str(text)[len(S3_SCHEME):].partition("/")
     prefix = prefix.rstrip("/")
