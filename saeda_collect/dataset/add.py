@@ -21,7 +21,7 @@ import zarr
 
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.copy import copy_array
-from saeda_collect.dataset.repo import Draft, commit_change, new_fork, now_iso, open_root, read_attrs, write_attrs
+from saeda_collect.dataset.repo import Draft, commit_change, new_fork, now_iso, open_repository, open_root, read_attrs, write_attrs
 from saeda_collect.dataset.sessions import new_session_doc, read_session_doc, resplit, write_session_doc
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import load_session_labels
@@ -58,10 +58,10 @@ def _check(session: Session, task: str, doc: dict[str, Any]) -> bool:
     return False
 
 
-def _upload(path: str | Path, session: Session, advance: Advance) -> tuple[icechunk.ForkSession, dict[str, list[str]]]:
+def _upload(repo: icechunk.Repository, session: Session, advance: Advance) -> tuple[icechunk.ForkSession, dict[str, list[str]]]:
     """The session's arrays, written once into a fork of the dataset (outside the writers'
     turn: uploads run at once); returns it and the arrays' chunk hashes."""
-    fork = new_fork(path)
+    fork = new_fork(repo)
     group = zarr.open_group(fork.store, mode="r+").create_group(layout.session_group(session.session_id))
     hashes = {}
     for sensor in session.sensors:
@@ -123,7 +123,8 @@ def add_sessions(path: str | Path, session_paths: Sequence[str | Path], progress
     unique = list({s.session_id: s for s in sessions}.values())
     checked = [(s, compute_windows(s, params), _labels(s, params)) for s in unique if _check(s, doc["task"], doc)]
     advance = progress.task("adding sessions (frames)", sum(s.n_frames(sensor) for s, _, _ in checked for sensor in s.sensors))
-    uploads = [_Upload(s, *_upload(path, s, advance), windows, labels) for s, windows, labels in checked]
+    repo = open_repository(path)  # one for every upload
+    uploads = [_Upload(s, *_upload(repo, s, advance), windows, labels) for s, windows, labels in checked]
     added, _ = commit_change(path, "add sessions " + ", ".join(s.session_id for s in unique), lambda draft: _add(draft, uploads, str(path)))
     ids = [s.session_id for s in sessions]
     return AddReport(added, [sid for i, sid in enumerate(ids) if sid not in added or sid in ids[:i]])

@@ -134,10 +134,10 @@ class Draft:
         self.session.merge(fork)
 
 
-def new_fork(path: str | Path) -> icechunk.ForkSession:
+def new_fork(repo: icechunk.Repository) -> icechunk.ForkSession:
     """A session to write bulk data into once, outside the writers' turn; a Draft includes it.
     Only new nodes may be written into it: merging it into a newer head overwrites theirs."""
-    return open_repository(path).writable_session(layout.BRANCH).fork()
+    return repo.writable_session(layout.BRANCH).fork()
 
 
 def commit_change(path: str | Path, message: str, change: Callable[[Draft], T]) -> tuple[T, str | None]:
