@@ -16,7 +16,9 @@ from typing import Any
 
 _EXPORTS = {
     "Method": "saeda_model.methods.base",
-    "ModelError": "saeda_model.methods.base",
+    "MethodSettings": "saeda_model.methods.settings",
+    "Model": "saeda_model.methods.model",
+    "ModelError": "saeda_model.methods.checks",
     "Distill": "saeda_model.methods.distill",
     "Fusion": "saeda_model.methods.fusion",
     "SAEDA": "saeda_model.methods.saeda",

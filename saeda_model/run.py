@@ -21,7 +21,6 @@ stops. Scores are on the test split. The run folder holds:
 from __future__ import annotations
 
 import contextlib
-import inspect
 import json
 import secrets
 import shutil
@@ -41,6 +40,7 @@ from saeda_collect.errors import ConfigError, DatasetError, DiskError
 from saeda_model import distributed
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import collapse_warnings
+from saeda_model.methods.checks import ModelError
 from saeda_model.transform import ViewSpec, WindowTransform
 
 CONFIG, METRICS, PREDICTIONS, CHECKPOINT = "config.json", "metrics.json", "predictions.csv", "model.pt"
@@ -113,11 +113,10 @@ class RunSpec:
             raise ConfigError(f"--hide-sessions {self.hidden_sessions}: a count >= 0, with --protocol rig only")
 
     def method_settings(self, cls: type, task_kind: str) -> dict[str, Any]:
-        """Constructor arguments of `cls`; `epochs` caps every stage the class knows of."""
+        """The settings `cls` is built with; `epochs` caps every stage its settings have."""
         settings = {"task": task_kind, "seed": self.seed} | self.params
         if self.epochs:
-            accepted = inspect.signature(cls.__init__).parameters
-            settings |= {k: self.epochs for k in EPOCH_CAPS if k in accepted or k == "max_epochs"}
+            settings |= {k: self.epochs for k in EPOCH_CAPS if k in cls.settings_type.names()}
         return settings
 
     def to_dict(self) -> dict[str, Any]:
@@ -131,10 +130,9 @@ class RunSpec:
 def new_method(spec: RunSpec, kind: str, progress: Any = None) -> Any:
     """The unfitted method of `spec`: bad settings fail here, before any window is decoded."""
     cls = method_class(spec.method)
-    settings = spec.method_settings(cls, kind)
     try:
-        return cls(**settings, progress=progress)
-    except TypeError as e:  # an unknown keyword (Python names it)
+        return cls(**spec.method_settings(cls, kind), progress=progress)
+    except ModelError as e:  # the settings name the one refused
         raise ConfigError(f"--param for {spec.method}: {e}") from e
 
 
@@ -285,7 +283,7 @@ def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData
         "dataset": {"target": version.source, "version": version.version, "task": version.task.name,
                     "kind": version.task.kind, "window_params": version.attrs.get("window_params")},
         "method_class": type(model).__name__,
-        "hyper_parameters": dict(model.config),
+        "hyper_parameters": model.settings.to_dict(),
         "transform": transform.to_dict(),
         "counts": {"source": len(data.ys), "target_labelled": len(data.yt),
                    "target_unlabelled": 0 if data.xu is None else len(data.xu), "test": len(data.y_test)},

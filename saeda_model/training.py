@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -43,8 +43,12 @@ class TrainConfig:
     max_repeats: int | None = 3
 
     def __post_init__(self) -> None:
-        if self.lr <= 0 or min(self.batch_size, self.max_epochs, self.patience, self.min_steps) < 1:
-            raise ValueError(f"training settings {asdict(self)}: need lr > 0 and batch_size, max_epochs, patience, min_steps >= 1")
+        """Each refusal names the field, so a method's settings error says which one."""
+        if self.lr <= 0:
+            raise ValueError(f"lr={self.lr}: must be > 0")
+        for name in ("batch_size", "max_epochs", "patience", "min_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)}: must be >= 1")
         if self.max_repeats is not None and self.max_repeats < 1:
             raise ValueError(f"max_repeats={self.max_repeats}: must be >= 1 or None")
         if not 0.0 <= self.val_fraction < 1.0:
@@ -79,6 +83,7 @@ def train(
     *,
     stage: str = "train",
     progress: Progress | None = None,
+    on_epoch: Callable[[int], None] | None = None,
     val_tensors: Sequence[torch.Tensor | ScaledRows] | None = None,
 ) -> dict[str, Any]:
     """Train the parameters of `modules` on row-aligned `tensors` (or `ScaledRows`, read
@@ -86,6 +91,8 @@ def train(
 
     The held-out rows are `val_tensors` if given, else a `cfg.val_fraction` split
     of `tensors`; with no held-out rows the training loss decides convergence.
+    `on_epoch(epoch)` runs after each epoch's steps (a method's per-epoch state);
+    `progress` is told the epoch's losses.
     History: {"train": [...], "val": [...], "epochs": n, "steps": optimiser steps,
     "best_epoch": k, "stopped": why}.
     """
@@ -100,6 +107,8 @@ def train(
     for epoch in range(1, cfg.max_epochs + 1):
         train_loss, steps = _epoch(modules, loss_fn, tensors, cfg, opt, rng)
         hist["steps"] += steps
+        if on_epoch is not None:
+            on_epoch(epoch)
         val_loss = evaluate(modules, loss_fn, val_tensors, cfg.batch_size) if val_tensors else train_loss
         train_loss, val_loss = all_mean(train_loss), all_mean(val_loss)  # under torchrun every rank stops alike
         hist["train"].append(train_loss)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from saeda_model.baselines import APE, CORAL, DANN, VADA, SourceOnly, TargetOnly
-from saeda_model.methods.base import Method, ModelError
+from saeda_model import Method, ModelError
 
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
 
@@ -120,7 +120,7 @@ def test_checkpoint_round_trip_gives_identical_outputs(name, fitted, problem, tm
     model = fitted[name][0]
     model.save(tmp_path / "m.pt")
     back = Method.from_checkpoint(tmp_path / "m.pt")
-    assert type(back) is type(model) and back.config == model.config
+    assert type(back) is type(model) and back.settings == model.settings
     np.testing.assert_array_equal(back.embed_target(problem["Xe"]), model.embed_target(problem["Xe"]))
     np.testing.assert_array_equal(back.predict(problem["Xe"]), model.predict(problem["Xe"]))
 

@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 from fault_fixtures import readonly  # noqa: F401 - a fixture
 from model_datasets import build_dataset
 from saeda_collect.cli.main import app
-from saeda_model.methods.base import MAX_BOTTLENECK, MAX_THREADS
+from saeda_model.methods.settings import MAX_BOTTLENECK, MAX_THREADS
 from saeda_model.transform import MAX_IMAGE_SIDE, MAX_IMAGE_VALUES, MAX_WINDOW_FRAMES
 
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from saeda_model import Fusion, Method, ModelError, SourceOnly, TargetOnly
-from saeda_model.methods.base import CHECKPOINT_FORMAT, Targets
+from saeda_model import Fusion, Method, Model, ModelError, SourceOnly, TargetOnly
+from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT
+from saeda_model.methods.targets import Targets
 
 TINY = dict(max_epochs=3, bottleneck=8, seed=0)
 
@@ -72,7 +73,7 @@ def test_fusion_uses_both_sensors_and_round_trips(tmp_path: Path) -> None:
     assert np.mean(m.predict(Xa, Xb) == y) > 0.8
     assert m.embed(Xa, Xb).shape == (60, 16)
     m.save(tmp_path / "fusion.pt")
-    back = Method.from_checkpoint(tmp_path / "fusion.pt")
+    back = Model.from_checkpoint(tmp_path / "fusion.pt")
     assert isinstance(back, Fusion) and np.array_equal(back.predict(Xa, Xb), m.predict(Xa, Xb))
     with pytest.raises(ModelError, match="X_b has 5 windows"):
         Fusion(**TINY).fit(Xa, y, Xb[:5])
@@ -90,7 +91,7 @@ def test_checkpoint_loads_with_weights_only_and_predicts_the_same(tmp_path: Path
     assert doc["format"] == CHECKPOINT_FORMAT and doc["method"] == "SourceOnly"
     assert all(isinstance(v, torch.Tensor) for v in doc["weights"].values())
     back = SourceOnly.from_checkpoint(path)
-    assert back.config == m.config and np.array_equal(back.predict(Xt), m.predict(Xt))
+    assert back.settings == m.settings and np.array_equal(back.predict(Xt), m.predict(Xt))
     assert back.predict(Xt).dtype.kind == "i"  # int labels come back as ints
     with pytest.raises(ModelError, match="method 'SourceOnly'"):
         TargetOnly.from_checkpoint(path)
@@ -107,7 +108,7 @@ def test_bad_inputs_name_the_argument() -> None:
         m.predict(np.zeros((2, 1, 6, 7)))
     with pytest.raises(ModelError, match="not fitted"):
         TargetOnly(**TINY).predict(Xs)
-    with pytest.raises(ModelError, match="task 'ranking'"):
+    with pytest.raises(ModelError, match="task='ranking'"):
         TargetOnly(task="ranking")
     with pytest.raises(ModelError, match="label 'marble'"):
         Targets.fit("classification", ys).encode(np.array(["marble"]))

@@ -128,7 +128,7 @@ def test_regression_groups_by_unique_values_and_returns_floats() -> None:
 
 
 def test_continuous_regression_targets_are_binned_for_the_class_wise_terms(tmp_path: Path) -> None:
-    from saeda_model.methods.base import MAX_GROUPS
+    from saeda_model.methods.targets import MAX_GROUPS
 
     Xs, ys, Xt, yt = tiny_problem()
     rng = np.random.default_rng(1)
@@ -160,7 +160,7 @@ def test_checkpoint_round_trip_with_weights_only(tmp_path: Path) -> None:
     m.save(tmp_path / "saeda.pt")
     doc = torch.load(tmp_path / "saeda.pt", weights_only=True)
     back = Method.from_checkpoint(doc)
-    assert isinstance(back, SAEDA) and back.config["beta"] == 0.5 and back.config["bottleneck_activation"] == "leaky_relu"
+    assert isinstance(back, SAEDA) and back.settings.beta == 0.5 and back.settings.bottleneck_activation == "leaky_relu"
     assert np.array_equal(back.predict(Xt), m.predict(Xt)) and back.predict(Xt).dtype.kind == "U"
     assert back.history["head_source"]["score"] == m.history["head_source"]["score"]
 

@@ -125,7 +125,7 @@ def test_settings_are_checked_before_any_window_is_decoded(trained, monkeypatch)
 
     monkeypatch.setattr(saeda_model.run, "decode_splits", lambda *a, **k: pytest.fail("decoded before checking --param"))
     unknown = runner.invoke(app, ["train", f"{ds}@1.0.0", "--param", "foo=1", "--out", str(run.parent / "p1")])
-    assert unknown.exit_code == 2 and unknown.output.strip().count("\n") == 0 and "'foo'" in unknown.output
+    assert unknown.exit_code == 2 and unknown.output.strip().count("\n") == 0 and "foo: not a setting of SAEDA" in unknown.output
     bad = runner.invoke(app, ["train", f"{ds}@1.0.0", "--param", "beta=-1", "--out", str(run.parent / "p2")])
     assert bad.exit_code == 2 and "beta=-1" in bad.output
     assert "fusion" not in runner.invoke(app, ["train", "--help"]).output

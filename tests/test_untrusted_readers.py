@@ -23,7 +23,7 @@ from saeda_collect.labels.csvfile import columns, read_label_csv
 from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import verify
 from saeda_collect.windows import WindowParams
-from saeda_model.methods.base import Fitted
+from saeda_model.methods.model import Fitted
 from saeda_model.transform import WindowTransform
 
 SETTINGS = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -14,8 +14,8 @@ held-out loss is the same supervised mean on held-out source and held-out labell
 target rows (each split like every other method's, `training.split_indices`; under
 10 labelled target rows none is held out and the training ones stand in); the
 adaptation terms are left out of it because an adversarial term is no quantity to
-minimise. Each method logs its terms per epoch into history["adaptation"]. Under
-torchrun the encoders' forward is spread over the ranks (`distributed.spread`); what
+minimise. Each method logs its terms on `step.terms`, and history["adaptation"]
+keeps their mean per epoch. Under torchrun the encoders' forward is spread over the ranks (`distributed.spread`); what
 reads the gathered features (head, discriminators) and VADA's and APE's perturbation
 terms run on the whole global batch on every rank, alike.
 """
@@ -29,8 +29,8 @@ import numpy as np
 import torch
 
 from saeda_model.distributed import spread
-from saeda_model.methods.base import FitData, Method, threads
-from saeda_model.training import batched, split_indices, train
+from saeda_model.methods.base import FitData, Method
+from saeda_model.training import split_indices, train
 
 
 @dataclass
@@ -48,6 +48,40 @@ class Step:
     xu: torch.Tensor
     zu: torch.Tensor
     progress: float  # share of the planned steps done, in [0, 1] (DANN's p)
+    terms: TermLog  # where the method logs this step's values of its terms
+
+
+class TermLog:
+    """Each adaptation term's value per step, kept as one mean per epoch (history["adaptation"])."""
+
+    def __init__(self) -> None:
+        self.means: dict[str, list[float]] = {}
+        self._this_epoch: dict[str, list[float]] = defaultdict(list)
+
+    def log(self, name: str, value: float | torch.Tensor) -> None:
+        self._this_epoch[name].append(float(value))
+
+    def end_epoch(self) -> None:
+        for name, values in self._this_epoch.items():
+            self.means.setdefault(name, []).append(float(np.mean(values)))
+        self._this_epoch.clear()
+
+
+@dataclass
+class Schedule:
+    """How far training is, for schedules (DANN's p): the share of the planned steps done.
+    An epoch's length is the training loop's to decide, so the plan (steps per epoch
+    times `max_epochs`) is re-estimated at each epoch's end."""
+
+    max_epochs: int
+    steps_per_epoch: int
+    steps: int = 0
+
+    def progress(self) -> float:
+        return min(1.0, self.steps / (self.steps_per_epoch * self.max_epochs))
+
+    def end_epoch(self, epoch: int) -> None:
+        self.steps_per_epoch = max(1, self.steps // epoch)
 
 
 def rms_radius(eps: float, x: torch.Tensor) -> float:
@@ -96,24 +130,14 @@ class AdaptationMethod(Method):
 
     def embed_source(self, X_source: np.ndarray) -> np.ndarray:
         """Bottleneck features of source windows (for pictures of the alignment)."""
-        x = self.scale("source", X_source)
-        with torch.no_grad(), threads(self.config["n_threads"]):
-            self.nets.eval()
-            return batched(self.nets["encoder_source"], x).cpu().numpy()
-
-    def log(self, name: str, value: float) -> None:
-        """Record one step's value of a term; history keeps the mean per epoch."""
-        self._logs[name][self._epoch].append(float(value))
+        return self._infer(self.nets["encoder_source"], self.scale("source", X_source)).cpu().numpy()
 
     def _fit(self, data: FitData, rng: np.random.Generator) -> None:
         cfg = self.train_config()
         s_tr, s_va = split_indices(len(data.xs), cfg.val_fraction, rng)
         t_tr, t_va = split_indices(len(data.xt), cfg.val_fraction, rng)
         unlabelled = data.xu if data.xu is not None else data.xt[t_tr]
-        self._logs: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
-        # epochs done and steps done; an epoch's length is the training loop's to
-        # decide, so the planned total (DANN's p) is re-estimated after each epoch
-        clock = {"epoch": 0, "steps": 0, "per_epoch": -(-len(s_tr) // cfg.batch_size)}
+        terms, schedule = TermLog(), Schedule(cfg.max_epochs, -(-len(s_tr) // cfg.batch_size))
 
         def draw(n: int) -> torch.Tensor:
             return torch.from_numpy(rng.integers(0, n, size=cfg.batch_size))
@@ -122,35 +146,31 @@ class AdaptationMethod(Method):
             (si,) = batch
             if not training:
                 return self._held_out_loss(data, si, t_va if len(t_va) else t_tr)
-            self._epoch = clock["epoch"]
             ti = torch.from_numpy(t_tr)[draw(len(t_tr))]
-            xu = unlabelled[draw(len(unlabelled))]
-            step = self._step(data, si, ti, xu, min(1.0, clock["steps"] / (clock["per_epoch"] * cfg.max_epochs)))
-            clock["steps"] += 1
+            step = self._step(data, si, ti, unlabelled[draw(len(unlabelled))], schedule.progress(), terms)
+            schedule.steps += 1
             sup = 0.5 * (self._supervised_loss(step.zs, step.ys, step.gs) + self._supervised_loss(step.zt, step.yt, step.gt))
-            self.log("supervised", sup.detach())
+            terms.log("supervised", sup.detach())
             return sup + self._adaptation_loss(step)
 
-        def on_epoch(stage: str, epoch: int, max_epochs: int, train_loss: float, val_loss: float) -> None:
-            clock["epoch"], clock["per_epoch"] = epoch, max(1, clock["steps"] // epoch)
-            if self.progress is not None:
-                self.progress(stage, epoch, max_epochs, train_loss, val_loss)
+        def end_epoch(epoch: int) -> None:
+            schedule.end_epoch(epoch)
+            terms.end_epoch()
 
         rows = [torch.from_numpy(s_tr)]
         val = [torch.from_numpy(s_va)] if len(s_va) else None
-        hist = train(self._trained_modules(), loss_fn, rows, cfg, rng, stage="adaptation", progress=on_epoch, val_tensors=val)
-        hist["adaptation"] = {k: [float(np.mean(v[e])) for e in sorted(v)] for k, v in self._logs.items()}
+        hist = train(self._trained_modules(), loss_fn, rows, cfg, rng, stage="adaptation", progress=self.progress, on_epoch=end_epoch, val_tensors=val)
+        hist["adaptation"] = terms.means
         hist["held_out_target_rows"] = int(len(t_va))
         self.history["adaptation"] = hist
-        del self._logs
 
-    def _step(self, data: FitData, si: torch.Tensor, ti: torch.Tensor, xu: torch.Tensor, progress: float) -> Step:
+    def _step(self, data: FitData, si: torch.Tensor, ti: torch.Tensor, xu: torch.Tensor, progress: float, terms: TermLog) -> Step:
         enc_s, enc_t = self.nets["encoder_source"], self.nets["encoder_target"]
         xs, xt = data.xs[si], data.xt[ti]
         return Step(
             xs, data.ys[si], data.gs[si], spread(enc_s, xs),
             xt, data.yt[ti], data.gt[ti], spread(enc_t, xt),
-            xu, spread(enc_t, xu), progress,
+            xu, spread(enc_t, xu), progress, terms,
         )  # fmt: skip
 
     def _held_out_loss(self, data: FitData, si: torch.Tensor, t_rows: np.ndarray) -> torch.Tensor:

@@ -29,7 +29,7 @@ values (grits); the prediction is the softmax-weighted mean of those values.
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -38,7 +38,7 @@ from torch import nn
 
 from saeda_model.adaptation_losses import ape_attraction, ape_exploration, ape_perturbation, cosine_logits
 from saeda_model.methods.adaptation import AdaptationMethod, Step, rms_radius
-from saeda_model.methods.base import ModelError
+from saeda_model.methods.settings import MethodSettings, above, within
 
 
 class PrototypeHead(nn.Module):
@@ -53,32 +53,31 @@ class PrototypeHead(nn.Module):
         return cosine_logits(z, self.prototypes, self.temperature)
 
 
-class APE(AdaptationMethod):
-    """Attract, perturb and explore; see the module docstring."""
+@dataclass(frozen=True)
+class APESettings(MethodSettings):
+    temperature: float = 0.05
+    attract_weight: float = 10.0
+    explore_weight: float = 1.0
+    perturb_weight: float = 1.0
+    explore_threshold: float = 0.5
+    perturb_eps: float = 0.02
 
-    def __init__(
-        self,
-        *,
-        temperature: float = 0.05,
-        attract_weight: float = 10.0,
-        explore_weight: float = 1.0,
-        perturb_weight: float = 1.0,
-        explore_threshold: float = 0.5,
-        perturb_eps: float = 0.02,
-        **kwargs: Any,
-    ) -> None:
-        settings = dict(
-            temperature=temperature, attract_weight=attract_weight, explore_weight=explore_weight,
-            perturb_weight=perturb_weight, explore_threshold=explore_threshold, perturb_eps=perturb_eps,
-        )  # fmt: skip
-        if temperature <= 0 or min(settings.values()) < 0:
-            raise ModelError(f"APE settings {settings}: temperature > 0, weights, threshold and eps >= 0")
-        super().__init__(**kwargs)
-        self._add_config(**settings)
+    def check(self) -> None:
+        above("temperature", self.temperature, 0)
+        for name in ("attract_weight", "explore_weight", "perturb_weight", "explore_threshold", "perturb_eps"):
+            within(name, getattr(self, name), 0)
+        super().check()
+
+
+class APE(AdaptationMethod):
+    """Attract, perturb and explore; see the module docstring. Settings: `APESettings`."""
+
+    settings_type = APESettings
+    settings: APESettings
 
     def _new_shared_head(self) -> nn.Module:
         n = len(self.fitted.targets.levels)  # classes, or the regression groups
-        return PrototypeHead(self.config["bottleneck"], n, self.config["temperature"]).to(self.device)
+        return PrototypeHead(self.settings.bottleneck, n, self.settings.temperature).to(self.device)
 
     def _head_outputs(self, z: torch.Tensor) -> torch.Tensor:
         logits = self.nets["head"](z)
@@ -93,12 +92,12 @@ class APE(AdaptationMethod):
         return F.cross_entropy(self.nets["head"](z), g)
 
     def _adaptation_loss(self, step: Step) -> torch.Tensor:
-        c, head, enc_t = self.config, self.nets["head"], self.nets["encoder_target"]
+        s, head, enc_t = self.settings, self.nets["head"], self.nets["encoder_target"]
         attract = ape_attraction(torch.cat([step.zs, step.zt]), step.zu)
-        explore = ape_exploration(head(step.zu), c["explore_threshold"])
+        explore = ape_exploration(head(step.zu), s.explore_threshold)
         x = torch.cat([step.xt, step.xu])
-        perturb = ape_perturbation(lambda v: head(enc_t(v)), x, rms_radius(c["perturb_eps"], x))
-        self.log("attraction", attract.detach())
-        self.log("exploration", explore.detach())
-        self.log("perturbation", perturb.detach())
-        return c["attract_weight"] * attract + c["explore_weight"] * explore + c["perturb_weight"] * perturb
+        perturb = ape_perturbation(lambda v: head(enc_t(v)), x, rms_radius(s.perturb_eps, x))
+        step.terms.log("attraction", attract.detach())
+        step.terms.log("exploration", explore.detach())
+        step.terms.log("perturbation", perturb.detach())
+        return s.attract_weight * attract + s.explore_weight * explore + s.perturb_weight * perturb

@@ -8,25 +8,31 @@ at the end of training; lambda = 1 is its default and ours (`coral_weight`).
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import torch
 
 from saeda_model.adaptation_losses import coral
 from saeda_model.methods.adaptation import AdaptationMethod, Step
-from saeda_model.methods.base import ModelError
+from saeda_model.methods.settings import MethodSettings, within
+
+
+@dataclass(frozen=True)
+class CORALSettings(MethodSettings):
+    coral_weight: float = 1.0
+
+    def check(self) -> None:
+        within("coral_weight", self.coral_weight, 0)
+        super().check()
 
 
 class CORAL(AdaptationMethod):
-    """Deep CORAL; see the module docstring."""
+    """Deep CORAL; see the module docstring. Settings: `CORALSettings`."""
 
-    def __init__(self, *, coral_weight: float = 1.0, **kwargs: Any) -> None:
-        if coral_weight < 0:
-            raise ModelError(f"coral_weight={coral_weight}: must be >= 0")
-        super().__init__(**kwargs)
-        self._add_config(coral_weight=coral_weight)
+    settings_type = CORALSettings
+    settings: CORALSettings
 
     def _adaptation_loss(self, step: Step) -> torch.Tensor:
         value = coral(step.zs, step.zu)
-        self.log("coral", value.detach())
-        return self.config["coral_weight"] * value
+        step.terms.log("coral", value.detach())
+        return self.settings.coral_weight * value

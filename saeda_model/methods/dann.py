@@ -17,35 +17,43 @@ is constant 1 and never trains; the tests check this discriminator does.
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import torch
 
 from saeda_model.adaptation_losses import dann_lambda, domain_accuracy, domain_bce, grad_reverse
 from saeda_model.methods.adaptation import AdaptationMethod, Step
-from saeda_model.methods.base import ModelError
+from saeda_model.methods.settings import MethodSettings, within
 from saeda_model.nets import make_head
 
 
-class DANN(AdaptationMethod):
-    """Domain-adversarial neural network; see the module docstring."""
+@dataclass(frozen=True)
+class DANNSettings(MethodSettings):
+    domain_weight: float = 1.0
+    discriminator_hidden: int = 100
 
-    def __init__(self, *, domain_weight: float = 1.0, discriminator_hidden: int = 100, **kwargs: Any) -> None:
-        if domain_weight < 0 or discriminator_hidden < 1:
-            raise ModelError(f"domain_weight={domain_weight}, discriminator_hidden={discriminator_hidden}: need >= 0 and >= 1")
-        super().__init__(**kwargs)
-        self._add_config(domain_weight=domain_weight, discriminator_hidden=discriminator_hidden)
+    def check(self) -> None:
+        within("domain_weight", self.domain_weight, 0)
+        within("discriminator_hidden", self.discriminator_hidden, 1)
+        super().check()
+
+
+class DANN(AdaptationMethod):
+    """Domain-adversarial neural network; see the module docstring. Settings: `DANNSettings`."""
+
+    settings_type = DANNSettings
+    settings: DANNSettings
 
     def _build_extra(self) -> None:
-        self.nets["discriminator"] = make_head(self.config["bottleneck"], 1, self.config["discriminator_hidden"]).to(self.device)
+        self.nets["discriminator"] = make_head(self.settings.bottleneck, 1, self.settings.discriminator_hidden).to(self.device)
 
     def _adaptation_loss(self, step: Step) -> torch.Tensor:
-        lambd = self.config["domain_weight"] * dann_lambda(step.progress)
+        lambd = self.settings.domain_weight * dann_lambda(step.progress)
         disc = self.nets["discriminator"]
         d_source = disc(grad_reverse(step.zs, lambd))
         d_target = disc(grad_reverse(torch.cat([step.zt, step.zu]), lambd))
         loss = domain_bce(d_source, d_target)
-        self.log("domain_bce", loss.detach())
-        self.log("domain_accuracy", domain_accuracy(d_source, d_target))
-        self.log("lambda", lambd)
+        step.terms.log("domain_bce", loss.detach())
+        step.terms.log("domain_accuracy", domain_accuracy(d_source, d_target))
+        step.terms.log("lambda", lambd)
         return loss

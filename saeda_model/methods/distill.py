@@ -19,31 +19,42 @@ Without pairs there is nothing to distil: `fit` says so.
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from saeda_model.adaptation_losses import distillation_loss
 from saeda_model.distributed import spread
-from saeda_model.methods.base import FitData, Method, ModelError
+from saeda_model.methods.base import FitData, Method
+from saeda_model.methods.checks import ModelError
+from saeda_model.methods.settings import MethodSettings, above, within
 from saeda_model.training import batched, train
 
 
-class Distill(Method):
-    """Teacher on the source, student on the target, taught on paired windows."""
+@dataclass(frozen=True)
+class DistillSettings(MethodSettings):
+    """The distillation's temperature and weight besides every method's settings."""
 
-    def __init__(
-        self, *, temperature: float = 4.0, distill_weight: float = 1.0, max_epochs: int = 60, patience: int = 10, min_delta: float = 1e-3, **kwargs: Any
-    ) -> None:
-        # Stage length as SAEDA's (docs/decisions.md): on ~900 pairs the student's held-out
-        # loss creeps down by 1e-4 for 100+ epochs without changing the accuracy.
-        if temperature <= 0:
-            raise ModelError(f"temperature={temperature}: must be > 0")
-        if distill_weight < 0:
-            raise ModelError(f"distill_weight={distill_weight}: must be >= 0")
-        super().__init__(max_epochs=max_epochs, patience=patience, min_delta=min_delta, **kwargs)
-        self._add_config(temperature=temperature, distill_weight=distill_weight)
+    temperature: float = 4.0
+    distill_weight: float = 1.0
+    # Stage length as SAEDA's (docs/decisions.md): on ~900 pairs the student's held-out
+    # loss creeps down by 1e-4 for 100+ epochs without changing the accuracy.
+    max_epochs: int = 60
+    patience: int = 10
+    min_delta: float = 1e-3
+
+    def check(self) -> None:
+        above("temperature", self.temperature, 0)
+        within("distill_weight", self.distill_weight, 0)
+        super().check()
+
+
+class Distill(Method):
+    """Teacher on the source, student on the target, taught on paired windows. Settings: `DistillSettings`."""
+
+    settings_type = DistillSettings
+    settings: DistillSettings
 
     def _build(self) -> None:
         self.nets["teacher_encoder"] = self.new_encoder("source")
@@ -65,15 +76,15 @@ class Distill(Method):
         self._fit_student(data, taught, rng)
 
     def _fit_student(self, data: FitData, taught: torch.Tensor, rng: np.random.Generator) -> None:
-        c, targets = self.config, self.fitted.targets
+        s, targets = self.settings, self.fitted.targets
         cfg = self.train_config()
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
             (rows,) = batch
-            paired = distillation_loss(spread(self._target_outputs, data.xu[rows]), taught[rows], task=self.task, temperature=c["temperature"])
+            paired = distillation_loss(spread(self._target_outputs, data.xu[rows]), taught[rows], task=self.task, temperature=s.temperature)
             ti = torch.from_numpy(rng.integers(0, len(data.xt), size=cfg.batch_size)) if training else torch.arange(len(data.xt))
             labelled = targets.loss(spread(self._target_outputs, data.xt[ti]), data.yt[ti])
-            return labelled + c["distill_weight"] * paired
+            return labelled + s.distill_weight * paired
 
         modules = [self.nets["encoder"], self.nets["head"]]
         hist = train(modules, loss_fn, [torch.arange(len(data.xu))], cfg, rng, stage="student", progress=self.progress)

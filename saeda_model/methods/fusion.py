@@ -20,54 +20,43 @@ from typing import Self
 import numpy as np
 import torch
 
-from saeda_model.methods.base import Fitted, Method, ModelError, Targets, check_images, check_pair, seeded, threads
-from saeda_model.nets import make_head
-from saeda_model.scaling import Scaler
-from saeda_model.training import batched
+from saeda_model.methods.checks import ModelError, check_images, check_pair
+from saeda_model.methods.model import Fitted, Model
+from saeda_model.methods.targets import Targets
 
 
-class Fusion(Method):
-    """Encoder per sensor, concatenated bottlenecks, one head; needs both at inference."""
+class Fusion(Model):
+    """Encoder per sensor, concatenated bottlenecks, one head; needs both at inference.
+
+    A sibling of `Method`, not one: no domain is adapted to another, so it has its own
+    fit / predict / embed on paired windows of both sensors."""
 
     domains = ("a", "b")
 
-    def fit(self, X_a: np.ndarray, y: np.ndarray, X_b: np.ndarray) -> Self:  # type: ignore[override]
+    def fit(self, X_a: np.ndarray, y: np.ndarray, X_b: np.ndarray) -> Self:
         """Train on paired windows: X_a (N, Ca, Ha, Wa), X_b (N, Cb, Hb, Wb), labels y (N,)."""
         X_a, y = check_pair(X_a, y, "a")
         X_b = check_images(X_b, "X_b")
         _check_same_windows(X_a, X_b)  # before any state changes
         targets = Targets.fit(self.task, y)
-        try:
-            scalers = {"a": Scaler.fit(X_a, self.config["scaling"]), "b": Scaler.fit(X_b, self.config["scaling"])}
-        except ValueError as e:
-            raise ModelError(str(e)) from e
+        scalers = self._fit_scalers({"a": [X_a], "b": [X_b]})
         self.fitted_ = Fitted({"a": tuple(X_a.shape[1:]), "b": tuple(X_b.shape[1:])}, scalers, targets)
-        x = self._flat(X_a, X_b)
-        self.history = {}
-        with seeded(self.seed, self.config["n_threads"]) as rng:
-            self._build()
-            self.fit_supervised([self.nets], self._forward_flat, x, targets.encode(y).to(self.device), rng, stage="supervised")
+        x, y_encoded = self._flat(X_a, X_b), targets.encode(y).to(self.device)
+        self._train_new_nets(lambda rng: self.fit_supervised([self.nets], self._forward_flat, x, y_encoded, rng, stage="supervised"))
         return self
 
-    def predict(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:  # type: ignore[override]
+    def predict(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
         """Labels (or floats) for paired windows of both sensors."""
-        with torch.no_grad(), threads(self.config["n_threads"]):
-            self.nets.eval()
-            return self.fitted.targets.decode(batched(self._forward_flat, self._flat(X_a, X_b)))
+        return self.fitted.targets.decode(self._infer(self._forward_flat, self._flat(X_a, X_b)))
 
     def embed(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
         """Concatenated bottleneck features (N, 2 * bottleneck)."""
-        with torch.no_grad(), threads(self.config["n_threads"]):
-            self.nets.eval()
-            return batched(self._features_flat, self._flat(X_a, X_b)).cpu().numpy()
-
-    def embed_target(self, X_target: np.ndarray) -> np.ndarray:
-        raise ModelError("Fusion needs both sensors: call embed(X_a, X_b)")
+        return self._infer(self._features_flat, self._flat(X_a, X_b)).cpu().numpy()
 
     def _build(self) -> None:
         self.nets["encoder_a"] = self.new_encoder("a")
         self.nets["encoder_b"] = self.new_encoder("b")
-        self.nets["head"] = make_head(2 * self.config["bottleneck"], self.fitted.targets.n_outputs).to(self.device)
+        self.nets["head"] = self.new_head(2 * self.settings.bottleneck)
 
     def _flat(self, X_a: np.ndarray, X_b: np.ndarray) -> torch.Tensor:
         """Both sensors' scaled windows side by side in one (N, D_a + D_b) tensor, so

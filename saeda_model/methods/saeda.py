@@ -7,7 +7,7 @@
    L_t = BCE(target recon) + beta * MMD of the bottlenecks, class-wise (eq. 4, the
    default) or global (multi-bandwidth Gaussian, as in the public Keras script;
    `mmd="global"`) or centroid (eq. 3, `mmd="linear"`). Adam (default lr 1e-3, not the paper's
-   1e-4: see `SAEDA.__init__`), to convergence of a held-out loss, capped at `max_epochs`.
+   1e-4: see `SAEDASettings`), to convergence of a held-out loss, capped at `max_epochs`.
 3. Freeze the source encoder; train the head (softmax classifier or linear
    regression) on the source bottleneck features with the source labels.
 4. Put the frozen target encoder under that head; fine-tune the head on the labelled
@@ -33,13 +33,17 @@ generalisation.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from torch import nn
 
 from saeda_model.distributed import spread
 from saeda_model.losses import bce_reconstruction, classwise_mmd, gaussian_mmd, linear_mmd
-from saeda_model.methods.base import FitData, Method, ModelError, threads
+from saeda_model.methods.base import FitData, Method
+from saeda_model.methods.checks import ModelError
+from saeda_model.methods.settings import MethodSettings, above, one_of, within
 from saeda_model.nets import AutoEncoder
 from saeda_model.rows import ScaledRows
 from saeda_model.training import batched, train
@@ -48,47 +52,49 @@ MMD_KINDS = ("classwise", "global", "linear")
 HEAD_SELECT = ("target", "source")
 
 
-class SAEDA(Method):
-    """SAEDA for classification or regression; see the module docstring."""
+@dataclass(frozen=True)
+class SAEDASettings(MethodSettings):
+    """SAEDA's weights, alignment and head stages besides every method's settings."""
 
-    def __init__(
-        self,
-        *,
-        beta: float = 0.25,
-        mmd: str = "classwise",
-        lr: float = 1e-3,
-        head_lr: float = 1e-3,
-        head_max_epochs: int = 500,
-        finetune_lr: float = 1e-3,
-        head_select: str = "source",
-        max_epochs: int = 60,
-        patience: int = 10,
-        min_delta: float = 1e-3,
-        **kwargs,
-    ) -> None:
-        # Defaults that depart from the paper (lr 1e-4, no stated schedule): at 1e-4 the
-        # autoencoders do not converge within minutes of a fit (the paper says it tuned
-        # lr); min_delta 1e-3 stops at the plateau of a held-out loss of order 1; the heads
-        # keep lr 1e-3 (higher fit the source better and transferred worse). Measured
-        # figures: docs/decisions.md ("figures moved out of the code").
-        if mmd not in MMD_KINDS:
-            raise ModelError(f"mmd={mmd!r}: use one of {', '.join(MMD_KINDS)}")
-        if beta < 0:
-            raise ModelError(f"beta={beta}: must be >= 0")
-        if head_select not in HEAD_SELECT:
-            raise ModelError(f"head_select={head_select!r}: use one of {', '.join(HEAD_SELECT)}")
-        super().__init__(lr=lr, max_epochs=max_epochs, patience=patience, min_delta=min_delta, **kwargs)
-        self._add_config(beta=beta, mmd=mmd, head_lr=head_lr, head_max_epochs=head_max_epochs, finetune_lr=finetune_lr, head_select=head_select)
-        self.train_config(head_lr, max_epochs=head_max_epochs)
+    # Defaults that depart from the paper (lr 1e-4, no stated schedule): at 1e-4 the
+    # autoencoders do not converge within minutes of a fit (the paper says it tuned
+    # lr); min_delta 1e-3 stops at the plateau of a held-out loss of order 1; the heads
+    # keep lr 1e-3 (higher fit the source better and transferred worse). Measured
+    # figures: docs/decisions.md ("figures moved out of the code").
+    beta: float = 0.25
+    mmd: str = "classwise"
+    head_lr: float = 1e-3
+    head_max_epochs: int = 500
+    finetune_lr: float = 1e-3
+    head_select: str = "source"
+    max_epochs: int = 60
+    patience: int = 10
+    min_delta: float = 1e-3
+
+    def check(self) -> None:
+        one_of("mmd", self.mmd, MMD_KINDS)
+        within("beta", self.beta, 0)
+        one_of("head_select", self.head_select, HEAD_SELECT)
+        above("head_lr", self.head_lr, 0)
+        above("finetune_lr", self.finetune_lr, 0)
+        within("head_max_epochs", self.head_max_epochs, 1)
+        super().check()
+
+
+class SAEDA(Method):
+    """SAEDA for classification or regression; see the module docstring. Settings: `SAEDASettings`."""
+
+    settings_type = SAEDASettings
+    settings: SAEDASettings
 
     def _build(self) -> None:
         self.nets["ae_source"] = AutoEncoder(self.net_config("source")).to(self.device)
         self.nets["ae_target"] = AutoEncoder(self.net_config("target")).to(self.device)
-        self.nets["head"] = nn.Sequential(FeatureNorm(self.config["bottleneck"]), self.new_head()).to(self.device)
+        self.nets["head"] = nn.Sequential(FeatureNorm(self.settings.bottleneck), self.new_head()).to(self.device)
 
     def _fit(self, data: FitData, rng: np.random.Generator) -> None:
         self._train_autoencoders(data, rng)
-        c, head = self.config, self.nets["head"]
+        s, head = self.settings, self.nets["head"]
         enc_s, enc_t = self.nets["ae_source"].encoder.eval(), self.nets["ae_target"].encoder.eval()
         zs, zt = batched(enc_s, data.xs), batched(enc_t, data.xt)  # frozen encoders
         self.history["bottleneck_norm"] = {"source": _mean_norm(zs), "target": _mean_norm(zt)}
@@ -96,21 +102,21 @@ class SAEDA(Method):
         # Stage 3 stops on a held-out split of the source (head_select="source", the
         # paper's), or on the labelled target windows seen through the frozen target
         # encoder ("target", which stopped too early in trials: docs/decisions.md).
-        val = [zt, data.yt] if c["head_select"] == "target" else None
-        self._fit_head(zs, data.ys, rng, "head_source", c["head_lr"], val)
+        val = [zt, data.yt] if s.head_select == "target" else None
+        self._fit_head(zs, data.ys, rng, "head_source", s.head_lr, val)
         self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)
-        self._fit_head(zt, data.yt, rng, "head_target", c["finetune_lr"], max_repeats=None)  # the label budget: see TrainConfig
+        self._fit_head(zt, data.yt, rng, "head_target", s.finetune_lr, max_repeats=None)  # the label budget: see TrainConfig
 
     def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str, lr: float, val: list | None = None, **overrides) -> None:
         """Steps 3 and 4: the head alone on frozen features, to convergence (class-wise
         MMD shrinks the bottleneck norms, so a short schedule under-fits)."""
         head = self.nets["head"]
-        self.fit_supervised([head], head, z, y, rng, stage=stage, lr=lr, max_epochs=self.config["head_max_epochs"], val_tensors=val, **overrides)
+        self.fit_supervised([head], head, z, y, rng, stage=stage, lr=lr, max_epochs=self.settings.head_max_epochs, val_tensors=val, **overrides)
 
     def _train_autoencoders(self, data: FitData, rng: np.random.Generator) -> None:
         s_idx, t_idx, info = match_classes(data.gs.cpu().numpy(), data.gt.cpu().numpy(), rng)
         ae_s, ae_t = self.nets["ae_source"], self.nets["ae_target"]
-        beta, kind, bs = self.config["beta"], self.config["mmd"], self.config["batch_size"]
+        beta, kind, bs = self.settings.beta, self.settings.mmd, self.settings.batch_size
         xu = data.xu
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
@@ -139,7 +145,7 @@ class SAEDA(Method):
         return {
             "recon_source": _mean_reconstruction(ae_s, xs),
             "recon_target": _mean_reconstruction(ae_t, xt),
-            "mmd": float(_mmd(self.config["mmd"], zs, data.gs[s_idx], zt, data.gt[t_idx])),
+            "mmd": float(_mmd(self.settings.mmd, zs, data.gs[s_idx], zt, data.gt[t_idx])),
         }
 
     def _target_outputs(self, x: torch.Tensor) -> torch.Tensor:
@@ -150,10 +156,7 @@ class SAEDA(Method):
 
     def embed_source(self, X_source: np.ndarray) -> np.ndarray:
         """Bottleneck features of source windows (for t-SNE pictures of the alignment)."""
-        x = self.scale("source", X_source)
-        with torch.no_grad(), threads(self.config["n_threads"]):
-            self.nets.eval()
-            return batched(self.nets["ae_source"].encoder, x).cpu().numpy()
+        return self._infer(self.nets["ae_source"].encoder, self.scale("source", X_source)).cpu().numpy()
 
 
 class FeatureNorm(nn.Module):

@@ -22,68 +22,71 @@ the outputs in place of the KL.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from dataclasses import dataclass
 
 import torch
 
 from saeda_model.adaptation_losses import conditional_entropy, domain_accuracy, domain_bce, vat_loss
 from saeda_model.distributed import average_gradients
-from saeda_model.methods.adaptation import AdaptationMethod, Step, rms_radius
-from saeda_model.methods.base import ModelError
+from saeda_model.methods.adaptation import AdaptationMethod, Step, TermLog, rms_radius
+from saeda_model.methods.settings import MethodSettings, above, within
 from saeda_model.nets import make_head
 
 
-class VADA(AdaptationMethod):
-    """Virtual adversarial domain adaptation; see the module docstring."""
+@dataclass(frozen=True)
+class VADASettings(MethodSettings):
+    lambda_d: float = 1e-2
+    lambda_s: float = 1.0
+    lambda_t: float = 1e-2
+    vat_eps: float = 0.05
+    vat_xi: float = 1e-6
+    discriminator_hidden: int = 100
 
-    def __init__(
-        self,
-        *,
-        lambda_d: float = 1e-2,
-        lambda_s: float = 1.0,
-        lambda_t: float = 1e-2,
-        vat_eps: float = 0.05,
-        vat_xi: float = 1e-6,
-        discriminator_hidden: int = 100,
-        **kwargs: Any,
-    ) -> None:
-        weights = dict(lambda_d=lambda_d, lambda_s=lambda_s, lambda_t=lambda_t, vat_eps=vat_eps)
-        if min(weights.values()) < 0 or vat_xi <= 0 or discriminator_hidden < 1:
-            raise ModelError(f"VADA settings {weights | {'vat_xi': vat_xi}}: weights and eps >= 0, xi > 0, discriminator_hidden >= 1")
-        super().__init__(**kwargs)
-        self._add_config(**weights, vat_xi=vat_xi, discriminator_hidden=discriminator_hidden)
+    def check(self) -> None:
+        for name in ("lambda_d", "lambda_s", "lambda_t", "vat_eps"):
+            within(name, getattr(self, name), 0)
+        above("vat_xi", self.vat_xi, 0)
+        within("discriminator_hidden", self.discriminator_hidden, 1)
+        super().check()
+
+
+class VADA(AdaptationMethod):
+    """Virtual adversarial domain adaptation; see the module docstring. Settings: `VADASettings`."""
+
+    settings_type = VADASettings
+    settings: VADASettings
 
     def _build_extra(self) -> None:
-        disc = make_head(self.config["bottleneck"], 1, self.config["discriminator_hidden"]).to(self.device)
+        disc = make_head(self.settings.bottleneck, 1, self.settings.discriminator_hidden).to(self.device)
         self.nets["discriminator"] = disc
-        self._disc_opt = torch.optim.Adam(disc.parameters(), lr=self.config["lr"])
+        self._disc_opt = torch.optim.Adam(disc.parameters(), lr=self.settings.lr)
 
     def _trained_modules(self) -> list[torch.nn.Module]:
         return [m for name, m in self.nets.items() if name != "discriminator"]
 
     def _adaptation_loss(self, step: Step) -> torch.Tensor:
-        c = self.config
+        s = self.settings
         z_target = torch.cat([step.zt, step.zu])
-        self._train_discriminator(step.zs.detach(), z_target.detach())
+        self._train_discriminator(step.zs.detach(), z_target.detach(), step.terms)
         disc = self.nets["discriminator"]
         confusion = domain_bce(disc(step.zs), disc(z_target), confuse=True)
         enc_s, enc_t = self.nets["encoder_source"], self.nets["encoder_target"]
         vat_s = self._vat(lambda x: self._head_outputs(enc_s(x)), step.xs)
         vat_t = self._vat(lambda x: self._head_outputs(enc_t(x)), step.xu)
-        loss = c["lambda_d"] * confusion + c["lambda_s"] * vat_s + c["lambda_t"] * vat_t
-        self.log("confusion", confusion.detach())
-        self.log("vat_source", vat_s.detach())
-        self.log("vat_target", vat_t.detach())
+        loss = s.lambda_d * confusion + s.lambda_s * vat_s + s.lambda_t * vat_t
+        step.terms.log("confusion", confusion.detach())
+        step.terms.log("vat_source", vat_s.detach())
+        step.terms.log("vat_target", vat_t.detach())
         if self.task == "classification":
             ent = conditional_entropy(self._head_outputs(step.zu))
-            self.log("entropy_target", ent.detach())
-            loss = loss + c["lambda_t"] * ent
+            step.terms.log("entropy_target", ent.detach())
+            loss = loss + s.lambda_t * ent
         return loss
 
     def _vat(self, fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-        return vat_loss(fn, x, rms_radius(self.config["vat_eps"], x), xi=self.config["vat_xi"], task=self.task)
+        return vat_loss(fn, x, rms_radius(self.settings.vat_eps, x), xi=self.settings.vat_xi, task=self.task)
 
-    def _train_discriminator(self, zs: torch.Tensor, zt: torch.Tensor) -> None:
+    def _train_discriminator(self, zs: torch.Tensor, zt: torch.Tensor, terms: TermLog) -> None:
         disc = self.nets["discriminator"]
         self._disc_opt.zero_grad(set_to_none=True)
         d_source, d_target = disc(zs), disc(zt)
@@ -92,5 +95,5 @@ class VADA(AdaptationMethod):
         average_gradients(disc.parameters())  # under torchrun: alike on every rank, also where float round-off differs
         self._disc_opt.step()
         # the main step's backward also reaches the discriminator; zeroed above next time
-        self.log("domain_bce", loss.detach())
-        self.log("domain_accuracy", domain_accuracy(d_source, d_target))
+        terms.log("domain_bce", loss.detach())
+        terms.log("domain_accuracy", domain_accuracy(d_source, d_target))
