@@ -75,6 +75,8 @@ def test_fusion_uses_both_sensors_and_round_trips(tmp_path: Path) -> None:
     m.save(tmp_path / "fusion.pt")
     back = Model.from_checkpoint(tmp_path / "fusion.pt")
     assert isinstance(back, Fusion) and np.array_equal(back.predict(Xa, Xb), m.predict(Xa, Xb))
+    with pytest.raises(ModelError, match="'Fusion', which is no Method"):
+        Method.from_checkpoint(tmp_path / "fusion.pt")  # a sibling of Method, not one
     with pytest.raises(ModelError, match="X_b has 5 windows"):
         Fusion(**TINY).fit(Xa, y, Xb[:5])
     with pytest.raises(ModelError, match="X_b has 5 windows, X_a 60"):

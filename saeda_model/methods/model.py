@@ -285,11 +285,18 @@ def _built_tensors(model: Model) -> dict[str, torch.Tensor]:
 
 
 def _find_model(cls: type[Model], name: str) -> type[Model]:
-    stack, seen = [cls], []
-    while stack:
-        k = stack.pop()
-        if k.__name__ == name:
-            return k
-        seen.append(k.__name__)
-        stack.extend(k.__subclasses__())
-    raise ModelError(f"it is for method {name!r}: import the module that defines it (known: {sorted(seen)})")
+    """The subclass of `cls` called `name`; the error says whether it is another kind or unknown."""
+    everything = _subclasses(Model)
+    if name in everything and issubclass(everything[name], cls):
+        return everything[name]
+    if name in everything:
+        raise ModelError(f"it is for method {name!r}, which is no {cls.__name__}: load it with {name}.from_checkpoint or Model.from_checkpoint")
+    raise ModelError(f"it is for method {name!r}: import the module that defines it (known: {sorted(everything)})")
+
+
+def _subclasses(cls: type[Model]) -> dict[str, type[Model]]:
+    """Every class under `cls` (itself included), by name."""
+    found = {cls.__name__: cls}
+    for sub in cls.__subclasses__():
+        found |= _subclasses(sub)
+    return found
