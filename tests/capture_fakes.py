@@ -1,4 +1,5 @@
-"""A small fake Sensor for recorder tests: exact timing and faults, no simulator, no hardware."""
+"""A small fake Sensor for recorder tests (exact timing and faults, no simulator, no
+hardware), and helpers that drive any sensor's stream."""
 
 from __future__ import annotations
 
@@ -11,27 +12,31 @@ import numpy as np
 from saeda_collect.config import RigConfig, SensorConfig
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
 from saeda_collect.errors import DeviceError, DeviceNotFoundError
+from saeda_collect.simulation.replay import ReplaySensor
+
+VARIANTS = 16  # distinct frames the fake cycles through
+NOISE_PER_DROP = 7  # bytes each lost frame leaves behind (StreamStats.discarded_bytes)
+MAX_FRAMES_AFTER_STOP = 100  # a driver's queue (the Walabot's holds 64) plus one read's batch
+HANG_S = 30.0  # bounds a stream that never ends; far above any healthy test's time
 
 
-class FakeSensor(Sensor):
-    """Frames of `shape` at `fps` (as fast as possible with throttle=False), up to `n_frames`.
+class FakeSensor(ReplaySensor):
+    """Frames of `shape` at `fps` (as fast as taken with throttle=False), up to `n_frames`.
 
-    `unplug_at_s` raises DeviceError that long after start; reopening fails
-    until `unplug_for_s` has passed since the unplug.
+    Faults on cue: the first frame due `unplug_at_s` or later into the stream (counter / fps)
+    raises DeviceError instead, and reopening fails until `unplug_for_s` has passed since;
+    every `drops_every`-th frame is lost on the device (a device drop).
     """
 
     def __init__(self, name: str, fps: float, shape=(4, 6), dtype="uint16", *, n_frames=None,
                  unplug_at_s=None, unplug_for_s=0.0, reconnect_s=10.0, drops_every=0, throttle=True) -> None:
-        super().__init__(SensorConfig(name, "fake", fps, {"reconnect_s": reconnect_s}))
-        self._info = SensorInfo("fake", name, "1", tuple(shape), dtype, fps, "arrival")
-        self.n_frames, self.throttle = n_frames, throttle
-        self.unplug_at_s, self.unplug_for_s = unplug_at_s, unplug_for_s
-        self.drops_every = drops_every
-        self._stop = threading.Event()
-        self._count = 0
-        self._drops = 0
+        info = SensorInfo("fake", name, "1", tuple(shape), dtype, fps, "arrival")
+        frames = [np.full(shape, k, dtype) for k in range(VARIANTS)]
+        config = SensorConfig(name, "fake", fps, {"reconnect_s": reconnect_s})
+        super().__init__(config, info, frames, speed=1.0 if throttle else None, n_frames=n_frames)
+        self.unplug_at_s, self.unplug_for_s, self.drops_every = unplug_at_s, unplug_for_s, drops_every
         self._unplugged_at: float | None = None
-        self._t0 = 0.0
+        self._drops = 0
         self.opens = 0
 
     def open(self) -> None:
@@ -39,43 +44,21 @@ class FakeSensor(Sensor):
             raise DeviceNotFoundError(f"{self.config.name}: unplugged")
         self.opens += 1
 
-    def start(self) -> None:
-        self._stop.clear()
-        if self._t0 == 0.0:
-            self._t0 = time.monotonic()
-
     def frames(self) -> Iterator[Frame]:
-        data = np.zeros(self._info.shape, self._info.dtype)
-        period = 1.0 / self._info.fps
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            if self.n_frames is not None and self._count >= self.n_frames:
-                return
-            if self.unplug_at_s is not None and self._unplugged_at is None and time.monotonic() - self._t0 >= self.unplug_at_s:
+        for frame in super().frames():
+            if self._unplug_due(frame.counter):
                 self._unplugged_at = time.monotonic()
                 raise DeviceError(f"{self.config.name}: device vanished")
-            if self.throttle:
-                next_t += period
-                if self._stop.wait(max(0.0, next_t - time.monotonic())):
-                    return
-            self._count += 1
-            if self.drops_every and self._count % self.drops_every == 0:
+            if self.drops_every and (frame.counter + 1) % self.drops_every == 0:
                 self._drops += 1
                 continue
-            data = np.full(self._info.shape, self._count % 1000, self._info.dtype)
-            yield Frame(data, time.monotonic_ns(), self._count)
+            yield frame
 
-    def stop(self) -> None:
-        self._stop.set()
-
-    def close(self) -> None:
-        self._stop.set()
-
-    def info(self) -> SensorInfo:
-        return self._info
+    def _unplug_due(self, counter: int) -> bool:
+        return self.unplug_at_s is not None and self._unplugged_at is None and counter / self.info().fps >= self.unplug_at_s
 
     def stats(self) -> StreamStats:
-        return StreamStats(device_drops=self._drops, discarded_bytes=7 * self._drops)  # as if each lost frame left noise
+        return StreamStats(device_drops=self._drops, discarded_bytes=NOISE_PER_DROP * self._drops)
 
 
 def fake_rig(sensors: dict[str, FakeSensor]) -> RigConfig:
@@ -86,13 +69,47 @@ def fake_pair(**kwargs) -> dict[str, FakeSensor]:
     return {"radar": FakeSensor("radar", 8, (5, 7), "uint8", **kwargs), "lidar": FakeSensor("lidar", 17, (6, 16), "uint16")}
 
 
-def take_then_stop(sensor: Sensor, n: int) -> list[Frame]:
-    """The first n frames of a started sensor, then stop() and drain the stream to its end:
-    the device thread may queue a frame or two more before stop() reaches it (a loaded
-    host), and those are drained (the recorder keeps them) but not returned."""
+def stream_until_stopped(sensor: Sensor, n: int) -> list[Frame]:
+    """Every frame of a started sensor's stream, stop() called once n have come: the n and
+    the frame or two more the device thread may queue before stop() reaches it (a loaded host)."""
     frames = []
     for frame in sensor.frames():
         frames.append(frame)
         if len(frames) == n:
             sensor.stop()
-    return frames[:n]
+    return frames
+
+
+def take_then_stop(sensor: Sensor, n: int) -> list[Frame]:
+    """The first n frames of a started sensor, then stop() and drain the stream to its end
+    (the recorder keeps the drained frames; they are not returned)."""
+    return stream_until_stopped(sensor, n)[:n]
+
+
+def frames_after_stop_from_another_thread(sensor: Sensor, after: int) -> int:
+    """Once a started sensor has yielded `after` frames, call its stop() from another thread
+    while this one goes on iterating; returns how many frames came after stop() returned.
+
+    Fails (rather than hangs) when frames() runs on: over MAX_FRAMES_AFTER_STOP frames after
+    stop() returned, or a stream still going after HANG_S.
+    """
+    returned = threading.Event()
+
+    def stop() -> None:
+        sensor.stop()
+        returned.set()
+
+    stopper = threading.Thread(target=stop, name="test-stopper", daemon=True)
+    deadline = time.monotonic() + HANG_S
+    seen = late = 0
+    for _ in sensor.frames():
+        seen += 1
+        late += returned.is_set()
+        if seen == after:
+            stopper.start()
+        assert late <= MAX_FRAMES_AFTER_STOP, "frames() went on after stop() returned"
+        assert time.monotonic() < deadline, f"frames() still going {HANG_S:g} s on"
+    assert seen >= after, f"the stream ended by itself after {seen} frames"
+    stopper.join(HANG_S)
+    assert returned.is_set(), "stop() did not return"
+    return late

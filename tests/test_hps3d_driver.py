@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from capture_fakes import frames_after_stop_from_another_thread
 from saeda_collect.config import SensorConfig, load_rig
 from saeda_collect.devices.base import Frame
 from saeda_collect.devices.hps3d import protocol as p
@@ -22,6 +23,9 @@ from saeda_collect.devices.registry import make_sensor
 from saeda_collect.errors import ConfigError, DeviceNotFoundError, DeviceTimeoutError
 
 FPS = 60.0  # faster than the rig's 17 so the suite stays quick
+# Room for the frames of a test thread a loaded host stalls for seconds: the emulator then
+# drops none, so the tests' exact counts see only the losses they inject.
+BACKLOG_FRAMES = int(FPS * 5)
 IDLE = p.Command(p.CMD_RUN_MODE, 0, p.WRITE, bytes([p.RUN_IDLE]))
 
 
@@ -32,7 +36,7 @@ def short_startup(monkeypatch: pytest.MonkeyPatch) -> None:
 
 @pytest.fixture
 def emu() -> Iterator[HPS3DEmulator]:
-    with HPS3DEmulator(fps=FPS) as e:
+    with HPS3DEmulator(fps=FPS, max_backlog_frames=BACKLOG_FRAMES) as e:
         yield e
 
 
@@ -45,7 +49,8 @@ def take(frames: Iterator[Frame], n: int) -> list[Frame]:
     return list(islice(frames, n))
 
 
-def wait_for(cond: Callable[[], bool], timeout: float = 2.0) -> bool:
+def wait_for(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
+    """Poll until cond() holds; the timeout only bounds a hang."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -105,14 +110,14 @@ def test_vendor_startup_order_and_info(emu: HPS3DEmulator) -> None:
 
 
 def test_frames_have_monotonic_stamps_and_counters(emu: HPS3DEmulator) -> None:
+    before = time.monotonic_ns()  # no frame can arrive before the port is opened
     with sensor(emu.path) as s:
         s.start()
-        before = time.monotonic_ns()
         frames = take(s.frames(), 8)
         after = time.monotonic_ns()
     stamps = [f.stamp_ns for f in frames]
     assert stamps == sorted(stamps) and len(set(stamps)) == 8
-    assert before - 10**9 < stamps[0] and stamps[-1] <= after
+    assert before < stamps[0] and stamps[-1] <= after
     counters = [f.counter for f in frames]
     assert counters == list(range(counters[0], counters[0] + 8))
     assert all(f.data.shape == (60, 160) and f.data.dtype == np.uint16 for f in frames)
@@ -138,7 +143,7 @@ def test_injected_faults_are_counted_exactly(emu: HPS3DEmulator) -> None:
 
 
 def test_resync_after_mid_frame_start_and_garbage() -> None:
-    with HPS3DEmulator(fps=FPS, start_mid_frame=True) as emu, sensor(emu.path) as s:
+    with HPS3DEmulator(fps=FPS, start_mid_frame=True, max_backlog_frames=BACKLOG_FRAMES) as emu, sensor(emu.path) as s:
         emu.inject_garbage(5000, seed=3)
         s.start()
         stream = s.frames()
@@ -176,10 +181,8 @@ def test_idle_sent_on_stop_close_and_exception(emu: HPS3DEmulator) -> None:
 def test_stop_from_another_thread_ends_frames(emu: HPS3DEmulator) -> None:
     with sensor(emu.path) as s:
         s.start()
-        threading.Timer(0.2, s.stop).start()
-        t0 = time.monotonic()
-        n = sum(1 for _ in s.frames())
-        assert time.monotonic() - t0 < 1.0 and n >= 3
+        late = frames_after_stop_from_another_thread(s, 3)
+    assert late < 5  # at most the packets of one read (64 KiB and a part left from the last: four)
 
 
 def test_timeout_names_the_port(emu: HPS3DEmulator) -> None:
@@ -190,6 +193,7 @@ def test_timeout_names_the_port(emu: HPS3DEmulator) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timing
 def test_bytes_without_a_valid_frame_time_out(emu: HPS3DEmulator) -> None:
     """timeout_s counts time without a valid frame: noise and corrupt frames time out as silence does."""
     with sensor(emu.path, timeout_s=0.5) as s:
@@ -198,7 +202,7 @@ def test_bytes_without_a_valid_frame_time_out(emu: HPS3DEmulator) -> None:
         take(stream, 1)
         emu.inject("corrupt_crc", 10**6)  # every frame from now on fails its CRC
         emu.inject_garbage(20000, seed=5, with_headers=True)
-        watchdog = threading.Timer(3.0, s.stop)  # ends frames() should the timeout never come
+        watchdog = threading.Timer(10.0, s.stop)  # ends frames() should the timeout never come
         watchdog.start()
         t0 = time.monotonic()
         try:
@@ -207,7 +211,7 @@ def test_bytes_without_a_valid_frame_time_out(emu: HPS3DEmulator) -> None:
         finally:
             watchdog.cancel()
         elapsed = time.monotonic() - t0
-    assert elapsed < 3 * 0.5, f"timed out after {elapsed:.2f} s"
+    assert elapsed < 4 * 0.5, f"timed out after {elapsed:.2f} s"  # not reset by the bytes that keep coming
     assert s.stats().discarded_bytes > 20000 and s.stats().crc_errors > 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -152,16 +153,30 @@ def test_split_header_across_chunks() -> None:
     assert counts(got) == [9] and got[0].stamp == 1
 
 
+def cpu_seconds(run: Callable[[], object]) -> float:
+    """CPU time this thread spends in run(): other processes on a loaded host do not count."""
+    t0 = time.thread_time()
+    run()
+    return time.thread_time() - t0
+
+
+def fastest_of(runs: int, *jobs: Callable[[], object]) -> list[float]:
+    """Each job's least CPU time over `runs` rounds, the jobs interleaved so that each round
+    sees the same cache and frequency state."""
+    times = [[cpu_seconds(job) for job in jobs] for _ in range(runs)]
+    return [min(column) for column in zip(*times)]
+
+
+@pytest.mark.timing
 def test_framer_is_linear_in_stream_length() -> None:
     """Small reads of many frames stay cheap: 4x the frames costs about 4x, not 16x (no quadratic buffer copies)."""
+    streams = {n: b"".join(depth_packet(i) for i in range(n)) for n in (25, 100)}
 
-    def seconds(n: int) -> float:
-        stream = b"".join(depth_packet(i) for i in range(n))
-        t0 = time.perf_counter()
-        assert len(feed_all(p.PacketFramer(), stream, 512)) == n
-        return time.perf_counter() - t0
+    def framed(n: int) -> Callable[[], None]:
+        return lambda: feed_all(p.PacketFramer(), streams[n], 512)
 
-    short, long = (min(seconds(n) for _ in range(3)) for n in (25, 100))
+    assert len(framed(100)()) == 100
+    short, long = fastest_of(5, framed(25), framed(100))
     assert long / short < 8, f"4x the frames took {long / short:.1f}x the time"
 
 
@@ -206,16 +221,17 @@ def test_every_single_bit_flip_loses_only_the_packet_it_touches() -> None:
     assert lost == [], f"{len(lost)} of {len(stream) * 8} flips lost an untouched packet"
 
 
+@pytest.mark.timing
 def test_fake_header_claiming_a_full_frame_is_not_copied() -> None:
     """A fake header is rejected on its trailer before its span is copied, so one claiming
     a full 19 KB frame costs about what one claiming 10 bytes does (copying it: ~0.6x)."""
 
-    def seconds(length: int) -> float:
+    def fake_headers(length: int) -> Callable[[], list[p.Packet]]:
         stream = (p.PACKET_HEADER + length.to_bytes(2, "little") + b"\x00\x00") * 20000 + bytes(p.FULL_DEPTH_SIZE)
-        t0 = time.perf_counter()
-        assert feed_all(p.PacketFramer(), stream, 4096) == []
-        return time.perf_counter() - t0
+        return lambda: feed_all(p.PacketFramer(), stream, 4096)
 
-    runs = [(seconds(10), seconds(p.FULL_DEPTH_LEN)) for _ in range(7)]  # interleaved: same load
-    ratio = min(short for short, _ in runs) / min(full for _, full in runs)
+    short, full = fake_headers(10), fake_headers(p.FULL_DEPTH_LEN)
+    assert short() == [] and full() == []
+    short_s, full_s = fastest_of(7, short, full)
+    ratio = short_s / full_s
     assert ratio > 0.75, f"full-length fake headers parse at {ratio:.2f}x the speed of short ones"

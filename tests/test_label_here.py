@@ -210,6 +210,7 @@ def _wait_for_timeline(viewer: ViewerClient, end_ns: int, timeout_s: float = 10.
 
 
 @pytest.mark.slow
+@pytest.mark.viewer
 def test_label_here_against_a_real_headless_viewer(tmp_path, monkeypatch):
     """Needs Mesa's Vulkan driver (`apt-get install -y mesa-vulkan-drivers`); fails, never skips, without it."""
     monkeypatch.setenv("WGPU_BACKEND", "vulkan")  # Mesa's GL path fails: "Failed to get render context"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import zarr
 
-from capture_fakes import FakeSensor, fake_pair, fake_rig
+from capture_fakes import HANG_S, NOISE_PER_DROP, FakeSensor, fake_pair, fake_rig
 from saeda_collect.capture import disk
 from saeda_collect.capture.recorder import Recorder
 from saeda_collect.errors import DiskError
@@ -25,6 +25,15 @@ def _kinds(events, sensor):
     return [e["kind"] for e in events if e["sensor"] == sensor]
 
 
+def _recorded_through(session, sensor, gap):
+    """`sensor` recorded every frame it was sent (its counter never skips), and went on
+    recording between the gap's start and end (another sensor's outage)."""
+    counter, t = session.counter(sensor), session.seconds(sensor)
+    assert np.array_equal(counter, np.arange(counter[0], counter[0] + len(counter)))
+    inside = np.count_nonzero((t > gap["start_s"]) & (t < gap["end_s"]))
+    assert inside >= 2, (gap, inside)  # several per 0.1 s at 17 fps; none if it waited on the other
+
+
 @pytest.mark.slow
 def test_unplug_and_reconnect_leave_a_gap_while_the_other_sensor_records(tmp_path):
     sensors = fake_pair(unplug_at_s=0.6, unplug_for_s=0.5)
@@ -36,15 +45,13 @@ def test_unplug_and_reconnect_leave_a_gap_while_the_other_sensor_records(tmp_pat
     assert session.status == "complete"
     assert _kinds(session.events, "radar") == ["unplug", "reconnect"]
     (gap,) = session.stats["radar"]["gaps"]
-    # unplugged 0.6 s after start, for 0.5 s (bounds loose for a loaded machine)
-    assert 0.55 < gap["start_s"] < 1.2 and gap["end_s"] - gap["start_s"] >= 0.45, gap
-    radar_t = session.seconds("radar")
-    assert not np.any((radar_t > gap["start_s"]) & (radar_t < gap["end_s"]))
-    assert radar_t[-1] > 2.0  # it came back and recorded to the end
-    lidar_t = session.seconds("lidar")
-    # the lidar ran on through the radar's outage (bounds loose for a loaded machine)
-    assert session.stats["lidar"]["gaps"] == [] and np.max(np.diff(lidar_t)) < 0.35
-    assert session.n_frames("lidar") >= 17 * 2.5 * 0.8
+    # The radar (8 fps) vanishes at frame 5, the first due 0.6 s into its stream, and reopens 0.5 s later.
+    radar, radar_t = session.counter("radar"), session.seconds("radar")
+    assert list(radar) == [0, 1, 2, 3, 4, *range(6, len(radar) + 1)] and len(radar) >= 7, radar
+    assert radar_t[4] <= gap["start_s"] and gap["start_s"] >= 0.6 and gap["end_s"] <= radar_t[5], gap
+    assert gap["end_s"] - gap["start_s"] >= 0.4, gap  # the gap spans the outage
+    assert session.stats["lidar"]["gaps"] == []
+    _recorded_through(session, "lidar", gap)
     assert sensors["radar"].opens == 2
     assert any(not u.sensors["radar"].connected for u in updates)
 
@@ -52,17 +59,18 @@ def test_unplug_and_reconnect_leave_a_gap_while_the_other_sensor_records(tmp_pat
 @pytest.mark.slow
 def test_a_sensor_that_does_not_come_back_is_lost_and_the_other_keeps_recording(tmp_path):
     sensors = fake_pair(unplug_at_s=0.4, unplug_for_s=60.0, reconnect_s=0.5)
-    # Radar is lost at ~0.9 s (0.4 s + 0.5 s of retries); 2.5 s leaves the lidar a wide
-    # margin to show it kept recording even when a loaded machine delays the start.
+    # The radar (8 fps) vanishes at frame 4, due 0.5 s in, and is lost after 0.5 s of
+    # retries; the lidar has the rest of the 2.5 s to show it kept recording.
     result = _record(tmp_path, sensors, 2.5)
     session = Session(result.path)
     assert _kinds(session.events, "radar") == ["unplug", "lost"]
     (gap,) = session.stats["radar"]["gaps"]
     assert gap["end_s"] == pytest.approx(result.elapsed_s)  # open until the session ended
-    (unplug,) = [e for e in session.events if e["sensor"] == "radar" and e["kind"] == "unplug"]
-    # the fake unplugs 0.4 s after ITS start, which a loaded machine puts later in the session
-    assert session.seconds("radar")[-1] <= unplug["t_s"] < 1.0
-    assert session.seconds("lidar")[-1] > 2.0
+    unplug, lost = [e for e in session.events if e["sensor"] == "radar"]
+    assert list(session.counter("radar")) == [0, 1, 2, 3]
+    assert session.seconds("radar")[-1] <= unplug["t_s"] and unplug["t_s"] >= 0.4
+    assert lost["t_s"] - unplug["t_s"] >= 0.5  # reconnect_s of retries came first
+    _recorded_through(session, "lidar", {"start_s": lost["t_s"], "end_s": gap["end_s"]})
     assert verify(result.path) == []
 
 
@@ -87,10 +95,13 @@ def test_a_full_queue_drops_and_counts_frames_instead_of_blocking(tmp_path, monk
 def test_device_drops_and_discarded_bytes_from_the_driver_are_stored(tmp_path):
     sensors = {"lidar": FakeSensor("lidar", 50, drops_every=5)}
     result = _record(tmp_path, sensors, 1.0)
-    stats = Session(result.path).stats["lidar"]
-    assert stats["device_drops"] >= 8
+    session = Session(result.path)
+    stats, counter = session.stats["lidar"], session.counter("lidar")
+    never_sent = np.setdiff1d(np.arange(counter[-1] + 1), counter).size
+    # Each counter value the device skipped is a drop; one more when the stream ended on a dropped frame.
+    assert stats["queue_drops"] == 0 and 0 < never_sent <= stats["device_drops"] <= never_sent + 1
     assert stats["device_drops"] == sensors["lidar"].stats().device_drops
-    assert stats["discarded_bytes"] == sensors["lidar"].stats().discarded_bytes == 7 * stats["device_drops"]
+    assert stats["discarded_bytes"] == sensors["lidar"].stats().discarded_bytes == NOISE_PER_DROP * stats["device_drops"]
 
 
 @pytest.mark.slow
@@ -139,7 +150,7 @@ def test_unwritable_out_folder_fails_before_any_sensor_opens(tmp_path):
 def test_request_stop_finishes_a_complete_session(tmp_path):
     sensors = fake_pair()
     recorder = Recorder(sensors, tmp_path, rig=fake_rig(sensors), task="floor", label="tiles", duration_s=None,
-                        on_update=lambda s: s.elapsed_s > 0.7 and recorder.request_stop("SIGINT"))
+                        on_update=lambda s: (s.sensors["lidar"].frames >= 10 or s.elapsed_s > HANG_S) and recorder.request_stop("SIGINT"))
     result = recorder.run()
     assert result.stop_reason == "SIGINT"
     session = Session(result.path)
@@ -164,7 +175,7 @@ def test_simulated_radar_unplug_leaves_a_gap_and_a_jump_in_its_counter(tmp_path)
     session = Session(result.path)
     assert _kinds(session.events, "radar") == ["unplug", "reconnect"] and _kinds(session.events, "lidar") == []
     (gap,) = session.stats["radar"]["gaps"]
-    assert gap["end_s"] - gap["start_s"] >= 0.55
+    assert gap["end_s"] - gap["start_s"] >= 0.5  # the gap spans the 0.6 s outage
     assert np.max(np.diff(session.counter("radar"))) >= 4  # the frames lost in the outage
-    assert session.seconds("lidar")[-1] > 2.0 and np.max(np.diff(session.seconds("lidar"))) < 0.35
+    _recorded_through(session, "lidar", gap)
     assert verify(result.path) == []

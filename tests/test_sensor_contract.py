@@ -1,6 +1,7 @@
 """One contract every driver keeps (devices/base.py), run against each of them: the
-simulated lidar and radar, the HPS-3D driver on its emulator (a pseudo-terminal) and
-the Walabot driver on the fake SDK with the real API's shape.
+simulated lidar and radar, the HPS-3D driver on its emulator (a pseudo-terminal), the
+Walabot driver on the fake SDK with the real API's shape, and the simulator's replay and
+paced sensors (simulation/replay.py).
 
 The recorder relies on exactly this: a constructor without I/O, `info()` after `open()`
 that matches the frames, frames with non-decreasing host stamps and increasing counters,
@@ -11,8 +12,6 @@ from __future__ import annotations
 
 import importlib
 import sys
-import threading
-import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -20,12 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from capture_fakes import take_then_stop
+from capture_fakes import frames_after_stop_from_another_thread, take_then_stop
 from saeda_collect.config import SensorConfig, rig_from_dict, simulated_rig
 from saeda_collect.devices.base import Sensor
 from saeda_collect.devices.hps3d.driver import HPS3DSensor
 from saeda_collect.devices.hps3d.emulator import HPS3DEmulator
 from saeda_collect.devices.registry import make_sensor
+from saeda_collect.simulation.replay import PacedSensor, ReplaySensor
 
 FAKE_WALABOT = Path(__file__).parent / "fake_walabot"
 SMALL_ARENA = {"r": [10.0, 50.0, 5.0], "theta": [-10.0, 10.0, 10.0], "phi": [-20.0, 20.0, 10.0]}
@@ -56,9 +56,23 @@ def walabot(monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[], Sensor]]:
         sys.modules.pop("WalabotAPI", None)
 
 
+@contextmanager
+def replayed(name: str) -> Iterator[Callable[[], Sensor]]:
+    with simulated(name) as source:
+        yield lambda: ReplaySensor.rendered_by(source(), 8, speed=1.0)
+
+
+@contextmanager
+def paced(name: str) -> Iterator[Callable[[], Sensor]]:
+    with simulated(name) as source:
+        yield lambda: PacedSensor(source(), speed=2.0)
+
+
 DRIVERS = {
     "simulated-lidar": lambda mp: simulated("lidar"),
     "simulated-radar": lambda mp: simulated("radar"),
+    "replay-of-simulated-radar": lambda mp: replayed("radar"),
+    "paced-simulated-lidar": lambda mp: paced("lidar"),
     "hps3d-emulator": hps3d,
     "walabot-fake-sdk": walabot,
 }
@@ -90,12 +104,7 @@ def test_stop_from_another_thread_ends_frames_and_close_twice_then_open_again(ne
     sensor = new_sensor()
     sensor.open()
     sensor.start()
-    stopper = threading.Timer(0.3, sensor.stop)
-    stopper.start()
-    began = time.monotonic()
-    count = sum(1 for _ in sensor.frames())  # ends once stop() lands, whichever thread calls it
-    stopper.join()
-    assert count > 0 and time.monotonic() - began < 10
+    frames_after_stop_from_another_thread(sensor, 3)  # fails if frames() runs on after stop() returned
     sensor.close()
     sensor.close()
     sensor.open()  # the same object opens again after close

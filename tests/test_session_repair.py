@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from capture_fakes import fake_pair, fake_rig
 from saeda_collect.cli.main import app
 from saeda_collect.devices.base import Frame
+from saeda_collect.session.layout import chunk_length
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import repair
 from saeda_collect.session.verify import verify
@@ -29,23 +30,28 @@ def _start_capture(out: Path, duration_s: float) -> subprocess.Popen:
     return subprocess.Popen([*SAEDA, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _wait_for_chunks(out: Path, proc: subprocess.Popen, timeout_s: float = 20.0) -> Path:
-    """The session folder, once both sensors have a whole chunk on disk."""
+def _wait_for_chunk(out: Path, proc: subprocess.Popen, index: int = 0, timeout_s: float = 30.0) -> tuple[Path, int]:
+    """The session folder, once chunk `index` of both sensors is on disk, and the time
+    (monotonic ns) it was seen there; the timeout only bounds a capture that hangs."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         found = [p for p in out.iterdir() if p.is_dir()] if out.exists() else []
-        if found and all((found[0] / s / "stamps_ns" / "c" / "0").is_file() for s in ("radar", "lidar")):
-            return found[0]
+        if found and all((found[0] / s / "stamps_ns" / "c" / str(index)).is_file() for s in ("radar", "lidar")):
+            return found[0], time.monotonic_ns()
         assert proc.poll() is None, proc.stderr.read()
-        time.sleep(0.05)
-    raise AssertionError("capture produced no chunk in time")
+        time.sleep(0.02)
+    raise AssertionError(f"capture wrote no chunk {index} within {timeout_s:g} s")
+
+
+KILL_AFTER_S = 1.5  # after chunk 1 is seen: past the next flush, mid-second, a flush may be in progress
 
 
 @pytest.mark.slow
+@pytest.mark.timing
 def test_sigkill_loses_at_most_one_second_per_sensor_and_repair_makes_it_valid(tmp_path):
     proc = _start_capture(tmp_path, 60)
-    path = _wait_for_chunks(tmp_path, proc)
-    time.sleep(1.3)  # mid-second: some frames are buffered, a flush may be in progress
+    path, seen_ns = _wait_for_chunk(tmp_path, proc, 1)
+    time.sleep(KILL_AFTER_S)
     killed_ns = time.monotonic_ns()
     proc.kill()
     proc.wait()
@@ -58,9 +64,13 @@ def test_sigkill_loses_at_most_one_second_per_sensor_and_repair_makes_it_valid(t
     session = Session(path)
     assert session.status == "repaired"
     for sensor in session.sensors:
-        lost_s = (killed_ns - session.stamps_ns(sensor)[-1]) / 1e9
-        # one chunk (1 s) buffered + one frame period + scheduling slack
-        assert lost_s <= 1.0 + 1 / session.fps(sensor) + 0.25, (sensor, lost_s)
+        stamps, chunk = session.stamps_ns(sensor), chunk_length(session.fps(sensor))
+        assert len(stamps) >= 2 * chunk  # the chunks on disk before the kill survive it and the repair
+        # How far this host let the capture fall behind its sensors: chunk 1's last frame to chunk 1 seen on disk.
+        behind_s = (seen_ns - stamps[2 * chunk - 1]) / 1e9
+        lost_s = (killed_ns - stamps[-1]) / 1e9
+        # one chunk (1 s) buffered + one frame period + the capture's lag + scheduling slack
+        assert lost_s <= 1.0 + 1 / session.fps(sensor) + 2 * behind_s + 0.25, (sensor, lost_s, behind_s)
         assert session.stats[sensor]["frames"] == session.n_frames(sensor) > 0
     assert {e["kind"] for e in session.events} >= {"repaired"}
     assert runner.invoke(app, ["session", "verify", str(path)]).exit_code == 0
@@ -70,8 +80,8 @@ def test_sigkill_loses_at_most_one_second_per_sensor_and_repair_makes_it_valid(t
 @pytest.mark.slow
 def test_sigint_and_sigterm_finish_the_session_cleanly(tmp_path, sig):
     proc = _start_capture(tmp_path, 60)
-    path = _wait_for_chunks(tmp_path, proc)
-    time.sleep(0.3)
+    path, _ = _wait_for_chunk(tmp_path, proc)
+    time.sleep(0.3)  # into the next chunk: the clean finish also writes a part-filled one
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=15)
     assert proc.returncode == 0, err

@@ -72,12 +72,45 @@ def test_same_seeds_give_identical_frames_and_render_frames_agrees(name):
     assert not np.array_equal(np.stack(a), np.stack(other))
 
 
+STALL_S = 0.5  # the consumer stops taking frames this long: about 8 frame periods at 17 fps
+
+
 @pytest.mark.slow
+@pytest.mark.timing
 def test_realtime_pacing_holds_the_frame_rate_without_drift():
+    """Frame i is due i / fps after start(): never handed out before it, and a consumer
+    that stalls does not push the later frames back (the deadlines are absolute)."""
     s = sensor("lidar", surface="leather")
-    frames = stream(s, 18)  # 17 intervals at 17 fps: ~1 s
-    span_s = (frames[-1].stamp_ns - frames[0].stamp_ns) / 1e9
-    assert abs(17 / span_s - 17.0) / 17.0 < 0.10
+    s.open()
+    before_ns = time.monotonic_ns()
+    s.start()
+    frames = []
+    for frame in s.frames():
+        frames.append(frame)
+        if len(frames) == 2:
+            time.sleep(STALL_S)
+        if len(frames) == 18:  # 17 periods: ~1 s
+            break
+    s.close()
+    late_s = [(f.stamp_ns - before_ns) / 1e9 - i / 17 for i, f in enumerate(frames)]
+    assert min(late_s) > -0.001  # none early: it is paced
+    # Sleeping a period per frame (drift) would leave the last frames STALL_S late or more,
+    # and pacing 25% slow about as late; a host only delays each one by its wake-up.
+    assert min(late_s[-3:]) < STALL_S / 2, late_s
+
+
+def open_once_plugged(s: SimulatedSensor, hang_s: float = 30.0) -> list[DeviceNotFoundError]:
+    """Retry open() until it works; returns the refusals (the deadline only bounds a hang)."""
+    refusals = []
+    deadline = time.monotonic() + hang_s
+    while True:
+        try:
+            s.open()
+            return refusals
+        except DeviceNotFoundError as err:
+            assert time.monotonic() < deadline, f"still unplugged after {hang_s:g} s"
+            refusals.append(err)
+            time.sleep(0.02)
 
 
 def test_unplug_raises_then_open_fails_until_the_outage_is_over_and_counter_jumps():
@@ -85,14 +118,14 @@ def test_unplug_raises_then_open_fails_until_the_outage_is_over_and_counter_jump
     s.open()
     s.start()
     got = []
+    before = time.monotonic()
     with pytest.raises(DeviceNotFoundError):
         for frame in s.frames():
             got.append(frame.counter)
     assert got == list(range(9))  # frames up to t = 0.5 s at 17 fps
-    with pytest.raises(DeviceNotFoundError, match="unplugged"):
-        s.open()
-    time.sleep(0.45)
-    s.open()
+    refusals = open_once_plugged(s)
+    assert time.monotonic() - before >= 0.4  # the outage began after `before` and lasted 0.4 s
+    assert all("unplugged" in str(err) for err in refusals)
     s.start()
     resumed = take(s, 3)
     assert resumed[0].counter >= 9 + 7  # ceil(0.4 s * 17 fps) frames lost

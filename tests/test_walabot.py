@@ -5,16 +5,17 @@ from __future__ import annotations
 import importlib
 import sys
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from capture_fakes import take_then_stop
+from capture_fakes import frames_after_stop_from_another_thread, stream_until_stopped, take_then_stop
 from saeda_collect.config import rig_from_dict
+from saeda_collect.devices.base import Frame
 from saeda_collect.devices.registry import make_sensor
 from saeda_collect.devices.walabot import WalabotSensor
+from saeda_collect.devices.walabot.driver import QUEUE_SIZE
 from saeda_collect.devices.walabot import sdk as walabot_sdk
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError, DeviceTimeoutError
 
@@ -189,43 +190,55 @@ def test_older_sdk_without_initialize_and_clean(fake, monkeypatch):
     assert calls[:2] == ["Init", "GetInstrumentsList"] and calls[-2:] == ["Stop", "Disconnect"]
 
 
+def missed_slots(frames: list[Frame], fps: float) -> list[int]:
+    """Per interval between frames, the whole frame periods missed in it (an interval of k periods misses k - 1)."""
+    period_ns = (1.0 / fps) * 1e9  # as the driver computes it, so a boundary case rounds alike
+    return [max(0, int(gap // period_ns) - 1) for gap in np.diff([f.stamp_ns for f in frames])]
+
+
+@pytest.mark.timing
 def test_paces_to_configured_fps(fake):
     sensor = radar(fps=20)  # the fake answers at once: without pacing 9 frames take ~1 ms
     with sensor:
         sensor.start()
-        frames = take_then_stop(sensor, 9)
-    gaps_ns = np.diff([f.stamp_ns for f in frames])
-    assert 0.95 * 0.05 * 8 < gaps_ns.sum() / 1e9 < 2.0 * 0.05 * 8
+        frames = stream_until_stopped(sensor, 9)
+    gaps_s = np.diff([f.stamp_ns for f in frames[:9]]) / 1e9
+    # Each trigger waits for its slot, and a late one moves the next slot no earlier than
+    # itself: 9 frames span 7 periods at least, however late the host makes the first.
+    assert gaps_s.sum() >= 0.95 * 7 * 0.05
+    # Lateness is not carried on (the slots are absolute), so most intervals stay one period.
+    assert 0.5 * 0.05 < np.median(gaps_s) < 1.5 * 0.05
     # Pacing invents no drops: every counted one is a whole missed slot in the stamps (a loaded host may stall).
-    missed_slots = sum(max(0, int(g // 50_000_000) - 1) for g in gaps_ns)
-    assert sensor.stats().device_drops == missed_slots
+    assert sensor.stats().device_drops == sum(missed_slots(frames, 20))
 
 
 def test_slow_triggers_count_as_drops(fake):
-    fake.SLOW_TRIGGERS, fake.SLOW_DELAY_S = {3, 6}, 0.1  # each stalls ~4 periods of 25 ms
+    fake.SLOW_TRIGGERS, fake.SLOW_DELAY_S = {3, 6}, 0.1  # each stalls 4 periods of 25 ms
     sensor = radar(fps=40)
     with sensor:
         sensor.start()
-        take_then_stop(sensor, 8)
-    assert 4 <= sensor.stats().device_drops <= 10
+        frames = stream_until_stopped(sensor, 8)
+    missed = missed_slots(frames, 40)
+    # Frames 2 and 5 (triggers 3 and 6) came at least 100 ms after the frame before: 3 slots missed each.
+    assert missed[1] >= 3 and missed[4] >= 3
+    # Every counted drop is a missed slot in the stamps, and each missed slot is counted.
+    assert sensor.stats().device_drops == sum(missed)
 
 
 def test_stop_from_another_thread_ends_frames(fake):
     sensor = radar(fps=50)
     sensor.open()
     sensor.start()
-    timer = threading.Timer(0.2, sensor.stop)
-    timer.start()
-    t0 = time.monotonic()
-    count = sum(1 for _ in sensor.frames())
+    late = frames_after_stop_from_another_thread(sensor, 3)
     sensor.close()
-    assert count >= 3 and time.monotonic() - t0 < 2.0
+    assert late <= QUEUE_SIZE  # stop() waits for the device thread: only frames already queued follow
     assert names(fake)[-3:] == ["Stop", "Disconnect", "Clean"]
 
 
 @pytest.mark.slow
+@pytest.mark.timing
 def test_no_frames_within_timeout(fake):
-    fake.TRIGGER_DELAY_S = 0.5
+    fake.TRIGGER_DELAY_S = 1.0  # 5x timeout_s: a frame does not beat the timeout on a stalled host
     sensor = radar(timeout_s=0.2)
     sensor.open()
     sensor.start()

@@ -27,7 +27,7 @@ import os
 import tempfile
 import threading
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 
 from rich.console import Console
 from rich.table import Table
@@ -35,8 +35,9 @@ from rich.table import Table
 from saeda_collect.capture.recorder import QUEUE_S, CaptureResult, Recorder
 from saeda_collect.capture.run import simulated_capture_rig
 from saeda_collect.config import RigConfig
-from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
+from saeda_collect.devices.base import Sensor
 from saeda_collect.devices.registry import make_sensor
+from saeda_collect.simulation.replay import PacedSensor, ReplaySensor
 
 TASK, LABEL = "floor", "wet_tiles"
 
@@ -46,83 +47,11 @@ def build(realtime: bool, seed: int) -> tuple[RigConfig, dict[str, Sensor]]:
     return rig, {name: make_sensor(config) for name, config in rig.sensors.items()}
 
 
-class ReplaySensor(Sensor):
-    """Repeats frames rendered once by a simulated sensor, as fast as they are taken."""
-
-    def __init__(self, source: Sensor, n: int = 64) -> None:
-        super().__init__(source.config)
-        source.open()
-        source.start()
-        stream = source.frames()
-        self._frames = [next(stream).data for _ in range(n)]
-        self._info = source.info()
-        source.stop()
-        source.close()
-        self._stop = threading.Event()
-
-    def open(self) -> None: ...
-
-    def start(self) -> None:
-        self._stop.clear()
-
-    def frames(self) -> Iterator[Frame]:
-        i = 0
-        while not self._stop.is_set():
-            yield Frame(self._frames[i % len(self._frames)], time.monotonic_ns(), i)
-            i += 1
-
-    def stop(self) -> None:
-        self._stop.set()
-
-    def close(self) -> None:
-        self._stop.set()
-
-    def info(self) -> SensorInfo:
-        return self._info
-
-
-class PacedSensor(Sensor):
-    """An unthrottled sensor's frames, handed out no faster than `speed` x its nominal rate."""
-
-    def __init__(self, source: Sensor, speed: float) -> None:
-        super().__init__(source.config)
-        self.source, self.period_s = source, 1.0 / (source.config.fps * speed)
-
-    def open(self) -> None:
-        self.source.open()
-
-    def start(self) -> None:
-        self.source.start()
-
-    def frames(self) -> Iterator[Frame]:
-        t0 = time.monotonic()
-        for i, frame in enumerate(self.source.frames()):
-            ahead = t0 + i * self.period_s - time.monotonic()
-            if ahead > PACE_SLEEP_S:  # sleep in steps of a millisecond or more: shorter sleeps cost more than they save
-                time.sleep(ahead)
-            yield frame
-
-    def stop(self) -> None:
-        self.source.stop()
-
-    def close(self) -> None:
-        self.source.close()
-
-    def info(self) -> SensorInfo:
-        return self.source.info()
-
-    def stats(self) -> StreamStats:
-        return self.source.stats()
-
-
-PACE_SLEEP_S = 0.001
-
-
 def record_for(seconds: float, realtime: bool, seed: int, replay: bool = False, speed: float | None = None) -> tuple[CaptureResult, float]:
     """One recording of `seconds`; returns its result and the process CPU seconds it took."""
     rig, sensors = build(realtime, seed)
     if replay:
-        sensors = {name: ReplaySensor(s) for name, s in sensors.items()}
+        sensors = {name: ReplaySensor.rendered_by(s) for name, s in sensors.items()}
     queue_s = QUEUE_S
     if speed is not None:
         sensors = {name: PacedSensor(s, speed) for name, s in sensors.items()}
