@@ -1,23 +1,26 @@
 """Every use of zarr-python's private API, in one place.
 
-zarr 3 keeps its event loop, its buffers and its codecs' inner compressors private.
-The session writer (whole chunks encoded by hand, stored in one loop call), the dataset
-copy and the pack (stored bytes moved without decoding) need them for speed, and the
-bounded codecs override the per-chunk decode hook. `tests/test_zarr_private.py` checks
-each against the installed zarr, so a zarr release that changes one fails there, naming
-it, instead of a writer producing chunks that zarr cannot read.
+zarr 3 keeps its event loop, its buffers, its codecs' inner compressors and its
+metadata documents private. The session writer (whole chunks encoded by hand, shapes
+stored without a hop through the event loop), the dataset copy and the pack (stored
+bytes moved without decoding) need them for speed, and the bounded codecs override the
+per-chunk decode hook. `tests/test_zarr_private.py` checks each against the installed
+zarr, so a zarr release that changes one fails there, naming it, instead of a writer
+producing chunks or metadata that zarr cannot read.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from typing import Any
 
+import zarr
 from zarr.codecs import BloscCodec, ZstdCodec
 from zarr.core.buffer import default_buffer_prototype as buffer_prototype
 from zarr.core.sync import sync
 
-__all__ = ["DECODE_HOOK", "buffer_prototype", "compressor_encoder", "sync"]
+__all__ = ["DECODE_HOOK", "adopt_shape", "buffer_prototype", "compressor_encoder", "shape_documents", "sync"]
 
 # The method zarr calls to decode one chunk with a bytes-to-bytes codec (bounded_codecs overrides it).
 DECODE_HOOK = "_decode_sync"
@@ -31,3 +34,24 @@ def compressor_encoder(codec: Any) -> Callable[[Any], Any] | None:
     if isinstance(codec, BloscCodec):
         return codec._blosc_codec.encode
     return None
+
+
+def shape_documents(array: Any) -> Callable[[tuple[int, ...]], dict[str, bytes]]:
+    """A function giving the metadata documents zarr's `resize` would store for `array` with
+    another shape (file name under the array -> bytes); nothing is written. The document is
+    serialised once and only its shape replaced after: zarr's own serialisation walks every
+    codec again each time, several times the cost of the replaced shape."""
+    ((name, value),) = array.metadata.to_buffer_dict(buffer_prototype()).items()
+    document = json.loads(value.to_bytes())
+    indent = zarr.config.get("json_indent")
+
+    def documents(shape: tuple[int, ...]) -> dict[str, bytes]:
+        document["shape"] = list(shape)
+        return {name: json.dumps(document, allow_nan=True, indent=indent).encode()}
+
+    return documents
+
+
+def adopt_shape(array: Any, shape: tuple[int, ...]) -> None:
+    """Give `array` the shape its stored metadata now has, as zarr's `resize` does once it stored it."""
+    object.__setattr__(array.async_array, "metadata", array.metadata.update_shape(shape))

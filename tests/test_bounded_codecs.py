@@ -16,6 +16,7 @@ from saeda_collect.bounded_codecs import blosc_declared_size, zstd_declared_size
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import chunk_file
 from saeda_collect.session.verify import verify
+from session_codecs import write_with_previous_codecs
 
 BOMB = 3 << 30  # 3 GiB of zeros, as the crafted chunk declared
 
@@ -35,14 +36,25 @@ def replace_chunk(session: Path, sensor: str, index: int, payload: bytes) -> Non
     chunk_file(array, session / sensor / "frames", index).write_bytes(payload + struct.pack("<I", google_crc32c.value(payload)))
 
 
-@pytest.mark.parametrize(("sensor", "encode"), [
-    ("radar", lambda n: numcodecs.Zstd(level=19).encode(np.zeros(n, np.uint8).tobytes())),  # uint8 frames: zstd
-    ("lidar", lambda n: numcodecs.Blosc(cname="zstd", clevel=9, shuffle=numcodecs.Blosc.BITSHUFFLE).encode(np.zeros(n, np.uint8).tobytes())),
+def zstd_bomb(n: int) -> bytes:
+    return numcodecs.Zstd(level=19).encode(np.zeros(n, np.uint8).tobytes())
+
+
+def blosc_bomb(n: int) -> bytes:
+    return numcodecs.Blosc(cname="zstd", clevel=9, shuffle=numcodecs.Blosc.BITSHUFFLE).encode(np.zeros(n, np.uint8).tobytes())
+
+
+@pytest.mark.parametrize(("sensor", "previous_codecs", "encode", "declared"), [
+    ("radar", False, zstd_bomb, BOMB),  # uint8 frames: zstd
+    ("lidar", False, blosc_bomb, 1 << 30),  # uint16 frames: transposed, then blosc (which declares at most 2 GiB)
+    ("lidar", True, blosc_bomb, 1 << 30),  # sessions written before: blosc, not transposed
 ])  # fmt: skip
 @pytest.mark.slow
-def test_a_chunk_declaring_gigabytes_is_refused_without_inflating_it(tmp_path, sensor, encode):
+def test_a_chunk_declaring_gigabytes_is_refused_without_inflating_it(tmp_path, monkeypatch, sensor, previous_codecs, encode, declared):
+    if previous_codecs:
+        write_with_previous_codecs(monkeypatch)
     session = make_session(tmp_path, "tiles", 5.0)
-    payload = encode(BOMB if sensor == "radar" else 1 << 30)  # blosc declares at most 2 GiB
+    payload = encode(declared)
     assert len(payload) < 1 << 20
     replace_chunk(session, sensor, 1, payload)
     tracemalloc.start()

@@ -5,12 +5,12 @@ import time
 
 import numpy as np
 import pytest
-import zarr
 
 from capture_fakes import HANG_S, NOISE_PER_DROP, FakeSensor, fake_pair, fake_rig
 from saeda_collect.capture import disk
 from saeda_collect.capture.recorder import Recorder
 from saeda_collect.errors import DiskError
+from saeda_collect.session import chunks as session_chunks
 from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import verify
 from saeda_collect.session.writer import SessionWriter
@@ -106,17 +106,17 @@ def test_device_drops_and_discarded_bytes_from_the_driver_are_stored(tmp_path):
 
 @pytest.mark.slow
 def test_disk_full_mid_capture_stops_cleanly_with_what_was_written(tmp_path, monkeypatch):
-    real_set = zarr.storage.LocalStore.set
+    real_write = session_chunks.write_file
     chunks = []
 
-    async def set_until_full(self, key, value):
-        if "/c/" in key:
+    def write_until_full(path, data):
+        if "/c/" in str(path):
             if len(chunks) >= 9:
                 raise OSError(errno.ENOSPC, "No space left on device")
-            chunks.append(key)
-        await real_set(self, key, value)
+            chunks.append(path)
+        real_write(path, data)
 
-    monkeypatch.setattr(zarr.storage.LocalStore, "set", set_until_full)
+    monkeypatch.setattr(session_chunks, "write_file", write_until_full)
     result = _record(tmp_path, fake_pair(), 20.0)
     assert result.stop_reason == "disk_full" and result.elapsed_s < 10
     assert verify(result.path) == []

@@ -22,6 +22,7 @@ from saeda_collect.session import writer as session_writer
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import chunk_file
 from saeda_collect.session.verify import verify
+from session_codecs import write_with_previous_codecs
 
 runner = CliRunner()
 
@@ -70,10 +71,32 @@ def test_a_session_without_checksums_still_reads_and_verifies(tmp_path, monkeypa
     monkeypatch.setattr(session_chunks, "BYTE_COMPRESSORS", session_chunks.BYTE_COMPRESSORS[:-1])
     monkeypatch.setattr(session_chunks, "WIDE_COMPRESSORS", session_chunks.WIDE_COMPRESSORS[:-1])
     monkeypatch.setattr(session_writer, "COLUMN_COMPRESSORS", ())
+    monkeypatch.setattr(session_writer, "COUNTER_COMPRESSORS", ())
     path = make_session(tmp_path, "tiles", 3.0, seed=2)
-    codecs = json.loads((path / "lidar" / "frames" / "zarr.json").read_text())["codecs"]
-    assert all(c["name"] != "crc32c" for c in codecs)
+    for name in ("frames", "stamps_ns", "counter"):
+        codecs = json.loads((path / "lidar" / name / "zarr.json").read_text())["codecs"]
+        assert all(c["name"] != "crc32c" for c in codecs), name
     assert verify(path) == [] and Session(path).frames("lidar").shape[0] == 51
+
+
+def test_a_session_in_the_previous_codecs_still_reads_verifies_and_enters_a_dataset(tmp_path, monkeypatch):
+    """Sessions written before the lidar frames were stored transposed (blosc lidar, zstd-3 radar)."""
+    from saeda_collect.dataset import tag_version
+
+    with monkeypatch.context() as m:
+        write_with_previous_codecs(m)
+        old = make_session(tmp_path / "old", "tiles", 3.0, seed=2)
+    new = make_session(tmp_path / "new", "tiles", 3.0, seed=2)
+    names = lambda path: [c["name"] for c in json.loads((path / "lidar" / "frames" / "zarr.json").read_text())["codecs"]]  # noqa: E731
+    assert names(old) == ["bytes", "blosc", "crc32c"] and names(new) == ["transpose", "bytes", "blosc", "crc32c"]
+    assert verify(old) == []
+    for sensor in ("lidar", "radar"):
+        np.testing.assert_array_equal(Session(old).frames(sensor)[:], Session(new).frames(sensor)[:])
+    ds = dataset(tmp_path)
+    add_sessions(ds, [old])
+    tag_version(ds, "1.0.0", "a session in the previous codecs")
+    frames = open_version(f"{ds}@1.0.0").session(Session(old).session_id).frames("lidar")
+    np.testing.assert_array_equal(frames[:], Session(new).frames("lidar")[:])
 
 
 def dataset(tmp_path: Path) -> Path:

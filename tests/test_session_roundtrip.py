@@ -1,6 +1,7 @@
 """The session writer and reader agree on the layout, and windows index it."""
 
 import numpy as np
+import pytest
 
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
@@ -60,12 +61,12 @@ def test_all_zero_chunks_are_on_disk_and_close_sets_exact_shapes(tmp_path):
     assert session.stats["lidar"]["frames"] == 12
 
 
-def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, monkeypatch):
+@pytest.mark.parametrize("refused", ["frames/c/", "counter/c/"])  # the first file of a flush, or the last
+def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, monkeypatch, refused):
     import errno
 
-    import pytest
-    import zarr
-
+    from saeda_collect.session import chunks
+    from saeda_collect.session.repair import chunk_file
     from saeda_collect.session.verify import verify
     from saeda_collect.session.writer import ChunkWriteError
 
@@ -76,14 +77,14 @@ def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, 
     frame = lambda i: Frame(np.full((2, 2), i, "uint8"), t0 + 1 + i, i)  # noqa: E731
     for i in range(8):
         writer.add("lidar", frame(i))
-    real_set = zarr.storage.LocalStore.set
+    real_write = chunks.write_file
 
-    async def full_for_frames(self, key, value):
-        if "frames/c/" in key:
+    def full_for(path, data):
+        if refused in str(path):
             raise OSError(errno.ENOSPC, "No space left on device")
-        await real_set(self, key, value)
+        real_write(path, data)
 
-    monkeypatch.setattr(zarr.storage.LocalStore, "set", full_for_frames)
+    monkeypatch.setattr(chunks, "write_file", full_for)
     with pytest.raises(ChunkWriteError, match="No space left"):
         for i in range(8, 12):
             writer.add("lidar", frame(i))
@@ -93,6 +94,10 @@ def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, 
     session = Session(writer.close())
     assert session.n_frames("lidar") == 8 and verify(session.path) == []
     np.testing.assert_array_equal(session.counter("lidar"), np.arange(8))
+    for name in ("frames", "stamps_ns", "counter"):  # the refused flush's other chunks are gone too
+        array = session.array("lidar", name)
+        assert not chunk_file(array, session.path / "lidar" / name, 2).exists()
+    assert not list(session.path.rglob("*.partial"))
 
 
 def test_frames_far_faster_than_real_time_are_written_several_chunks_at_once(tmp_path):

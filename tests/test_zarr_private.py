@@ -10,7 +10,7 @@ import pytest
 import zarr
 from zarr.codecs import BloscCodec, ZstdCodec
 
-from saeda_collect.zarr_private import DECODE_HOOK, buffer_prototype, compressor_encoder, sync
+from saeda_collect.zarr_private import DECODE_HOOK, adopt_shape, buffer_prototype, compressor_encoder, shape_documents, sync
 
 
 def test_sync_runs_a_coroutine_on_zarrs_loop():
@@ -53,3 +53,22 @@ def test_zarr_decodes_every_chunk_through_the_hook_bounded_codecs_override(codec
     array = zarr.open_array(store, mode="r")  # read as any stored array is: codecs from the registry
     assert list(array[:]) == list(range(6)) and len(calls) == 3  # one per chunk, through saeda's bounded subclass
     assert all(name.startswith("Bounded") for name in calls)
+
+
+@pytest.mark.parametrize("shape", [(6, 3), (0, 3), (4, 3)])
+def test_the_documents_of_another_shape_are_what_resize_stores(tmp_path, shape):
+    def create(name: str) -> zarr.Array:
+        return zarr.create_array(tmp_path / name, shape=(2, 3), chunks=(2, 3), dtype="uint16", filters=(zarr.codecs.TransposeCodec(order=(1, 0)),),
+                                 compressors=(ZstdCodec(level=2), zarr.codecs.Crc32cCodec()), attributes={"note": "x"})
+    ours, theirs = create("ours"), create("theirs")
+    documents = shape_documents(ours)
+    for _ in range(2):  # the function can be called again: one document per call
+        stored = documents(shape)
+    assert ours.shape == (2, 3)  # nothing changed yet
+    theirs.resize(shape)
+    assert stored == {"zarr.json": (tmp_path / "theirs" / "zarr.json").read_bytes()}
+    (tmp_path / "ours" / "zarr.json").write_bytes(stored["zarr.json"])
+    adopt_shape(ours, shape)
+    assert ours.shape == shape
+    ours[:] = np.arange(shape[0] * 3, dtype="uint16").reshape(shape)  # zarr writes within the adopted shape
+    np.testing.assert_array_equal(zarr.open_array(tmp_path / "ours", mode="r")[:], np.arange(shape[0] * 3).reshape(shape))

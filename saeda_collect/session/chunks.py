@@ -1,13 +1,14 @@
-"""Whole chunks encoded by the writer and handed to the store in one call.
+"""Whole chunks encoded by the writer and written as the files zarr would write.
 
 zarr's `Array.setitem` costs about 1 ms per chunk even uncompressed (selection,
-indexers, a thread hop per codec); the writer only ever writes whole chunks
-along the first axis, so it encodes them itself with the array's own codecs
-(bytes, little-endian, then the compressor zarr would run) and stores every
-encoded chunk of a flush through the array's store in one event-loop call.
-The files are the ones zarr would write: any zarr reader decodes them with the
-codecs in the array metadata, and the store still writes each one to a
-temporary name and renames it.
+indexers, a thread hop per codec), and its local store hands every file to a
+worker thread through its event loop. The writer only ever writes whole chunks
+along the first axis of a local folder, so it encodes them itself with the
+array's own codecs (transpose, bytes little-endian, then the compressors zarr
+would run) and writes each file itself as zarr's local store does: to a
+temporary name beside it (`*.partial`, which `session repair` removes), then
+renamed into place, so a chunk file is whole or absent whenever the process
+dies. Any zarr reader decodes the files with the codecs in the array metadata.
 
 Every array ends its codecs with zarr's crc32c checksum (4 bytes after each encoded
 chunk), so a flipped byte on disk fails the read of that chunk wherever it is read:
@@ -17,26 +18,35 @@ into the dataset) and every reader of the dataset.
 
 from __future__ import annotations
 
-import asyncio
+import contextlib
+import os
 import struct
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import google_crc32c
 import numpy as np
 import zarr
-from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, ZstdCodec
+from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, TransposeCodec, ZstdCodec
 
-from saeda_collect.zarr_private import buffer_prototype, compressor_encoder
+from saeda_collect.zarr_private import compressor_encoder
 
-# Frames, by bytes per sample. uint8 radar power: plain zstd (ratio ~4, ~0.15 ms a chunk).
-# uint16 lidar depth: zstd-3 (ratio 2.9) costs ~1.5 ms a 17-frame chunk, too much for the
-# writer thread at 200x real time; blosc zstd-1 on bit-shuffled 256 KiB blocks: ratio 2.2 at
-# ~0.5 ms (lz4 would be 0.2 ms, ratio 1.85). Measured on simulated lidar frames.
+# Frames, by bytes per sample (the measurements behind each choice: docs/decisions.md).
+# uint8 radar power: zstd-1 (levels up to 9 compress these frames no better).
+# Wider samples (uint16 lidar depth): the chunk transposed so that each pixel's second of
+# samples lies together (a pixel's depth changes less over a second than from one pixel
+# to the next), then blosc zstd-1 on the bit-shuffled chunk as one block (one block: one
+# pass over the chunk, on the writer's thread only). Plain zstd compresses surfaces where
+# the lidar loses many returns better, at twice the cost of this one.
 CHECKSUM = Crc32cCodec()
-BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=3), CHECKSUM)
-WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle", blocksize=1 << 18), CHECKSUM)
-# Stamps and counters are 8 bytes a frame: compressing them saves less than the call costs.
+BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=1), CHECKSUM)
+WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle", blocksize=1 << 20), CHECKSUM)
+# Stamps: 8 bytes a frame whose low bytes are clock noise; zstd saves a few percent of them,
+# less than the call costs. Counters are consecutive integers: zstd-3 halves them.
 COLUMN_COMPRESSORS: tuple[Any, ...] = (CHECKSUM,)
+COUNTER_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=3), CHECKSUM)
 
 
 def frame_compressors(dtype: str) -> tuple[Any, ...]:
@@ -44,38 +54,66 @@ def frame_compressors(dtype: str) -> tuple[Any, ...]:
     return BYTE_COMPRESSORS if np.dtype(dtype).itemsize == 1 else WIDE_COMPRESSORS
 
 
+def frame_filters(dtype: str, ndim: int) -> tuple[Any, ...]:
+    """The filters of a frames array of `dtype` with `ndim` axes (time first): samples
+    wider than a byte are stored with the axes reversed, time last."""
+    return () if np.dtype(dtype).itemsize == 1 or ndim < 2 else (TransposeCodec(order=tuple(reversed(range(ndim)))),)
+
+
 class ChunkEncoder:
     """Encodes whole first-axis chunks of one array exactly as its codecs would."""
 
     def __init__(self, array: zarr.Array) -> None:
-        if not isinstance(array.serializer, BytesCodec) or array.filters:
-            raise ValueError(f"{array.path}: the writer encodes only bytes-serialised arrays without filters")
+        if not isinstance(array.serializer, BytesCodec):
+            raise ValueError(f"{array.path}: the writer encodes only bytes-serialised arrays")
         self.array = array
+        self.order = _transpose_order(array)
+        self.axes_reversed = self.order == tuple(reversed(range(array.ndim)))
         self.dtype = array.dtype.newbyteorder("<") if array.dtype.itemsize > 1 else array.dtype
         self.chunk_len = array.chunks[0]
         self.steps = [_encoder(codec, array) for codec in array.compressors]
-        store_path = array.async_array.store_path
-        self.store, self.prefix = store_path.store, store_path.path
+        self.prefix = array.async_array.store_path.path
         self.tail = (0,) * (array.ndim - 1)
 
-    def items(self, data: np.ndarray, first_chunk: int) -> list[tuple[str, bytes]]:
-        """(store key, encoded bytes) of each chunk of `data`, which starts at chunk `first_chunk`.
+    def items(self, rows: Sequence[Any], first_chunk: int) -> list[tuple[str, bytes]]:
+        """(store key, encoded bytes) of each chunk of `rows` (an array, or a list of frames),
+        which starts at chunk `first_chunk`.
 
         The last chunk may be short (only at close): it is padded with zeros, as zarr pads it.
         """
         out = []
-        for k, lo in enumerate(range(0, len(data), self.chunk_len)):
-            block = data[lo : lo + self.chunk_len]
-            if len(block) < self.chunk_len:
-                block = np.concatenate([block, np.zeros((self.chunk_len - len(block), *block.shape[1:]), block.dtype)])
-            # zarr hands its compressors the bytes codec's output as flat uint8: so do we.
-            raw: Any = np.ascontiguousarray(block, dtype=self.dtype).reshape(-1).view(np.uint8)
-            for step in self.steps:
-                raw = step(raw)
-            raw = raw.tobytes() if isinstance(raw, np.ndarray) else raw  # no compressor: the bytes codec's output
+        for k, lo in enumerate(range(0, len(rows), self.chunk_len)):
             key = self.array.metadata.encode_chunk_key((first_chunk + k, *self.tail))
-            out.append((f"{self.prefix}/{key}", raw))
+            out.append((f"{self.prefix}/{key}", self.encode(rows[lo : lo + self.chunk_len])))
         return out
+
+    def encode(self, rows: Sequence[Any]) -> bytes:
+        """The stored bytes of one chunk's rows (fewer than a chunk only at close)."""
+        # zarr hands its compressors the bytes codec's output as flat uint8: so do we.
+        raw: Any = np.ascontiguousarray(self._block(rows), dtype=self.dtype).reshape(-1).view(np.uint8)
+        for step in self.steps:
+            raw = step(raw)
+        return raw.tobytes() if isinstance(raw, np.ndarray) else raw  # no compressor: the bytes codec's output
+
+    def _block(self, rows: Sequence[Any]) -> np.ndarray:
+        """One whole chunk of `rows` in the axis order stored, zero rows padding a short one."""
+        short = self.chunk_len - len(rows)
+        pad = [np.zeros(self.array.shape[1:], self.array.dtype)] * short if short else []
+        if self.axes_reversed:
+            # Time last, each row's axes reversed: stacked so in one copy, not stacked and then transposed.
+            return np.stack([np.asarray(row).T for row in [*rows, *pad]], axis=-1)
+        block = np.concatenate([np.asarray(rows), pad]) if pad else np.asarray(rows)
+        return block if self.order is None else block.transpose(self.order)
+
+
+def _transpose_order(array: zarr.Array) -> tuple[int, ...] | None:
+    """The axis order of the array's one transpose filter (None without filters)."""
+    filters = array.filters
+    if not filters:
+        return None
+    if len(filters) == 1 and isinstance(filters[0], TransposeCodec):
+        return tuple(filters[0].order)
+    raise ValueError(f"{array.path}: the writer encodes no filter but one transpose, not {filters!r}")
 
 
 def _encoder(codec: Any, array: zarr.Array) -> Any:
@@ -94,15 +132,58 @@ def _append_crc32c(data: Any) -> bytes:
     return raw + struct.pack("<I", google_crc32c.value(raw))
 
 
-async def store_all(store: Any, items: list[tuple[str, bytes]]) -> None:
-    """Write every (key, bytes) to `store` concurrently."""
-    prototype = buffer_prototype()
-    await run_all(store.set(key, prototype.buffer.from_bytes(data)) for key, data in items)
+def write_files(root: Path, items: list[tuple[str, bytes]]) -> None:
+    """Write each (key, bytes) as the file `root/key`, whole or not at all (see `write_file`).
+
+    The first failure stops the rest: nothing is left writing when the caller rolls back."""
+    folder = os.fspath(root)
+    for key, data in items:
+        write_file(f"{folder}/{key}", data)
 
 
-async def run_all(steps: Any) -> None:
-    """Run the steps concurrently; raise the first failure only once all have ended
-    (so nothing is still writing when the caller rolls back)."""
-    for outcome in await asyncio.gather(*steps, return_exceptions=True):
-        if isinstance(outcome, BaseException):
-            raise outcome
+# Created exclusively: a temporary name is never shared. O_BINARY matters on Windows only.
+_CREATE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0) | getattr(os, "O_CLOEXEC", 0)
+
+
+def write_file(path: str | Path, data: bytes) -> None:
+    """Write `data` to a temporary file beside `path`, then rename it to `path` (as zarr's
+    local store does): a process killed at any point leaves `path` whole or absent."""
+    tmp = f"{path}.{uuid.uuid4().hex}.partial"
+    try:
+        fd = _create(tmp)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _create(path: str) -> int:
+    """Open a new file for writing, making its folders first if they are missing."""
+    try:
+        return os.open(path, _CREATE_FLAGS, 0o666)
+    except FileNotFoundError:
+        _make_folder(os.path.dirname(path))
+        return os.open(path, _CREATE_FLAGS, 0o666)
+
+
+def _make_folder(folder: str) -> None:
+    """Make `folder` and its missing parents: a new chunk's one or two, without a look-up each."""
+    try:
+        os.mkdir(folder)
+    except FileExistsError:
+        pass
+    except FileNotFoundError:
+        parent = os.path.dirname(folder)
+        if parent in ("", folder):
+            raise
+        _make_folder(parent)
+        with contextlib.suppress(FileExistsError):
+            os.mkdir(folder)
+

@@ -5,16 +5,19 @@ chunk). The arrays are grown ahead of the data, `GROW_CHUNKS` chunks at a time
 (one metadata write per array every few seconds instead of every second), and a
 chunk is only written inside the grown shape; `close()` sets the exact shape.
 So a process killed at any instant leaves every chunk either whole or absent
-(zarr's local store writes each file to a temporary name and renames it), and
+(each file is written to a temporary name and renamed into place), and
 only the buffered frames are lost: at real time the last second per sensor,
 faster than that at most MAX_BATCH_CHUNKS chunks that arrived within ~1 s.
 `saeda session repair` trims the rest.
 
 Empty chunks are written too (zarr skips all-fill-value chunks by default), so a
 chunk file on disk is the proof that its frames were stored. The writer encodes
-the chunks itself with each array's own codecs (session/chunks.py: zarr's
-per-chunk `setitem` cost more than the compression) and stores a flush's chunks
-of all three arrays in one event-loop call.
+the chunks itself with each array's own codecs and writes their files itself, on
+the calling thread (session/chunks.py), and stores a grown shape by writing the
+array's metadata document zarr's `resize` would write: zarr's per-chunk `setitem`
+and its hops through the event loop and a worker thread per file cost more than
+the compression. The session's groups and arrays are made by zarr in memory and
+written the same way (session/skeleton.py).
 
 A failed chunk write (ENOSPC, say) shrinks the arrays back to the frames stored
 before it and raises `ChunkWriteError`; the writer then accepts no more frames,
@@ -33,17 +36,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import zarr
 
 from saeda_collect import __version__
 from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.errors import ConfigError, DiskError
 from saeda_collect.session import layout
-from saeda_collect.session.chunks import COLUMN_COMPRESSORS, ChunkEncoder, frame_compressors, run_all, store_all
+from saeda_collect.session.chunks import COLUMN_COMPRESSORS, COUNTER_COMPRESSORS, ChunkEncoder, frame_compressors, frame_filters, write_files
+from saeda_collect.session.skeleton import create_hierarchy
 from saeda_collect.tasks import label_text
 from saeda_collect.validation import check_text, schema_version, validate
-from saeda_collect.zarr_private import sync
+from saeda_collect.zarr_private import adopt_shape, shape_documents
 
 
 @dataclass
@@ -118,33 +121,14 @@ class SessionWriter:
             "events": [],
         }
         validate(self.attrs, "session", str(self.path))
-        self.root = zarr.open_group(self.path, mode="w-", attributes=copy.deepcopy(self.attrs))
-        self._buffers: dict[str, _Buffer] = {}
-        self._arrays: dict[str, dict[str, zarr.Array]] = {}
-        self._encoders: dict[str, dict[str, ChunkEncoder]] = {}
-        self._stored: dict[str, int] = {}  # frames whose chunks are on disk, per sensor
+        groups = {name: ({"info": info.to_dict()}, _array_specs(info)) for name, info in sensors.items()}
+        self.root, self._arrays = create_hierarchy(self.path, copy.deepcopy(self.attrs), groups)
+        self._encoders = {name: {key: ChunkEncoder(a) for key, a in arrays.items()} for name, arrays in self._arrays.items()}
+        self._shape_documents = {name: {key: shape_documents(a) for key, a in arrays.items()} for name, arrays in self._arrays.items()}
+        self._buffers = {name: _Buffer(layout.chunk_length(info.fps)) for name, info in sensors.items()}
+        self._stored = dict.fromkeys(sensors, 0)  # frames whose chunks are on disk, per sensor
         self.bytes_written = 0  # raw (uncompressed) bytes of frames, stamps and counters stored
         self.failed: OSError | None = None
-        for name, info in sensors.items():
-            self._create_sensor(name, info)
-
-    def _create_sensor(self, name: str, info: SensorInfo) -> None:
-        chunk_len = layout.chunk_length(info.fps)
-        group = self.root.create_group(name, attributes={"info": info.to_dict()})
-
-        def make(key: str, shape: tuple[int, ...], dtype: str, compressors: tuple) -> zarr.Array:
-            return group.create_array(
-                key, shape=(0, *shape), chunks=(chunk_len, *shape), dtype=dtype, compressors=compressors, config=ARRAY_CONFIG
-            )
-
-        self._arrays[name] = {
-            layout.FRAMES: make(layout.FRAMES, tuple(info.shape), info.dtype, frame_compressors(info.dtype)),
-            layout.STAMPS: make(layout.STAMPS, (), "int64", COLUMN_COMPRESSORS),
-            layout.COUNTER: make(layout.COUNTER, (), "int64", COLUMN_COMPRESSORS),
-        }
-        self._encoders[name] = {key: ChunkEncoder(array) for key, array in self._arrays[name].items()}
-        self._buffers[name] = _Buffer(chunk_len)
-        self._stored[name] = 0
 
     def add(self, sensor: str, frame: Frame) -> None:
         """Buffer one frame; a full second of frames is written as one chunk.
@@ -175,7 +159,7 @@ class SessionWriter:
         start = self._stored[sensor]
         stop = start + count
         columns = {
-            layout.FRAMES: np.stack(buf.frames[:count]),
+            layout.FRAMES: buf.frames[:count],  # stacked by the encoder, in the order it stores them
             layout.STAMPS: np.asarray(buf.stamps[:count], dtype=np.int64),
             layout.COUNTER: np.asarray(buf.counters[:count], dtype=np.int64),
         }
@@ -186,15 +170,23 @@ class SessionWriter:
         first = start // buf.chunk_len
         items = [item for key, enc in self._encoders[sensor].items() for item in enc.items(columns[key], first)]
         try:
-            # One hand-over to zarr's event loop per flush: grow, then store every encoded chunk concurrently.
-            sync(_write_chunks(arrays, items, grow_to))
+            if grow_to is not None:  # the shape first: a chunk is only ever written inside it
+                self._store_length(sensor, grow_to)
+            write_files(self.path, items)
         except OSError as err:
             self._fail(sensor, start, err)
         finally:
             del buf.frames[:count], buf.stamps[:count], buf.counters[:count]
         self._stored[sensor] = stop
         self.attrs["stats"][sensor]["frames"] = stop
-        self.bytes_written += sum(c.nbytes for c in columns.values())
+        self.bytes_written += sum(frame.nbytes for frame in columns[layout.FRAMES]) + columns[layout.STAMPS].nbytes + columns[layout.COUNTER].nbytes
+
+    def _store_length(self, sensor: str, length: int) -> None:
+        """Store `length` rows as the shape of every array of `sensor`, chunks untouched."""
+        for key, array in self._arrays[sensor].items():
+            shape = (length, *array.shape[1:])
+            write_files(self.path / array.path, list(self._shape_documents[sensor][key](shape).items()))
+            adopt_shape(array, shape)
 
     def _fail(self, sensor: str, stored: int, err: OSError) -> None:
         """Shrink the sensor's arrays back to the frames stored before `err`, then raise."""
@@ -217,11 +209,18 @@ class SessionWriter:
         return self._stored[sensor]
 
     def _trim(self) -> None:
-        """Shrink every array from its grown shape to the frames stored."""
+        """Shrink every array from its grown shape to the frames stored.
+
+        After a failed write zarr's own resize does it, which also deletes any chunk
+        that write left beyond the frames stored (`_fail`'s resize may have failed too)."""
         for sensor, arrays in self._arrays.items():
-            for array in arrays.values():
-                if array.shape[0] != self._stored[sensor]:
-                    array.resize((self._stored[sensor], *array.shape[1:]))
+            stored = self._stored[sensor]
+            if self.failed is not None:
+                for array in arrays.values():
+                    if array.shape[0] != stored:
+                        array.resize((stored, *array.shape[1:]))
+            elif any(array.shape[0] != stored for array in arrays.values()):
+                self._store_length(sensor, stored)
 
     def update_stats(self, sensor: str, **counts: Any) -> None:
         self.attrs["stats"][sensor].update(counts)
@@ -265,12 +264,16 @@ class SessionWriter:
         self.root.attrs.put(copy.deepcopy(self.attrs))
 
 
-async def _write_chunks(arrays: dict[str, zarr.Array], items: list[tuple[str, bytes]], grow_to: int | None) -> None:
-    """Grow the arrays (when `grow_to` is given) and only then store the encoded chunks."""
-    if grow_to is not None:
-        targets = [array.async_array for array in arrays.values()]
-        await run_all(a.resize((grow_to, *a.shape[1:])) for a in targets)
-    await store_all(next(iter(arrays.values())).async_array.store_path.store, items)
+def _array_specs(info: SensorInfo) -> dict[str, dict[str, Any]]:
+    """`create_array` arguments of a sensor's arrays: empty, chunks of one second."""
+    chunk_len = layout.chunk_length(info.fps)
+    shape = tuple(info.shape)
+    column = {"shape": (0,), "chunks": (chunk_len,), "dtype": "int64", "compressors": COLUMN_COMPRESSORS, "config": ARRAY_CONFIG}
+    frames = {
+        "shape": (0, *shape), "chunks": (chunk_len, *shape), "dtype": info.dtype, "config": ARRAY_CONFIG,
+        "filters": frame_filters(info.dtype, 1 + len(shape)), "compressors": frame_compressors(info.dtype),
+    }
+    return {layout.FRAMES: frames, layout.STAMPS: column, layout.COUNTER: column | {"compressors": COUNTER_COMPRESSORS}}
 
 
 def empty_stats() -> dict[str, Any]:
