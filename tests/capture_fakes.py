@@ -71,12 +71,20 @@ def fake_pair(**kwargs) -> dict[str, FakeSensor]:
 
 def stream_until_stopped(sensor: Sensor, n: int) -> list[Frame]:
     """Every frame of a started sensor's stream, stop() called once n have come: the n and
-    the frame or two more the device thread may queue before stop() reaches it (a loaded host)."""
-    frames = []
+    the frame or two more the device thread may queue before stop() reaches it (a loaded host).
+
+    Fails (rather than hangs) when the stream runs on: over MAX_FRAMES_AFTER_STOP frames
+    after stop(), or still going HANG_S after it."""
+    frames: list[Frame] = []
+    deadline = None
     for frame in sensor.frames():
         frames.append(frame)
         if len(frames) == n:
             sensor.stop()
+            deadline = time.monotonic() + HANG_S
+        if deadline is not None:
+            assert len(frames) - n <= MAX_FRAMES_AFTER_STOP, "frames() went on after stop()"
+            assert time.monotonic() < deadline, f"frames() still going {HANG_S:g} s after stop()"
     return frames
 
 

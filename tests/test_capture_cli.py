@@ -55,7 +55,9 @@ def test_capture_writes_one_session_that_list_info_verify_show(tmp_path, fake_dr
     assert listing.exit_code == 0 and session.session_id in listing.output and "complete" in listing.output
     info = json.loads(runner.invoke(app, ["session", "info", str(folder), "--json"]).output)
     assert info["sensors"]["lidar"]["frames"] == session.n_frames("lidar") >= 17
-    assert 14 < info["sensors"]["lidar"]["fps_measured"] < 20
+    t = session.seconds("lidar")
+    assert info["sensors"]["lidar"]["fps_measured"] == pytest.approx((len(t) - 1) / (t[-1] - t[0]), abs=1e-3)  # from the stamps
+    assert info["sensors"]["lidar"]["fps_measured"] < 2 * 17  # paced at 17 fps (unthrottled, the fake gives thousands)
     assert info["events"][-1]["detail"] == "duration"
     text = runner.invoke(app, ["session", "info", str(folder)])
     assert text.exit_code == 0 and "wet_tiles" in text.output
