@@ -3,36 +3,19 @@
 import pytest
 import hashlib
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 from typer.testing import CliRunner
 
 from dataset_helpers import build_dataset
+from stock_zarr import run_without_saeda
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import open_version
 
 runner = CliRunner()
-PROJECT = Path(__file__).resolve().parents[1]
 
-# Runs isolated (-I: no user site, no PYTHONPATH) with the project's paths stripped, so only
-# zarr-python (and its dependencies) can be imported.
 PLAIN_READER = """
-import json, os, sys
-project = os.path.realpath(sys.argv[3])
-# Only the source tree itself: a venv inside it (.venv/, as CI makes) must keep its site-packages.
-sys.path = [p for p in sys.path if p and os.path.realpath(p) != project]
-# The editable install finds saeda_collect through a meta-path finder: take it out too.
-sys.meta_path = [f for f in sys.meta_path if "editable" not in (getattr(f, "__module__", "") + type(f).__module__).lower()]
-sys.path_hooks = [h for h in sys.path_hooks if "editable" not in getattr(h, "__module__", "").lower()]
-sys.path_importer_cache.clear()
-try:
-    import saeda_collect
-    raise SystemExit("saeda_collect must not be importable here")
-except ImportError:
-    pass
+import json
 import zarr
 root = zarr.open_group(zarr.storage.ZipStore(sys.argv[1], mode="r"), mode="r")
 sid = sys.argv[2]
@@ -54,7 +37,7 @@ def test_pack_reads_with_plain_zarr(tmp_path, dataset_at):
     assert sha == [hashlib.sha256(out.read_bytes()).hexdigest(), out.name]
     v = open_version(f"{path}@1.0.0")
     sid = v.sessions()[0]
-    proc = subprocess.run([sys.executable, "-I", "-c", PLAIN_READER, str(out), sid, str(PROJECT)], capture_output=True, text=True, cwd=tmp_path)
+    proc = run_without_saeda(PLAIN_READER, str(out), sid, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     seen = json.loads(proc.stdout)
     assert seen["version"] == "1.0.0"

@@ -2,21 +2,18 @@
 and a session decodes in a zarr-python that has nothing of saeda."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import zarr
 
+from stock_zarr import run_without_saeda
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.chunks import COLUMN_COMPRESSORS, COUNTER_COMPRESSORS, ChunkEncoder, frame_compressors, frame_filters, write_file
 from saeda_collect.session.reader import Session
 from saeda_collect.session.writer import SessionWriter
 
-PROJECT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize(
@@ -49,20 +46,8 @@ def test_wide_frames_are_stored_time_last_and_bit_shuffled_and_bytes_with_zstd_a
     assert all(frame_compressors(dtype)[-1].to_dict()["name"] == "crc32c" for dtype in ("uint8", "uint16"))
 
 
-# Run isolated (-I) with the project's paths and its editable-install finders taken out,
-# so only zarr-python and its dependencies can be imported (as in test_dataset_pack.py).
 STOCK_ZARR_READER = """
-import json, os, sys
-project = os.path.realpath(sys.argv[2])
-sys.path = [p for p in sys.path if p and os.path.realpath(p) != project]
-sys.meta_path = [f for f in sys.meta_path if "editable" not in (getattr(f, "__module__", "") + type(f).__module__).lower()]
-sys.path_hooks = [h for h in sys.path_hooks if "editable" not in getattr(h, "__module__", "").lower()]
-sys.path_importer_cache.clear()
-try:
-    import saeda_collect
-    raise SystemExit("saeda_collect must not be importable here")
-except ImportError:
-    pass
+import json, sys
 import zarr
 root = zarr.open_group(sys.argv[1], mode="r")
 print(json.dumps({f"{s}/{a}": [list(root[s][a].shape), int(root[s][a][:].astype("int64").sum())]
@@ -82,7 +67,7 @@ def test_a_session_decodes_in_a_zarr_without_saeda(tmp_path):
         for i in range(int(info.fps * 4) + 2):  # whole chunks, then a short last one
             writer.add(sensor, Frame(rng.integers(0, 255, info.shape).astype(info.dtype) * (1 + 200 * (info.dtype == "uint16")), t0 + int(i * 1e9 / info.fps), i))
     session = Session(writer.close())
-    proc = subprocess.run([sys.executable, "-I", "-c", STOCK_ZARR_READER, str(session.path), str(PROJECT)], capture_output=True, text=True, cwd=tmp_path)
+    proc = run_without_saeda(STOCK_ZARR_READER, str(session.path), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     seen = json.loads(proc.stdout)
     for sensor in sensors:
