@@ -57,7 +57,11 @@ def frame_compressors(dtype: str) -> tuple[Any, ...]:
 def frame_filters(dtype: str, ndim: int) -> tuple[Any, ...]:
     """The filters of a frames array of `dtype` with `ndim` axes (time first): samples
     wider than a byte are stored with the axes reversed, time last."""
-    return () if np.dtype(dtype).itemsize == 1 or ndim < 2 else (TransposeCodec(order=tuple(reversed(range(ndim)))),)
+    return () if np.dtype(dtype).itemsize == 1 or ndim < 2 else (TransposeCodec(order=_reversed_axes(ndim)),)
+
+
+def _reversed_axes(ndim: int) -> tuple[int, ...]:
+    return tuple(reversed(range(ndim)))
 
 
 class ChunkEncoder:
@@ -67,8 +71,7 @@ class ChunkEncoder:
         if not isinstance(array.serializer, BytesCodec):
             raise ValueError(f"{array.path}: the writer encodes only bytes-serialised arrays")
         self.array = array
-        self.order = _transpose_order(array)
-        self.axes_reversed = self.order == tuple(reversed(range(array.ndim)))
+        self.time_last = _stored_time_last(array)
         self.dtype = array.dtype.newbyteorder("<") if array.dtype.itemsize > 1 else array.dtype
         self.chunk_len = array.chunks[0]
         self.steps = [_encoder(codec, array) for codec in array.compressors]
@@ -99,21 +102,21 @@ class ChunkEncoder:
         """One whole chunk of `rows` in the axis order stored, zero rows padding a short one."""
         short = self.chunk_len - len(rows)
         pad = [np.zeros(self.array.shape[1:], self.array.dtype)] * short if short else []
-        if self.axes_reversed:
-            # Time last, each row's axes reversed: stacked so in one copy, not stacked and then transposed.
+        if self.time_last:
+            # Each row's axes reversed, stacked time last in one copy (not stacked, then transposed).
             return np.stack([np.asarray(row).T for row in [*rows, *pad]], axis=-1)
-        block = np.concatenate([np.asarray(rows), pad]) if pad else np.asarray(rows)
-        return block if self.order is None else block.transpose(self.order)
+        return np.concatenate([np.asarray(rows), pad]) if pad else np.asarray(rows)
 
 
-def _transpose_order(array: zarr.Array) -> tuple[int, ...] | None:
-    """The axis order of the array's one transpose filter (None without filters)."""
+def _stored_time_last(array: zarr.Array) -> bool:
+    """Whether the array stores its axes reversed (its one filter a transpose to time last, as
+    `frame_filters` makes it); False without filters. Any other filter is refused."""
     filters = array.filters
     if not filters:
-        return None
-    if len(filters) == 1 and isinstance(filters[0], TransposeCodec):
-        return tuple(filters[0].order)
-    raise ValueError(f"{array.path}: the writer encodes no filter but one transpose, not {filters!r}")
+        return False
+    if len(filters) == 1 and isinstance(filters[0], TransposeCodec) and tuple(filters[0].order) == _reversed_axes(array.ndim):
+        return True
+    raise ValueError(f"{array.path}: the writer encodes no filter but a transpose to time last, not {filters!r}")
 
 
 def _encoder(codec: Any, array: zarr.Array) -> Any:
@@ -169,21 +172,5 @@ def _create(path: str) -> int:
     try:
         return os.open(path, _CREATE_FLAGS, 0o666)
     except FileNotFoundError:
-        _make_folder(os.path.dirname(path))
+        os.makedirs(os.path.dirname(path), exist_ok=True)  # a new chunk's folder or two
         return os.open(path, _CREATE_FLAGS, 0o666)
-
-
-def _make_folder(folder: str) -> None:
-    """Make `folder` and its missing parents: a new chunk's one or two, without a look-up each."""
-    try:
-        os.mkdir(folder)
-    except FileExistsError:
-        pass
-    except FileNotFoundError:
-        parent = os.path.dirname(folder)
-        if parent in ("", folder):
-            raise
-        _make_folder(parent)
-        with contextlib.suppress(FileExistsError):
-            os.mkdir(folder)
-

@@ -192,8 +192,7 @@ class SessionWriter:
         """Shrink the sensor's arrays back to the frames stored before `err`, then raise."""
         self.failed = err
         try:
-            for array in self._arrays[sensor].values():
-                array.resize((stored, *array.shape[1:]))
+            self._resize_with_zarr(sensor, stored)
         except OSError:
             pass  # metadata can't be written either: `saeda session repair` trims it later
         raise ChunkWriteError(f"{self.path}: could not write {sensor} frames from {stored}: {err}") from err
@@ -216,11 +215,15 @@ class SessionWriter:
         for sensor, arrays in self._arrays.items():
             stored = self._stored[sensor]
             if self.failed is not None:
-                for array in arrays.values():
-                    if array.shape[0] != stored:
-                        array.resize((stored, *array.shape[1:]))
+                self._resize_with_zarr(sensor, stored)
             elif any(array.shape[0] != stored for array in arrays.values()):
                 self._store_length(sensor, stored)
+
+    def _resize_with_zarr(self, sensor: str, length: int) -> None:
+        """zarr's own resize of the sensor's arrays to `length` rows: it deletes the chunks beyond."""
+        for array in self._arrays[sensor].values():
+            if array.shape[0] != length:
+                array.resize((length, *array.shape[1:]))
 
     def update_stats(self, sensor: str, **counts: Any) -> None:
         self.attrs["stats"][sensor].update(counts)
