@@ -45,6 +45,16 @@ def dataset_at(request: pytest.FixtureRequest, tmp_path) -> Callable[[str], str]
 TRAINER_PACKAGES = {"saeda_model", "torch", "sklearn", "matplotlib", "dask", "distributed"}
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """SAEDA_TEST_TORCH_THREADS=N runs the suite's own torch work on N intra-op threads
+    (fits pick their own, MethodSettings.n_threads): the suite must pass at 1 and at 2."""
+    threads = os.environ.get("SAEDA_TEST_TORCH_THREADS")
+    if threads:
+        import torch
+
+        torch.set_num_threads(int(threads))
+
+
 def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
     if os.environ.get("SAEDA_TEST_LANE") != "lab" or collection_path.suffix != ".py":
         return None

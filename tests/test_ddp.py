@@ -27,22 +27,29 @@ from saeda_collect.cli.main import app
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
 
 SAEDA = Path(sys.executable).with_name("saeda")  # the console script, as `torchrun "$(command -v saeda)"` runs it
-COMMON = ["--epochs", "20", "--param", "patience=2", "--size", "8x8"]  # small and short, yet each method has a stage that stops on convergence
+# TargetOnly stops on its val split's loss, which every rank must average to stop at the
+# same epoch. Distill and SAEDA run a fixed schedule (patience = epochs: no stage stops
+# early), so that what is compared is their gradients over the global batch, not a
+# stopping decision that round-off can flip where a held-out loss improves by about
+# min_delta.
 CASES = {
-    "target-only": ["--labelled-per-class", "0"],
-    "distill": ["--labelled-per-class", "2"],
-    "saeda": ["--labelled-per-class", "2"],
+    "target-only": ["--labelled-per-class", "0", "--epochs", "20", "--param", "patience=2"],
+    "distill": ["--labelled-per-class", "2", "--epochs", "6", "--param", "patience=6"],
+    "saeda": ["--labelled-per-class", "2", "--epochs", "6", "--param", "patience=6"],
 }
-# Two ranks sum each gradient in another order than one process (per block, then an
-# all-reduce), so the weights drift apart by float32 round-off, and training amplifies it
-# over the stages: TargetOnly and Distill's held-out losses agreed within 2e-6 relative,
-# SAEDA's last stage (after three others) within 1.9e-3 on this set. 1e-2 relative leaves
-# a 5x margin over that; the stopping epochs and steps must be equal, and a test window
-# near a decision boundary may flip, so one may.
+COMMON = ["--size", "8x8"]
+# How far apart float32 alone puts the two set-ups (u = 2**-24 = 6e-8, unit round-off):
+# - Two ranks sum a gradient in another order than one process (per block, then an
+#   all-reduce). A sum of n terms reordered moves by at most n*u relative (Higham's
+#   gamma_n): 2e-6 for the 32 rows of a batch. Adam takes each step from such a gradient,
+#   so S steps drift by at most S * n * u where nothing amplifies it: 4e-4 over the 200
+#   steps a stage here takes at most. RTOL = 1e-2 leaves 25x for what training amplifies
+#   (measured: at most 4e-5 apart, on AVX-512 and AVX2 kernels; the test prints it).
+# - A cross-entropy near 0 is logsumexp(z) - z_y, each carrying an absolute error of
+#   about u * |z|: 1e-6 for logits of 15, the resolution of such a loss itself (a held-out
+#   loss of 1e-4 can only agree to ~1%). ATOL = 1e-5 is 10x that.
 RTOL = 1e-2
-ATOL = 1e-6  # a loss that has fallen near 0 (a teacher at 1e-4) differs relatively more by the same round-off
-
-
+ATOL = 1e-5
 def torchrun(args: list[str], out: Path) -> subprocess.Popen:
     launcher = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2"]
     env = os.environ | {"OMP_NUM_THREADS": "1"}
@@ -78,6 +85,8 @@ def test_two_ranks_train_what_one_process_trains(dataset: Path, method: str, tmp
     for name in h1:
         same = ("epochs", "best_epoch", "stopped", "steps")
         assert {k: h2[name][k] for k in same} == {k: h1[name][k] for k in same}, name
+        drift = np.max(np.abs(np.subtract(h2[name]["val"], h1[name]["val"])) / np.abs(h1[name]["val"]))
+        print(f"{method} {name}: held-out losses {drift:.1e} apart (relative)")
         np.testing.assert_allclose(h2[name]["val"], h1[name]["val"], rtol=RTOL, atol=ATOL, err_msg=name)
     m1, m2 = (json.loads((r / "metrics.json").read_text()) for r in (one, two))
     assert abs(m2["accuracy"] - m1["accuracy"]) <= 1 / m1["n"]

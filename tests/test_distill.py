@@ -10,6 +10,7 @@ from saeda_model import Distill, Method, ModelError, TargetOnly
 from saeda_model.adaptation_losses import distillation_kl
 from test_saeda import K, render
 
+SEEDS = (0,)  # the seed of the fits whose scores are asserted (tools/calibrate_tests.py reads it)
 FAST = dict(max_epochs=40, patience=8, bottleneck=16)
 
 
@@ -26,12 +27,33 @@ def moments(n: int, seed: int, noise: float = 0.6):
     return xs, xt, y
 
 
-@pytest.fixture(scope="module")
-def pairs():
+def make_pairs():
     xs, xt, y = moments(400, seed=3)
     lab = np.concatenate([np.flatnonzero(y == k)[:5] for k in range(K)])
     rest = np.setdiff1d(np.arange(len(y)), lab)
     return xs, xt, y, lab, rest, moments(300, seed=4)
+
+
+@pytest.fixture(scope="module")
+def pairs():
+    return make_pairs()
+
+
+def pair_scores(seed: int) -> dict[str, float]:
+    """Distill and TargetOnly at `seed` on the pairs: test accuracies, the student's
+    agreement with its teacher, and the regression student's correlation with the truth;
+    tools/calibrate_tests.py runs this over seeds and CPU kernels."""
+    xs, xt, y, lab, rest, (_, xt_test, y_test) = make_pairs()
+    m = Distill(seed=seed, **FAST).fit(xs, y, xt[lab], y[lab], xt[rest], X_source_paired=xs[rest])
+    t = TargetOnly(seed=seed, **FAST).fit(xs, y, xt[lab], y[lab])
+    roughness = np.array([59.5, 30.0, 23.1, 9.2])
+    r = Distill(task="regression", seed=seed, **FAST).fit(xs, roughness[y], xt[lab], roughness[y[lab]], xt[rest], X_source_paired=xs[rest])
+    return {
+        "distill_accuracy": float(np.mean(m.predict(xt_test) == y_test)),
+        "target_only_accuracy": float(np.mean(t.predict(xt_test) == y_test)),
+        "teacher_agreement": float(m.history["student"]["teacher_agreement"]),
+        "regression_correlation": float(np.corrcoef(r.predict(xt_test), roughness[y_test])[0, 1]),
+    }
 
 
 def test_distillation_kl_matches_the_formula():
@@ -49,7 +71,11 @@ def test_pairs_carry_the_teacher_to_the_student_beyond_target_only(pairs):
     t = TargetOnly(seed=0, **FAST).fit(xs, y, xt[lab], y[lab])
     distill, target_only = np.mean(m.predict(xt_test) == y_test), np.mean(t.predict(xt_test) == y_test)
     print(f"Distill {distill:.3f} TargetOnly {target_only:.3f}")
-    assert distill > target_only + 0.1 and m.history["student"]["teacher_agreement"] > 0.8
+    # `python tools/calibrate_tests.py distill` (10 seeds x 2 CPU kernel sets, decisions.md
+    # 2026-12-18): Distill 0.84-0.87, TargetOnly 0.24-0.70 (its seed 0 is one of its best),
+    # teacher agreement 0.88-0.92. A Distill no better than every TargetOnly seen fails.
+    assert distill > 0.75 and distill > target_only + 0.05
+    assert m.history["student"]["teacher_agreement"] > 0.8
 
 
 @pytest.mark.slow
@@ -70,7 +96,7 @@ def test_regression_student_follows_the_teacher_on_pairs(pairs):
     roughness = np.array([59.5, 30.0, 23.1, 9.2])
     m = Distill(task="regression", seed=0, **FAST).fit(xs, roughness[y], xt[lab], roughness[y[lab]], xt[rest], X_source_paired=xs[rest])
     pred = m.predict(xt_test)
-    assert pred.dtype == np.float64 and np.corrcoef(pred, roughness[y_test])[0, 1] > 0.7
+    assert pred.dtype == np.float64 and np.corrcoef(pred, roughness[y_test])[0, 1] > 0.7  # calibrated: 0.81-0.84
 
 
 def test_pairs_are_checked_and_needed(pairs):

@@ -1,13 +1,13 @@
 """SAEDA end to end on small synthetic paired data (tiny images, a few epochs)."""
 
-import time
+import functools
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from saeda_model import SAEDA, Method, ModelError, TargetOnly
+from saeda_model import SAEDA, Method, ModelError
 from saeda_model.methods.saeda import match_classes
 
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
@@ -51,27 +51,19 @@ def few_labels(yt: np.ndarray, per_class: int) -> tuple[np.ndarray, np.ndarray]:
     return lab, np.setdiff1d(np.arange(len(yt)), lab)
 
 
-@pytest.fixture(scope="module")
-def transfer_run():
-    """One SAEDA fit and one TargetOnly fit on 240 source windows, 5 labelled target
-    windows per class and 380 unlabelled ones (the paper predicts those). Sizes below
-    this made SAEDA no better than TargetOnly in trials (see the report)."""
+# The transfer claims hold for the mean over these seeds' fits; one fit's accuracy is not
+# a property of the method (another CPU's round-off trains the same seed elsewhere).
+SEEDS = (0, 1)
+TRANSFER = dict(lr=1e-3, max_epochs=30, patience=10)
+
+
+@functools.cache
+def transfer_problem():
+    """240 source windows, 5 labelled target windows per class and 380 unlabelled ones
+    (the paper predicts those). Sizes below this made SAEDA's alignment unreliable in trials."""
     Xs, ys, Xt, yt = paired_problem(240, 400, seed=101)
     lab, rest = few_labels(yt, 5)
-    t0 = time.perf_counter()
-    m = SAEDA(seed=1, lr=1e-3, max_epochs=60, patience=10).fit(Xs, ys, Xt[lab], yt[lab], X_target_unlabelled=Xt[rest])
-    seconds = time.perf_counter() - t0
-    t = TargetOnly(seed=1, max_epochs=100).fit(Xs, ys, Xt[lab], yt[lab])
-    return m, t, seconds, (Xs, ys, Xt[rest], yt[rest])
-
-
-def test_saeda_with_five_target_labels_per_class_beats_target_only_and_chance(transfer_run) -> None:
-    m, t, seconds, (Xs, ys, Xt, yt) = transfer_run
-    saeda_acc, target_acc = np.mean(m.predict(Xt) == yt), np.mean(t.predict(Xt) == yt)
-    print(f"SAEDA {saeda_acc:.3f} TargetOnly {target_acc:.3f} SAEDA fit {seconds:.1f} s")
-    assert m.history["head_source"]["score"] > 0.9  # stage 2 must not under-fit the source
-    assert saeda_acc > target_acc + 0.05
-    assert saeda_acc > 1.0 / K + 0.3
+    return Xs, ys, Xt[lab], yt[lab], Xt[rest], yt[rest]
 
 
 def nearest_source_centroid_accuracy(m: SAEDA, Xs, ys, Xt, yt) -> float:
@@ -81,12 +73,46 @@ def nearest_source_centroid_accuracy(m: SAEDA, Xs, ys, Xt, yt) -> float:
     return float(np.mean(guess == yt))
 
 
-def test_target_windows_land_next_to_their_class_source_centroid(transfer_run) -> None:
+def transfer_scores(seed: int) -> dict[str, float]:
+    """SAEDA at `seed` on the transfer problem, with its class-wise MMD (beta 0.25) and
+    without it (beta 0, heads kept short: only its embedding is read): target accuracy,
+    nearest-source-centroid accuracy, stage 2's source score. tools/calibrate_tests.py
+    runs this over seeds and CPU kernels."""
+    Xs, ys, Xl, yl, Xu, yu = transfer_problem()
+    aligned = SAEDA(seed=seed, **TRANSFER).fit(Xs, ys, Xl, yl, X_target_unlabelled=Xu)
+    plain = SAEDA(seed=seed, beta=0.0, head_max_epochs=5, **TRANSFER).fit(Xs, ys, Xl, yl, X_target_unlabelled=Xu)
+    return {
+        "accuracy": float(np.mean(aligned.predict(Xu) == yu)),
+        "centroid_accuracy": nearest_source_centroid_accuracy(aligned, Xs, ys, Xu, yu),
+        "centroid_accuracy_beta0": nearest_source_centroid_accuracy(plain, Xs, ys, Xu, yu),
+        "head_source_score": float(aligned.history["head_source"]["score"]),
+    }
+
+
+@pytest.fixture(scope="module")
+def transfer() -> dict[str, np.ndarray]:
+    """Each metric of transfer_scores over SEEDS."""
+    runs = [transfer_scores(seed) for seed in SEEDS]
+    return {k: np.array([r[k] for r in runs]) for k in runs[0]}
+
+
+def test_class_wise_mmd_lands_target_windows_next_to_their_class_source_centroid(transfer) -> None:
     """The transfer is the class-wise alignment, not only the fine-tuned head: unseen
-    target windows sit nearest their own class's source centroid (with beta = 0 this
-    was at or below chance in trials)."""
-    m, _, _, (Xs, ys, Xt, yt) = transfer_run
-    assert nearest_source_centroid_accuracy(m, Xs, ys, Xt, yt) > 0.6
+    target windows sit nearest their own class's source centroid, and without the MMD
+    (beta 0) they do not. Margin: `python tools/calibrate_tests.py saeda` (decisions.md,
+    2026-12-18) put the two seeds' gain at 0.48-0.51 on three CPU kernel sets, and no
+    seed below 0.08; 0.15 still fails an MMD that does half its work."""
+    gained = transfer["centroid_accuracy"].mean() - transfer["centroid_accuracy_beta0"].mean()
+    assert gained > 0.15, transfer
+
+
+def test_saeda_with_five_target_labels_per_class_beats_chance(transfer) -> None:
+    """Chance is 0.25; the two seeds averaged 0.75-0.76 on three CPU kernel sets and no
+    seed fell below 0.36 (one whose autoencoders stop on an early plateau). SAEDA is not
+    asserted to beat TargetOnly here: over the calibration's seeds the difference spread
+    from -0.15 to +0.27, no property of the method on this problem."""
+    assert transfer["accuracy"].mean() > 1.0 / K + 0.15, transfer
+    assert (transfer["head_source_score"] > 0.9).all(), transfer  # stage 2 must not under-fit the source (min 0.94)
 
 
 def tiny_problem(seed: int = 0, ts=(2, 6, 10)):
