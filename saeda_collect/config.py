@@ -7,6 +7,7 @@ used by `saeda capture --simulate` and `saeda demo`.
 
 from __future__ import annotations
 
+import json
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -130,16 +131,17 @@ def simulation_settings(rig: dict[str, Any]) -> dict[str, Any] | None:
     """What the simulated sensors of a stored rig config (session attrs "rig") rendered.
 
     {"seed": the seed `saeda capture --simulate --seed` took (every sensor's scene_seed),
-    "surface": the surface or grit rendered}; a value the sensors disagree on is None.
-    None where no sensor is simulated.
+    "surface": the surface or grit rendered, "route": [[surface, seconds], ...] of a
+    `--route` capture (None otherwise)}: the simulator's truth, never a label; a value the
+    sensors disagree on is None. None where no sensor is simulated.
     """
     simulated = [s for s in rig.get("sensors", {}).values() if s.get("driver") == "simulated"]
     if not simulated:
         return None
     settings = {}
-    for key, option in (("seed", "scene_seed"), ("surface", "surface")):
-        values = {s.get(option) for s in simulated}
-        settings[key] = values.pop() if len(values) == 1 else None
+    for key, option in (("seed", "scene_seed"), ("surface", "surface"), ("route", "route")):
+        values = {json.dumps(s.get(option)) for s in simulated}
+        settings[key] = json.loads(values.pop()) if len(values) == 1 else None
     return settings
 
 

@@ -8,10 +8,14 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from saeda_collect.errors import DeviceError
+
+if TYPE_CHECKING:
+    from saeda_collect.simulation.route import Leg
 
 DEMO_TASK = "floor"
 CAPTURE = "from saeda_collect.cli.main import main; main()"
@@ -57,3 +61,17 @@ def build_version(console: Any, path: Path, sessions: list[Path]) -> str:
     counts = open_version(target).window_table()["split"].value_counts().to_dict()
     console.print("    windows per split: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     return target
+
+
+def route_sessions(folder: Path, task: str, routes: Sequence[Sequence[Leg]], seeds: Sequence[int]) -> list[Path]:
+    """One simulated capture at simulated time per route (scene seed from `seeds`): sessions
+    with surface changes for an annotator, their routes kept as the simulator's truth."""
+    from saeda_collect.capture.run import simulated_capture_rig
+    from saeda_collect.capture.simulated import record_simulated
+    from saeda_collect.simulation.route import route_seconds
+
+    paths = []
+    for legs, seed in zip(routes, seeds, strict=True):
+        rig = simulated_capture_rig(task, None, seed=seed, route=legs)
+        paths.append(record_simulated(rig, folder, task=task, label=None, duration_s=route_seconds(legs)).path)
+    return paths

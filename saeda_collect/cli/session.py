@@ -44,7 +44,11 @@ def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: b
     console.print(f"[bold]{info['session_id']}[/]  status {info['status']}  task {info['task']}  label {label_text(info['label'])}")
     console.print(f"started {info['started']}  duration {info['duration_s']} s  operator {info['operator']}  rig {info['rig']}")
     if info["simulation"] is not None:
-        console.print(f"simulated surface {info['simulation']['surface']}  seed {info['simulation']['seed']}")
+        from saeda_collect.simulation.route import route_from_legs, route_text
+
+        sim = info["simulation"]
+        shown = f"route {route_text(route_from_legs(sim['route'], info['task'], 'route'))}" if sim.get("route") else f"surface {sim['surface']}"
+        console.print(f"simulated {shown}  seed {sim['seed']}  (the simulator's truth, not a label)")
     table = Table("sensor", "frames", "fps nominal", "fps measured", "max interval s", "device drops", "queue drops", "CRC errors", "bytes discarded", "gaps")
     for name, s in info["sensors"].items():
         gaps = ", ".join(f"{g['start_s']:.2f}-{g['end_s']:.2f} s" for g in s["gaps"] or []) or "-"

@@ -239,8 +239,9 @@ class SessionWriter:
         """
         self._put_attrs()
 
-    def close(self, status: str = layout.STATUS_COMPLETE) -> Path:
+    def close(self, status: str = layout.STATUS_COMPLETE, *, stop_ns: int | None = None) -> Path:
         """Write what is buffered and the final attributes; returns the session path.
+        `stop_ns` (default now) is the clock's stop, for a recording made at another pace.
 
         After a failed chunk write the buffered frames are discarded (the disk
         refused them) and only the attributes are written.
@@ -253,7 +254,7 @@ class SessionWriter:
             except ChunkWriteError:
                 pass  # recorded in self.failed; the frames stored so far stay valid
         self.attrs["status"] = status
-        self.attrs["clock"]["stop_monotonic_ns"] = time.monotonic_ns()
+        self.attrs["clock"]["stop_monotonic_ns"] = time.monotonic_ns() if stop_ns is None else stop_ns
         try:
             self._trim()
             self._put_attrs()

@@ -1,7 +1,7 @@
 """`SimulatedSensor`: a lidar or radar that renders a seeded surface (driver "simulated").
 
 Options (SensorConfig fields): `surface` (a label of `task`, default its first),
-`task` ("floor"), `seed` (sensor noise, default 0), `scene_seed` (the latent scene
+or `route` ([[surface, seconds], ...]: the surfaces in turn, see route.py), `task` ("floor"), `seed` (sensor noise, default 0), `scene_seed` (the latent scene
 both sensors of a session share; default derived from task, surface and seed),
 `realtime` (True: paced at fps on monotonic deadlines without drift; False:
 unthrottled), and fault injection for recorder tests: `unplug_at_s` +
@@ -19,11 +19,14 @@ import threading
 import time
 from collections.abc import Iterator
 
+import numpy as np
+
 from saeda_collect.config import DEFAULT_ARENA, SensorConfig
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError
 from saeda_collect.simulation.render import make_renderer
+from saeda_collect.simulation.route import make_route_renderer, route_from_legs
 from saeda_collect.tasks import get_task
 
 # modality -> (dtype, units, invalid_min): the simulator renders HPS-3D-like lidar and Walabot-like radar frames.
@@ -39,6 +42,8 @@ class SimulatedSensor(Sensor):
         self.task = str(config.get("task", "floor"))
         self.surface = str(config.get("surface", get_task(self.task).labels[0]))
         get_task(self.task).check_label(self.surface)
+        route = config.get("route")
+        self.route = None if route is None else route_from_legs(route, self.task, f"sensors.{config.name}.route")
         self.seed = int(config.get("seed", 0))
         scene_seed = config.get("scene_seed")
         self.scene_seed = None if scene_seed is None else int(scene_seed)
@@ -65,7 +70,10 @@ class SimulatedSensor(Sensor):
             self._resume_after_outage()
         if self._renderer is None:  # the costly precompute happens once per session
             arena = self.config.get("arena", DEFAULT_ARENA)
-            self._renderer = make_renderer(self.modality, self.surface, self.task, self.shape, self.seed, self.scene_seed, arena)
+            if self.route is None:
+                self._renderer = make_renderer(self.modality, self.surface, self.task, self.shape, self.seed, self.scene_seed, arena)
+            else:
+                self._renderer = make_route_renderer(self.modality, self.route, self.task, self.shape, self.seed, self.scene_seed, arena)
         self._opened = True
 
     def _resume_after_outage(self) -> None:
@@ -101,6 +109,12 @@ class SimulatedSensor(Sensor):
                 return
             data = self._renderer.frame(index / self.config.fps)
             yield Frame(data=data, stamp_ns=time.monotonic_ns(), counter=index)
+
+    def frame_at(self, t_s: float) -> np.ndarray:
+        """The frame at session time `t_s` (after open()), as `frames()` hands it out then."""
+        if self._renderer is None:
+            raise DeviceError(f"simulated {self.modality} {self.config.name!r}: frame_at() before open()")
+        return self._renderer.frame(t_s)
 
     def _unplug_due(self, index: int) -> bool:
         return self.unplug_at_s is not None and not self._unplugged_once and index / self.config.fps >= float(self.unplug_at_s)
