@@ -72,3 +72,16 @@ def test_the_documents_of_another_shape_are_what_resize_stores(tmp_path, shape):
     assert ours.shape == shape
     ours[:] = np.arange(shape[0] * 3, dtype="uint16").reshape(shape)  # zarr writes within the adopted shape
     np.testing.assert_array_equal(zarr.open_array(tmp_path / "ours", mode="r")[:], np.arange(shape[0] * 3).reshape(shape))
+
+
+def test_the_tasks_left_on_zarrs_loop_are_cancelled_and_awaited():
+    import asyncio
+
+    from saeda_collect.zarr_private import cancel_pending_tasks
+
+    async def start_one() -> asyncio.Task:
+        return asyncio.ensure_future(asyncio.sleep(60))  # as a failed read's sibling chunks are left
+
+    left = sync(start_one())
+    cancel_pending_tasks()
+    assert left.cancelled()

@@ -42,3 +42,8 @@ def main() -> None:
             sys.stderr.flush()
             os._exit(common.EXIT_ERROR)
         raise
+    finally:
+        if "zarr" in sys.modules:  # a command that never read a store leaves nothing to close
+            from saeda_collect.zarr_private import cancel_pending_tasks
+
+            cancel_pending_tasks()

@@ -11,7 +11,8 @@ aborts the commit, naming the session and array.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -52,7 +53,10 @@ def _check(session: Session, task: str, doc: dict[str, Any]) -> bool:
     known = doc["sessions"].get(session.session_id)
     if known is None:
         return True
-    hashes = {k: integrity.array_hashes(session.root[k]) for k in integrity.session_arrays(session.sensors)}
+    hashes = {}
+    for key in integrity.session_arrays(session.sensors):
+        with _refused_if_damaged(session, key):
+            hashes[key] = integrity.array_hashes(session.root[key])
     if integrity.content_hash(hashes) != known["content_hash"]:
         raise DatasetError(f"{session.path}: a different session with id {session.session_id} is already in the dataset; it cannot be replaced")
     return False
@@ -69,11 +73,19 @@ def _upload(repo: icechunk.Repository, session: Session, advance: Advance) -> tu
         for name in session_layout.ARRAYS:
             on_rows = advance if name == session_layout.FRAMES else None
             key = layout.array_key(sensor, name)
-            try:
+            with _refused_if_damaged(session, key):
                 hashes[key] = copy_array(session.root[key], sub, name, on_rows)
-            except (ValueError, RuntimeError) as err:  # a codec's failure: a checksum mismatch or a damaged block
-                raise DatasetError(f"{session.path}: {key} is damaged ({err}); nothing was added, see `saeda session verify {session.path}`") from err
     return fork, hashes
+
+
+@contextlib.contextmanager
+def _refused_if_damaged(session: Session, key: str) -> Iterator[None]:
+    """A codec's failure while `key` of the session is read (a checksum mismatch, a damaged
+    block) becomes the refusal that names it."""
+    try:
+        yield
+    except (ValueError, RuntimeError) as err:
+        raise DatasetError(f"{session.path}: {key} is damaged ({err}); nothing was added, see `saeda session verify {session.path}`") from err
 
 
 def _labels(session: Session, params: WindowParams) -> dict[str, Any]:
