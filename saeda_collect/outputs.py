@@ -49,9 +49,12 @@ def check_free_space(out: Path, what: str, need: int, counted: str) -> None:
         raise DiskError(f"{out}: {what} needs up to {need / 1e6:.1f} MB ({counted}) and {folder} has {free / 1e6:.1f} MB free")
 
 
-def check_writable(folder: Path) -> None:
-    """One-line DiskError unless a file can be created in `folder` (read-only, missing, full)."""
+def check_writable(folder: Path, *, create: bool = False) -> None:
+    """One-line DiskError unless a file can be created in `folder` (read-only, missing, full);
+    `create` makes the folder first, parents included."""
     try:
+        if create:
+            folder.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".saeda-probe-"):
             pass
     except OSError as err:

@@ -67,3 +67,17 @@ def test_a_refused_damaged_session_leaves_no_task_pending_at_exit(pristine, tmp_
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and "lidar/frames is damaged" in lines[0], proc.stderr[-3000:]
+
+
+def test_init_makes_the_folders_above_a_new_dataset(tmp_path):
+    """The README's `saeda dataset init datasets/floor` where `datasets/` does not exist yet,
+    as `capture --out` makes its folder."""
+    from typer.testing import CliRunner
+
+    from saeda_collect.cli.main import app
+    from saeda_collect.dataset import list_versions
+
+    target = tmp_path / "lab" / "datasets" / "floor"
+    result = CliRunner().invoke(app, ["dataset", "init", str(target), "--task", "floor"])
+    assert result.exit_code == 0, result.output
+    assert list_versions(target) == []

@@ -83,7 +83,8 @@ def create_repository(path: str | Path | Location) -> icechunk.Repository:
         local = where.path
         if local.exists() and any(local.iterdir()):
             raise DatasetError(f"{local}: already exists and is not empty; choose a new dataset path")
-        check_writable(local if local.exists() else local.parent)  # Icechunk panics (206 lines) on a read-only folder
+        # Icechunk panics (206 lines) on a read-only folder; the folders above are made, as `capture --out` does
+        check_writable(local if local.exists() else local.parent, create=True)
     with storage_errors(str(where)):
         return icechunk.Repository.create(where.storage, config=where.config())
 
