@@ -16,13 +16,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError, DatasetError, SaedaError
 from saeda_collect.session.reader import Session
 from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import score
+from saeda_model.release import open_release
 from saeda_model.run import CHECKPOINT, CONFIG, METHODS, RunSpec, read_config
 from saeda_model.transform import ViewSpec, WindowTransform
 
@@ -97,7 +97,7 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
     windows, sensors and frame shapes must be the run's)."""
     model, config, transform = load_model(run_dir)
     spec = RunSpec.from_dict(config["spec"])
-    version = open_version(dataset or spec.dataset)
+    version = open_release(dataset or spec.dataset)
     if version.task.name != config["dataset"]["task"]:
         raise ConfigError(f"{version.source} is a {version.task.name} dataset; the run {run_dir} predicts {config['dataset']['task']}")
     robot = transform.restricted([spec.target])

@@ -35,12 +35,13 @@ import numpy as np
 import pandas as pd
 
 from saeda_collect import __version__
-from saeda_collect.dataset.reader import DatasetVersion, open_version
+from saeda_collect.dataset.reader import DatasetVersion
 from saeda_collect.errors import ConfigError, DatasetError, DiskError
 from saeda_model import distributed
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import collapse_warnings
 from saeda_model.methods.checks import ModelError
+from saeda_model.release import open_release
 from saeda_model.transform import ViewSpec, WindowTransform
 
 CONFIG, METRICS, PREDICTIONS, CHECKPOINT = "config.json", "metrics.json", "predictions.csv", "model.pt"
@@ -280,7 +281,7 @@ def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "world_size": distributed.world_size(),
         "spec": spec.to_dict(),
-        "dataset": {"target": version.source, "version": version.version, "task": version.task.name,
+        "dataset": {"target": version.source, "version": version.version, "content_key": version.content_key, "task": version.task.name,
                     "kind": version.task.kind, "window_params": version.attrs.get("window_params")},
         "method_class": type(model).__name__,
         "hyper_parameters": model.settings.to_dict(),
@@ -325,7 +326,7 @@ def train_run(
     out = Path(out)
     started = time.perf_counter()
     with distributed.process_group(spec.params.get("device", "cpu")), main_rank_folder(out) as folder:
-        version = open_version(spec.dataset)
+        version = open_release(spec.dataset)
         model = new_method(spec, version.task.kind, progress)
         transform = run_transform(version, spec)
         train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None, cache=cache)

@@ -29,12 +29,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from saeda_collect.dataset.reader import DatasetVersion, open_version
+from saeda_collect.dataset.reader import DatasetVersion
 from saeda_collect.errors import ConfigError
 from saeda_collect.outputs import written_whole
 from saeda_collect.progress import SILENT, Progress
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import headline, score
+from saeda_model.release import open_release
 from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
 from saeda_model.transform import ViewSpec, WindowTransform
 
@@ -279,7 +280,7 @@ def run_sweep(
     out = Path(out)
     log = CellLog(out, grid, finished_rows(out, grid, resume))
     began = time.perf_counter()
-    version = open_version(grid.dataset)
+    version = open_release(grid.dataset)
     kind = version.task.kind
     for method in grid.methods:  # bad settings fail before any window is decoded
         new_method(grid.spec(grid.directions[0], method, None, 0), kind)

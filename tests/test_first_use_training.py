@@ -1,0 +1,58 @@
+"""What a newcomer tripped on, on the trainer side (issue 20, part 4): each a test that failed before its fix."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from cli_checks import refused
+from model_datasets import make_session
+from saeda_collect.cli.main import app
+from saeda_collect.dataset import add_sessions, init_dataset, tag_version
+from saeda_collect.dataset.reader import open_version
+from saeda_model.run import RunSpec, train_run
+
+pytestmark = pytest.mark.slow  # module fixtures build datasets and train: not in the fast lane
+
+runner = CliRunner()
+FAST = ["--epochs", "2", "--size", "4x4"]
+
+
+def tagged_dataset(root: Path, labels: list[str], *, sessions_per_class: int = 3, seconds: float = 14.0) -> Path:
+    """root/ds, tagged 1.0.0: `sessions_per_class` sessions of each of `labels` (whole-session splits)."""
+    paths = [make_session(root / "sessions", label, seconds, seed=10 * k + j) for k, label in enumerate(labels) for j in range(sessions_per_class)]
+    init_dataset(root / "ds", "floor")
+    add_sessions(root / "ds", paths)
+    tag_version(root / "ds", "1.0.0", "test release")
+    return root / "ds"
+
+
+@pytest.fixture(scope="module")
+def two_classes(tmp_path_factory) -> Path:
+    return tagged_dataset(tmp_path_factory.mktemp("two"), ["tiles", "thick_carpet"])
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["train", "{ds}", "--method", "target-only", *FAST, "--out", "{tmp}/run"],
+        ["sweep", "{ds}", "--methods", "target-only", "--budgets", "1", "--seeds", "1", *FAST, "--out", "{tmp}/sweep"],
+        ["evaluate", "{tmp}/run", "--dataset", "{ds}"],
+    ],
+    ids=["train", "sweep", "evaluate"],
+)
+def test_mains_head_is_refused_for_training_and_scoring_naming_the_tag_to_make(two_classes, tmp_path, command):
+    if command[0] == "evaluate":
+        train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
+    args = [a.format(ds=two_classes, tmp=tmp_path) for a in command]
+    refused(args, [str(two_classes), "main's head", "saeda dataset tag"])
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_a_run_records_the_snapshot_of_the_version_it_trained_on(two_classes, tmp_path):
+    train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
+    recorded = json.loads((tmp_path / "run" / "config.json").read_text())["dataset"]
+    assert recorded["version"] == "1.0.0" and recorded["content_key"] == open_version(f"{two_classes}@1.0.0").snapshot_id
