@@ -200,7 +200,8 @@ def budget_notes(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> dict
     notes: dict[str, Any] = {"labelled_per_class_requested": spec.labelled_per_class, "labelled_per_class_drawn": {k: int(v) for k, v in sorted(counts.items())}}
     short = {k: int(v) for k, v in counts.items() if spec.labelled_per_class is not None and v < spec.labelled_per_class}
     if short:
-        notes["warnings"] = [f"--labelled-per-class {spec.labelled_per_class}: only {min(short.values())} available for {', '.join(sorted(short))}"]
+        available = ", ".join(f"{n} available for {label}" for label, n in sorted(short.items()))
+        notes["warnings"] = [f"--labelled-per-class {spec.labelled_per_class}: only {available}"]
     return notes
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -56,3 +57,21 @@ def test_a_run_records_the_snapshot_of_the_version_it_trained_on(two_classes, tm
     train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
     recorded = json.loads((tmp_path / "run" / "config.json").read_text())["dataset"]
     assert recorded["version"] == "1.0.0" and recorded["content_key"] == open_version(f"{two_classes}@1.0.0").snapshot_id
+
+
+class _Labels:
+    """The one thing budget_notes reads of a train split: its labels by row."""
+
+    def __init__(self, labels: list[str]) -> None:
+        self._labels = np.array(labels)
+
+    def labels(self, rows: np.ndarray) -> np.ndarray:
+        return self._labels[rows]
+
+
+def test_the_short_budget_warning_gives_each_class_its_own_count():
+    from saeda_model.run import budget_notes
+
+    train = _Labels(["tiles"] + ["thick_carpet"] * 3 + ["wet_tiles"] * 5)
+    notes = budget_notes(train, np.arange(9), RunSpec("x@1.0.0", labelled_per_class=5))
+    assert notes["warnings"] == ["--labelled-per-class 5: only 3 available for thick_carpet, 1 available for tiles"]
