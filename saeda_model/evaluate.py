@@ -105,8 +105,20 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
     test = WindowDataset(version, robot, split="test")
     if len(test) == 0:
         raise ConfigError(f"{version.source}: the test split has no windows to evaluate on")
-    metrics = score(version.task.kind, test.labels(), model.predict(test.arrays(spec.target)))
+    truth = test.labels()
+    metrics = score(version.task.kind, truth, model.predict(test.arrays(spec.target)))
+    if version.task.kind == "classification":
+        metrics |= unseen_class_notes(model.fitted.targets.levels, truth)
     return metrics | {"dataset": str(version.source), "direction": f"{spec.source} -> {spec.target}", "method": spec.method}
+
+
+def unseen_class_notes(trained: tuple[Any, ...], truth: np.ndarray) -> dict[str, Any]:
+    """The test windows' classes that the model was never trained on (another version's
+    classes), and the warning that says so: their windows can only be scored wrong."""
+    known = sorted(str(c) for c in trained)
+    unseen = sorted({str(c) for c in truth} - set(known))
+    warning = f"the model was trained on {len(known)} classes ({', '.join(known)}); the test split has {', '.join(unseen)}, which it can never predict"
+    return {"unseen_classes": unseen, "warnings": [warning] if unseen else []}
 
 
 def session_images(session: Session, sensor: str, transform: WindowTransform) -> tuple[pd.DataFrame, np.ndarray]:

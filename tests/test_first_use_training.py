@@ -75,3 +75,16 @@ def test_the_short_budget_warning_gives_each_class_its_own_count():
     train = _Labels(["tiles"] + ["thick_carpet"] * 3 + ["wet_tiles"] * 5)
     notes = budget_notes(train, np.arange(9), RunSpec("x@1.0.0", labelled_per_class=5))
     assert notes["warnings"] == ["--labelled-per-class 5: only 3 available for thick_carpet, 1 available for tiles"]
+
+
+def test_evaluate_on_a_version_with_more_classes_names_those_the_model_never_saw(two_classes, tmp_path):
+    wider = tagged_dataset(tmp_path, ["tiles", "thick_carpet", "wet_tiles"])
+    train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
+    result = runner.invoke(app, ["evaluate", str(tmp_path / "run"), "--dataset", f"{wider}@1.0.0", "--json"])
+    assert result.exit_code == 0, result.output
+    warning = "warning: the model was trained on 2 classes (thick_carpet, tiles); the test split has wet_tiles, which it can never predict"
+    assert warning in result.stderr
+    metrics = json.loads(result.stdout)
+    assert metrics["unseen_classes"] == ["wet_tiles"] and warning.removeprefix("warning: ") in metrics["warnings"]
+    same = runner.invoke(app, ["evaluate", str(tmp_path / "run"), "--json"])
+    assert same.exit_code == 0 and json.loads(same.stdout)["unseen_classes"] == [] and "warning" not in same.stderr

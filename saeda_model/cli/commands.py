@@ -87,10 +87,15 @@ def train_command(
             return
         with training_progress() as (progress, on_window):
             result = train_run(spec, out, progress=progress, on_window=on_window, cache=cache)
-    for warning in result.metrics.get("warnings", []):
-        typer.echo(f"warning: {warning}", err=True)
+    say_warnings(result.metrics)
     typer.echo(f"{method} {source} -> {target}: {_summary(result.metrics)} in {result.seconds:.1f} s")
     typer.echo(f"run folder: {result.out} ({', '.join(result.files)})")
+
+
+def say_warnings(metrics: dict[str, Any]) -> None:
+    """A run's or a score's warnings, one line each on stderr."""
+    for warning in metrics.get("warnings", []):
+        typer.echo(f"warning: {warning}", err=True)
 
 
 def check_device(device: str) -> str:
@@ -119,6 +124,7 @@ def evaluate_command(
     from saeda_model.evaluate import evaluate_run
 
     metrics = evaluate_run(run, dataset)
+    say_warnings(metrics)
     typer.echo(json.dumps(metrics, indent=2) if as_json else f"{metrics['method']} {metrics['direction']} on {metrics['dataset']}: {_summary(metrics)}")
 
 
