@@ -1,7 +1,8 @@
 """Rig TOML -> validated dataclasses.
 
-The rig file is validated against `schemas/rig.schema.json`; an error names the
-file, the field and what was expected. `simulated_rig()` is the embedded default
+The rig file is validated against `schemas/rig.schema.json`, whose per-driver option
+lists are the one place that says which keys a sensor may hold; each error is a line
+naming the file, the field and what was expected, all of them at once. `simulated_rig()` is the embedded default
 used by `saeda capture --simulate` and `saeda demo`.
 """
 
@@ -12,8 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from saeda_collect.errors import ConfigError, SchemaError
-from saeda_collect.validation import validate
+from saeda_collect.errors import ConfigError
+from saeda_collect.validation import schema_problems
 
 HPS3D_SHAPE = (60, 160)  # rows x columns of the HPS-3D160 depth frame
 
@@ -95,10 +96,9 @@ def check_port(port: str, field: str) -> None:
 
 
 def rig_from_dict(data: dict[str, Any], source: str) -> RigConfig:
-    try:
-        validate(data, "rig", source)
-    except SchemaError as err:
-        raise ConfigError(str(err)) from err
+    problems = schema_problems(data, "rig", source)
+    if problems:
+        raise ConfigError("\n".join(problems))
     for name, spec in data["sensors"].items():
         if "port" in spec:
             check_port(spec["port"], f"{source}: sensors.{name}.port")

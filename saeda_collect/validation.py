@@ -51,8 +51,25 @@ def validate(document: Any, name: str, source: str) -> None:
     validator = jsonschema.Draft202012Validator(load_schema(name))
     error = jsonschema.exceptions.best_match(validator.iter_errors(document))
     if error is not None:
-        field = "/".join(str(p) for p in error.absolute_path) or "(top level)"
-        raise SchemaError(f"{source}: field {field}: {error.message}")
+        raise SchemaError(f"{source}: {_problem(error)}")
+
+
+def schema_problems(document: Any, name: str, source: str) -> list[str]:
+    """Every way `document` breaks schema `name`, in field order: one line each, naming
+    `source` and the field (for a file a person wrote, who should see them all at once)."""
+    validator = jsonschema.Draft202012Validator(load_schema(name))
+    return [f"{source}: {problem}" for problem in sorted(_problem(e) for e in validator.iter_errors(document))]
+
+
+def _problem(error: jsonschema.ValidationError) -> str:
+    """'field a/b: what is wrong'. A key that `propertyNames` refuses is named as the field,
+    with what its schema's description says it is not (e.g. "an option of driver walabot")."""
+    path = [str(p) for p in error.absolute_path]
+    if "propertyNames" in error.absolute_schema_path and error.validator == "enum":
+        allowed = ", ".join(sorted(error.validator_value))
+        what = error.schema.get("description", "a key allowed here")
+        return f"field {'/'.join([*path, str(error.instance)])}: not {what}; use one of {allowed}"
+    return f"field {'/'.join(path) or '(top level)'}: {error.message}"
 
 
 def check_text(value: str, field: str, source: str, *, error: type[SaedaError] = SchemaError) -> str:

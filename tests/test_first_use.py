@@ -81,3 +81,76 @@ def test_init_makes_the_folders_above_a_new_dataset(tmp_path):
     result = CliRunner().invoke(app, ["dataset", "init", str(target), "--task", "floor"])
     assert result.exit_code == 0, result.output
     assert list_versions(target) == []
+
+
+WALABOT = 'name = "r"\n[sensors.radar]\ndriver = "walabot"\nprofile = "sensor"\nfps = 8\narena = { r = [10.0, 200.0, 2.0], theta = [-15.0, 15.0, 5.0], phi = [-45.0, 45.0, 1.5] }\n'
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [('colour = "red"', "sensors/radar/colour"), ("timeout = 5", "sensors/radar/timeout"), ('port = "/dev/ttyACM0"', "sensors/radar/port")],
+    ids=["unknown", "misspelt-timeout_s", "another-drivers-option"],
+)
+def test_a_key_the_sensors_driver_does_not_read_is_refused_naming_the_file_and_field(tmp_path, extra, field):
+    from saeda_collect.config import load_rig
+    from saeda_collect.errors import ConfigError
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(WALABOT + extra + "\n")
+    with pytest.raises(ConfigError) as refusal:
+        load_rig(rig)
+    assert str(refusal.value) == f"{rig}: field {field}: not an option of driver walabot; use one of arena, driver, filter, fps, image, modality, profile, reconnect_s, shape, threshold, timeout_s"
+
+
+def test_every_schema_error_of_a_rig_is_a_line_of_its_own(tmp_path):
+    from typer.testing import CliRunner
+
+    from saeda_collect.cli.main import app
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(WALABOT.replace("fps = 8", 'fps = "fast"') + 'colour = "red"\n[sensors.lidar]\ndriver = "hps3d"\nfps = 17\n')
+    result = CliRunner().invoke(app, ["capture", "--rig", str(rig), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path / "o")])
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert [line.split(": field ")[1].split(":")[0] for line in lines] == ["sensors/lidar", "sensors/radar/colour", "sensors/radar/fps"], lines
+    assert all(line.startswith(f"error: {rig}: field ") for line in lines)
+    assert "'port' is a required property" in lines[0]
+
+
+class _ReadKeys(dict):
+    """Sensor options that remember every key a driver asks for."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.asked: set[str] = set()
+
+    def get(self, key, default=None):
+        self.asked.add(key)
+        return super().get(key, default)
+
+    def __contains__(self, key) -> bool:
+        self.asked.add(key)
+        return super().__contains__(key)
+
+
+@pytest.mark.parametrize(
+    ("driver", "options"),
+    [("hps3d", {"port": "loop://"}), ("walabot", {"profile": "sensor", "arena": {"r": [10, 200, 2], "theta": [-15, 15, 5], "phi": [-45, 45, 1.5]}}),
+     ("simulated", {"modality": "radar"}), ("simulated", {"modality": "lidar"})],  # fmt: skip
+)
+def test_every_option_a_driver_reads_is_one_the_schema_allows_it(driver, options):
+    """The schema's per-driver option lists are the one source of truth: a driver reading a
+    key its list lacks would have that key refused in every rig file."""
+    from saeda_collect.config import SensorConfig
+    from saeda_collect.devices.registry import make_sensor
+    from saeda_collect.validation import load_schema
+
+    config = SensorConfig("s", driver, 8.0, _ReadKeys(options))
+    sensor = make_sensor(config)
+    if driver == "simulated":
+        sensor.open()  # the simulator reads its arena when it opens
+        sensor.close()
+    sensor_schema = load_schema("rig")["$defs"]["sensor"]
+    (allowed,) = [rule["then"]["propertyNames"]["enum"] for rule in sensor_schema["allOf"] if rule["if"]["properties"]["driver"]["const"] == driver]
+    assert config.options.asked - {"modality"} and config.options.asked <= set(allowed), config.options.asked - set(allowed)
+    assert "reconnect_s" in allowed  # the capture reader asks every driver's sensor for it

@@ -26,7 +26,8 @@ class SaedaGroup(TyperGroup):
         try:
             return super().invoke(ctx)
         except SaedaError as err:
-            typer.echo(f"error: {err}", err=True)
+            for line in str(err).splitlines() or [""]:  # several problems (a rig file's): a line each
+                typer.echo(f"error: {line}", err=True)
             raise typer.Exit(code=EXIT_ERROR) from None
         except OSError as err:
             typer.echo(f"error: {os_error_text(err)}", err=True)
