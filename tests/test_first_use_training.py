@@ -16,8 +16,6 @@ from saeda_collect.dataset import add_sessions, init_dataset, tag_version
 from saeda_collect.dataset.reader import open_version
 from saeda_model.run import RunSpec, train_run
 
-pytestmark = pytest.mark.slow  # module fixtures build datasets and train: not in the fast lane
-
 runner = CliRunner()
 FAST = ["--epochs", "2", "--size", "4x4"]
 
@@ -45,6 +43,7 @@ def two_classes(tmp_path_factory) -> Path:
     ],
     ids=["train", "sweep", "evaluate"],
 )
+@pytest.mark.slow
 def test_mains_head_is_refused_for_training_and_scoring_naming_the_tag_to_make(two_classes, tmp_path, command):
     if command[0] == "evaluate":
         train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
@@ -53,6 +52,7 @@ def test_mains_head_is_refused_for_training_and_scoring_naming_the_tag_to_make(t
     assert not (tmp_path / "sweep").exists()
 
 
+@pytest.mark.slow
 def test_a_run_records_the_snapshot_of_the_version_it_trained_on(two_classes, tmp_path):
     train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
     recorded = json.loads((tmp_path / "run" / "config.json").read_text())["dataset"]
@@ -77,6 +77,7 @@ def test_the_short_budget_warning_gives_each_class_its_own_count():
     assert notes["warnings"] == ["--labelled-per-class 5: only 3 available for thick_carpet, 1 available for tiles"]
 
 
+@pytest.mark.slow
 def test_evaluate_on_a_version_with_more_classes_names_those_the_model_never_saw(two_classes, tmp_path):
     wider = tagged_dataset(tmp_path, ["tiles", "thick_carpet", "wet_tiles"])
     train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
@@ -88,3 +89,23 @@ def test_evaluate_on_a_version_with_more_classes_names_those_the_model_never_saw
     assert metrics["unseen_classes"] == ["wet_tiles"] and warning.removeprefix("warning: ") in metrics["warnings"]
     same = runner.invoke(app, ["evaluate", str(tmp_path / "run"), "--json"])
     assert same.exit_code == 0 and json.loads(same.stdout)["unseen_classes"] == [] and "warning" not in same.stderr
+
+
+def test_each_stage_bar_stops_its_clock_when_its_stage_ends():
+    """A 173 s run: teacher epochs end at 10 and 62 s, student epochs at 100 and 110 s,
+    then predictions and pictures until 173 s. Each stage's time is its own (before: both
+    clocks ran to the end, "teacher 2:43, student 1:50")."""
+    import io
+
+    from rich.console import Console
+
+    from saeda_model.cli.commands import training_progress
+
+    now, out = [0.0], io.StringIO()
+    with training_progress(console=Console(file=out, width=120), get_time=lambda: now[0]) as (on_epoch, _):
+        for t, stage, epoch in [(10, "teacher", 1), (62, "teacher", 2), (100, "student", 1), (110, "student", 2)]:
+            now[0] = t
+            on_epoch(stage, epoch, 200, 1.0, 0.5)
+        now[0] = 173.0
+    final = {line.split()[0]: line.split()[-1] for line in out.getvalue().splitlines() if line.strip()}
+    assert final == {"teacher": "0:01:02", "student": "0:00:48"}, out.getvalue()

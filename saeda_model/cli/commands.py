@@ -32,24 +32,58 @@ HIDE = typer.Option(0, "--hide-sessions", help="--protocol rig: treat this many 
 
 
 @contextlib.contextmanager
-def training_progress() -> Iterator[tuple[Any, Any]]:
-    """(per-epoch callback, per-window callback) drawing rich progress bars."""
+def training_progress(console: Any = None, get_time: Any = None) -> Iterator[tuple[Any, Any]]:
+    """(per-epoch callback, per-window callback) drawing rich progress bars. A stage that
+    converges stops before its epoch cap, so its bar never completes: its clock is
+    stopped by hand, at its last epoch, when the next stage reports or the bars close."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), transient=False) as bars:
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, transient=False, console=console, get_time=get_time) as bars:
         tasks: dict[str, Any] = {}
+        stages = _StageClocks(bars)
 
         def on_window(split: str, done: int, total: int) -> None:
             if split not in tasks:
                 tasks[split] = bars.add_task(f"decode {split} windows", total=total)
             bars.update(tasks[split], completed=done)
+            stages.last_report = bars.get_time()
 
         def on_epoch(stage: str, epoch: int, max_epochs: int, train_loss: float, val_loss: float) -> None:
             if stage not in tasks:
-                tasks[stage] = bars.add_task(stage, total=max_epochs)
+                tasks[stage] = stages.begin(stage, max_epochs)
             bars.update(tasks[stage], completed=epoch, description=f"{stage} loss {val_loss:.4f}")
+            stages.last_report = bars.get_time()
 
-        yield on_epoch, on_window
+        try:
+            yield on_epoch, on_window
+        finally:
+            stages.stop_running()
+
+
+class _StageClocks:
+    """The training stages' bars, run one after another: a stage starts where the last
+    report (the previous stage's last epoch, or decoding) left off and ends at its own
+    last epoch; the time after the fit (predictions, pictures) is no stage's."""
+
+    def __init__(self, bars: Any) -> None:
+        self.bars, self.last_report, self.running = bars, bars.get_time(), None
+
+    def begin(self, stage: str, max_epochs: int) -> Any:
+        self.stop_running()
+        task_id = self.bars.add_task(stage, total=max_epochs)
+        self._task(task_id).start_time = self.last_report
+        self.running = task_id
+        return task_id
+
+    def stop_running(self) -> None:
+        if self.running is not None:
+            self.bars.stop_task(self.running)
+            self._task(self.running).stop_time = self.last_report
+            self.running = None
+
+    def _task(self, task_id: Any) -> Any:
+        return next(task for task in self.bars.tasks if task.id == task_id)
 
 
 def train_command(
