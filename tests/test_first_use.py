@@ -154,3 +154,18 @@ def test_every_option_a_driver_reads_is_one_the_schema_allows_it(driver, options
     (allowed,) = [rule["then"]["propertyNames"]["enum"] for rule in sensor_schema["allOf"] if rule["if"]["properties"]["driver"]["const"] == driver]
     assert config.options.asked - {"modality"} and config.options.asked <= set(allowed), config.options.asked - set(allowed)
     assert "reconnect_s" in allowed  # the capture reader asks every driver's sensor for it
+
+
+def test_repair_names_the_damage_it_cannot_mend_and_fails(pristine, tmp_path):
+    from typer.testing import CliRunner
+
+    from saeda_collect.cli.main import app
+
+    runner = CliRunner()
+    sound = runner.invoke(app, ["session", "repair", str(pristine)])
+    assert sound.exit_code == 0 and "nothing to repair" in sound.output
+    copy = damaged_copy(pristine, tmp_path / "copy")
+    result = runner.invoke(app, ["session", "repair", str(copy)])
+    assert result.exit_code == 2 and "nothing to repair" not in result.output and "Traceback" not in result.output
+    (line,) = result.output.strip().splitlines()
+    assert line.startswith(f"error: {copy}: repair cannot mend: lidar/frames: chunk 1 (frames 17-33) is damaged: ValueError: Stored and computed checksum"), line

@@ -70,13 +70,15 @@ def verify_cmd(path: Path = typer.Argument(..., help="session folder")) -> None:
 
 @app.command("repair")
 def repair_cmd(path: Path = typer.Argument(..., help="session folder left in status 'recording'")) -> None:
-    """Trim a killed session to its whole chunks and mark it 'repaired'."""
+    """Trim a killed session to its whole chunks and mark it 'repaired'; fail naming what
+    verify still finds (damaged bytes, stamps, a label), which trimming cannot mend."""
     from saeda_collect.session.repair import repair
+    from saeda_collect.session.verify import verify
 
     report = repair(path)
-    if not report.repaired:
-        typer.echo(f"{path}: status is {report.status_before!r}; nothing to repair")
-        return
     for fix in report.sensors:
         typer.echo(f"{fix.sensor}: {fix.describe()}")
-    typer.echo(f"repaired: {path}")
+    left = verify(path)
+    if left:
+        raise SessionError("\n".join(f"{path}: repair cannot mend: {problem}" for problem in left))
+    typer.echo(f"repaired: {path}" if report.repaired else f"{path}: status is {report.status_before!r}; nothing to repair")

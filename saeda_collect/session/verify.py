@@ -44,7 +44,7 @@ def _check_arrays(session: Session, sensor: str) -> list[str]:
         need = -(-array.shape[0] // array.chunks[0])
         have = chunks_on_disk(array, session.path / sensor / name)
         if have < need:
-            problems.append(f"{sensor}/{name}: chunk {have} of {need} missing on disk; run `saeda session repair`")
+            problems.append(f"{sensor}/{name}: chunk {have} of {need} missing on disk")  # status 'recording' says to repair
     return problems
 
 
