@@ -6,12 +6,14 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 
 from saeda_collect.config import RigConfig, SensorConfig
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
 from saeda_collect.errors import DeviceError, DeviceNotFoundError
+from saeda_collect.session.writer import SessionWriter
 from saeda_collect.simulation.replay import ReplaySensor
 
 VARIANTS = 16  # distinct frames the fake cycles through
@@ -121,3 +123,17 @@ def frames_after_stop_from_another_thread(sensor: Sensor, after: int) -> int:
     stopper.join(HANG_S)
     assert returned.is_set(), "stop() did not return"
     return late
+
+
+def killed_session(out: Path, seconds: int = 3) -> Path:
+    """A session of fake_pair() written through the real writer and left as a kill leaves it:
+    status "recording", the arrays grown ahead of the chunks on disk."""
+    sensors = fake_pair()
+    infos = {n: s.info() for n, s in sensors.items()}
+    writer = SessionWriter(out, rig=fake_rig(sensors), sensors=infos, task="floor", label="tiles")
+    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    for name, info in infos.items():
+        for i in range(int(info.fps * seconds)):
+            writer.add(name, Frame(np.full(info.shape, i % 200, info.dtype), t0 + 1 + int(i * 1e9 / info.fps), i))
+    writer.checkpoint()
+    return writer.path

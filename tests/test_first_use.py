@@ -169,3 +169,24 @@ def test_repair_names_the_damage_it_cannot_mend_and_fails(pristine, tmp_path):
     assert result.exit_code == 2 and "nothing to repair" not in result.output and "Traceback" not in result.output
     (line,) = result.output.strip().splitlines()
     assert line.startswith(f"error: {copy}: repair cannot mend: lidar/frames: chunk 1 (frames 17-33) is damaged: ValueError: Stored and computed checksum"), line
+
+
+def test_list_and_info_count_the_frames_a_killed_capture_holds_as_repair_keeps_them(tmp_path):
+    """The writer grows the arrays ahead of their chunks (lidar 136 claimed for 51 on
+    disk, radar 64 for 24): list showed the claim."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from capture_fakes import killed_session
+    from saeda_collect.cli.main import app
+    from saeda_collect.session.repair import repair
+
+    path = killed_session(tmp_path / "sessions")
+    runner = CliRunner()
+    listed = runner.invoke(app, ["session", "list", str(tmp_path / "sessions")])
+    assert listed.exit_code == 0 and "lidar 51, radar 24" in listed.output, listed.output
+    info = json.loads(runner.invoke(app, ["session", "info", str(path), "--json"]).output)
+    assert {s: v["frames"] for s, v in info["sensors"].items()} == {"lidar": 51, "radar": 24}
+    assert info["sensors"]["lidar"]["fps_measured"] == pytest.approx(17.0, rel=1e-3)  # the stamps on disk, not fill values
+    assert {(f.sensor, f.kept) for f in repair(path).sensors} == {("lidar", 51), ("radar", 24)}

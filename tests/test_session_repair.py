@@ -11,14 +11,12 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
-from capture_fakes import fake_pair, fake_rig
+from capture_fakes import killed_session
 from saeda_collect.cli.main import app
-from saeda_collect.devices.base import Frame
 from saeda_collect.session.layout import chunk_length
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import repair
 from saeda_collect.session.verify import verify
-from saeda_collect.session.writer import SessionWriter
 
 runner = CliRunner()
 SAEDA = [sys.executable, "-c", "from saeda_collect.cli.main import app; app()"]
@@ -92,21 +90,8 @@ def test_sigint_and_sigterm_finish_the_session_cleanly(tmp_path, sig):
     assert verify(path) == []
 
 
-def _killed_session(tmp_path, seconds=3):
-    """A session written through the real writer, left as a kill would leave it."""
-    sensors = fake_pair()
-    infos = {n: s.info() for n, s in sensors.items()}
-    writer = SessionWriter(tmp_path, rig=fake_rig(sensors), sensors=infos, task="floor", label="tiles")
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
-    for name, info in infos.items():
-        for i in range(int(info.fps * seconds)):
-            writer.add(name, Frame(np.full(info.shape, i % 200, info.dtype), t0 + 1 + int(i * 1e9 / info.fps), i))
-    writer.checkpoint()
-    return writer.path
-
-
 def test_repair_after_a_kill_between_resize_and_chunk_write(tmp_path):
-    path = _killed_session(tmp_path)
+    path = killed_session(tmp_path)
     root = zarr.open_group(path, mode="r+")
     # The writer grew the arrays ahead (8 chunks); lidar: the 4th chunk reached frames, not stamps/counter
     assert root["lidar/frames"].shape[0] == 8 * 17 and root["radar/stamps_ns"].shape[0] == 8 * 8
@@ -131,7 +116,7 @@ def test_repair_after_a_kill_between_resize_and_chunk_write(tmp_path):
 
 
 def test_repair_leaves_a_finished_session_alone(tmp_path):
-    path = _killed_session(tmp_path)
+    path = killed_session(tmp_path)
     repair(path)
     before = (path / "zarr.json").read_text()
     result = runner.invoke(app, ["session", "repair", str(path)])
@@ -140,7 +125,7 @@ def test_repair_leaves_a_finished_session_alone(tmp_path):
 
 
 def test_verify_reports_stamps_that_go_back_and_stats_that_disagree(tmp_path):
-    path = _killed_session(tmp_path)
+    path = killed_session(tmp_path)
     repair(path)
     root = zarr.open_group(path, mode="r+")
     stamps = root["radar/stamps_ns"]

@@ -9,17 +9,29 @@ import numpy as np
 
 from saeda_collect.config import simulation_settings
 from saeda_collect.errors import SaedaError
+from saeda_collect.session import layout
 from saeda_collect.session.reader import Session
+from saeda_collect.session.repair import sensor_frames_on_disk
 from saeda_collect.session.semantics import sensor_semantics
 
 
+def frames_held(session: Session, sensor: str) -> int:
+    """The frames `sensor` really holds: a killed capture's arrays claim more (grown
+    ahead of their chunks), so a session still marked recording is counted on disk, as
+    `repair` and `verify` count it."""
+    if session.status != layout.STATUS_RECORDING:
+        return session.n_frames(sensor)
+    return sensor_frames_on_disk(session.root, session.path, sensor)
+
+
 def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
-    t = session.seconds(sensor)
+    held = frames_held(session, sensor)
+    t = session.seconds(sensor)[:held]  # beyond them, missing chunks read as fill values
     span = float(t[-1] - t[0]) if t.size > 1 else 0.0
     stats = session.stats.get(sensor, {})
     semantics = sensor_semantics(session.attrs, sensor)
     return {
-        "frames": session.n_frames(sensor),
+        "frames": held,
         "fps_nominal": session.fps(sensor),
         "fps_measured": round((t.size - 1) / span, 3) if span > 0 else None,
         "first_s": round(float(t[0]), 6) if t.size else None,
@@ -79,7 +91,7 @@ def list_sessions(directory: str | Path) -> list[dict[str, Any]]:
             rows.append({
                 "path": str(path), "session_id": session.session_id, "status": session.status,
                 "task": session.task, "label": session.label, "started": session.attrs["clock"]["start_iso"],
-                "frames": {s: session.n_frames(s) for s in session.sensors}, "error": None,
+                "frames": {s: frames_held(session, s) for s in session.sensors}, "error": None,
             })
         except SaedaError as err:
             rows.append({"path": str(path), "session_id": path.name, "status": "unreadable", "error": str(err)})

@@ -63,6 +63,18 @@ def chunks_on_disk(array: zarr.Array, array_dir: Path) -> int:
     return n
 
 
+def frames_on_disk(array: zarr.Array, array_dir: Path) -> int:
+    """Frames of `array` its chunks hold, from the first without a hole; a last chunk
+    shorter than the chunk length (written by close()) counts up to the array's shape,
+    which close() set exactly. A killed capture's shape claims more (grown ahead)."""
+    return min(chunks_on_disk(array, array_dir) * array.chunks[0], array.shape[0])
+
+
+def sensor_frames_on_disk(root: zarr.Group, path: Path, sensor: str) -> int:
+    """The frames of `sensor` on disk in all of frames, stamps and counter: what repair keeps."""
+    return min(frames_on_disk(root[f"{sensor}/{name}"], path / sensor / name) for name in layout.ARRAYS)
+
+
 def _remove_partial_files(path: Path) -> int:
     """Temporary files a kill left behind mid-write (never renamed into place)."""
     partial = list(path.rglob("*.partial"))
@@ -76,10 +88,7 @@ def _repair_sensor(root: zarr.Group, path: Path, sensor: str) -> SensorRepair:
         arrays = {name: root[f"{sensor}/{name}"] for name in layout.ARRAYS}
     except KeyError as missing:
         raise SessionError(f"{path}: sensor {sensor!r} has no array {missing.args[0]!r}; the session cannot be repaired") from missing
-    chunk_len = arrays[layout.STAMPS].chunks[0]
-    # Frames each array holds on disk; a last chunk shorter than chunk_len (written
-    # by close()) counts up to the array's shape, which close() set exactly.
-    present = [min(chunks_on_disk(a, path / sensor / name) * chunk_len, a.shape[0]) for name, a in arrays.items()]
+    present = [frames_on_disk(a, path / sensor / name) for name, a in arrays.items()]
     kept, claimed = min(present), max(a.shape[0] for a in arrays.values())
     for array in arrays.values():
         if array.shape[0] != kept:
