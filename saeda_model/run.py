@@ -41,7 +41,7 @@ from saeda_model import distributed
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import collapse_warnings
 from saeda_model.methods.checks import ModelError
-from saeda_model.release import open_release
+from saeda_model.preflight import check_pairs, open_release, rig_needs_pairs
 from saeda_model.transform import ViewSpec, WindowTransform
 
 CONFIG, METRICS, PREDICTIONS, CHECKPOINT = "config.json", "metrics.json", "predictions.csv", "model.pt"
@@ -188,7 +188,7 @@ def protocol_rows(train: WindowDataset, spec: RunSpec) -> tuple[np.ndarray, np.n
         labelled = np.setdiff1d(labelled, hidden)
         unlabelled = np.union1d(unlabelled, hidden)
         if len(unlabelled) == 0:
-            raise ConfigError(f"{spec.dataset}: --protocol rig needs unlabelled windows (sessions captured with --unlabelled) or --hide-sessions K")
+            raise ConfigError(rig_needs_pairs(spec.dataset))
     drawn = labelled[draw_labelled(train.labels(labelled), spec.labelled_per_class, spec.seed)]
     pairs = np.arange(len(train)) if spec.protocol == "paper" else unlabelled  # paper: every train window is a pair
     return labelled, drawn, pairs
@@ -328,6 +328,7 @@ def train_run(
     started = time.perf_counter()
     with distributed.process_group(spec.params.get("device", "cpu")), main_rank_folder(out) as folder:
         version = open_release(spec.dataset)
+        check_pairs(version, spec)
         model = new_method(spec, version.task.kind, progress)
         transform = run_transform(version, spec)
         train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None, cache=cache)

@@ -35,7 +35,7 @@ from saeda_collect.outputs import written_whole
 from saeda_collect.progress import SILENT, Progress
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import headline, score
-from saeda_model.release import open_release
+from saeda_model.preflight import check_pairs, open_release
 from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
 from saeda_model.transform import ViewSpec, WindowTransform
 
@@ -284,6 +284,7 @@ def run_sweep(
     kind = version.task.kind
     for method in grid.methods:  # bad settings fail before any window is decoded
         new_method(grid.spec(grid.directions[0], method, None, 0), kind)
+    check_pairs(version, grid.spec(grid.directions[0], grid.methods[0], None, 0))
     done = {_key(r) for r in log.rows}
     todo = [c for c in grid_cells(grid) if c.key not in done]
     advance = progress.task("fits", len(todo))

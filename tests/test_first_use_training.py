@@ -109,3 +109,14 @@ def test_each_stage_bar_stops_its_clock_when_its_stage_ends():
         now[0] = 173.0
     final = {line.split()[0]: line.split()[-1] for line in out.getvalue().splitlines() if line.strip()}
     assert final == {"teacher": "0:01:02", "student": "0:00:48"}, out.getvalue()
+
+
+@pytest.mark.slow
+def test_the_rig_protocol_on_a_version_without_unlabelled_windows_is_refused_before_decoding(two_classes, tmp_path, monkeypatch):
+    from saeda_model.data import WindowDataset
+
+    monkeypatch.setattr(WindowDataset, "decode", lambda *args, **kwargs: pytest.fail("a window was decoded before the refusal"))
+    needs = [f"{two_classes}@1.0.0", "--protocol rig needs unlabelled windows"]
+    refused(["train", f"{two_classes}@1.0.0", "--protocol", "rig", "--method", "distill", *FAST, "--out", tmp_path / "run"], needs)
+    refused(["sweep", f"{two_classes}@1.0.0", "--protocol", "rig", "--methods", "distill", "--budgets", "0", "--seeds", "1", *FAST,
+             "--out", tmp_path / "sweep"], needs)  # fmt: skip
