@@ -236,3 +236,51 @@ def test_label_here_against_a_real_headless_viewer(tmp_path, monkeypatch):
     shown = _shown(session, item.session.session_id)
     assert [w["label"] for w in shown["windows"]] == ["tiles", "tiles", "leather"]
     assert [(c["window"], c["old"], c["new"], c["annotator"]) for c in shown["history"]] == [(2, "tiles", "leather", "bo")]
+
+
+@pytest.mark.slow
+@pytest.mark.viewer
+def test_label_here_against_the_readmes_headless_viewer_of_a_review_file(tmp_path):
+    """The README's way without a screen, its command line as written there (on a free
+    port instead of 9876), then `label here` against it."""
+    import os
+    import shlex
+    import subprocess
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    (documented,) = {line.strip().split("  #")[0] for line in readme.splitlines() if "rerun --headless" in line}
+    assert documented == "WGPU_BACKEND=vulkan rerun --headless --port 9876 FILE.rrd"
+    session = make_session(tmp_path)
+    rrd = tmp_path / "review.rrd"
+    assert _run("review", session, "--out", rrd).exit_code == 0
+    port = _free_port()
+    setting, program, *args = shlex.split(documented.replace("9876", str(port)).replace("FILE.rrd", str(rrd)))
+    env = os.environ | dict([setting.split("=")])
+    viewer_process = subprocess.Popen([_rerun_executable() if program == "rerun" else program, *args], env=env,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    try:
+        viewer = _connect(url, viewer_process)
+        _wait_for_timeline(viewer, 11_000_000_000)
+        viewer.set_time("session_time", duration=8.5, play_state="paused")
+        result = _run("label", "here", session, "--label", "leather", "--viewer", url)
+    finally:
+        viewer_process.terminate()
+        viewer_process.wait(timeout=30)
+    assert result.exit_code == 0, result.output
+    assert result.output.endswith("window 2 (6.000 .. 11.000 s, cursor at 8.500 s): tiles -> leather\n")
+
+
+def _connect(url: str, process, timeout_s: float = 30.0) -> ViewerClient:
+    """The viewer `process` serves at `url`, once it answers; the timeout bounds a viewer that never starts."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            pytest.fail(f"the headless viewer exited ({process.returncode}): {process.stderr.read().decode()[-2000:]}")
+        try:
+            viewer = ViewerClient.connect(url)
+            viewer.get_state()
+            return viewer
+        except (OSError, RuntimeError):
+            time.sleep(0.2)
+    pytest.fail(f"no headless viewer answered at {url} within {timeout_s:g} s")
