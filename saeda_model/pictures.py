@@ -118,6 +118,9 @@ def run_pictures(out: Path, kind: str, name: str, data: Any, y_pred: np.ndarray,
     tsne_picture(out / TSNE_FILE, data.x_test, features, np.asarray(data.y_test), titles, suptitle=context)
 
 
+TITLE_CHARS_PER_INCH = 9  # DejaVu Sans at 11 pt averages about 6.5 pt a character: 11 an inch, with a margin
+
+
 def curve_picture(path: Path, rows: list[dict[str, Any]], metric_name: str, title: str) -> None:
     """Score vs labelled windows per class, one line per method with a +-std band,
     one panel per direction. rows: {direction, method, budget, mean, std}."""
@@ -138,7 +141,7 @@ def curve_picture(path: Path, rows: list[dict[str, Any]], metric_name: str, titl
         ax.set_ylabel(metric_name)
         ax.set_title(direction)
         ax.legend(fontsize=8)
-    fig.suptitle(title)
+    fig.suptitle(textwrap.fill(title, int(TITLE_CHARS_PER_INCH * fig.get_figwidth())), fontsize=11)  # a long dataset path wraps
     _save(fig, path)
 
 

@@ -120,3 +120,22 @@ def test_the_rig_protocol_on_a_version_without_unlabelled_windows_is_refused_bef
     refused(["train", f"{two_classes}@1.0.0", "--protocol", "rig", "--method", "distill", *FAST, "--out", tmp_path / "run"], needs)
     refused(["sweep", f"{two_classes}@1.0.0", "--protocol", "rig", "--methods", "distill", "--budgets", "0", "--seeds", "1", *FAST,
              "--out", tmp_path / "sweep"], needs)  # fmt: skip
+
+
+def test_a_long_dataset_path_in_the_sweep_curve_title_stays_inside_the_picture(tmp_path, monkeypatch):
+    import saeda_model.pictures as pictures
+
+    figures = []
+    monkeypatch.setattr(pictures.plt, "close", figures.append)  # kept open, as saved, to measure its text
+    rows = [{"direction": d, "method": "target-only", "budget": b, "mean": 0.5, "std": 0.1} for d in ("lidar -> radar",) for b in (1, 2, 5)]
+    source = "/home/lab/projects/surface-classification/datasets/floor-with-wet-surfaces-2026@1.0.0"
+    pictures.curve_picture(tmp_path / "curve.png", rows, "accuracy", f"floor ({source}): accuracy vs labelled target windows")
+    (fig,) = figures
+    renderer = fig.canvas.get_renderer()
+    texts = [t for t in fig.texts + [ax.title for ax in fig.axes] if t.get_text()]
+    assert any(source[:20] in t.get_text() for t in texts)
+    for text in texts:
+        box = text.get_window_extent(renderer)
+        assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1, (text.get_text(), box, fig.bbox)
+    monkeypatch.undo()
+    pictures.plt.close(fig)
