@@ -190,3 +190,18 @@ def test_list_and_info_count_the_frames_a_killed_capture_holds_as_repair_keeps_t
     assert {s: v["frames"] for s, v in info["sensors"].items()} == {"lidar": 51, "radar": 24}
     assert info["sensors"]["lidar"]["fps_measured"] == pytest.approx(17.0, rel=1e-3)  # the stamps on disk, not fill values
     assert {(f.sensor, f.kept) for f in repair(path).sensors} == {("lidar", 51), ("radar", 24)}
+
+
+@pytest.mark.slow
+def test_session_info_shows_the_note_given_at_capture(tmp_path):
+    from typer.testing import CliRunner
+
+    from saeda_collect.cli.main import app
+
+    runner = CliRunner()
+    captured = runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path),
+                                   "--quiet", "--note", "puddle near the door"])  # fmt: skip
+    assert captured.exit_code == 0, captured.output
+    (session,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    info = runner.invoke(app, ["session", "info", str(session)])
+    assert info.exit_code == 0 and "note puddle near the door" in info.output, info.output

@@ -43,6 +43,8 @@ def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: b
     console = Console(width=200)
     console.print(f"[bold]{info['session_id']}[/]  status {info['status']}  task {info['task']}  label {label_text(info['label'])}")
     console.print(f"started {info['started']}  duration {info['duration_s']} s  operator {info['operator']}  rig {info['rig']}")
+    if info["note"]:
+        console.print(f"note {info['note']}", markup=False, highlight=False)
     if info["simulation"] is not None:
         console.print(f"simulated surface {info['simulation']['surface']}  seed {info['simulation']['seed']}")
     table = Table("sensor", "frames", "fps nominal", "fps measured", "max interval s", "device drops", "queue drops", "CRC errors", "bytes discarded", "gaps")
