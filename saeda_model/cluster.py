@@ -63,7 +63,10 @@ def sweep_client(scheduler: str | None, workers: int | None) -> Iterator[Client]
         raise ConfigError(f"--workers {workers}: give a number of worker processes >= 1")
     environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items() if k != UNSET_ENVIRON}
     with dask.config.set(LOCAL_CONFIG | {"distributed.nanny.pre-spawn-environ": environ}):
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1")
+        # No dashboard; the scheduler's own HTTP server (health, metrics) on a free local port,
+        # not dask's default 8787, which another cluster may hold (dask then warns on stderr).
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1",
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})  # fmt: skip
     with cluster, Client(cluster) as client:
         yield client
 

@@ -139,3 +139,21 @@ def test_a_long_dataset_path_in_the_sweep_curve_title_stays_inside_the_picture(t
         assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1, (text.get_text(), box, fig.bbox)
     monkeypatch.undo()
     pictures.plt.close(fig)
+
+
+@pytest.mark.slow
+def test_local_sweep_workers_start_no_dashboard_and_take_no_fixed_port():
+    """`--workers 2` beside another cluster printed dask's "Port 8787 is already in use"."""
+    import socket
+    import warnings
+
+    from saeda_model.cluster import sweep_client
+
+    with socket.socket() as taken, warnings.catch_warnings(record=True) as caught:
+        taken.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        taken.bind(("127.0.0.1", 8787))  # as another cluster's dashboard holds it
+        taken.listen()
+        warnings.simplefilter("always")
+        with sweep_client(None, 1) as client:
+            assert client.submit(sum, [1, 2]).result() == 3
+    assert not [w for w in caught if "already in use" in str(w.message)], [str(w.message) for w in caught]
