@@ -270,11 +270,13 @@ def run_sweep(
     cache: Path | None = None,
     fit_cells: FitCells | None = None,
     resume: bool = False,
+    on_line: Callable[[str], None] | None = None,
 ) -> SweepResult:
     """Run every cell of `grid` and write the tables and the curve to `out`; `cache`: a
     folder for decoded windows (see `WindowDataset`). The fits run in this process, or
     through `fit_cells` (a dask cluster: saeda_model/cluster.py); `resume`: skip the cells
-    `out`'s cells.csv already holds."""
+    `out`'s cells.csv already holds; `on_line`: told a line per finished fit (a log for
+    where no progress bar shows)."""
     from saeda_model.pictures import curve_picture
 
     out = Path(out)
@@ -282,6 +284,7 @@ def run_sweep(
     began = time.perf_counter()
     version = open_release(grid.dataset)
     kind = version.task.kind
+    metric = "R^2" if kind == "regression" else "accuracy"
     for method in grid.methods:  # bad settings fail before any window is decoded
         new_method(grid.spec(grid.directions[0], method, None, 0), kind)
     check_pairs(version, grid.spec(grid.directions[0], grid.methods[0], None, 0))
@@ -292,6 +295,8 @@ def run_sweep(
     def finished(row: dict[str, Any]) -> None:
         log.add(row)
         advance(1)
+        if on_line is not None:
+            on_line(f"fit {len(log.rows) - len(done)} of {len(todo)}: {fit_line(row, metric)}")
 
     if todo and fit_cells is not None:
         fit_cells(grid, todo, finished, cache)
@@ -302,12 +307,19 @@ def run_sweep(
     cells = cells_frame(log.rows, grid)
     table = aggregate(cells)
     columns = five_columns(table, grid) if grid.columns else None
-    metric = "R^2" if kind == "regression" else "accuracy"
     files = write_outputs(out, table, columns, {"grid": _grid_doc(grid), "metric": metric, "version": version.version})
     curve_rows = table[table["direction"].str.contains("->")].to_dict("records")
     curve_picture(out / "curve.png", curve_rows, metric, f"{version.task.name} ({version.source}): {metric} vs labelled target windows")
     files.append(out / "curve.png")
     return SweepResult(cells, table, columns, files, time.perf_counter() - began, metric)
+
+
+def fit_line(row: dict[str, Any], metric: str) -> str:
+    """'lidar -> radar target-only k=1 seed 0: accuracy 0.812 (3.4 s)', or the fit's error."""
+    cell = f"{row['direction']} {row['method']} k={row['budget']} seed {row['seed']}"
+    if row.get("status") == "failed":
+        return f"{cell}: failed: {row['error']}"
+    return f"{cell}: {metric} {row['score']:.3f} ({row['seconds']:.1f} s)"
 
 
 def window_progress(progress: Progress) -> Callable[[str, int, int], None]:

@@ -157,3 +157,13 @@ def test_local_sweep_workers_start_no_dashboard_and_take_no_fixed_port():
         with sweep_client(None, 1) as client:
             assert client.submit(sum, [1, 2]).result() == 3
     assert not [w for w in caught if "already in use" in str(w.message)], [str(w.message) for w in caught]
+
+
+@pytest.mark.slow
+def test_a_sweep_whose_output_is_not_a_terminal_logs_a_line_per_finished_fit(two_classes, tmp_path):
+    args = ["sweep", f"{two_classes}@1.0.0", "--methods", "target-only", "--budgets", "1", "--seeds", "2", "--directions", "lidar->radar",
+            "--no-columns", *FAST, "--out", str(tmp_path / "sweep")]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.stderr.splitlines() if line.startswith("fit ")]
+    assert [line.split(": accuracy ")[0] for line in lines] == [f"fit {i} of 2: lidar -> radar target-only k=1 seed {i - 1}" for i in (1, 2)], result.stderr

@@ -225,8 +225,9 @@ def sweep_command(
         from saeda_model.cluster import cluster_fits
 
         fit_cells = cluster_fits(scheduler, workers)
+    on_line = None if Console(stderr=True).is_terminal else lambda line: typer.echo(line, err=True)  # a log where no bar shows
     with progress_bars() as progress:
-        result = run_sweep(grid, out, progress=progress, cache=cache, fit_cells=fit_cells, resume=resume)
+        result = run_sweep(grid, out, progress=progress, cache=cache, fit_cells=fit_cells, resume=resume, on_line=on_line)
     print_tables(Console(), result.table, result.columns, result.metric)  # after the bars, which were on stderr
     if "status" in result.cells:
         failed = result.cells[result.cells["status"] == "failed"]
