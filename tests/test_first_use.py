@@ -205,3 +205,15 @@ def test_session_info_shows_the_note_given_at_capture(tmp_path):
     (session,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     info = runner.invoke(app, ["session", "info", str(session)])
     assert info.exit_code == 0 and "note puddle near the door" in info.output, info.output
+
+
+def test_label_history_counts_one_change_in_the_singular(pristine, tmp_path):
+    from typer.testing import CliRunner
+
+    from saeda_collect.cli.main import app
+
+    runner, session = CliRunner(), shutil.copytree(pristine, tmp_path / "s")
+    assert runner.invoke(app, ["label", "set", str(session), "--window", "0", "--label", "wet_tiles", "--annotator", "ana"]).exit_code == 0
+    assert "  history (1 change):" in runner.invoke(app, ["label", "show", str(session), "--history"]).output
+    assert runner.invoke(app, ["label", "set", str(session), "--window", "0", "--label", "leather", "--annotator", "ana"]).exit_code == 0
+    assert "  history (2 changes):" in runner.invoke(app, ["label", "show", str(session), "--history"]).output

@@ -129,7 +129,7 @@ def _print_session(doc: dict[str, Any], history: bool) -> None:
         marks = ("*" if w["changed"] else " ") + ("!" if w["low_quality"] else " ")
         typer.echo(f"  {w['id']:>4} {w['start_s']:>9.3f} {w['end_s']:>9.3f} {marks} {label_text(w['label'])}")
     if history:
-        typer.echo(f"  history ({len(doc['history'])} changes):")
+        typer.echo(f"  history ({len(doc['history'])} change{'' if len(doc['history']) == 1 else 's'}):")
         for c in doc["history"]:
             note = f"  ({c['note']})" if c["note"] else ""
             typer.echo(f"    {c['at']}  {c['annotator']}  window {c['window']}: {label_text(c['old'])} -> {c['new']}  [{c['source']}]{note}")
