@@ -2,7 +2,7 @@
 
 A window is an index range per sensor, never a copy of frames. Windows cover
 the span that every sensor covers; a window whose coverage (frames present /
-frames expected at the nominal rate) is below `min_coverage` for any sensor, or
+frames expected at the nominal rate, at most 1) is below `min_coverage` for any sensor, or
 that overlaps a recorded gap, is kept but marked low quality.
 """
 
@@ -133,9 +133,11 @@ def compute_windows(session: SessionView, params: WindowParams = WindowParams())
 
 def frame_span(t: np.ndarray, start: float, end: float, expected: float) -> SensorSpan:
     """The frames (stamps `t` in seconds, sorted) that arrived in [start, end), and their
-    coverage against `expected` frames (used by curation and by the live robot alike)."""
+    coverage against `expected` frames (used by curation and by the live robot alike).
+    Coverage is capped at 1: a frame more than expected is stamp jitter at a window's
+    edge, not more data (docs/decisions.md, 2026-12-18)."""
     lo, hi = np.searchsorted(t, [start, end], side="left")
-    return SensorSpan(int(lo), int(hi), round(float((hi - lo) / expected), 4))
+    return SensorSpan(int(lo), int(hi), round(min(1.0, float((hi - lo) / expected)), 4))
 
 
 def _problems(

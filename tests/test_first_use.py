@@ -217,3 +217,18 @@ def test_label_history_counts_one_change_in_the_singular(pristine, tmp_path):
     assert "  history (1 change):" in runner.invoke(app, ["label", "show", str(session), "--history"]).output
     assert runner.invoke(app, ["label", "set", str(session), "--window", "0", "--label", "leather", "--annotator", "ana"]).exit_code == 0
     assert "  history (2 changes):" in runner.invoke(app, ["label", "show", str(session), "--history"]).output
+
+
+def test_coverage_is_capped_at_one_when_stamp_jitter_lands_an_extra_frame_in_a_window():
+    """17 fps for 5 s expects 85 frames; a frame stamped 1 ms early lands an 86th inside
+    the window (two 30 s simulated captures: 2 of 18 lidar and 5 of 18 radar windows).
+    It is not more data than expected: the coverage is 1.0, the span keeps all 86 frames."""
+    import numpy as np
+
+    from saeda_collect.windows import frame_span
+
+    t = np.arange(0, 200) / 17.0
+    t[85] -= 0.001  # due at 5.000 s, stamped at 4.999 s
+    span = frame_span(t, 0.0, 5.0, 5.0 * 17)
+    assert (span.start, span.stop, span.coverage) == (0, 86, 1.0)
+    assert frame_span(t, 0.0, 5.0, 5.0 * 17 + 10).coverage == round(86 / 95, 4)  # below 1: frames missing, as before
