@@ -2,7 +2,8 @@
 
 A model that predicts one class for every window, or whose bottleneck units are
 dead (constant over the windows), scores something, but the score means little: the
-CLI prints these and `metrics.json` keeps them under "warnings".
+CLI prints these and `metrics.json` keeps them under "warnings". A source-only score
+near or below chance is what that baseline should get, and is said so too.
 """
 
 from __future__ import annotations
@@ -26,3 +27,13 @@ def collapse_warnings(kind: str, y_pred: np.ndarray, features: np.ndarray) -> li
         if dead > DEAD_SHARE:
             warnings.append(f"collapsed bottleneck: {dead:.0%} of its {feats.shape[1]} units are constant over the test windows")
     return warnings
+
+
+def source_only_note(source: str, target: str, kind: str, n_classes: int | None = None) -> str:
+    """Why a source-only score is low: the model never saw the sensor it is scored on, so
+    near or below chance (it predicts few classes on foreign inputs) is what it should get."""
+    if kind == "regression":
+        expected = "at or below a constant prediction (R^2 <= 0)"
+    else:
+        expected = f"near or below chance ({f'1/{n_classes} = {1 / n_classes:.3f}' if n_classes else '1 / the number of classes'})"
+    return f"source-only: trained on {source} alone and scored on {target}, a sensor it never saw: expected {expected}; it is the floor that adaptation starts from"

@@ -39,7 +39,7 @@ from saeda_collect.dataset.reader import DatasetVersion
 from saeda_collect.errors import ConfigError, DatasetError, DiskError
 from saeda_model import distributed
 from saeda_model.data import WindowDataset
-from saeda_model.diagnostics import collapse_warnings
+from saeda_model.diagnostics import collapse_warnings, source_only_note
 from saeda_model.methods.checks import ModelError
 from saeda_model.preflight import check_pairs, open_release, rig_needs_pairs
 from saeda_model.transform import ViewSpec, WindowTransform
@@ -339,6 +339,8 @@ def train_run(
         metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
         features = model.embed_target(data.x_test)
         metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, features)
+        if spec.method == "source-only":  # a low score that is the expected one, said as such
+            metrics["warnings"].append(source_only_note(spec.source, spec.target, version.task.kind, len(set(data.y_test.tolist()))))
         if folder is None:
             return RunResult(out, metrics, time.perf_counter() - started, [])
         try:

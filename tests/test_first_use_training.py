@@ -167,3 +167,26 @@ def test_a_sweep_whose_output_is_not_a_terminal_logs_a_line_per_finished_fit(two
     assert result.exit_code == 0, result.output
     lines = [line for line in result.stderr.splitlines() if line.startswith("fit ")]
     assert [line.split(": accuracy ")[0] for line in lines] == [f"fit {i} of 2: lidar -> radar target-only k=1 seed {i - 1}" for i in (1, 2)], result.stderr
+
+
+def test_source_only_says_why_it_scores_near_or_below_chance():
+    from saeda_model.diagnostics import source_only_note
+
+    assert source_only_note("lidar", "radar", "classification", 8) == (
+        "source-only: trained on lidar alone and scored on radar, a sensor it never saw: expected near or below chance "
+        "(1/8 = 0.125); it is the floor that adaptation starts from"
+    )
+    assert "expected at or below a constant prediction (R^2 <= 0)" in source_only_note("radar", "lidar", "regression")
+    assert "chance (1 / the number of classes)" in source_only_note("lidar", "radar", "classification")
+
+
+@pytest.mark.slow
+def test_train_and_sweep_of_source_only_print_the_reason_beside_the_score(two_classes, tmp_path):
+    trained = runner.invoke(app, ["train", f"{two_classes}@1.0.0", "--method", "source-only", *FAST, "--out", str(tmp_path / "run")])
+    assert trained.exit_code == 0, trained.output
+    note = "warning: source-only: trained on lidar alone and scored on radar, a sensor it never saw: expected near or below chance (1/2 = 0.500)"
+    assert note in trained.stderr
+    assert note.removeprefix("warning: ") in json.loads((tmp_path / "run" / "metrics.json").read_text())["warnings"][-1]
+    swept = runner.invoke(app, ["sweep", f"{two_classes}@1.0.0", "--methods", "source-only", "--budgets", "1", "--seeds", "1",
+                                "--directions", "lidar->radar", "--no-columns", *FAST, "--out", str(tmp_path / "sweep")])  # fmt: skip
+    assert swept.exit_code == 0 and "note: source-only: trained on lidar alone and scored on radar" in swept.stderr, swept.output

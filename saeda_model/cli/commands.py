@@ -229,6 +229,12 @@ def sweep_command(
     with progress_bars() as progress:
         result = run_sweep(grid, out, progress=progress, cache=cache, fit_cells=fit_cells, resume=resume, on_line=on_line)
     print_tables(Console(), result.table, result.columns, result.metric)  # after the bars, which were on stderr
+    if "source-only" in grid.methods:
+        from saeda_model.diagnostics import source_only_note
+
+        kind = "regression" if result.metric == "R^2" else "classification"
+        for source, target in grid.directions:
+            typer.echo(f"note: {source_only_note(source, target, kind)}", err=True)
     if "status" in result.cells:
         failed = result.cells[result.cells["status"] == "failed"]
         for row in failed.itertuples():
