@@ -16,13 +16,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError, DatasetError, SaedaError
 from saeda_collect.session.reader import Session
 from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import score
+from saeda_model.preflight import open_release
 from saeda_model.run import CHECKPOINT, CONFIG, METHODS, RunSpec, read_config
 from saeda_model.transform import ViewSpec, WindowTransform
 
@@ -97,7 +97,7 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
     windows, sensors and frame shapes must be the run's)."""
     model, config, transform = load_model(run_dir)
     spec = RunSpec.from_dict(config["spec"])
-    version = open_version(dataset or spec.dataset)
+    version = open_release(dataset or spec.dataset)
     if version.task.name != config["dataset"]["task"]:
         raise ConfigError(f"{version.source} is a {version.task.name} dataset; the run {run_dir} predicts {config['dataset']['task']}")
     robot = transform.restricted([spec.target])
@@ -105,8 +105,20 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
     test = WindowDataset(version, robot, split="test")
     if len(test) == 0:
         raise ConfigError(f"{version.source}: the test split has no windows to evaluate on")
-    metrics = score(version.task.kind, test.labels(), model.predict(test.arrays(spec.target)))
+    truth = test.labels()
+    metrics = score(version.task.kind, truth, model.predict(test.arrays(spec.target)))
+    if version.task.kind == "classification":
+        metrics |= unseen_class_notes(model.fitted.targets.levels, truth)
     return metrics | {"dataset": str(version.source), "direction": f"{spec.source} -> {spec.target}", "method": spec.method}
+
+
+def unseen_class_notes(trained: tuple[Any, ...], truth: np.ndarray) -> dict[str, Any]:
+    """The test windows' classes that the model was never trained on (another version's
+    classes), and the warning that says so: their windows can only be scored wrong."""
+    known = sorted(str(c) for c in trained)
+    unseen = sorted({str(c) for c in truth} - set(known))
+    warning = f"the model was trained on {len(known)} classes ({', '.join(known)}); the test split has {', '.join(unseen)}, which it can never predict"
+    return {"unseen_classes": unseen, "warnings": [warning] if unseen else []}
 
 
 def session_images(session: Session, sensor: str, transform: WindowTransform) -> tuple[pd.DataFrame, np.ndarray]:

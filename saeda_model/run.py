@@ -35,12 +35,13 @@ import numpy as np
 import pandas as pd
 
 from saeda_collect import __version__
-from saeda_collect.dataset.reader import DatasetVersion, open_version
+from saeda_collect.dataset.reader import DatasetVersion
 from saeda_collect.errors import ConfigError, DatasetError, DiskError
 from saeda_model import distributed
 from saeda_model.data import WindowDataset
-from saeda_model.diagnostics import collapse_warnings
+from saeda_model.diagnostics import collapse_warnings, source_only_note
 from saeda_model.methods.checks import ModelError
+from saeda_model.preflight import check_pairs, open_release, rig_needs_pairs
 from saeda_model.transform import ViewSpec, WindowTransform
 
 CONFIG, METRICS, PREDICTIONS, CHECKPOINT = "config.json", "metrics.json", "predictions.csv", "model.pt"
@@ -187,7 +188,7 @@ def protocol_rows(train: WindowDataset, spec: RunSpec) -> tuple[np.ndarray, np.n
         labelled = np.setdiff1d(labelled, hidden)
         unlabelled = np.union1d(unlabelled, hidden)
         if len(unlabelled) == 0:
-            raise ConfigError(f"{spec.dataset}: --protocol rig needs unlabelled windows (sessions captured with --unlabelled) or --hide-sessions K")
+            raise ConfigError(rig_needs_pairs(spec.dataset))
     drawn = labelled[draw_labelled(train.labels(labelled), spec.labelled_per_class, spec.seed)]
     pairs = np.arange(len(train)) if spec.protocol == "paper" else unlabelled  # paper: every train window is a pair
     return labelled, drawn, pairs
@@ -199,7 +200,8 @@ def budget_notes(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> dict
     notes: dict[str, Any] = {"labelled_per_class_requested": spec.labelled_per_class, "labelled_per_class_drawn": {k: int(v) for k, v in sorted(counts.items())}}
     short = {k: int(v) for k, v in counts.items() if spec.labelled_per_class is not None and v < spec.labelled_per_class}
     if short:
-        notes["warnings"] = [f"--labelled-per-class {spec.labelled_per_class}: only {min(short.values())} available for {', '.join(sorted(short))}"]
+        available = ", ".join(f"{n} available for {label}" for label, n in sorted(short.items()))
+        notes["warnings"] = [f"--labelled-per-class {spec.labelled_per_class}: only {available}"]
     return notes
 
 
@@ -280,7 +282,7 @@ def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "world_size": distributed.world_size(),
         "spec": spec.to_dict(),
-        "dataset": {"target": version.source, "version": version.version, "task": version.task.name,
+        "dataset": {"target": version.source, "version": version.version, "content_key": version.content_key, "task": version.task.name,
                     "kind": version.task.kind, "window_params": version.attrs.get("window_params")},
         "method_class": type(model).__name__,
         "hyper_parameters": model.settings.to_dict(),
@@ -325,7 +327,8 @@ def train_run(
     out = Path(out)
     started = time.perf_counter()
     with distributed.process_group(spec.params.get("device", "cpu")), main_rank_folder(out) as folder:
-        version = open_version(spec.dataset)
+        version = open_release(spec.dataset)
+        check_pairs(version, spec)
         model = new_method(spec, version.task.kind, progress)
         transform = run_transform(version, spec)
         train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None, cache=cache)
@@ -336,6 +339,8 @@ def train_run(
         metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
         features = model.embed_target(data.x_test)
         metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, features)
+        if spec.method == "source-only":  # a low score that is the expected one, said as such
+            metrics["warnings"].append(source_only_note(spec.source, spec.target, version.task.kind, len(set(data.y_test.tolist()))))
         if folder is None:
             return RunResult(out, metrics, time.perf_counter() - started, [])
         try:

@@ -29,12 +29,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from saeda_collect.dataset.reader import DatasetVersion, open_version
+from saeda_collect.dataset.reader import DatasetVersion
 from saeda_collect.errors import ConfigError
 from saeda_collect.outputs import written_whole
 from saeda_collect.progress import SILENT, Progress
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import headline, score
+from saeda_model.preflight import check_pairs, open_release
 from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
 from saeda_model.transform import ViewSpec, WindowTransform
 
@@ -269,20 +270,24 @@ def run_sweep(
     cache: Path | None = None,
     fit_cells: FitCells | None = None,
     resume: bool = False,
+    on_line: Callable[[str], None] | None = None,
 ) -> SweepResult:
     """Run every cell of `grid` and write the tables and the curve to `out`; `cache`: a
     folder for decoded windows (see `WindowDataset`). The fits run in this process, or
     through `fit_cells` (a dask cluster: saeda_model/cluster.py); `resume`: skip the cells
-    `out`'s cells.csv already holds."""
+    `out`'s cells.csv already holds; `on_line`: told a line per finished fit (a log for
+    where no progress bar shows)."""
     from saeda_model.pictures import curve_picture
 
     out = Path(out)
     log = CellLog(out, grid, finished_rows(out, grid, resume))
     began = time.perf_counter()
-    version = open_version(grid.dataset)
+    version = open_release(grid.dataset)
     kind = version.task.kind
+    metric = "R^2" if kind == "regression" else "accuracy"
     for method in grid.methods:  # bad settings fail before any window is decoded
         new_method(grid.spec(grid.directions[0], method, None, 0), kind)
+    check_pairs(version, grid.spec(grid.directions[0], grid.methods[0], None, 0))
     done = {_key(r) for r in log.rows}
     todo = [c for c in grid_cells(grid) if c.key not in done]
     advance = progress.task("fits", len(todo))
@@ -290,6 +295,8 @@ def run_sweep(
     def finished(row: dict[str, Any]) -> None:
         log.add(row)
         advance(1)
+        if on_line is not None:
+            on_line(f"fit {len(log.rows) - len(done)} of {len(todo)}: {fit_line(row, metric)}")
 
     if todo and fit_cells is not None:
         fit_cells(grid, todo, finished, cache)
@@ -300,12 +307,19 @@ def run_sweep(
     cells = cells_frame(log.rows, grid)
     table = aggregate(cells)
     columns = five_columns(table, grid) if grid.columns else None
-    metric = "R^2" if kind == "regression" else "accuracy"
     files = write_outputs(out, table, columns, {"grid": _grid_doc(grid), "metric": metric, "version": version.version})
     curve_rows = table[table["direction"].str.contains("->")].to_dict("records")
     curve_picture(out / "curve.png", curve_rows, metric, f"{version.task.name} ({version.source}): {metric} vs labelled target windows")
     files.append(out / "curve.png")
     return SweepResult(cells, table, columns, files, time.perf_counter() - began, metric)
+
+
+def fit_line(row: dict[str, Any], metric: str) -> str:
+    """'lidar -> radar target-only k=1 seed 0: accuracy 0.812 (3.4 s)', or the fit's error."""
+    cell = f"{row['direction']} {row['method']} k={row['budget']} seed {row['seed']}"
+    if row.get("status") == "failed":
+        return f"{cell}: failed: {row['error']}"
+    return f"{cell}: {metric} {row['score']:.3f} ({row['seconds']:.1f} s)"
 
 
 def window_progress(progress: Progress) -> Callable[[str, int, int], None]:

@@ -43,6 +43,8 @@ def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: b
     console = Console(width=200)
     console.print(f"[bold]{info['session_id']}[/]  status {info['status']}  task {info['task']}  label {label_text(info['label'])}")
     console.print(f"started {info['started']}  duration {info['duration_s']} s  operator {info['operator']}  rig {info['rig']}")
+    if info["note"]:
+        console.print(f"note {info['note']}", markup=False, highlight=False)
     if info["simulation"] is not None:
         from saeda_collect.simulation.route import route_from_legs, route_text
 
@@ -74,13 +76,15 @@ def verify_cmd(path: Path = typer.Argument(..., help="session folder")) -> None:
 
 @app.command("repair")
 def repair_cmd(path: Path = typer.Argument(..., help="session folder left in status 'recording'")) -> None:
-    """Trim a killed session to its whole chunks and mark it 'repaired'."""
+    """Trim a killed session to its whole chunks and mark it 'repaired'; fail naming what
+    verify still finds (damaged bytes, stamps, a label), which trimming cannot mend."""
     from saeda_collect.session.repair import repair
+    from saeda_collect.session.verify import verify
 
     report = repair(path)
-    if not report.repaired:
-        typer.echo(f"{path}: status is {report.status_before!r}; nothing to repair")
-        return
     for fix in report.sensors:
         typer.echo(f"{fix.sensor}: {fix.describe()}")
-    typer.echo(f"repaired: {path}")
+    left = verify(path)
+    if left:
+        raise SessionError("\n".join(f"{path}: repair cannot mend: {problem}" for problem in left))
+    typer.echo(f"repaired: {path}" if report.repaired else f"{path}: status is {report.status_before!r}; nothing to repair")
