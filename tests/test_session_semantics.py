@@ -63,7 +63,7 @@ def test_every_driver_declares_its_semantics():
 
 def test_recorded_semantics_are_read_back(tmp_path):
     session = Session(_session(tmp_path, {"depth": LIDAR, "rf": RADAR}))
-    assert session.attrs["schema_version"] == schema_version("session") == "1.2"
+    assert session.attrs["schema_version"] == schema_version("session") == "1.3"
     assert session.info("depth")["invalid_min"] == INVALID_MIN and session.info("rf")["invalid_min"] is None
     assert sensor_semantics(session.attrs, "depth") == SensorSemantics("lidar", "mm", "uint16", INVALID_MIN)
     assert sensor_semantics(session.attrs, "rf") == SensorSemantics("radar", "power", "uint8", None)

@@ -1,4 +1,4 @@
-"""`saeda session list|info|verify|repair` (the `windows` command is mounted by cli/windows.py)."""
+"""`saeda session list|info|verify|repair|import|export` (the `windows` command is mounted by cli/windows.py)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,12 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from saeda_collect.cli.common import EXIT_ERROR, make_app
-from saeda_collect.errors import SessionError
+from saeda_collect.cli.common import EXIT_ERROR, make_app, progress_bars
+from saeda_collect.errors import ConfigError, SessionError
+from saeda_collect.interop import needs_ros_extra
 from saeda_collect.tasks import label_text
 
-app = make_app("session commands: list, info, verify, repair, windows")
+app = make_app("session commands: list, info, verify, repair, windows, import, export")
 
 
 @app.command("list")
@@ -80,3 +81,38 @@ def repair_cmd(path: Path = typer.Argument(..., help="session folder left in sta
     for fix in report.sensors:
         typer.echo(f"{fix.sensor}: {fix.describe()}")
     typer.echo(f"repaired: {path}")
+
+
+@app.command("import")
+def import_cmd(
+    recording: Path = typer.Argument(..., help="a rosbag2 folder, .db3 or .mcap file, a ROS 1 .bag, or an MCAP file"),
+    map_file: Path = typer.Option(..., "--map", help="import map TOML: topic per sensor, field, clock, task and label"),
+    out: Path = typer.Option(..., "--out", help="folder to write the new session folder in"),
+    partial: bool = typer.Option(False, "--partial", help="a damaged recording: import what comes before the damage instead of refusing it"),
+) -> None:
+    """Import a recording from another rig as one new session; print what was skipped."""
+    with needs_ros_extra("session import"), progress_bars() as bars:
+        from saeda_collect.interop.importer import import_recording
+        from saeda_collect.interop.importmap import load_map
+
+        report = import_recording(recording, load_map(map_file), out, partial=partial, progress=bars)
+    for line in report.warnings + ([f"recording cut: reading stopped {report.stopped}"] if report.stopped else []):
+        typer.echo(f"warning: {line}", err=True)
+    typer.echo(f"imported: {report.session} ({', '.join(f'{s} {n}' for s, n in report.frames.items())} frames)")
+
+
+@app.command("export")
+def export_cmd(
+    path: Path = typer.Argument(..., help="session folder"),
+    fmt: str = typer.Option("mcap", "--format", help="mcap (the only format)"),
+    out: Path = typer.Option(..., "--out", help="the MCAP file to write; its import map goes beside it (FILE.map.toml)"),
+    compression: str = typer.Option("zstd", "--compression", help="MCAP chunk compression: zstd, lz4 or none"),
+) -> None:
+    """Write a session as MCAP for Foxglove: frames as RawImage, window labels as events, capture stats."""
+    if fmt != "mcap" or compression not in ("zstd", "lz4", "none"):
+        raise ConfigError(f"--format {fmt!r} --compression {compression!r}: export writes --format mcap, compression zstd, lz4 or none")
+    with needs_ros_extra("session export"), progress_bars() as bars:
+        from saeda_collect.interop.exporter import export_session
+
+        report = export_session(path, out, compression=compression, progress=bars)
+    typer.echo(f"exported: {report.mcap} ({report.label_events} labelled windows) and its map {report.map}")

@@ -204,6 +204,17 @@ class SessionWriter:
         self.attrs["clock"]["start_monotonic_ns"] = time.monotonic_ns() - int(seconds * 1e9)
         return self.attrs["clock"]["start_monotonic_ns"]
 
+    def start_clock_at(self, start_ns: int, unix_ns: int) -> None:
+        """Start the session's clock at `start_ns` (wall clock `unix_ns`), for a recording made
+        elsewhere whose stamps are on its own clock (`saeda session import`); `close(stop_ns=...)`
+        then ends it where the recording ends."""
+        self.attrs["clock"].update(start_monotonic_ns=start_ns, start_unix_ns=unix_ns,
+                                   start_iso=datetime.fromtimestamp(unix_ns / 1e9, timezone.utc).isoformat())
+
+    def set_imported(self, provenance: dict[str, Any]) -> None:
+        """Keep where an imported session's frames came from (the session schema's `imported`)."""
+        self.attrs["imported"] = provenance
+
     def frames_written(self, sensor: str) -> int:
         return self._stored[sensor]
 
@@ -239,8 +250,9 @@ class SessionWriter:
         """
         self._put_attrs()
 
-    def close(self, status: str = layout.STATUS_COMPLETE) -> Path:
+    def close(self, status: str = layout.STATUS_COMPLETE, *, stop_ns: int | None = None) -> Path:
         """Write what is buffered and the final attributes; returns the session path.
+        `stop_ns` ends the clock there instead of now (see `start_clock_at`).
 
         After a failed chunk write the buffered frames are discarded (the disk
         refused them) and only the attributes are written.
@@ -253,7 +265,7 @@ class SessionWriter:
             except ChunkWriteError:
                 pass  # recorded in self.failed; the frames stored so far stay valid
         self.attrs["status"] = status
-        self.attrs["clock"]["stop_monotonic_ns"] = time.monotonic_ns()
+        self.attrs["clock"]["stop_monotonic_ns"] = time.monotonic_ns() if stop_ns is None else stop_ns
         try:
             self._trim()
             self._put_attrs()
