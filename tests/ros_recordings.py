@@ -132,14 +132,30 @@ def write_protobuf_mcap(path: Path, depth_mm: np.ndarray, radar: np.ndarray) -> 
     return path
 
 
-def write_json_mcap(path: Path, radar: np.ndarray, fps: float = RADAR_FPS) -> Path:
-    """Plain MCAP with JSON messages: {"timestamp": {sec, nsec}, "power": [numbers]} on /radar."""
+def write_json_mcap(path: Path, radar: np.ndarray, fps: float = RADAR_FPS, stamp_key: str = "timestamp") -> Path:
+    """Plain MCAP with JSON messages: {"timestamp": {sec, nsec}, "power": [numbers]} on /radar
+    (the stamp under `stamp_key`)."""
     with open(path, "wb") as stream:
         writer = McapWriter(stream)
         writer.start()
         channel = writer.register_channel(topic="/radar", message_encoding="json", schema_id=0)
         for k, ns in enumerate(stamps(len(radar), fps)):
-            doc = {"timestamp": {"sec": int(ns // 10**9), "nsec": int(ns % 10**9)}, "power": radar[k].reshape(-1).tolist()}
+            doc = {stamp_key: {"sec": int(ns // 10**9), "nsec": int(ns % 10**9)}, "power": radar[k].reshape(-1).tolist()}
             writer.add_message(channel, log_time=int(ns) + LOG_DELAY_NS, publish_time=int(ns), data=json.dumps(doc).encode())
         writer.finish()
+    return path
+
+
+def write_odd_bag(path: Path, lidar_stamps: list[int], lidar_widths: list[int], radar_stamps: list[int]) -> Path:
+    """A sqlite3 bag whose lidar frame k is stamped lidar_stamps[k] and lidar_widths[k] wide
+    (1 x width clouds, mm = k + 1), its radar 2 x 3 frames at radar_stamps; logged in order."""
+    store = typestore()
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        lidar_c = writer.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
+        radar_c = writer.add_connection("/radar/image", RADAR_TYPE, typestore=store)
+        for k, (ns, width) in enumerate(zip(lidar_stamps, lidar_widths)):
+            mm = np.full((1, width), k + 1, np.uint16)
+            writer.write(lidar_c, T0 + k, store.serialize_cdr(pointcloud2(store, ns, mm), "sensor_msgs/msg/PointCloud2"))
+        for k, ns in enumerate(radar_stamps):
+            writer.write(radar_c, T0 + k, store.serialize_cdr(radar_image(store, ns, np.zeros((2, 3), np.float32)), RADAR_TYPE))
     return path

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from cli_checks import refused, runner
-from ros_recordings import (LIDAR_FPS, LOG_DELAY_NS, MAP_TOML, RADAR_FPS, lidar_mm, radar_power, stamps, storage_file,
-                            write_json_mcap, write_protobuf_mcap, write_ros2_bag)
+from ros_recordings import (LIDAR_FPS, LOG_DELAY_NS, MAP_TOML, RADAR_FPS, T0, lidar_mm, radar_power, stamps, storage_file,
+                            write_json_mcap, write_odd_bag, write_protobuf_mcap, write_ros2_bag)
 from saeda_collect.cli.main import app
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.errors import ConfigError
@@ -183,3 +183,31 @@ def test_without_the_ros_extra_import_names_it_in_one_line(tmp_path):
                           str(tmp_path / "m.toml"), "--out", str(tmp_path / "s")], capture_output=True, text=True)
     assert ran.returncode == 2 and ran.stderr.strip().splitlines() == [
         "error: saeda session import needs the ros extra (rosbags is not installed): pip install 'saeda[ros]'"]
+
+
+def test_backward_repeated_and_reshaped_frames_are_skipped_and_an_odd_rate_is_kept_as_warnings(tmp_path):
+    period = int(1e9 / LIDAR_FPS)
+    lidar = [T0 + k * period for k in range(40)]
+    lidar[10] = lidar[8]  # repeats frame 8's stamp
+    lidar[20] = lidar[19] - 1  # goes back
+    widths = [4] * 40
+    widths[30] = 5
+    radar = [T0 + k * 250_000_000 for k in range(10)]  # 4 Hz where the map says 8
+    bag = write_odd_bag(tmp_path / "odd", lidar, widths, radar)
+    report = import_recording(bag, load_map(write_map(tmp_path, radar_shape="2, 3")), tmp_path / "out")
+    assert verify(report.session) == []
+    session = Session(report.session)
+    assert np.array_equal(session.array("lidar", "counter")[:], [k for k in range(40) if k not in (10, 20, 30)])
+    assert np.array_equal(session.frames("lidar")[:, 0, 0], [k + 1 for k in range(40) if k not in (10, 20, 30)])
+    lidar_warnings, radar_warnings = session.stats["lidar"]["warnings"], session.stats["radar"]["warnings"]
+    assert len(lidar_warnings) == 2 and radar_warnings and report.warnings == lidar_warnings + radar_warnings
+    assert "2 of 40 messages skipped, their stamp went back or repeated (first: message 10" in lidar_warnings[0]
+    assert "1 of 40 messages skipped, their frame's shape" in lidar_warnings[1] and "[1, 5]" in lidar_warnings[1]
+    assert "4 frames/s measured" in radar_warnings[0] and "nominal rate is 8" in radar_warnings[0]
+
+
+def test_a_header_clock_on_messages_without_header_is_refused(tmp_path):
+    recording = write_json_mcap(tmp_path / "rig.mcap", np.zeros((4, 2), np.uint8), stamp_key="logged")
+    path = tmp_path / "map.toml"
+    path.write_text('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.radar]\ntopic = "/radar"\nfield = "power"\nfps = 8\n')
+    refused(["session", "import", recording, "--map", path, "--out", tmp_path / "s"], ["no header stamp", "log_time"])

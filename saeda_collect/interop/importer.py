@@ -187,12 +187,13 @@ class _Run:
 
     def finish(self, writer: SessionWriter) -> Path:
         """Check that every sensor stored frames, set the clock, stats and provenance, close, label."""
+        sensor_warnings = []
         for name, checks in self.checks.items():
             if not checks.stored:
                 raise RecordingError(f"{self.recording.path}: topic {checks.topic!r} (sensor {name}) gave no frame a session can hold")
-            warnings = checks.warnings()
-            writer.update_stats(name, warnings=warnings)
-            self.all_warnings[:0] = warnings
+            writer.update_stats(name, warnings=checks.warnings())
+            sensor_warnings += checks.warnings()
+        self.all_warnings[:0] = sensor_warnings
         start, stop = self._span()
         writer.start_clock_at(start, start)
         writer.set_imported({"recording": self.recording.path.name, "format": self.recording.format, "library": self.recording.library,
