@@ -42,6 +42,7 @@ from saeda_collect.windows import compute_windows
 
 ENCODINGS = {"uint8": "mono8", "uint16": "16UC1", "float32": "32FC1"}  # what Foxglove shows, one channel
 LABELS_TOPIC, SESSION_TOPIC, STATS_TOPIC = "/saeda/labels", "/saeda/session", "/saeda/capture_stats"
+READ_CHUNKS = 32  # about 32 s of one sensor's frames (10 MB of HPS-3D lidar)
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 
@@ -108,10 +109,11 @@ def _write_frames(writer: Writer, session: Session, encodings: dict[str, str], p
 
 
 def _frames(session: Session, sensor: str) -> Iterator[tuple[str, int, int, np.ndarray]]:
-    """(sensor, stamp, counter, frame) in order, read a chunk at a time."""
+    """(sensor, stamp, counter, frame) in order, READ_CHUNKS chunks a read (each read through
+    zarr is a round trip to its event loop; a few MB at once bound the memory)."""
     frames = session.frames(sensor)
     stamps, counters = session.stamps_ns(sensor), session.array(sensor, "counter")[:]
-    step = frames.chunks[0]
+    step = frames.chunks[0] * READ_CHUNKS
     for lo in range(0, frames.shape[0], step):
         block = np.ascontiguousarray(frames[lo : lo + step], dtype=frames.dtype.newbyteorder("<"))
         for k, frame in enumerate(block):

@@ -76,9 +76,11 @@ def decode(message: Any, kind: str, sensor: SensorMap) -> Decoded:
 def _stored(frame: np.ndarray, depth: str | None, sensor: SensorMap, stamp: int | None) -> Decoded:
     """`frame` as the session stores it: depth in mm with invalid codes, or as it is (module docstring)."""
     if sensor.units is not None or sensor.invalid_min is not None or depth is None:
-        return Decoded(np.ascontiguousarray(frame, frame.dtype.newbyteorder("=")), stamp, sensor.units or UNKNOWN_UNITS, sensor.invalid_min)
+        # A view of the message's bytes is kept as it is (the writer copies it into its chunk).
+        native = frame if frame.dtype.isnative else frame.astype(frame.dtype.newbyteorder("="))
+        return Decoded(native, stamp, sensor.units or UNKNOWN_UNITS, sensor.invalid_min)
     if depth == "m":
-        mm = np.multiply(frame, 1000.0, dtype=np.float64)
+        mm = np.multiply(frame, 1000, dtype=frame.dtype.newbyteorder("="))  # float32 holds any mm below 65300 exactly
         np.rint(mm, out=mm)
         with np.errstate(invalid="ignore"):
             invalid = ~((mm > 0) & (mm < INVALID_MIN))  # NaN compares False: invalid too

@@ -160,16 +160,18 @@ def _rosbags_entries(reader: AnyReader, recording: Recording, topics: set[str]) 
 
 def _mcap_recording(path: Path, files: list[Path], kind: str) -> Recording:
     recording = Recording(path, kind, _library("mcap"))
-    recording.read = lambda wanted: _mcap_entries(files, recording, wanted)
+    decoders = _Decoders()  # shared by every read: rosbags generates each type's deserialiser once
+    recording.read = lambda wanted: _mcap_entries(files, recording, wanted, decoders)
     return recording
 
 
-def _mcap_entries(files: list[Path], recording: Recording, topics: set[str]) -> Iterator[Entry]:
-    decoders = _Decoders()
+def _mcap_entries(files: list[Path], recording: Recording, topics: set[str], decoders: _Decoders) -> Iterator[Entry]:
     for file in files:
         size = file.stat().st_size
         with open(file, "rb") as stream:
-            reader = StreamReader(stream, emit_chunks=True, validate_crcs=True, record_size_limit=MAX_RECORD_BYTES)
+            # Each chunk's CRC is checked as it is decompressed (`_decompressed`); the CRC of the
+            # whole data section would only be checked at its end, which a cut file never reaches.
+            reader = StreamReader(stream, emit_chunks=True, record_size_limit=MAX_RECORD_BYTES)
             try:
                 for record in _records(reader):
                     if isinstance(record, Message):
