@@ -159,3 +159,25 @@ def write_odd_bag(path: Path, lidar_stamps: list[int], lidar_widths: list[int], 
         for k, ns in enumerate(radar_stamps):
             writer.write(radar_c, T0 + k, store.serialize_cdr(radar_image(store, ns, np.zeros((2, 3), np.float32)), RADAR_TYPE))
     return path
+
+
+def write_lying_cloud_bag(path: Path, n: int = 20, liar: int = 5) -> Path:
+    """A sqlite3 bag of n 4 x 8 clouds in which message `liar` declares 600 x 1600 points
+    (the width x height its bytes cannot hold)."""
+    store = typestore()
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
+        for k, ns in enumerate(stamps(n, LIDAR_FPS)):
+            cloud = pointcloud2(store, int(ns), np.full((4, 8), 1000, np.uint16))
+            if k == liar:
+                cloud.height, cloud.width, cloud.row_step = 600, 1600, 16 * 1600
+            writer.write(connection, int(ns), store.serialize_cdr(cloud, "sensor_msgs/msg/PointCloud2"))
+    return path
+
+
+def first_chunk_offset(data: bytes) -> int:
+    """Where the first MCAP chunk record (opcode 0x06) starts: after the magic and the header."""
+    pos = 8
+    while data[pos] != 0x06:
+        pos += 9 + int.from_bytes(data[pos + 1 : pos + 9], "little")
+    return pos

@@ -13,7 +13,8 @@ import pytest
 
 from cli_checks import refused, runner
 from ros_recordings import (LIDAR_FPS, LOG_DELAY_NS, MAP_TOML, RADAR_FPS, T0, lidar_mm, radar_power, stamps, storage_file,
-                            write_json_mcap, write_odd_bag, write_protobuf_mcap, write_ros2_bag)
+                            first_chunk_offset, write_json_mcap, write_lying_cloud_bag, write_odd_bag, write_protobuf_mcap,
+                            write_ros2_bag)
 from saeda_collect.cli.main import app
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.errors import ConfigError
@@ -211,3 +212,26 @@ def test_a_header_clock_on_messages_without_header_is_refused(tmp_path):
     path = tmp_path / "map.toml"
     path.write_text('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.radar]\ntopic = "/radar"\nfield = "power"\nfps = 8\n')
     refused(["session", "import", recording, "--map", path, "--out", tmp_path / "s"], ["no header stamp", "log_time"])
+
+
+LIDAR_ONLY = 'task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.lidar]\ntopic = "/lidar/points"\nfield = "z"\nfps = 17\n'
+
+
+def test_a_cloud_declaring_more_points_than_its_bytes_is_refused_or_skipped(tmp_path):
+    bag = write_lying_cloud_bag(tmp_path / "liar")
+    (tmp_path / "map.toml").write_text(LIDAR_ONLY)
+    refused(["session", "import", bag, "--map", tmp_path / "map.toml", "--out", tmp_path / "s"], ["message 5", "600 x 1600"])
+    report = import_recording(bag, load_map(tmp_path / "map.toml"), tmp_path / "s", partial=True)
+    assert verify(report.session) == [] and report.frames == {"lidar": 19}
+    assert "1 of 20 messages skipped, they do not decode or hold no frame (first: message 5" in report.warnings[0]
+
+
+def test_a_chunk_declaring_a_huge_size_is_damage_not_an_allocation(tmp_path):
+    recording = write_protobuf_mcap(tmp_path / "rig.mcap", lidar_mm(17, shape=(4, 4)), radar_power(8, shape=(2, 2)))
+    data = bytearray(recording.read_bytes())
+    at = first_chunk_offset(data) + 1 + 8 + 16  # opcode, record length, message start and end times
+    data[at : at + 8] = (1 << 40).to_bytes(8, "little")
+    recording.write_bytes(bytes(data))
+    path = tmp_path / "map.toml"
+    path.write_text('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.lidar]\ntopic = "/depth"\nfps = 17\n')
+    refused(["session", "import", recording, "--map", path, "--out", tmp_path / "s"], ["rig.mcap", "declares 1,099,511,627,776 bytes"])

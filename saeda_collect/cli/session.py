@@ -44,6 +44,10 @@ def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: b
     console = Console(width=200)
     console.print(f"[bold]{info['session_id']}[/]  status {info['status']}  task {info['task']}  label {label_text(info['label'])}")
     console.print(f"started {info['started']}  duration {info['duration_s']} s  operator {info['operator']}  rig {info['rig']}")
+    if info["imported"] is not None:
+        origin = info["imported"]
+        console.print(f"imported from {origin['recording']} ({origin['format']}, {origin['library']}), stamps from the {origin['clock']} clock"
+                      + (f"; reading stopped {origin['stopped']}" if origin["stopped"] else ""), markup=False)
     if info["simulation"] is not None:
         console.print(f"simulated surface {info['simulation']['surface']}  seed {info['simulation']['seed']}")
     table = Table("sensor", "frames", "fps nominal", "fps measured", "max interval s", "device drops", "queue drops", "CRC errors", "bytes discarded", "gaps")
@@ -52,6 +56,9 @@ def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: b
         table.add_row(name, str(s["frames"]), f"{s['fps_nominal']:g}", str(s["fps_measured"]), str(s["max_interval_s"]),
                       str(s["device_drops"]), str(s["queue_drops"]), str(s["crc_errors"]), str(s["discarded_bytes"]), gaps)
     console.print(table)
+    for name, s in info["sensors"].items():
+        for warning in s["warnings"]:
+            console.print(f"  warning: {warning}", markup=False)
     for event in info["events"]:
         console.print(f"  {event['t_s']:8.2f} s  {event['sensor']:<8} {event['kind']:<10} {event['detail']}")
 

@@ -24,7 +24,7 @@ from saeda_collect.interop import messages
 from saeda_collect.interop.checks import Layout, SensorChecks
 from saeda_collect.interop.importmap import ImportMap, SensorMap
 from saeda_collect.interop.label_events import LabelEvent, apply_label_events, label_event
-from saeda_collect.interop.sources import Entry, Recording, RecordingError, open_recording
+from saeda_collect.interop.sources import Entry, Recording, RecordingError, one_line, open_recording
 from saeda_collect.outputs import check_writable
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session.writer import SessionWriter
@@ -123,7 +123,7 @@ def _decoded(entry: Entry, kind: str, sensor: SensorMap, index: int, recording: 
     except SaedaError:
         raise
     except Exception as err:  # noqa: BLE001 - untrusted bytes: any decoder failure is a damaged message
-        reason = " ".join(str(err).split())[:200] or type(err).__name__
+        reason = one_line(err)
         if partial:
             return None
         raise RecordingError(f"{recording.path}: topic {entry.topic!r} message {index} at log time {entry.log_time_ns} ns "

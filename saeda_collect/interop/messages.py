@@ -24,6 +24,7 @@ that gives `units` or `invalid_min` keeps the values as they are.
 from __future__ import annotations
 
 import base64
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -130,17 +131,17 @@ def _grid(data: memoryview, dtype: np.dtype, height: int, width: int, row_step: 
 
 def _pointcloud2(message: Any, sensor: SensorMap) -> tuple[np.ndarray, str | None]:
     order = ">" if _get(message, "is_bigendian") else "<"
-    fields = [(_get(f, "name"), _int(f, "offset"), _int(f, "datatype"), _int(f, "count")) for f in _get(message, "fields")]
-    dtype = _point_dtype(fields, POINTFIELD_TYPES, order, _int(message, "point_step"))
+    fields = tuple((_get(f, "name"), _int(f, "offset"), _int(f, "datatype"), _int(f, "count")) for f in _get(message, "fields"))
+    dtype = _point_dtype(fields, "pointfield", order, _int(message, "point_step"))
     points = _grid(_bytes(message), dtype, _int(message, "height"), _int(message, "width"), _int(message, "row_step"), dtype.itemsize)
     return _field_frame(points, sensor, dtype)
 
 
 def _points(message: Any, sensor: SensorMap) -> tuple[np.ndarray, str | None]:
     """foxglove.PointCloud: packed little-endian points, one after another."""
-    fields = [(_get(f, "name"), _int(f, "offset"), _int(f, "type"), 1) for f in _get(message, "fields")]
+    fields = tuple((_get(f, "name"), _int(f, "offset"), _int(f, "type"), 1) for f in _get(message, "fields"))
     stride = _int(message, "point_stride")
-    dtype = _point_dtype(fields, PACKED_TYPES, "<", stride)
+    dtype = _point_dtype(fields, "packed", "<", stride)
     data = _bytes(message)
     count = len(data) // stride if stride else 0
     if sensor.shape is None or int(np.prod(sensor.shape)) != count:
@@ -149,8 +150,11 @@ def _points(message: Any, sensor: SensorMap) -> tuple[np.ndarray, str | None]:
     return _field_frame(points, sensor, dtype)
 
 
-def _point_dtype(fields: list[tuple[Any, int, int, int]], types: dict[int, str], order: str, itemsize: int) -> np.dtype:
-    """The numpy dtype of one point: every field at its offset, `count` values each, `itemsize` bytes."""
+@functools.lru_cache(maxsize=64)  # a topic's clouds share their fields: built once, not per message
+def _point_dtype(fields: tuple[tuple[Any, int, int, int], ...], table: str, order: str, itemsize: int) -> np.dtype:
+    """The numpy dtype of one point: every field at its offset, `count` values each, `itemsize`
+    bytes; `table` names the datatype numbering ("pointfield": ROS, "packed": foxglove)."""
+    types = POINTFIELD_TYPES if table == "pointfield" else PACKED_TYPES
     try:
         formats = [(f"{order}{types[datatype]}", (count,)) if count > 1 else f"{order}{types[datatype]}" for _, _, datatype, count in fields]
         return np.dtype({"names": [str(name) for name, *_ in fields], "formats": formats,

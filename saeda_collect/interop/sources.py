@@ -133,7 +133,7 @@ def _rosbags_recording(path: Path, kind: str) -> Recording:
     try:
         reader.open()
     except (AnyReaderError, OSError, sqlite3.Error, MemoryError) as err:
-        raise RecordingError(f"{path}: cannot be read as a {kind} recording ({_reason(err)}); nothing was imported") from err
+        raise RecordingError(f"{path}: cannot be read as a {kind} recording ({one_line(err)}); nothing was imported") from err
     topics = {topic: info.msgtype or "" for topic, info in reader.topics.items()}
     recording = Recording(path, kind, _library("rosbags"), topics, close=reader.close)
     if reader.message_count:
@@ -152,7 +152,7 @@ def _rosbags_entries(reader: AnyReader, recording: Recording, topics: set[str]) 
                 count, last = count + 1, log_time
                 yield Entry(connection.topic, log_time, connection.msgtype, lambda raw=raw, t=connection.msgtype: reader.deserialize(raw, t))
     except (AnyReaderError, OSError, sqlite3.Error, EOFError, ValueError, MemoryError) as err:
-        recording.damage = f"after {count} messages (log time {last} ns): {_reason(err)}"
+        recording.damage = f"after {count} messages (log time {last} ns): {one_line(err)}"
 
 
 # ---- MCAP, record by record
@@ -185,7 +185,7 @@ def _mcap_entries(files: list[Path], recording: Recording, topics: set[str], dec
                         decoders.add(record)
             except (McapError, OSError, EOFError, ValueError, zstandard.ZstdError, RuntimeError, MemoryError) as err:
                 where = f"{file.name}: " if len(files) > 1 else ""
-                recording.damage = f"{where}at byte {stream.tell():,} of {size:,}: {_reason(err)}"
+                recording.damage = f"{where}at byte {stream.tell():,} of {size:,}: {one_line(err)}"
                 return
 
 
@@ -281,7 +281,9 @@ class _Decoders:
         self._store.register(types)
 
 
-def _reason(err: BaseException) -> str:
-    """An error as one line (a library's message may hold newlines)."""
+def one_line(err: BaseException) -> str:
+    """An error as one printable line: a library's message may hold newlines, or bytes of the
+    recording (escape codes that would drive a terminal)."""
     text = " ".join(str(err).split()) or type(err).__name__
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
     return f"{type(err).__name__}: {text}"[:300]

@@ -34,6 +34,7 @@ def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
         "invalid_min": semantics.invalid_min,
         **{k: stats.get(k) for k in ("device_drops", "queue_drops", "crc_errors", "gaps")},
         "discarded_bytes": stats.get("discarded_bytes", 0),
+        "warnings": stats.get("warnings", []),  # what an import skipped or found odd (schema 1.3)
     }
 
 
@@ -63,6 +64,7 @@ def describe(path: str | Path) -> dict[str, Any]:
         "saeda_version": a["saeda_version"],
         "sensors": {s: _sensor_summary(session, s) for s in session.sensors},
         "events": session.events,
+        "imported": a.get("imported"),  # where `saeda session import` took it from; None when captured here
     }
 
 
