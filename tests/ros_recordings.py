@@ -67,7 +67,9 @@ def radar_power(n: int, seed: int = 1, shape: tuple[int, ...] = (61, 96)) -> np.
 
 def _header(store, ns: int, frame: str):
     time = store.types["builtin_interfaces/msg/Time"](sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
-    return store.types["std_msgs/msg/Header"](stamp=time, frame_id=frame)
+    header = store.types["std_msgs/msg/Header"]
+    ros1 = "seq" in header.__dataclass_fields__  # ROS 1 headers count their messages
+    return header(seq=0, stamp=time, frame_id=frame) if ros1 else header(stamp=time, frame_id=frame)
 
 
 def pointcloud2(store, ns: int, mm: np.ndarray):
@@ -181,3 +183,15 @@ def first_chunk_offset(data: bytes) -> int:
     while data[pos] != 0x06:
         pos += 9 + int.from_bytes(data[pos + 1 : pos + 9], "little")
     return pos
+
+
+def write_ros1_bag(path: Path, lidar: np.ndarray) -> Path:
+    """A ROS 1 bag of `lidar` mm frames as organised PointCloud2 at 17 Hz (rosbags' ROS 1 writer)."""
+    from rosbags.rosbag1 import Writer as Ros1Writer
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    with Ros1Writer(path) as writer:
+        connection = writer.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
+        for k, ns in enumerate(stamps(len(lidar), LIDAR_FPS)):
+            writer.write(connection, int(ns) + LOG_DELAY_NS, store.serialize_ros1(pointcloud2(store, int(ns), lidar[k]), "sensor_msgs/msg/PointCloud2"))
+    return path

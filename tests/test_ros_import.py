@@ -13,7 +13,7 @@ import pytest
 
 from cli_checks import refused, runner
 from ros_recordings import (LIDAR_FPS, LOG_DELAY_NS, MAP_TOML, RADAR_FPS, T0, lidar_mm, radar_power, stamps, storage_file,
-                            first_chunk_offset, write_json_mcap, write_lying_cloud_bag, write_odd_bag, write_protobuf_mcap,
+                            first_chunk_offset, write_json_mcap, write_ros1_bag, write_lying_cloud_bag, write_odd_bag, write_protobuf_mcap,
                             write_ros2_bag)
 from saeda_collect.cli.main import app
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
@@ -235,3 +235,14 @@ def test_a_chunk_declaring_a_huge_size_is_damage_not_an_allocation(tmp_path):
     path = tmp_path / "map.toml"
     path.write_text('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.lidar]\ntopic = "/depth"\nfps = 17\n')
     refused(["session", "import", recording, "--map", path, "--out", tmp_path / "s"], ["rig.mcap", "declares 1,099,511,627,776 bytes"])
+
+
+def test_a_ros1_bag_imports_with_the_types_it_embeds(tmp_path):
+    lidar = lidar_mm(2 * LIDAR_FPS, shape=(6, 8))
+    bag = write_ros1_bag(tmp_path / "rig.bag", lidar)
+    (tmp_path / "map.toml").write_text(LIDAR_ONLY)
+    report = import_recording(bag, load_map(tmp_path / "map.toml"), tmp_path / "s")
+    session = Session(report.session)
+    assert verify(report.session) == [] and session.attrs["imported"]["format"] == "rosbag1"
+    assert np.array_equal(session.frames("lidar")[:], stored_lidar(lidar))
+    assert np.array_equal(session.stamps_ns("lidar"), stamps(len(lidar), LIDAR_FPS))

@@ -201,7 +201,9 @@ class _Run:
         if self.recording.damage:
             writer.add_event("", "recording_cut", (stop - start) / 1e9, f"reading stopped {self.recording.damage}")
         path = writer.close(stop_ns=stop)
-        if self.map.labels is not None:
+        if self.map.labels is not None and not self.events:
+            self.all_warnings.append(f"labels ({self.map.labels.topic!r}): the recording holds no label event there; the session keeps its map label")
+        elif self.map.labels is not None:
             self.all_warnings += apply_label_events(path, self.events, self.map.labels, start, self.recording.path.name)
         return path
 

@@ -43,6 +43,7 @@ from saeda_collect.errors import SaedaError
 MAX_RECORD_BYTES = 256 << 20  # one MCAP record (a message or a compressed chunk)
 MAX_CHUNK_BYTES = 256 << 20  # one MCAP chunk, decompressed
 MAX_SCHEMA_BYTES = 4 << 20
+MAX_JSON_BYTES = 32 << 20  # a JSON message (a frame as a base64 string or a list of numbers)
 
 
 class RecordingError(SaedaError, ValueError):
@@ -259,7 +260,7 @@ class _Decoders:
         schema = self.schemas.get(channel.schema_id)
         encoding = channel.message_encoding
         if encoding == "json":
-            return json.loads
+            return _json
         if encoding == "protobuf" and schema is not None:
             decode = self._protobuf.decoder_for(encoding, schema)
             if decode is not None:
@@ -279,6 +280,13 @@ class _Decoders:
         text = schema.data.decode()
         types = get_types_from_idl(text) if schema.encoding == "ros2idl" else get_types_from_msg(text, schema.name)
         self._store.register(types)
+
+
+def _json(data: bytes) -> Any:
+    """A JSON message, bounded: Python's objects for a list of numbers take ~40x its text."""
+    if len(data) > MAX_JSON_BYTES:
+        raise ValueError(f"a JSON message of {len(data):,} bytes, more than {MAX_JSON_BYTES:,}")
+    return json.loads(data)
 
 
 def one_line(err: BaseException) -> str:
