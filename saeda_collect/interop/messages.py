@@ -83,9 +83,7 @@ def _stored(frame: np.ndarray, depth: str | None, sensor: SensorMap, stamp: int 
     if depth == "m":
         mm = np.multiply(frame, 1000, dtype=frame.dtype.newbyteorder("="))  # float32 holds any mm below 65300 exactly
         np.rint(mm, out=mm)
-        with np.errstate(invalid="ignore"):
-            invalid = ~((mm > 0) & (mm < INVALID_MIN))  # NaN compares False: invalid too
-        mm[invalid] = NO_DEPTH
+        mm[~((mm > 0) & (mm < INVALID_MIN))] = NO_DEPTH  # NaN compares False: invalid too
         stored = mm.astype(np.uint16)
     else:  # REP 118 millimetres: 0 is no depth; values in the invalid range cannot be told from codes
         stored = np.where((frame == 0) | (frame >= INVALID_MIN), NO_DEPTH, frame).astype(np.uint16)
