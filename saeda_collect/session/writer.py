@@ -204,6 +204,17 @@ class SessionWriter:
         self.attrs["clock"]["start_monotonic_ns"] = time.monotonic_ns() - int(seconds * 1e9)
         return self.attrs["clock"]["start_monotonic_ns"]
 
+    def start_clock_at(self, start_ns: int, unix_ns: int) -> None:
+        """Start the session's clock at `start_ns` (wall clock `unix_ns`), for a recording made
+        elsewhere whose stamps are on its own clock (`saeda session import`); `close(stop_ns=...)`
+        then ends it where the recording ends."""
+        self.attrs["clock"].update(start_monotonic_ns=start_ns, start_unix_ns=unix_ns,
+                                   start_iso=datetime.fromtimestamp(unix_ns / 1e9, timezone.utc).isoformat())
+
+    def set_imported(self, provenance: dict[str, Any]) -> None:
+        """Keep where an imported session's frames came from (the session schema's `imported`)."""
+        self.attrs["imported"] = provenance
+
     def frames_written(self, sensor: str) -> int:
         return self._stored[sensor]
 
@@ -241,7 +252,8 @@ class SessionWriter:
 
     def close(self, status: str = layout.STATUS_COMPLETE, *, stop_ns: int | None = None) -> Path:
         """Write what is buffered and the final attributes; returns the session path.
-        `stop_ns` (default now) is the clock's stop, for a recording made at another pace.
+        `stop_ns` ends the clock there instead of now, for a recording made at another pace
+        (see `backdate` and `start_clock_at`).
 
         After a failed chunk write the buffered frames are discarded (the disk
         refused them) and only the attributes are written.
