@@ -144,7 +144,7 @@ def diff_cmd(a: str = TARGET, b: str = TARGET) -> None:
     console.print(f"sessions removed: {', '.join(d.removed) or '-'}")
     console.print(f"label changes: {len(d.label_changes)}")
     for c in d.label_changes:
-        console.print(f"  {c.session_id} window {c.window}: {label_text(c.old)} -> {c.new} by {c.annotator} at {c.at} {c.note}")
+        console.print(f"  {c.session_id} window {c.window}: {label_text(c.old)} -> {label_text(c.new)} by {c.annotator} at {c.at} {c.note}")
     console.print(_class_table(f"windows in {a}", d.windows_before.to_dict(orient="index")))
     console.print(_class_table(f"windows in {b}", d.windows_after.to_dict(orient="index")))
     for target in (a, b):

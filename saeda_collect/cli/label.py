@@ -77,7 +77,7 @@ def _label(target: LabelTarget, requests: list[LabelRequest], annotator: Optiona
     dropped = _dropped(target)
     for change in (c for per_session in changes.values() for c in per_session):
         mark = " (dropped at a block boundary: in no split, so no run sees it)" if (change.session_id, change.window) in dropped else ""
-        typer.echo(f"{change.session_id} window {change.window}: {label_text(change.old)} -> {change.new}{mark}")
+        typer.echo(f"{change.session_id} window {change.window}: {label_text(change.old)} -> {label_text(change.new)}{mark}")
     typer.echo(f"{sum(len(c) for c in changes.values())} window(s) relabelled")
 
 
@@ -132,5 +132,5 @@ def _print_session(doc: dict[str, Any], history: bool) -> None:
         typer.echo(f"  history ({len(doc['history'])} change{'' if len(doc['history']) == 1 else 's'}):")
         for c in doc["history"]:
             note = f"  ({c['note']})" if c["note"] else ""
-            typer.echo(f"    {c['at']}  {c['annotator']}  window {c['window']}: {label_text(c['old'])} -> {c['new']}  [{c['source']}]{note}")
+            typer.echo(f"    {c['at']}  {c['annotator']}  window {c['window']}: {label_text(c['old'])} -> {label_text(c['new'])}  [{c['source']}]{note}")
     typer.echo("  (* relabelled, ! low quality: left out of training by default)")

@@ -40,4 +40,4 @@ def here_command(
     if done.change is None:
         typer.echo(f"{where}: already {label}, nothing changed")
     else:
-        typer.echo(f"{where}: {label_text(done.change.old)} -> {done.change.new}")
+        typer.echo(f"{where}: {label_text(done.change.old)} -> {label_text(done.change.new)}")

@@ -12,7 +12,7 @@ import os
 import sys
 from importlib.metadata import entry_points
 
-from saeda_collect.cli import capture, common, dataset, devices, label, label_here, review, session, windows
+from saeda_collect.cli import annotate, capture, common, dataset, devices, label, label_here, review, session, windows
 from saeda_collect.cli.common import make_app
 
 COMMAND_PLUGINS = "saeda.commands"  # entry points: register(app) functions
@@ -26,6 +26,7 @@ label_here.register(label.app)
 app.add_typer(label.app, name="label")
 app.add_typer(dataset.app, name="dataset")
 review.register(app)
+annotate.register(app)
 for plugin in entry_points(group=COMMAND_PLUGINS):
     plugin.load()(app)
 

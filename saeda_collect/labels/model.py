@@ -38,7 +38,7 @@ class LabelChange:
     session_id: str
     window: int
     old: str | None  # None: the window had no label
-    new: str
+    new: str | None  # None: the label was taken back (an undo to no label)
     annotator: str
     at: str  # ISO-8601 UTC
     note: str
@@ -50,7 +50,7 @@ class LabelState:
     """The labels of ONE session."""
 
     default: str | None  # the label given at capture; None: captured --unlabelled
-    overrides: dict[int, str] = field(default_factory=dict)  # window id -> label, where changed
+    overrides: dict[int, str | None] = field(default_factory=dict)  # window id -> label, where changed
     history: list[LabelChange] = field(default_factory=list)
     window_params: WindowParams = field(default_factory=WindowParams)
 
@@ -98,9 +98,10 @@ class LabelRequest:
     start_s/end_s are seconds from session start (the Rerun timeline's seconds);
     the range selects every window lying wholly inside [start_s, end_s].
     `annotator`, where given (a CSV column), overrides the annotator of the run.
+    `label` None takes the label back (an undo to no label).
     """
 
-    label: str
+    label: str | None
     session_id: str | None = None
     window: int | None = None
     start_s: float | None = None
@@ -154,7 +155,8 @@ def plan_changes(
         try:
             _check_texts(request, annotator)
             session_id = _session_of(request, windows)
-            task.check_label(request.label)
+            if request.label is not None:
+                task.check_label(request.label)
             for window in _windows_of(request, session_id, windows[session_id]):
                 _choose(chosen, (session_id, window), request)
         except LabelError as err:

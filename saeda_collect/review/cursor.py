@@ -52,7 +52,7 @@ class Cursor:
     recording: str  # the viewer's store id, for messages
 
 
-def _first_line(err: BaseException) -> str:
+def first_line(err: BaseException) -> str:
     text = str(err).strip()
     return text.splitlines()[0] if text else type(err).__name__
 
@@ -64,9 +64,9 @@ def read_viewer_state(url: str = DEFAULT_VIEWER_URL) -> ViewerStateLike:
     try:
         return ViewerClient.connect(url).get_state()
     except ValueError as err:
-        raise ViewerError(f"--viewer {url}: not a viewer URL ({_first_line(err)}); it looks like {DEFAULT_VIEWER_URL}") from err
+        raise ViewerError(f"--viewer {url}: not a viewer URL ({first_line(err)}); it looks like {DEFAULT_VIEWER_URL}") from err
     except (OSError, RuntimeError) as err:  # ConnectionError where nothing listens, RuntimeError on a timeout
-        raise ViewerError(f"no Rerun viewer answers at {url} ({_first_line(err)}); {_START_FIRST}") from err
+        raise ViewerError(f"no Rerun viewer answers at {url} ({first_line(err)}); {_START_FIRST}") from err
 
 
 def shown_recording(state: ViewerStateLike, url: str) -> RecordingLike:

@@ -12,6 +12,8 @@
     gaps/<sensor>           state lane: on during each recorded gap
     events/<sensor>         text log markers: unplug, reconnect, ...
     session/summary         session, origin, capture totals (static)
+    suggested/segments      state lane: the suggested segments between changes of surface
+    annotate/pad            the label pad: keys, status, the last changes (static, logged again per key)
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ WINDOWS = "windows"
 WINDOWS_CURRENT = "windows/current"
 WINDOWS_TABLE = "windows/table"
 SUMMARY = "session/summary"
+SUGGESTED_SEGMENTS = "suggested/segments"
+PAD = "annotate/pad"
 
 
 def frame_timeline(sensor: str) -> str:

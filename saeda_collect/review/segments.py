@@ -104,7 +104,7 @@ def window_table(windows: list[WindowView]) -> str:
     """Markdown: one row per window with its bounds, label, quality and every change of its label."""
     lines = ["| window | start s | end s | label | quality | history |", "|---|---|---|---|---|---|"]
     for w in windows:
-        history = "; ".join(f"{label_text(c.old)} -> {c.new} by {c.annotator} at {c.at}" + (f" ({c.note})" if c.note else "") for c in w.history)
+        history = "; ".join(f"{label_text(c.old)} -> {label_text(c.new)} by {c.annotator} at {c.at}" + (f" ({c.note})" if c.note else "") for c in w.history)
         quality = f"{LOW}: {'; '.join(w.reasons)}" if w.low_quality else "ok"
         lines.append(f"| {w.id} | {w.start_s:.3f} | {w.end_s:.3f} | {w.label} | {quality} | {history or '-'} |")
     return "\n".join(lines)

@@ -15,6 +15,7 @@ import numpy as np
 
 from saeda_collect.errors import LabelError, SessionError
 from saeda_collect.labels import LabelChange, LabelState, load_session_labels
+from saeda_collect.labels.mixed import MIXED, mixed_windows
 from saeda_collect.session.reader import Session
 from saeda_collect.session.view import SessionView
 from saeda_collect.targets import SESSION, resolve
@@ -52,13 +53,16 @@ def frame_times(session: SessionView, sensor: str) -> np.ndarray:
 
 
 def window_views(windows: list[Window], state: LabelState) -> list[WindowView]:
-    """Join windows with their current labels and per-window history."""
+    """Join windows with their current labels ("mixed" across a change: labels/mixed.py)
+    and per-window history."""
     history: dict[int, list[LabelChange]] = {}
     for change in state.history:
         history.setdefault(change.window, []).append(change)
+    labels = [state.label(w.id) for w in windows]
+    mixed = mixed_windows(windows, labels)
     return [
-        WindowView(w.id, w.start_s, w.end_s, label_text(state.label(w.id)), w.low_quality, w.reasons, tuple(history.get(w.id, ())))
-        for w in windows
+        WindowView(w.id, w.start_s, w.end_s, MIXED if i in mixed else label_text(label), w.low_quality, w.reasons, tuple(history.get(w.id, ())))
+        for i, (w, label) in enumerate(zip(windows, labels, strict=True))
     ]
 
 

@@ -1,0 +1,1 @@
+"""Label windows in Rerun: the annotation both faces of the label pad drive, and its link to the viewer."""

@@ -1,0 +1,40 @@
+"""`saeda annotate TARGET`: label windows in Rerun, beside a label pad in the terminal (or a
+page on 127.0.0.1 with --web): drag a time range in the viewer, press a class key."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import typer
+
+from saeda_collect.cli.label import ANNOTATOR, default_annotator
+
+
+def annotate(
+    target: str = typer.Argument(..., help="session folder, or dataset repository (folder or s3://; its main branch)"),
+    session: Optional[str] = typer.Option(None, "--session", help="session id (needed where TARGET holds several)"),
+    viewer: Optional[str] = typer.Option(None, "--viewer", help="URL of a running Rerun viewer (default: spawn one)"),
+    annotator: Optional[str] = ANNOTATOR,
+    web: bool = typer.Option(False, "--web", help="serve the pad as a page on 127.0.0.1 instead of the terminal"),
+    port: int = typer.Option(0, "--port", help="with --web: the page's port (0: a free one)"),
+) -> None:
+    """Label a session in a Rerun viewer: keys 1-9 label the windows inside the dragged range
+    (or under the cursor), s spreads, n / p go to the next / previous window needing attention, u undoes, q quits."""
+    from saeda_collect.annotate.pad import run_pad
+    from saeda_collect.annotate.start import start_annotation
+
+    annotation, link = start_annotation(target, session_id=session, viewer_url=viewer, annotator=annotator or default_annotator())
+    try:
+        if web:
+            from saeda_collect.annotate.web import serve_pad
+
+            serve_pad(annotation, port=port)
+        else:
+            run_pad(annotation)
+    finally:
+        link.close()
+
+
+def register(app: typer.Typer) -> None:
+    """Add `saeda annotate` to the root app."""
+    app.command("annotate")(annotate)
