@@ -18,6 +18,7 @@ import pandas as pd
 
 from saeda_collect.errors import ConfigError, DatasetError, SaedaError
 from saeda_collect.session.reader import Session
+from saeda_collect.session.view import SessionView
 from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
@@ -121,8 +122,8 @@ def unseen_class_notes(trained: tuple[Any, ...], truth: np.ndarray) -> dict[str,
     return {"unseen_classes": unseen, "warnings": [warning] if unseen else []}
 
 
-def session_images(session: Session, sensor: str, transform: WindowTransform) -> tuple[pd.DataFrame, np.ndarray]:
-    """Every window of a session folder (low quality flagged, not dropped) and its images,
+def session_images(session: SessionView, sensor: str, transform: WindowTransform) -> tuple[pd.DataFrame, np.ndarray]:
+    """Every window of a session (a folder or one in a dataset; low quality flagged, not dropped) and its images,
     windowed by the same code as curation with the run's window parameters."""
     if sensor not in session.sensors:
         raise ConfigError(f"{session.path}: no sensor {sensor!r} (has {', '.join(session.sensors)})")

@@ -18,6 +18,7 @@ from saeda_collect.review.blueprint import review_blueprint
 from saeda_collect.review.cursor import first_line
 from saeda_collect.review.recording import log_review
 from saeda_collect.review.source import ReviewItem, open_review
+from saeda_collect.review.suggested import log_suggestions
 from saeda_collect.review.viewer import DEFAULT_PORT, ViewerError, check_viewer_can_start
 from saeda_collect.suggestions import Suggestions
 
@@ -81,7 +82,14 @@ def start_annotation(
     link = RerunViewerLink(client, url, sid)
     annotation = Annotation(_first_then(opened, reopen), sid, link, annotator, suggestions)
     link.rec.send_blueprint(review_blueprint(item, pad=True))
-    link.send(lambda rec: (log_review(rec, item), log_labels(rec, annotation)))
+
+    def show(rec: object) -> None:
+        log_review(rec, item)
+        log_labels(rec, annotation)
+        if suggestions is not None:
+            log_suggestions(rec, suggestions)
+
+    link.send(show)
     return annotation, link
 
 

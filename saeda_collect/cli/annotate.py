@@ -3,7 +3,7 @@ page on 127.0.0.1 with --web): drag a time range in the viewer, press a class ke
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Optional
 
 import typer
 
@@ -17,13 +17,18 @@ def annotate(
     annotator: Optional[str] = ANNOTATOR,
     web: bool = typer.Option(False, "--web", help="serve the pad as a page on 127.0.0.1 instead of the terminal"),
     port: int = typer.Option(0, "--port", help="with --web: the page's port (0: a free one)"),
+    run: Optional[str] = typer.Option(None, "--run", help="a trained run folder: label the suggested segments with it (s spreads their label)"),
 ) -> None:
     """Label a session in a Rerun viewer: keys 1-9 label the windows inside the dragged range
     (or under the cursor), s spreads, n / p go to the next / previous window needing attention, u undoes, q quits."""
     from saeda_collect.annotate.pad import run_pad
     from saeda_collect.annotate.start import start_annotation
+    from saeda_collect.suggestions.plugins import suggestions
 
-    annotation, link = start_annotation(target, session_id=session, viewer_url=viewer, annotator=annotator or default_annotator())
+    def suggest(item: Any) -> Any:  # at start, from the session's frames; a run, where given, labels the segments
+        return suggestions(item.session, item.windows, run=run)
+
+    annotation, link = start_annotation(target, session_id=session, viewer_url=viewer, annotator=annotator or default_annotator(), suggest=suggest)
     try:
         if web:
             from saeda_collect.annotate.web import serve_pad

@@ -12,7 +12,7 @@ import os
 import sys
 from importlib.metadata import entry_points
 
-from saeda_collect.cli import annotate, capture, common, dataset, devices, label, label_here, review, session, windows
+from saeda_collect.cli import annotate, capture, common, dataset, devices, label, label_here, label_suggest, review, session, windows
 from saeda_collect.cli.common import make_app
 
 COMMAND_PLUGINS = "saeda.commands"  # entry points: register(app) functions
@@ -23,6 +23,7 @@ capture.register(app)
 windows.register(session.app)
 app.add_typer(session.app, name="session")
 label_here.register(label.app)
+label_suggest.register(label.app)
 app.add_typer(label.app, name="label")
 app.add_typer(dataset.app, name="dataset")
 review.register(app)

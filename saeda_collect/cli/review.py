@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import typer
 
@@ -34,6 +34,8 @@ def review_command(
     slop_ms: Optional[float] = typer.Option(None, "--slop-ms", help="pairing slop in ms (default: half a lidar period)"),
     port: int = typer.Option(9876, "--port", help="--spawn: the viewer's gRPC port"),
     force: bool = typer.Option(False, "--force", help="replace the .rrd file if it exists"),
+    suggest: bool = typer.Option(False, "--suggest", help="add the suggested segments (`saeda label suggest`) as a lane"),
+    run: Optional[str] = typer.Option(None, "--run", help="with --suggest: label the segments with this trained run"),
 ) -> None:
     """Write (or spawn) a Rerun recording: radar | lidar side by side on one timeline, window lanes, capture stats.
 
@@ -50,18 +52,27 @@ def review_command(
     out = out or Path(f"{item.session.session_id}.rrd")
     if not spawn:
         refuse_existing(out, force)  # before the recording is made
+    if run is not None and not suggest:
+        raise ConfigError("--run labels the suggested segments: give --suggest too")
     slop_s = None if slop_ms is None else slop_ms / 1e3
     _print_listing(item.session.session_id, item.others)
+    suggestions = _suggestions(item, run) if suggest else None
     if spawn:
         with progress_bars() as progress:
-            spawn_review(item, window=window, slop_s=slop_s, port=port, progress=progress)
+            spawn_review(item, window=window, slop_s=slop_s, port=port, progress=progress, suggestions=suggestions)
         typer.echo(f"streamed {item.session.session_id} into the Rerun viewer")
         return
     began = time.perf_counter()
     with progress_bars(enabled=sys.stdout.isatty()) as progress:
-        path = write_review(item, out, window=window, slop_s=slop_s, progress=progress)
+        path = write_review(item, out, window=window, slop_s=slop_s, progress=progress, suggestions=suggestions)
     counts = ", ".join(f"{item.session.n_frames(s)} {s}" for s in item.session.sensors)
     typer.echo(f"wrote {path} ({counts} frames, {len(item.windows)} windows) in {time.perf_counter() - began:.1f} s; open it with: rerun {path}")
+
+
+def _suggestions(item: Any, run: str | None) -> Any:
+    from saeda_collect.suggestions.plugins import suggestions
+
+    return suggestions(item.session, item.windows, run=run)
 
 
 def _print_listing(shown: str, others: list[str]) -> None:

@@ -22,8 +22,9 @@ from saeda_collect.review.segments import assign_lanes
 from saeda_collect.review.source import ReviewItem, window_span
 
 
-def review_blueprint(item: ReviewItem, *, window: int | None = None, pad: bool = False) -> rrb.Blueprint:
-    """The review's layout; `pad` adds the label pad's panel (first tab) and the suggested segments' lane."""
+def review_blueprint(item: ReviewItem, *, window: int | None = None, pad: bool = False, suggested: bool = False) -> rrb.Blueprint:
+    """The review's layout; `pad` adds the label pad's panel (first tab) and the suggested segments' lane,
+    `suggested` that lane alone."""
     sensors = sorted(item.session.sensors, key=item.session.fps)  # radar (8 fps) left of lidar (17 fps)
     top = rrb.Horizontal(
         *[rrb.Spatial2DView(origin=sensor, name=sensor) for sensor in sensors],
@@ -44,7 +45,7 @@ def review_blueprint(item: ReviewItem, *, window: int | None = None, pad: bool =
     n_lanes = len(assign_lanes(item.windows))
     lanes = rrb.StateTimelineView(
         origin="/",
-        contents=[*([f"/{paths.SUGGESTED_SEGMENTS}"] if pad else []), *[f"/{paths.window_lane(k)}" for k in range(n_lanes)], "/gaps/**", f"/{paths.PAIR_UNPAIRED}"],
+        contents=[*([f"/{paths.SUGGESTED_SEGMENTS}"] if pad or suggested else []), *[f"/{paths.window_lane(k)}" for k in range(n_lanes)], "/gaps/**", f"/{paths.PAIR_UNPAIRED}"],
         name="windows, gaps, unpaired",
     )
     series = rrb.Horizontal(

@@ -23,6 +23,8 @@ from saeda_collect.review.pairing import Pairing, default_slop_s, pair_nearest
 from saeda_collect.review.segments import log_windows
 from saeda_collect.review import colormap
 from saeda_collect.review.source import ReviewItem, frame_times
+from saeda_collect.review.suggested import log_suggestions
+from saeda_collect.suggestions import Suggestions
 from saeda_collect.session.view import SessionView
 from saeda_collect.errors import DiskError
 from saeda_collect.outputs import check_free_space, written_whole
@@ -32,17 +34,21 @@ BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
 
 
 def write_review(
-    item: ReviewItem, out: str | Path, *, window: int | None = None, slop_s: float | None = None, progress: Progress = SILENT
+    item: ReviewItem, out: str | Path, *, window: int | None = None, slop_s: float | None = None, progress: Progress = SILENT,
+    suggestions: Suggestions | None = None,
 ) -> Path:
-    """Write `item` as an .rrd file at `out` (with its default blueprint); returns the path."""
+    """Write `item` as an .rrd file at `out` (with its default blueprint, and the lane of
+    `suggestions` where given); returns the path."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     check_free_space(out, "the recording", _raw_bytes(item), "about the raw frames")
     with written_whole(out) as tmp:
         try:
             with _stream(item) as rec:  # flushed and closed before the rename
-                rec.save(tmp, default_blueprint=review_blueprint(item, window=window))
+                rec.save(tmp, default_blueprint=review_blueprint(item, window=window, suggested=suggestions is not None))
                 log_review(rec, item, slop_s=slop_s, progress=progress)
+                if suggestions is not None:
+                    log_suggestions(rec, suggestions)
         except RuntimeError as err:  # Rerun's file sink died: a full disk or a lost folder
             raise DiskError(f"{out}: the recording could not be written ({err}); check the free space") from err
     return out

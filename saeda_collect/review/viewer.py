@@ -23,6 +23,8 @@ from saeda_collect.review.blueprint import review_blueprint
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.review.recording import log_review
 from saeda_collect.review.source import ReviewItem
+from saeda_collect.review.suggested import log_suggestions
+from saeda_collect.suggestions import Suggestions
 
 DEFAULT_PORT = 9876
 _DISPLAY_VARS = ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")
@@ -57,20 +59,23 @@ def _listening(port: int) -> bool:
 
 
 def spawn_review(
-    item: ReviewItem, *, window: int | None = None, slop_s: float | None = None, port: int = DEFAULT_PORT, progress: Progress = SILENT
+    item: ReviewItem, *, window: int | None = None, slop_s: float | None = None, port: int = DEFAULT_PORT, progress: Progress = SILENT,
+    suggestions: Suggestions | None = None,
 ) -> None:
-    """Spawn a native viewer and stream the review into it."""
+    """Spawn a native viewer and stream the review into it (with the lane of `suggestions` where given)."""
     check_viewer_can_start()
     if shutil.which("rerun") is None:  # rr.spawn looks the viewer up on PATH only
         exe = str(_viewer_executable(os.environ))
         os.environ["PATH"] = os.pathsep.join([str(Path(exe).parent), os.environ.get("PATH", "")])
-    blueprint = review_blueprint(item, window=window)  # raises on a bad window id before anything starts
+    blueprint = review_blueprint(item, window=window, suggested=suggestions is not None)  # raises on a bad window id before anything starts
     rec = rr.RecordingStream(paths.APP_ID, recording_id=item.session.session_id)
     try:
         rec.spawn(port=port, default_blueprint=blueprint)
         if not _listening(port):
             raise ViewerError(f"the Rerun viewer did not start listening on port {port}; {_fallback()}")
         log_review(rec, item, slop_s=slop_s, progress=progress)
+        if suggestions is not None:
+            log_suggestions(rec, suggestions)
         rec.flush()
     except RuntimeError as err:  # the SDK's own error when the viewer goes away mid-stream
         if isinstance(err, ViewerError):

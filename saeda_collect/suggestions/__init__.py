@@ -2,5 +2,6 @@
 surface, their labels where a trained run gives them, and the windows to check first."""
 
 from saeda_collect.suggestions.segments import Segment, Suggestions
+from saeda_collect.suggestions.suggest import WindowPrediction, suggest
 
-__all__ = ["Segment", "Suggestions"]
+__all__ = ["Segment", "Suggestions", "WindowPrediction", "suggest"]

@@ -29,6 +29,7 @@ class Suggestions:
     check_order: tuple[int, ...] = ()
     run: str | None = None  # the run that labelled the segments
     details: dict[str, Any] = field(default_factory=dict)  # how they were found (features, penalty)
+    check_why: tuple[str, ...] = ()  # why each window of check_order is there (edge, low confidence, ...)
 
     @property
     def change_points_s(self) -> tuple[float, ...]:

@@ -79,6 +79,13 @@ class Method(Model):
         """Labels (the kind given to fit) or floats for target windows (N, C, H, W)."""
         return self.fitted.targets.decode(self._infer(self._target_outputs, self.scale("target", X_target)))
 
+    def predict_proba(self, X_target: np.ndarray) -> np.ndarray:
+        """Class probabilities (N, classes) of target windows, columns in `fitted.targets.levels`
+        order (the softmax of the head's logits); classification only."""
+        if self.task != "classification":
+            raise ModelError(f"predict_proba: a {self.task} model predicts values, not class probabilities; use predict")
+        return torch.softmax(self._infer(self._target_outputs, self.scale("target", X_target)), dim=1).cpu().numpy()
+
     def embed_target(self, X_target: np.ndarray) -> np.ndarray:
         """Bottleneck features (N, bottleneck) of target windows."""
         return self._infer(self._embed_target, self.scale("target", X_target)).cpu().numpy()
