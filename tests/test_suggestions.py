@@ -150,6 +150,8 @@ def test_budget_prints_the_windows_the_installed_selection_chose(sessions, monke
     assert result.exit_code == 0, result.output
     assert result.output.splitlines() == ["label these 2 window(s) first:", "  s1 w4: margin 0.02", "  s2 w0: random"]
     assert calls == [(str(sessions[0]), 2, "runs/r", 0)]
+    doc = json.loads(runner.invoke(app, ["label", "suggest", str(sessions[0]), "--budget", "1", "--json"]).output)
+    assert doc == {"budget": 1, "windows": [{"session_id": "s1", "window": 4, "why": "margin 0.02"}]}
     point.load = lambda: lambda target, budget, **kw: [{"session_id": 3}]
     refused(["label", "suggest", sessions[0], "--budget", "1"], ["not a row with session_id, window and why"])
 
@@ -193,3 +195,61 @@ def test_the_pad_walks_and_spreads_over_the_real_suggestions(sessions, tmp_path)
     labels = pad.labels()
     assert {labels[i] for i, w in enumerate(windows) if second.start_s <= w.start_s and w.end_s <= second.end_s} == {"leather"}
     assert set(across) <= pad.mixed()  # between tiles and leather, overlapping both: done, never a label
+
+
+def test_run_on_a_lab_install_names_the_extra_to_install(sessions, tmp_path):
+    import subprocess
+    import sys
+
+    lab = "import sys; sys.modules['torch'] = None; from saeda_collect.cli.main import main; main()"  # as without [train]
+    result = subprocess.run([sys.executable, "-c", lab, "label", "suggest", str(sessions[0]), "--run", str(tmp_path / "run")], capture_output=True, text=True)
+    assert result.returncode == 2 and result.stderr.strip().splitlines() == [
+        "error: saeda label suggest --run (segment labels from a trained run) needs the trainer's packages (torch is not installed): pip install 'saeda[train]'"
+    ]
+
+
+def test_a_session_shorter_than_a_window_or_with_a_lost_sensor_still_gets_an_answer(tmp_path):
+    from review_sessions import make_session
+
+    short = runner.invoke(app, ["label", "suggest", str(make_session(tmp_path / "short", 4.0))])
+    assert short.exit_code == 0 and short.output.splitlines()[-1] == "  check first: nothing (no change found)"
+    assert ": 0 segment(s), 0 change point(s)" in short.output
+    gap = make_session(tmp_path / "gap", 20.0, lidar_gap=(6.0, 9.0))  # bins without lidar frames take their neighbours'
+    doc = json.loads(runner.invoke(app, ["label", "suggest", str(gap), "--json"]).output)["sessions"][0]
+    assert doc["segments"][0]["start_s"] == compute_windows(Session(gap))[0].start_s and doc["segments"][-1]["end_s"] >= 19.0
+
+
+def test_annotate_computes_the_suggestions_at_start_and_shows_their_lane(sessions, tmp_path, monkeypatch):
+    import shutil
+
+    import rerun as rr
+
+    from saeda_collect.annotate import pad, start
+    from saeda_collect.review import paths
+
+    path = Path(shutil.copytree(sessions[0], tmp_path / sessions[0].name))
+    out = tmp_path / "viewer.rrd"
+
+    class RecordedLink(ScriptedViewer):  # the viewer's side of RerunViewerLink, written to a file
+        def __init__(self, client, url, session_id):
+            super().__init__()
+            self.rec = rr.RecordingStream(paths.APP_ID, recording_id=session_id)
+            self.rec.save(str(out))
+
+        def send(self, log):
+            super().send(log)
+            log(self.rec)
+
+        def close(self):
+            self.rec.flush()
+            self.rec.disconnect()
+
+    started = []
+    monkeypatch.setattr(start, "connect_viewer", lambda url: (None, "rerun+http://127.0.0.1:1/proxy"))
+    monkeypatch.setattr(start, "RerunViewerLink", RecordedLink)
+    monkeypatch.setattr(pad, "run_pad", started.append)
+    result = runner.invoke(app, ["annotate", str(path), "--annotator", "ana"])
+    assert result.exit_code == 0, result.output
+    (annotation,) = started
+    assert annotation.suggestions.change_points_s == _suggested(path)[2].change_points_s and len(annotation.suggestions.segments) == 3
+    assert read_rrd(out)["suggested/segments"].values("StateChange:state") == ["segment 1", "segment 2", "segment 3", ""]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +57,7 @@ def change_points(series: FeatureSeries, search: ChangeSearch = ChangeSearch()) 
 
 def _search(values: np.ndarray, penalty: float, min_bins: int) -> list[int]:
     """Change indexes (a new segment starts there) within `values`, none where it cannot hold two segments."""
-    factor = math.ceil(len(values) / MAX_BINS)
+    factor = max(1, math.ceil(len(values) / MAX_BINS))
     coarse = _averaged(values, factor)
     z = _standardised(coarse)
     if len(z) < 2 * max(1, min_bins // factor) or z.shape[1] == 0:
@@ -91,7 +92,7 @@ def _placed(values: np.ndarray, coarse_index: int, factor: int) -> int:
     return start + int(_kernel_search(2).fit(z).predict(n_bkps=1)[0])
 
 
-def _kernel_search(min_bins: int) -> object:
+def _kernel_search(min_bins: int) -> Any:
     import ruptures  # scipy underneath: imported only when a session is searched, not by every command
 
     return ruptures.KernelCPD(kernel="rbf", min_size=max(1, min_bins))

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -22,7 +23,8 @@ from saeda_collect.session.view import SessionView
 from saeda_collect.windows import common_span
 
 BIN_S = 0.5  # a few frames of each sensor (8 lidar, 4 radar): noise averages, a boundary stays sharp
-BLOCK_FRAMES = 256  # frames decoded at once, rounded to whole chunks
+BLOCK_FRAMES = 256  # frames decoded at once, rounded to whole chunks ...
+BLOCK_BYTES = 16 * 2**20  # ... and at most this many bytes of them (a block's working copies take ~6x)
 DEPTH_FEATURES = ("valid_fraction", "depth_median", "depth_std", "step_across", "step_along")
 POWER_FEATURES = ("power_mean", "power_std", "power_top_decile", "range_centroid", "range_spread")
 
@@ -112,8 +114,7 @@ def _binned(session: SessionView, sensor: str, invalid_min: int | None, first: f
     width = len(DEPTH_FEATURES if invalid_min is not None else POWER_FEATURES)
     sums, counts = np.zeros((n_bins, width)), np.zeros(n_bins)
     seconds, frames = session.seconds(sensor), session.frames(sensor)
-    chunk = int(frames.chunks[0]) if frames.ndim else 1
-    block = max(chunk, BLOCK_FRAMES // chunk * chunk)
+    block = _block_frames(frames)
     for start in range(0, len(seconds), block):
         stop = min(len(seconds), start + block)
         bins = np.floor((seconds[start:stop] - first) / bin_s).astype(np.int64)
@@ -128,6 +129,14 @@ def _binned(session: SessionView, sensor: str, invalid_min: int | None, first: f
         np.add.at(counts, bins[ok], 1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return sums / counts[:, None]
+
+
+def _block_frames(frames: Any) -> int:
+    """Frames to decode at once: whole chunks where they fit BLOCK_BYTES, else as many frames as fit."""
+    frame_bytes = max(1, int(np.prod(frames.shape[1:], dtype=np.int64)) * np.dtype(frames.dtype).itemsize)
+    block = max(1, min(BLOCK_FRAMES, BLOCK_BYTES // frame_bytes))
+    chunk = int(frames.chunks[0]) if frames.ndim else 1
+    return block // chunk * chunk if block >= chunk else block
 
 
 def _filled(values: np.ndarray) -> np.ndarray:

@@ -42,14 +42,15 @@ def suggest(
     search: ChangeSearch = ChangeSearch(),
 ) -> Suggestions:  # fmt: skip
     """The suggestions for `session` whose windows (in time order, ids their positions) are `windows`."""
+    if not windows:  # shorter than one window: nothing to label, nothing to suggest
+        return Suggestions(session.session_id, (), (), run, search.describe())
     series = session_features(session)
+    details = {"features": list(series.names), "bin_s": series.bin_s, **search.describe()}
     changes = change_points(series, search)
-    span_end = series.boundary_s(len(series.values))
-    bounds = [series.start_s, *changes, max(span_end, windows[-1].end_s if windows else span_end)]
+    bounds = [series.start_s, *changes, max(series.boundary_s(len(series.values)), windows[-1].end_s)]
     per_window = None if predictions is None else aligned(windows, predictions, run)
     segments = tuple(_segment(a, b, windows, per_window) for a, b in zip(bounds[:-1], bounds[1:]))
     order, why = _check_order(windows, changes, segments, per_window)
-    details = {"features": list(series.names), "bin_s": series.bin_s, **search.describe()}
     return Suggestions(session.session_id, segments, tuple(order), run, details, tuple(why))
 
 
