@@ -64,3 +64,15 @@ def build_dataset(
     add_sessions(path, paths)
     tag_version(path, "1.0.0", "test release")
     return path
+
+
+def train_run(root: Path, ds: Path, name: str, *options: str) -> tuple[Path, str]:
+    """`saeda train DS@1.0.0 OPTIONS --out root/runs/NAME` through CliRunner: the run folder and the output."""
+    from typer.testing import CliRunner
+
+    from saeda_collect.cli.main import app
+
+    run = root / "runs" / name
+    result = CliRunner().invoke(app, ["train", f"{ds}@1.0.0", *options, "--out", str(run)])
+    assert result.exit_code == 0, result.output
+    return run, result.output

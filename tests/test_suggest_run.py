@@ -9,9 +9,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from cli_checks import refused
 from typer.testing import CliRunner
 
-from model_datasets import LABELS, LIDAR, RADAR, build_dataset, lidar_frame, radar_frame
+from model_datasets import LABELS, LIDAR, RADAR, build_dataset, lidar_frame, make_session, radar_frame, train_run
 from saeda_collect.cli.main import app
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame
@@ -31,10 +32,7 @@ CHANGE_S = 15.0
 def trained(tmp_path_factory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("suggest-run")
     ds = build_dataset(root)
-    run = root / "runs" / "target-only"
-    args = ["train", f"{ds}@1.0.0", "--method", "target-only", "--labelled-per-class", "0", "--epochs", "40", "--out", str(run)]
-    result = runner.invoke(app, args)
-    assert result.exit_code == 0, result.output
+    run, _ = train_run(root, ds, "target-only", "--method", "target-only", "--labelled-per-class", "0", "--epochs", "40")
     return ds, run
 
 
@@ -91,9 +89,12 @@ def test_a_session_of_a_dataset_is_labelled_by_the_run_too(trained):
     assert [s["label"] for s in json.loads(result.output)["sessions"][0]["segments"]] == ["thick_carpet"]
 
 
-def test_a_run_of_another_task_is_refused_in_one_line(trained, tmp_path):
-    from model_datasets import make_session
+def test_a_missing_run_folder_is_named_in_one_line(tmp_path):
+    session = make_session(tmp_path, "tiles", 8.0, seed=0)
+    refused(["label", "suggest", session, "--run", tmp_path / "no-run"], ["no-run", "not a run folder"])
 
+
+def test_a_run_of_another_task_is_refused_in_one_line(trained, tmp_path):
     _, run = trained
     sand = make_session(tmp_path, "320", 12.0, seed=1, task="sandpaper")
     result = runner.invoke(app, ["label", "suggest", str(sand), "--run", str(run)])

@@ -131,7 +131,6 @@ def test_bad_requests_are_one_line_errors(sessions, tmp_path, monkeypatch):
     refused(["label", "suggest", tmp_path / "missing"], ["missing"])
     refused(["label", "suggest", sessions[0], "--budget", "0"], ["--budget 0"])
     refused(["label", "suggest", sessions[0], "--budget", "3", "--session", "x"], ["drop --session"])
-    refused(["label", "suggest", sessions[0], "--run", tmp_path / "no-run"], ["no-run"])
     refused(["review", sessions[0], "--run", tmp_path / "no-run", "--out", tmp_path / "r.rrd"], ["give --suggest too"])
     monkeypatch.setattr(plugins, "entry_points", lambda group: [])  # a lab install where nothing lends the selection
     refused(["label", "suggest", sessions[0], "--budget", "3"], ["no 'saeda.label_budget' entry point is installed", "pip install 'saeda[train]'"])

@@ -9,7 +9,7 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from model_datasets import LABELS, build_dataset, make_session
+from model_datasets import LABELS, build_dataset, make_session, train_run
 from saeda_collect.cli.main import app
 from saeda_collect.session.reader import Session
 from saeda_collect.windows import WindowParams, compute_windows
@@ -24,11 +24,8 @@ runner = CliRunner()
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("train")
     ds = build_dataset(root)
-    run = root / "runs" / "saeda"
-    args = ["train", f"{ds}@1.0.0", "--method", "saeda", "--labelled-per-class", "2", "--epochs", "3", "--out", str(run)]
-    result = runner.invoke(app, args)
-    assert result.exit_code == 0, result.output
-    return root, ds, run, result.output
+    run, output = train_run(root, ds, "saeda", "--method", "saeda", "--labelled-per-class", "2", "--epochs", "3")
+    return root, ds, run, output
 
 
 def test_train_writes_the_run_folder(trained):

@@ -8,6 +8,7 @@ import shutil
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from saeda_collect.annotate.annotation import Annotation
 from saeda_collect.annotate.panel import log_labels
@@ -83,7 +84,7 @@ def start_annotation(
     annotation = Annotation(_first_then(opened, reopen), sid, link, annotator, suggestions)
     link.rec.send_blueprint(review_blueprint(item, pad=True))
 
-    def show(rec: object) -> None:
+    def show(rec: Any) -> None:  # a rerun RecordingStream into the viewer
         log_review(rec, item)
         log_labels(rec, annotation)
         if suggestions is not None:

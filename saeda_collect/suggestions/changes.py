@@ -46,17 +46,25 @@ class ChangeSearch:
 def change_points(series: FeatureSeries, search: ChangeSearch = ChangeSearch()) -> list[float]:
     """Seconds from session start at which the features change, in time order."""
     min_bins = max(2, math.ceil(search.min_segment_s / series.bin_s))
-    bounds = [0, len(series.values)]
+    bounds, fresh = {0, len(series.values)}, [(0, len(series.values))]
     for _ in range(search.passes):
-        found = [a + b for a, stop in zip(bounds[:-1], bounds[1:]) for b in _search(series.values[a:stop], search.penalty, min_bins)]
-        if not found:
+        split = []  # the segments this pass cut, in their new pieces: the next pass searches those only
+        for start, stop in fresh:
+            cuts = [start + b for b in _search(series.values[start:stop], search.penalty, min_bins)]
+            if cuts:
+                edges = [start, *cuts, stop]
+                split += list(zip(edges[:-1], edges[1:]))
+                bounds.update(cuts)
+        if not split:
             break
-        bounds = sorted({*bounds, *found})
-    return [round(series.boundary_s(b), 3) for b in bounds[1:-1]]
+        fresh = split
+    return [round(series.boundary_s(b), 3) for b in sorted(bounds)[1:-1]]
 
 
 def _search(values: np.ndarray, penalty: float, min_bins: int) -> list[int]:
     """Change indexes (a new segment starts there) within `values`, none where it cannot hold two segments."""
+    if len(values) < 2 * min_bins:
+        return []
     factor = max(1, math.ceil(len(values) / MAX_BINS))
     coarse = _averaged(values, factor)
     z = _standardised(coarse)

@@ -61,7 +61,8 @@ def aligned(windows: Sequence[Span], predictions: Sequence[WindowPrediction], ru
     for i, w in enumerate(windows):
         p = by_start.get(round(w.start_s / ALIGN_S))
         if p is None or abs(p.end_s - w.end_s) > ALIGN_S:
-            raise ConfigError(f"the run {run or ''} predicts other windows than these: window {i} ({w.start_s:.3f}-{w.end_s:.3f} s) has no prediction; "
+            who = f"the run {run}" if run else "the predictions"
+            raise ConfigError(f"{who} cover other windows than these: window {i} ({w.start_s:.3f}-{w.end_s:.3f} s) has no prediction; "
                               "use a run trained on windows of the same length and stride")  # fmt: skip
         out.append(p)
     return out
