@@ -9,15 +9,13 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
-import socket
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import rerun as rr
 from rerun.experimental import Recording, Timeline, ViewerClient, ViewerState
+from headless_viewer import free_port, rerun_executable, spawn_headless, wait_for_timeline
 from review_sessions import make_session
 from typer.testing import CliRunner
 
@@ -165,48 +163,14 @@ def test_label_here_refuses_in_one_line(tmp_path, monkeypatch, recording, args, 
     assert _shown(session, _session_id(session))["history"] == []
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_label_here_with_no_viewer_says_to_spawn_one(tmp_path):
-    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"  # nothing listens there
+    url = f"rerun+http://127.0.0.1:{free_port()}/proxy"  # nothing listens there
     result = _run("label", "here", make_session(tmp_path, seconds=6), "--label", "leather", "--viewer", url)
     assert result.exit_code == 2 and result.output.count("\n") == 1
     assert result.output.startswith(f"error: no Rerun viewer answers at {url} (")
     assert "`saeda review TARGET --spawn` first" in result.output
     bad = _run("label", "here", make_session(tmp_path / "b", seconds=6), "--label", "leather", "--viewer", "http://x:1/")
     assert bad.exit_code == 2 and bad.output.startswith("error: --viewer http://x:1/: not a viewer URL")
-
-
-def _rerun_executable() -> str:
-    # The viewer ships in this interpreter's bin/, which need not be on PATH.
-    found = shutil.which("rerun") or shutil.which("rerun", path=str(Path(sys.executable).parent))
-    assert found, "the `rerun` viewer executable (from rerun-sdk) is missing"
-    return found
-
-
-def _spawn_headless() -> ViewerClient:
-    viewer = ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True, executable_path=_rerun_executable())
-    try:
-        viewer.get_state()
-    except (OSError, RuntimeError) as err:
-        viewer.quit()
-        pytest.fail(f"the headless Rerun viewer did not start ({err}); it needs `apt-get install -y mesa-vulkan-drivers` and WGPU_BACKEND=vulkan")
-    return viewer
-
-
-def _wait_for_timeline(viewer: ViewerClient, end_ns: int, timeout_s: float = 10.0) -> None:
-    """Until the viewer holds session_time up to `end_ns`: set_time on a timeline not yet ingested would miss."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        for recording in viewer.get_state().recordings:
-            if any(t.name == "session_time" and (t.end or 0) >= end_ns for t in recording.timelines):
-                return
-        time.sleep(0.1)
-    pytest.fail(f"the viewer never showed session_time up to {end_ns} ns: {viewer.get_state()}")
 
 
 @pytest.mark.slow
@@ -216,13 +180,13 @@ def test_label_here_against_a_real_headless_viewer(tmp_path, monkeypatch):
     monkeypatch.setenv("WGPU_BACKEND", "vulkan")  # Mesa's GL path fails: "Failed to get render context"
     session = make_session(tmp_path)
     item = open_review(str(session))
-    viewer = _spawn_headless()
+    viewer = spawn_headless()
     try:
         rec = rr.RecordingStream("saeda_review", recording_id=item.session.session_id)
         rec.connect_grpc(url=viewer.url)
         log_review(rec, item)
         rec.flush()
-        _wait_for_timeline(viewer, 11_000_000_000)
+        wait_for_timeline(viewer, 11_000_000_000)
         viewer.set_time("lidar_frame", sequence=10, play_state="paused")
         wrong = _run("label", "here", session, "--label", "leather", "--viewer", viewer.url)
         assert wrong.exit_code == 2 and "on timeline 'lidar_frame', not 'session_time'" in wrong.output
@@ -253,15 +217,15 @@ def test_label_here_against_the_readmes_headless_viewer_of_a_review_file(tmp_pat
     session = make_session(tmp_path)
     rrd = tmp_path / "review.rrd"
     assert _run("review", session, "--out", rrd).exit_code == 0
-    port = _free_port()
+    port = free_port()
     setting, program, *args = shlex.split(documented.replace("9876", str(port)).replace("FILE.rrd", str(rrd)))
     env = os.environ | dict([setting.split("=")])
-    viewer_process = subprocess.Popen([_rerun_executable() if program == "rerun" else program, *args], env=env,
+    viewer_process = subprocess.Popen([rerun_executable() if program == "rerun" else program, *args], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
     url = f"rerun+http://127.0.0.1:{port}/proxy"
     try:
         viewer = _connect(url, viewer_process)
-        _wait_for_timeline(viewer, 11_000_000_000)
+        wait_for_timeline(viewer, 11_000_000_000)
         viewer.set_time("session_time", duration=8.5, play_state="paused")
         result = _run("label", "here", session, "--label", "leather", "--viewer", url)
     finally:

@@ -140,7 +140,8 @@ class Annotation:
         if window is None:
             return Outcome(f"nothing needs attention: every window is labelled or across a change ({len(self.windows)} windows)")
         segment = None if self.suggestions is None else self.suggestions.segment_at((window.start_s + window.end_s) / 2)
-        span = TimeRange(segment.start_s, segment.end_s) if segment is not None else TimeRange(window.start_s, window.end_s)
+        # The viewer slides a range that starts before its first data: start it at the first window.
+        span = TimeRange(max(segment.start_s, self.windows[0].start_s), segment.end_s) if segment else TimeRange(window.start_s, window.end_s)
         self.viewer.show(span, (window.start_s + window.end_s) / 2)
         state = label_text(self.labels()[window.id])
         return Outcome(f"{'next' if direction > 0 else 'previous'}: w{window.id} ({window.start_s:.1f}-{window.end_s:.1f} s, {state}), "

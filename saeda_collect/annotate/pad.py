@@ -34,13 +34,13 @@ def run_pad(annotation: Annotation, *, keys: TextIO = sys.stdin, console: Consol
     if not keys.isatty():
         raise LabelError("the label pad reads single keys from a terminal, and stdin is not one: run it in a terminal, or add --web")
     console = console or Console(highlight=False)
-    console.print("  ".join(f"[bold]{key}[/] {meaning}" for key, meaning in annotation.legend()))
-    console.print(f"{annotation.left()} of {len(annotation.windows)} windows left to label", markup=False)
+    console.print("  ".join(f"[bold]{key}[/] {meaning}" for key, meaning in annotation.legend()), soft_wrap=True)
+    console.print(f"{annotation.left()} of {len(annotation.windows)} windows left to label", markup=False, soft_wrap=True)
     with single_keys(keys), contextlib.suppress(KeyboardInterrupt):
         while (key := keys.read(1)) not in EOF_KEYS:
             if key.isspace():
                 continue
             outcome = annotation.press(key)
-            console.print(outcome.line, style=None if outcome.ok else "red", markup=False)
+            console.print(outcome.line, style=None if outcome.ok else "red", markup=False, soft_wrap=True)
             if outcome.quit:
                 break

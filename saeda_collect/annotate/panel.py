@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 def log_labels(rec: rr.RecordingStream, annotation: Annotation) -> None:
     """The lanes, the window panels and the pad panel as the annotation now has them."""
     state = annotation.target.state(annotation.session_id)
-    log_windows(rec, window_views(annotation.windows, state))
+    log_windows(rec, window_views(annotation.windows, state), annotation.target.task.labels)
     rec.log(paths.PAD, rr.TextDocument(pad_text(annotation), media_type=rr.MediaType.MARKDOWN), static=True)
 
 

@@ -3,11 +3,14 @@ page on 127.0.0.1 with --web): drag a time range in the viewer, press a class ke
 
 from __future__ import annotations
 
+import os
 from typing import Optional
 
 import typer
 
 from saeda_collect.cli.label import ANNOTATOR, default_annotator
+
+QUIET_SDK = "warn,re_grpc_client=off,re_sdk=off"
 
 
 def annotate(
@@ -20,6 +23,9 @@ def annotate(
 ) -> None:
     """Label a session in a Rerun viewer: keys 1-9 label the windows inside the dragged range
     (or under the cursor), s spreads, n / p go to the next / previous window needing attention, u undoes, q quits."""
+    # A viewer that goes away is the pad's own one status line, not the SDK's log lines
+    # (read when rerun is first imported, just below).
+    os.environ.setdefault("RUST_LOG", QUIET_SDK)
     from saeda_collect.annotate.pad import run_pad
     from saeda_collect.annotate.start import start_annotation
 

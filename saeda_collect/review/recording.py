@@ -27,6 +27,7 @@ from saeda_collect.session.view import SessionView
 from saeda_collect.errors import DiskError
 from saeda_collect.outputs import check_free_space, written_whole
 from saeda_collect.progress import SILENT, Progress
+from saeda_collect.tasks import get_task
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
 
@@ -73,7 +74,7 @@ def log_review(rec: rr.RecordingStream, item: ReviewItem, *, slop_s: float | Non
     pairing = pair_sensors(session, slop_s)
     if pairing is not None:
         log_pairing(rec, session, *pairing)
-    log_windows(rec, item.windows)
+    log_windows(rec, item.windows, get_task(session.task).labels)
     log_capture_stats(rec, session)
     log_summary(rec, item, None if pairing is None else pairing[2])
 

@@ -9,16 +9,22 @@ static table lists every window with its label history.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import rerun as rr
 
+from saeda_collect.labels.mixed import MIXED
 from saeda_collect.review import paths
 from saeda_collect.review.source import WindowView
 from saeda_collect.tasks import label_text
 from saeda_collect.windows import window_at, window_at_changes
 
-# Qualitative palette (matplotlib tab10), one colour per label in sorted order.
-_PALETTE = [0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x7F7F7F, 0xBCBD22, 0x17BECF]
+# Qualitative palette (matplotlib tab10 without its grey), one colour per class in the task's
+# order, so a class keeps its colour in every session and while it is being labelled; greys
+# for windows with no class.
+PALETTE = [0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0xBCBD22, 0x17BECF]
+NO_CLASS = {"unlabelled": 0x9A9A9A, MIXED: 0x5A5A5A}
 _LOW_QUALITY_ALPHA = 0x50  # low-quality windows are drawn faint
 LOW = "LOW QUALITY"
 
@@ -41,17 +47,18 @@ def assign_lanes(windows: list[WindowView]) -> list[list[WindowView]]:
     return lanes
 
 
-def log_windows(rec: rr.RecordingStream, windows: list[WindowView]) -> None:
-    colors = _label_colors(windows)
+def log_windows(rec: rr.RecordingStream, windows: list[WindowView], classes: Sequence[str]) -> None:
+    """The lanes (coloured by `classes`, the task's in its order), the panel under the cursor and the table."""
+    colors = label_colors(classes)
     for k, lane in enumerate(assign_lanes(windows)):
         _log_lane(rec, paths.window_lane(k), lane, colors)
     _log_current(rec, windows)
     rec.log(paths.WINDOWS_TABLE, rr.TextDocument(window_table(windows), media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def _label_colors(windows: list[WindowView]) -> dict[str, int]:
-    labels = sorted({w.label for w in windows})
-    return {label: _PALETTE[i % len(_PALETTE)] for i, label in enumerate(labels)}
+def label_colors(classes: Sequence[str]) -> dict[str, int]:
+    """0xRRGGBB per label a lane may show."""
+    return {**{name: PALETTE[i % len(PALETTE)] for i, name in enumerate(classes)}, **NO_CLASS}
 
 
 def _log_lane(rec: rr.RecordingStream, entity: str, lane: list[WindowView], colors: dict[str, int]) -> None:
@@ -67,7 +74,7 @@ def _log_lane(rec: rr.RecordingStream, entity: str, lane: list[WindowView], colo
     rec.send_columns(entity, indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))], columns=rr.StateChange.columns(state=states))
     alpha = [_LOW_QUALITY_ALPHA if w.low_quality else 0xFF for w in lane]
     # packed 0xRRGGBBAA as uint32: a plain list of three ints would read as one RGB colour
-    rgba = np.array([(colors[w.label] << 8) | a for w, a in zip(lane, alpha)], dtype=np.uint32)
+    rgba = np.array([(colors.get(w.label, NO_CLASS["unlabelled"]) << 8) | a for w, a in zip(lane, alpha, strict=True)], dtype=np.uint32)
     values = [window_state(w) for w in lane]
     rec.log(entity, rr.StateConfiguration(values=values, labels=values, colors=rgba), static=True)
 
