@@ -192,3 +192,26 @@ def test_mixed_windows_lie_between_two_labels_and_overlap_them():
     assert mixed_windows(windows, [a, a, n, n, n, b, b, b, b, b]) == set()  # w3 overlaps neither: work left
     assert mixed_windows(windows, [a, a, n, a, a, n, n, n, n, n]) == set()  # the same label either side, and an open end
     assert mixed_windows(windows, [a, b, a, a, a, a, a, a, a, a]) == set()  # an annotator's single window is a label
+
+
+@pytest.mark.slow
+def test_a_dataset_records_the_policy_and_keeps_the_windows_across_a_change_as_pairs(route_session, tmp_path):
+    from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
+    from saeda_collect.dataset.labels import open_label_target
+
+    path = tmp_path / "ds"
+    init_dataset(path, "floor")
+    add_sessions(path, [route_session])
+    viewer = ScriptedViewer()
+    pad = Annotation(lambda: open_label_target(str(path)), SessionLabels(route_session).session.session_id, viewer, "ana")
+    for span, key in ((TimeRange(0, 20), "2"), (TimeRange(20, 37), "3"), (TimeRange(37, 51), "7")):
+        viewer.span = span
+        assert pad.press(key).ok
+    tag_version(path, "1.0.0", "a labelled route")
+    version = open_version(f"{path}@1.0.0")
+    table = version.window_table(include_unlabelled=True)
+    assert table["mixed"].tolist() == [i in (5, 6, 11, 12) for i in range(16)]
+    assert not table[table["mixed"]]["labelled"].any() and set(table["split"]) == {"train"}  # pairs, never a label
+    assert table[~table["mixed"]]["label"].tolist() == ["tiles"] * 5 + ["thin_carpet"] * 4 + ["wet_tiles"] * 3
+    info = json.loads(CliRunner().invoke(app, ["dataset", "info", f"{path}@1.0.0", "--json"]).output)
+    assert (info["label_policy"], info["mixed_windows"], info["unlabelled_windows"]) == ("mixed", 4, 4)

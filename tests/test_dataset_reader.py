@@ -16,7 +16,7 @@ def test_window_table_frames_and_sessions(tmp_path, dataset_at):
     v = open_version(f"{path}@1.0.0")
     assert v.version == "1.0.0" and v.task.name == "floor" and set(v.stats) == {"lidar", "radar"}
     table = v.window_table()
-    expected = ["session_id", "window", "start_s", "end_s", "label", "target", "labelled", "split", "low_quality"]
+    expected = ["session_id", "window", "start_s", "end_s", "label", "target", "labelled", "mixed", "split", "low_quality"]
     expected += [f"{s}_{c}" for s in ("lidar", "radar") for c in ("start", "stop", "coverage")]
     assert list(table.columns) == expected
     assert table["target"].isna().all() and not table["low_quality"].any() and table["labelled"].all()

@@ -55,7 +55,7 @@ def test_capture_unlabelled_from_a_rig_stores_a_null_label(tmp_path, fake_driver
     session = Session(folder)
     assert session.label is None and session.attrs["label"] is None and "-unlabelled-" in session.session_id
     info = json.loads(_run("session", "info", folder, "--json").output)
-    assert info["label"] is None and info["simulation"] == {"seed": None, "surface": None}
+    assert info["label"] is None and info["simulation"] == {"seed": None, "surface": None, "route": None}
     assert "label unlabelled" in _run("session", "info", folder).output
     listing = _run("session", "list", out)
     assert listing.exit_code == 0 and "unlabelled" in listing.output

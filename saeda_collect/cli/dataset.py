@@ -122,7 +122,8 @@ def info_cmd(target: str = TARGET, as_json: bool = JSON) -> None:
         sessions.add_row(sid, label_text(s["label"]), str(s["windows"]), s["content_hash"][:19])
     console.print(sessions)
     console.print(_class_table("windows per class and split", info["windows_per_class"]))
-    console.print(f"{info['unlabelled_windows']} unlabelled window(s): train-split pairs only, no label")
+    console.print(f"{info['unlabelled_windows']} unlabelled window(s): train-split pairs only, no label; "
+                  f"{info['mixed_windows']} of them across a change of label (label policy: {info['label_policy']})")
     splits = info["splits"]
     console.print(f"split modes {splits['modes']}; {splits['dropped_windows']} window(s) dropped at block boundaries")
     stats = Table("modality", "frames", "pixels", "invalid", "mean", "std", "min", "max", "q01", "q50", "q99", title="train statistics")

@@ -53,6 +53,8 @@ def describe(version: DatasetVersion) -> dict[str, Any]:
         "sessions": sessions,
         "windows_per_class": _per_class(table[labelled]).to_dict(orient="index"),
         "unlabelled_windows": int((~labelled).sum()),  # train-split pairs only
+        "mixed_windows": int(table["mixed"].sum()),  # of those, across a change of label
+        "label_policy": version.label_policy,
         "splits": version.attrs["splits"],
         "window_params": version.attrs["window_params"],
         "stats": version.stats,

@@ -28,6 +28,7 @@ from saeda_collect.dataset.repo import open_root, open_snapshot, read_attrs
 from saeda_collect.dataset.sessions import windows_from_records
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import LabelState
+from saeda_collect.labels.mixed import LABEL_POLICY, mixed_windows
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.view import SessionView
 from saeda_collect.targets import PACK, PACK_SUFFIX, SESSION, Target, resolve
@@ -148,32 +149,41 @@ class DatasetVersion:
 
         Windows with no label (of a session captured --unlabelled, not labelled since) are
         train-split pairs: left out unless `include_unlabelled`, then with label None and
-        target NaN. Column `labelled` tells them apart.
+        target NaN. Column `labelled` tells them apart; `mixed` marks those of them across a
+        change of label (labels/mixed.py), which no run ever takes as a label or scores.
         """
         rows = []
         for sid in self.sessions():
             doc = self.session_doc(sid)
             state = self.labels(sid)
-            for record, split in zip(doc["windows"], doc["splits"]):
-                label = state.label(record["id"])
+            labels = [state.label(record["id"]) for record in doc["windows"]]
+            mixed = mixed_windows(self.windows(sid), labels)
+            for i, (record, split, label) in enumerate(zip(doc["windows"], doc["splits"], labels, strict=True)):
                 if split == layout.DROPPED or (record["low_quality"] and not include_low_quality):
                     continue
                 if label is None and not include_unlabelled:
                     continue
-                rows.append(self._row(sid, record, split, label))
+                rows.append(self._row(sid, record, split, label, i in mixed))
         return pd.DataFrame(rows, columns=self._columns())
 
-    def _row(self, sid: str, record: dict[str, Any], split: str, label: str | None) -> dict[str, Any]:
+    @property
+    def label_policy(self) -> str:
+        """How windows across a change of label are kept (labels/mixed.py); versions made
+        before it was recorded kept them the same way."""
+        return str(self.attrs.get("label_policy", LABEL_POLICY))
+
+    def _row(self, sid: str, record: dict[str, Any], split: str, label: str | None, mixed: bool) -> dict[str, Any]:
         target = self.task.target(label) if self.task.kind == "regression" and label is not None else math.nan
         row = {"session_id": sid, "window": record["id"], "start_s": record["start_s"], "end_s": record["end_s"],
-               "label": label, "target": target, "labelled": label is not None, "split": split, "low_quality": record["low_quality"]}
+               "label": label, "target": target, "labelled": label is not None, "mixed": mixed, "split": split,
+               "low_quality": record["low_quality"]}
         for sensor, span in sorted(record["spans"].items()):
             row.update({f"{sensor}_start": span["start"], f"{sensor}_stop": span["stop"], f"{sensor}_coverage": span["coverage"]})
         return row
 
     def _columns(self) -> list[str]:
         sensors = sorted({s for entry in self.attrs["sessions"].values() for s in entry["sensors"]})
-        base = ["session_id", "window", "start_s", "end_s", "label", "target", "labelled", "split", "low_quality"]
+        base = ["session_id", "window", "start_s", "end_s", "label", "target", "labelled", "mixed", "split", "low_quality"]
         return base + [f"{s}_{c}" for s in sensors for c in ("start", "stop", "coverage")]
 
     def session(self, session_id: str) -> DatasetSession:

@@ -32,6 +32,7 @@ from saeda_collect import __version__
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.storage import Location, location, storage_errors
 from saeda_collect.errors import DatasetError
+from saeda_collect.labels.mixed import LABEL_POLICY
 from saeda_collect.outputs import check_writable
 from saeda_collect.tasks import get_task
 from saeda_collect.validation import check_schema_version, schema_version, validate
@@ -110,6 +111,7 @@ def init_dataset(
         "created_at": now_iso(),
         "window_params": window_params.to_dict(),
         "split_params": asdict(split_params),
+        "label_policy": LABEL_POLICY,
         "sessions": {},
         "splits": {"modes": {}, "dropped_windows": 0, "windows": {}},
         "stats": {},

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from saeda_collect.windows import Span
 
 MIXED = "mixed"  # what the review and the pad show for such a window (never a stored label)
-POLICY = "windows across a change of label, left unlabelled, are mixed: pairs only, never a label or a score"
+LABEL_POLICY = MIXED  # a dataset version records it: windows across a change are pairs only, never a label or a score
 
 
 def mixed_windows(windows: Sequence[Span], labels: Sequence[str | None]) -> set[int]:
