@@ -123,3 +123,13 @@ def test_route_requests_that_cannot_be_met_are_one_line_errors(tmp_path: Path, a
     result = runner.invoke(app, ["capture", "--task", "floor", "--out", str(tmp_path), *args])
     assert result.exit_code == 2 and result.output.count("\n") == 1 and message in result.output, result.output
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sandpaper_route_slides_the_next_sheet_under_the_static_rig():
+    legs = parse_route("120:6,1000:6", "sandpaper")
+    radar = make_route_renderer("radar", legs, "sandpaper", (61, 96), seed=0, scene_seed=3)
+    assert radar.crossings == [2.0]  # SHEET_SWAP_S: the rig does not move
+    coarse, fine = (make_renderer("radar", s, "sandpaper", (61, 96), 0, 3) for s in ("120", "1000"))
+    np.testing.assert_array_equal(radar.frame(4.9), coarse.frame(4.9))
+    np.testing.assert_array_equal(radar.frame(7.1), fine.frame(7.1))
+    assert not np.array_equal(radar.frame(6.0), coarse.frame(6.0)) and not np.array_equal(radar.frame(6.0), fine.frame(6.0))
