@@ -17,46 +17,11 @@ from saeda_collect.capture.simulated import record_simulated
 from saeda_collect.cli.main import app
 from saeda_collect.labels import SessionLabels
 from saeda_collect.labels.mixed import mixed_windows
-from saeda_collect.review.viewer import ViewerError
 from saeda_collect.simulation.route import Leg
 from saeda_collect.suggestions import Segment, Suggestions
+from scripted_viewer import ScriptedViewer
 
 LEGS = (Leg("tiles", 20.0), Leg("thin_carpet", 17.0), Leg("wet_tiles", 14.0))  # changes at 20 and 37 s
-
-
-class ScriptedViewer:
-    """A ViewerLink whose selection and cursor the test sets; it records what is shown and sent."""
-
-    def __init__(self) -> None:
-        self.span: TimeRange | None = None
-        self.cursor = 0.0
-        self.shown: list[tuple[TimeRange | None, float]] = []
-        self.sent = 0
-        self.gone = False
-        self.timeline = "session_time"
-
-    def selection(self) -> TimeRange | None:
-        self._alive()
-        if self.span is not None and self.timeline != "session_time":
-            raise ViewerError(f"the time selection is on timeline {self.timeline!r}, not 'session_time'")
-        return self.span
-
-    def cursor_s(self) -> float:
-        self._alive()
-        return self.cursor
-
-    def show(self, span: TimeRange | None, cursor_s: float) -> None:
-        self._alive()
-        self.span, self.cursor = span, cursor_s
-        self.shown.append((span, cursor_s))
-
-    def send(self, log) -> None:
-        self._alive()
-        self.sent += 1
-
-    def _alive(self) -> None:
-        if self.gone:
-            raise ViewerError("the Rerun viewer at rerun+http://127.0.0.1:1/proxy does not answer")
 
 
 @pytest.fixture(scope="module")

@@ -80,6 +80,10 @@ class Annotation:
         """Windows still needing a label (not labelled, not across a change)."""
         return len(unlabelled(self.labels(), self.mixed()))
 
+    def progress(self) -> str:
+        """The line every face shows under its keys: how many windows are left."""
+        return f"{self.left()} of {len(self.windows)} windows left to label"
+
     # --- keys ------------------------------------------------------------------------
     def press(self, key: str) -> Outcome:
         """Do what `key` means; a bad state is a one-line Outcome (ok False), nothing written."""

@@ -35,7 +35,7 @@ def run_pad(annotation: Annotation, *, keys: TextIO = sys.stdin, console: Consol
         raise LabelError("the label pad reads single keys from a terminal, and stdin is not one: run it in a terminal, or add --web")
     console = console or Console(highlight=False)
     console.print("  ".join(f"[bold]{key}[/] {meaning}" for key, meaning in annotation.legend()))
-    console.print(f"{annotation.left()} of {len(annotation.windows)} windows left to label", markup=False)
+    console.print(annotation.progress(), markup=False)
     with single_keys(keys), contextlib.suppress(KeyboardInterrupt):
         while (key := keys.read(1)) not in EOF_KEYS:
             if key.isspace():

@@ -26,6 +26,6 @@ def pad_text(annotation: Annotation) -> str:
     """Markdown: the keys, how many windows are left, and the last status lines."""
     keys = " · ".join(f"**{key}** {meaning}" for key, meaning in annotation.legend())
     lines = [f"Label pad for **{annotation.session_id}** by {annotation.annotator}", "", keys, "",
-             f"{annotation.left()} of {len(annotation.windows)} windows left to label", ""]  # fmt: skip
+             annotation.progress(), ""]  # fmt: skip
     lines += [f"- {line}" for line in reversed(annotation.recent)] or ["- drag a range in the time panel, then press a class key"]
     return "\n".join(lines)
