@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 def log_labels(rec: rr.RecordingStream, annotation: Annotation) -> None:
     """The lanes, the window panels and the pad panel as the annotation now has them."""
     state = annotation.target.state(annotation.session_id)
-    log_windows(rec, window_views(annotation.windows, state))
+    log_windows(rec, window_views(annotation.windows, state), annotation.target.task.labels)
     rec.log(paths.PAD, rr.TextDocument(pad_text(annotation), media_type=rr.MediaType.MARKDOWN), static=True)
 
 
@@ -26,6 +26,6 @@ def pad_text(annotation: Annotation) -> str:
     """Markdown: the keys, how many windows are left, and the last status lines."""
     keys = " · ".join(f"**{key}** {meaning}" for key, meaning in annotation.legend())
     lines = [f"Label pad for **{annotation.session_id}** by {annotation.annotator}", "", keys, "",
-             f"{annotation.left()} of {len(annotation.windows)} windows left to label", ""]  # fmt: skip
+             annotation.progress(), ""]  # fmt: skip
     lines += [f"- {line}" for line in reversed(annotation.recent)] or ["- drag a range in the time panel, then press a class key"]
     return "\n".join(lines)
