@@ -105,7 +105,8 @@ def test_n_and_p_walk_the_unlabelled_windows_and_select_their_segment(route_sess
     assert first.ok and first.line.startswith("next: w0 (0.0-5.0 s, unlabelled), selected 0.0-20.2 s")
     assert viewer.shown[-1] == (TimeRange(0.002, 20.2), pytest.approx(2.502))  # from the first window: the first frames, 2 ms in
     assert pad.press("2").line.startswith("tiles on selection 0.00-20.20 s: 6 window(s) w0-w5")  # 15-20 lies inside 0-20.2
-    assert pad.press("n").line.startswith("next: w6 (18.0-23.0 s, unlabelled), selected 20.2-36.9 s")
+    # w6 (18-23 s) lies across the change at 20.2 s: it waits, the next segment's labels make it mixed
+    assert pad.press("n").line.startswith("next: w7 (21.0-26.0 s, unlabelled), selected 20.2-36.9 s")
     assert pad.press("p").line.startswith("previous: w")  # wraps to the last unlabelled window
     viewer.cursor = 30.0
     assert pad.press("s").line.startswith("s: w") and not pad.press("s").ok  # no label under the cursor to spread

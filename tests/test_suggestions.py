@@ -182,10 +182,10 @@ def test_the_pad_walks_and_spreads_over_the_real_suggestions(sessions, tmp_path)
     inside = [w.id for w in windows if w.end_s <= first.end_s]
     assert pad.press("2").line.startswith(f"tiles on selection {first.start_s:.2f}-{first.end_s:.2f} s: {len(inside)} window(s) w0-w{inside[-1]}")
     across = [w.id for w in windows if w.start_s < first.end_s < w.end_s]
-    nxt = pad.press("n")  # a window across the first change: in neither segment wholly, still unlabelled
-    middle = (windows[across[0]].start_s + windows[across[0]].end_s) / 2
-    assert nxt.line.startswith(f"next: w{across[0]} ")
-    segment = found.segment_at(middle)
+    nxt = pad.press("n")  # the windows across the first change wait: the next segment's labels make them mixed
+    ahead = next(w for w in windows if w.start_s >= first.end_s and not any(w.start_s < c < w.end_s for c in found.change_points_s))
+    assert nxt.line.startswith(f"next: w{ahead.id} ")
+    segment = found.segment_at((ahead.start_s + ahead.end_s) / 2)
     assert (viewer.span.start_s, viewer.span.end_s) == (segment.start_s, segment.end_s)
     viewer.span, viewer.cursor = None, 30.0
     assert pad.press("5").ok  # leather on the window under the cursor ...

@@ -1,6 +1,10 @@
 """Which window needs the annotator next: unlabelled ones first, in time order from the
 cursor; once none is left, the suggestions' windows to check (segment edges, a run's
-least confident windows) in their own order."""
+least confident windows) in their own order.
+
+An unlabelled window across a suggested change point waits until the others are done:
+labelling the segments on both sides of it makes it mixed (labels/mixed.py), so it
+seldom needs a key of its own."""
 
 from __future__ import annotations
 
@@ -18,7 +22,9 @@ def unlabelled(labels: Sequence[str | None], mixed: set[int]) -> list[int]:
 def next_window(windows: Sequence[Window], todo: Sequence[int], suggestions: Suggestions | None, cursor_s: float, direction: int) -> Window | None:
     """The window `n` (direction +1) or `p` (-1) moves to from the cursor; None when nothing needs attention."""
     if todo:
-        return _by_time(windows, todo, cursor_s, direction)
+        changes = suggestions.change_points_s if suggestions else ()
+        clear = [i for i in todo if not any(windows[i].start_s < c < windows[i].end_s for c in changes)]
+        return _by_time(windows, clear or list(todo), cursor_s, direction)
     checks = [i for i in (suggestions.check_order if suggestions else ()) if 0 <= i < len(windows)]
     if not checks:
         return None
