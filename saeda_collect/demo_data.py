@@ -21,23 +21,27 @@ DEMO_TASK = "floor"
 CAPTURE = "from saeda_collect.cli.main import main; main()"
 
 
-def capture_all(console: Any, folder: Path, seconds: float, sessions_per_class: int = 1) -> list[Path]:
+def capture_all(console: Any, folder: Path, seconds: float, sessions_per_class: int = 1, *, fast: bool = False) -> list[Path]:
     """`sessions_per_class` `saeda capture --simulate` processes per class, all at once.
 
     Each session has its own seed, hence its own scene; with 3 or more per class the
     dataset splits whole sessions, so test windows come from scenes never trained on.
+    `fast`: capture at simulated time (`--fast`: the same frames, nominal stamps), one
+    process after another, since such a capture is bound by the CPU, not the clock.
     """
     from saeda_collect.session.verify import verify
     from saeda_collect.tasks import get_task
 
     labels = get_task(DEMO_TASK).labels
     runs = [(label, i + len(labels) * k) for k in range(sessions_per_class) for i, label in enumerate(labels)]
-    console.print(f"1/4 capturing {len(runs)} simulated {DEMO_TASK} sessions of {seconds:g} s in parallel ...")
+    console.print(f"1/4 capturing {len(runs)} simulated {DEMO_TASK} sessions of {seconds:g} s {'at simulated time' if fast else 'in parallel'} ...")
     procs = []
     for label, seed in runs:
         cmd = [sys.executable, "-c", CAPTURE, "capture", "--simulate", "--task", DEMO_TASK, "--label", label,
-               "--duration", str(seconds), "--out", str(folder), "--seed", str(seed), "--quiet"]  # fmt: skip
+               "--duration", str(seconds), "--out", str(folder), "--seed", str(seed), "--quiet"] + (["--fast"] if fast else [])  # fmt: skip
         procs.append((label, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
+        if fast:
+            procs[-1][1].wait()
     paths = []
     for label, proc in procs:
         stdout, stderr = proc.communicate()
