@@ -79,6 +79,18 @@ class Method(Model):
         """Labels (the kind given to fit) or floats for target windows (N, C, H, W)."""
         return self.fitted.targets.decode(self._infer(self._target_outputs, self.scale("target", X_target)))
 
+    def predict_proba(self, X_target: np.ndarray) -> np.ndarray:
+        """Class probabilities (N, classes) of target windows, columns in `classes_` order."""
+        if self.task != "classification":
+            raise ModelError(f"predict_proba: {type(self).__name__} was fitted for {self.task}, which has no class probabilities")
+        logits = self._infer(self._target_outputs, self.scale("target", X_target))
+        return torch.softmax(logits.double(), dim=1).cpu().numpy()
+
+    @property
+    def classes_(self) -> np.ndarray:
+        """The classes seen in fit, in the column order of `predict_proba`."""
+        return np.asarray(self.fitted.targets.levels)
+
     def embed_target(self, X_target: np.ndarray) -> np.ndarray:
         """Bottleneck features (N, bottleneck) of target windows."""
         return self._infer(self._embed_target, self.scale("target", X_target)).cpu().numpy()
