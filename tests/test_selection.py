@@ -89,6 +89,19 @@ def test_probcover_covers_the_largest_clusters_first():
 
 
 @pytest.mark.slow  # scikit-activeml's import alone takes seconds
+def test_probcover_on_a_pool_over_its_bound_covers_a_sample_and_keeps_the_labelled(monkeypatch):
+    z, cluster, _ = blobs((40, 40, 40))
+    monkeypatch.setattr(s, "MAX_COVER_POOL", 50)
+    seen, query = [], s._query
+    monkeypatch.setattr(s, "_query", lambda strategy, zz, lab, k: seen.append(len(zz)) or query(strategy, zz, lab, k))
+    labelled = np.zeros(len(z), bool)
+    labelled[:3] = True  # cluster 0 covered
+    rows, _ = s.pick_probcover(z / 10, labelled, 2, seed=0, n_classes=3)
+    assert seen == [50]  # the distances ProbCover holds are of 50 windows, not 120
+    assert not labelled[rows].any() and sorted(cluster[rows].tolist()) == [1, 2]
+
+
+@pytest.mark.slow  # scikit-activeml's import alone takes seconds
 def test_strategies_are_deterministic_per_seed():
     z, _, _ = blobs((40, 40, 40))
     none = np.zeros(len(z), bool)

@@ -26,6 +26,9 @@ import numpy as np
 Picks = tuple[np.ndarray, np.ndarray]  # (rows best first, their scores)
 EMBEDDING_DIMS = 16  # PCA components of the cold-start embedding (docs/decisions.md, 2026-12-18)
 TYPICALITY_NEIGHBOURS = 20  # TypiClust's k for typicality, the paper's choice
+# ProbCover holds every pairwise distance: 4000 windows (5.6 h of 5 s windows at a 3 s
+# stride) are 128 MB of them; a larger pool is covered through a seeded sample of it.
+MAX_COVER_POOL = 4000
 
 
 @dataclass(frozen=True)
@@ -130,7 +133,15 @@ def pick_typiclust(z: np.ndarray, labelled: np.ndarray, k: int, seed: int) -> Pi
 
 def pick_probcover(z: np.ndarray, labelled: np.ndarray, k: int, seed: int, n_classes: int) -> Picks:
     """Greedy cover of the embedding by balls of a radius chosen for cluster purity: each
-    pick covers the most windows not covered yet; score: how many it covers."""
+    pick covers the most windows not covered yet; score: how many it covers. Beyond
+    `MAX_COVER_POOL` windows, on the labelled ones and a seeded sample of the others."""
     from skactiveml.pool import ProbCover
 
-    return _query(ProbCover(n_classes=max(2, n_classes), random_state=seed), z, labelled, k)
+    unlabelled_rows(labelled, k)
+    rows = np.arange(len(z))
+    if len(z) > MAX_COVER_POOL:
+        others = np.flatnonzero(~labelled)
+        keep = np.random.default_rng([seed, 11]).choice(others, size=max(k, MAX_COVER_POOL - int(labelled.sum())), replace=False)
+        rows = np.sort(np.concatenate([np.flatnonzero(labelled), keep]))
+    picked, scores = _query(ProbCover(n_classes=max(2, n_classes), random_state=seed), z[rows], labelled[rows], k)
+    return rows[picked], scores
