@@ -168,7 +168,7 @@ def test_rounds_start_cold_then_follow_the_model_and_never_pick_twice():
 
     after = select_rounds(pool, "margin", [4, 4, 4], oracle, seed=0, fits=fits)
     assert [len(a) for a in after] == [4, 8, 12] and len(set(after[-1].tolist())) == 12
-    assert asked[0] == s.pick_probcover(pool.embedding(), np.zeros(60, bool), 4, 0, 4)[0].tolist()  # the cold start
+    assert asked[0] == s.pick_probcover(pool.embedding, np.zeros(60, bool), 4, 0, 4)[0].tolist()  # the cold start
     rows = after[1]
     picked, why = STRATEGIES["margin"](Round(pool, rows, y[rows], 4, 0, fits))
     assert picked.tolist() == asked[2] and all(w.startswith("margin: ") for w in why)
@@ -195,14 +195,16 @@ def unlabelled_windows(target: str) -> set[tuple[str, int]]:
 @pytest.mark.slow
 def test_select_for_budget_names_k_unlabelled_windows_with_why(tiny_dataset):
     from saeda_model.selection import select_for_budget
-    from saeda_model.selection.budget import KEPT
 
     picks = select_for_budget(tiny_dataset, 5, run=None, seed=0)
     assert len(picks) == 5 and all(set(p) == {"session_id", "window", "why"} for p in picks)
     chosen = {(p["session_id"], p["window"]) for p in picks}
     assert len(chosen) == 5 and chosen <= unlabelled_windows(tiny_dataset)
-    assert all(isinstance(p["window"], int) and p["why"].startswith(f"{KEPT}: ") and "\n" not in p["why"] for p in picks)
+    # the README's claim: random (the benchmark kept no other strategy), and it says so
+    assert all(isinstance(p["window"], int) and p["why"].startswith("random: ") and "\n" not in p["why"] for p in picks)
+    assert all(p["why"].endswith("no strategy beat random on the benchmark") for p in picks)
     assert select_for_budget(tiny_dataset, 5, run=None, seed=0) == picks  # seeded
+    assert select_for_budget(tiny_dataset, 5, run=None, seed=1) != picks
 
 
 @pytest.mark.slow

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -26,7 +27,7 @@ COLD_START = "probcover"
 FIT_SETTINGS: dict[str, Any] = {"val_fraction": 0.0, "max_epochs": 100}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: identity, not element-wise equality
 class Pool:
     """The candidates: (N, C, H, W) images of the rich sensor (teacher) and of the poor one
     (student, the robot's), the same moments row by row."""
@@ -36,7 +37,6 @@ class Pool:
     overlaps: s.Overlaps
     n_classes: int
     names: tuple[str, str] = ("lidar", "radar")  # the sensors, for the `why` lines
-    _embedding: dict[str, np.ndarray] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if len(self.teacher) != len(self.student) or len(self.teacher) != len(self.overlaps.sessions):
@@ -45,11 +45,10 @@ class Pool:
     def __len__(self) -> int:
         return len(self.teacher)
 
+    @cached_property
     def embedding(self) -> np.ndarray:
         """The cold start's embedding of the teacher's images, computed once."""
-        if "teacher" not in self._embedding:
-            self._embedding["teacher"] = s.embedding(self.teacher)
-        return self._embedding["teacher"]
+        return s.embedding(self.teacher)
 
 
 @dataclass
@@ -112,12 +111,12 @@ def random_round(r: Round) -> Picked:
 
 
 def typiclust_round(r: Round) -> Picked:
-    rows, scores = s.pick_typiclust(r.pool.embedding(), r.labelled, r.k, r.seed)
+    rows, scores = s.pick_typiclust(r.pool.embedding, r.labelled, r.k, r.seed)
     return rows, [f"typiclust: most typical window of a cluster without labels in the {r.pool.names[0]} embedding (typicality {v:.2f})" for v in scores]
 
 
 def probcover_round(r: Round) -> Picked:
-    rows, scores = s.pick_probcover(r.pool.embedding(), r.labelled, r.k, r.seed, r.pool.n_classes)
+    rows, scores = s.pick_probcover(r.pool.embedding, r.labelled, r.k, r.seed, r.pool.n_classes)
     return rows, [f"probcover: covers {v:.0f} windows of the {r.pool.names[0]} embedding not covered yet" for v in scores]
 
 

@@ -31,7 +31,7 @@ TYPICALITY_NEIGHBOURS = 20  # TypiClust's k for typicality, the paper's choice
 MAX_COVER_POOL = 4000
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Overlaps:
     """Which windows share frames: same session and starts closer than a window's length."""
 
