@@ -200,11 +200,9 @@ def test_select_for_budget_names_k_unlabelled_windows_with_why(tiny_dataset):
     assert len(picks) == 5 and all(set(p) == {"session_id", "window", "why"} for p in picks)
     chosen = {(p["session_id"], p["window"]) for p in picks}
     assert len(chosen) == 5 and chosen <= unlabelled_windows(tiny_dataset)
-    # the README's claim: random (the benchmark kept no other strategy), and it says so
-    assert all(isinstance(p["window"], int) and p["why"].startswith("random: ") and "\n" not in p["why"] for p in picks)
-    assert all(p["why"].endswith("no strategy beat random on the benchmark") for p in picks)
+    # the README's claim: ProbCover (the strategy the benchmark kept) on the lidar embedding
+    assert all(isinstance(p["window"], int) and p["why"].startswith("probcover: covers ") and "\n" not in p["why"] for p in picks)
     assert select_for_budget(tiny_dataset, 5, run=None, seed=0) == picks  # seeded
-    assert select_for_budget(tiny_dataset, 5, run=None, seed=1) != picks
 
 
 @pytest.mark.slow

@@ -21,8 +21,9 @@ from saeda_model.selection.rounds import STRATEGIES, Fits, Pool, Round
 from saeda_model.selection.strategies import Overlaps
 from saeda_model.transform import ViewSpec, WindowTransform
 
-KEPT = "random"  # the benchmark's verdict (see the module docstring)
-KEPT_NOTE = "no strategy beat random on the benchmark"  # said in every `why` while KEPT is random
+# The benchmark's verdict: ProbCover's picks beat random's beyond the seeds' spread for the
+# rig's model (Distill); margin and disagreement did not (docs/decisions.md, 2026-12-18).
+KEPT = "probcover"
 VIEW = ViewSpec("meanstd", (32, 32))  # the images the benchmark measured on
 SENSORS = ("lidar", "radar")  # teacher (the rig's rich sensor), student (the robot's)
 
@@ -47,8 +48,7 @@ def select_for_budget(target: str, budget: int, *, run: str | None = None, seed:
     rows = np.flatnonzero(train.labelled)
     picked, why = STRATEGIES[KEPT](Round(pool, rows, train.labels(rows), budget, seed, Fits(pool, seed)))
     table = train.table
-    note = f"; {KEPT_NOTE}" if KEPT == "random" else ""
-    return [{"session_id": str(table.session_id[i]), "window": int(table.window[i]), "why": w + note} for i, w in zip(picked, why)]
+    return [{"session_id": str(table.session_id[i]), "window": int(table.window[i]), "why": w} for i, w in zip(picked, why)]
 
 
 def _transform(version: DatasetVersion, run: str | None) -> tuple[WindowTransform, tuple[str, str]]:
