@@ -80,11 +80,17 @@ class Method(Model):
         return self.fitted.targets.decode(self._infer(self._target_outputs, self.scale("target", X_target)))
 
     def predict_proba(self, X_target: np.ndarray) -> np.ndarray:
-        """Class probabilities (N, classes) of target windows, columns in `fitted.targets.levels`
-        order (the softmax of the head's logits); classification only."""
+        """Class probabilities (N, classes) of target windows, columns in `classes_` order
+        (the softmax of the head's logits); classification only."""
         if self.task != "classification":
             raise ModelError(f"predict_proba: a {self.task} model predicts values, not class probabilities; use predict")
-        return torch.softmax(self._infer(self._target_outputs, self.scale("target", X_target)), dim=1).cpu().numpy()
+        logits = self._infer(self._target_outputs, self.scale("target", X_target))
+        return torch.softmax(logits.double(), dim=1).cpu().numpy()
+
+    @property
+    def classes_(self) -> np.ndarray:
+        """The classes seen in fit, in the column order of `predict_proba`."""
+        return np.asarray(self.fitted.targets.levels)
 
     def embed_target(self, X_target: np.ndarray) -> np.ndarray:
         """Bottleneck features (N, bottleneck) of target windows."""
