@@ -4,7 +4,7 @@ zarr 3 keeps its event loop, its buffers, its codecs' inner compressors and its
 metadata documents private. The session writer (whole chunks encoded by hand, shapes
 stored without a hop through the event loop), the dataset copy and the pack (stored
 bytes moved without decoding) need them for speed, and the bounded codecs override the
-per-chunk decode hook. `tests/test_zarr_private.py` checks each against the installed
+per-chunk decode hook and zarr's codec pipeline. `tests/test_zarr_private.py` checks each against the installed
 zarr, so a zarr release that changes one fails there, naming it, instead of a writer
 producing chunks or metadata that zarr cannot read.
 """
@@ -18,11 +18,15 @@ from typing import Any
 import zarr
 from zarr.codecs import BloscCodec, ZstdCodec
 from zarr.core.buffer import default_buffer_prototype as buffer_prototype
+from zarr.core.buffer.cpu import as_numpy_array_wrapper
+from zarr.core.codec_pipeline import BatchedCodecPipeline as CodecPipeline
 from zarr.core.sync import sync
 
-__all__ = ["DECODE_HOOK", "adopt_shape", "buffer_prototype", "compressor_encoder", "shape_documents", "sync"]
+__all__ = ["DECODE_HOOK", "CodecPipeline", "adopt_shape", "as_numpy_array_wrapper", "buffer_prototype", "compressor_encoder", "shape_documents", "sync"]
 
 # The method zarr calls to decode one chunk with a bytes-to-bytes codec (bounded_codecs overrides it).
+# CodecPipeline: zarr's default pipeline, whose `from_codecs` builds every array's (bounded_codecs
+# subclasses it); as_numpy_array_wrapper: how zarr's own codecs run a bytes -> bytes function.
 DECODE_HOOK = "_decode_sync"
 
 

@@ -10,16 +10,20 @@ from __future__ import annotations
 import hashlib
 import json
 import stat
+import struct
 import zipfile
+import zlib
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+import google_crc32c
 import h5py
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from bombs import saeda_peak_rss, traced_peak, zstd_frame_without_size
 from cli_checks import refused
 from dataset_helpers import build_dataset
 from saeda_collect.cli.main import app
@@ -383,3 +387,50 @@ def test_an_imported_chunk_of_zeros_is_stored_so_its_pack_reads(made, tmp_path):
     assert runner.invoke(app, ["dataset", "pack", f"{tmp_path / 'imported'}@1.0.0", "--out", str(pack)]).exit_code == 0
     result = runner.invoke(app, ["dataset", "verify", str(pack)])
     assert result.exit_code == 0, result.output
+
+
+# Issue 20 part 5: bombs that declare nothing. Memory is that of the command in a child
+# process (HDF5 inflates in C, out of tracemalloc's sight), against the same command on
+# the file as exported.
+
+BOMB = 128 << 20  # what one crafted chunk inflates to, from at most 128 KB
+
+
+@pytest.mark.slow
+def test_hdf5_import_inflates_no_chunk_past_its_size(made, tmp_path):
+    def deflated_zeros(f: h5py.File, g: h5py.Group, tmp_path: Path) -> None:
+        g["lidar/frames"].id.write_direct_chunk((0, 0, 0), zlib.compress(bytes(BOMB), 9))  # the filter it declares: deflate
+
+    h5 = craft_h5(made, tmp_path, deflated_zeros)
+    assert h5.stat().st_size < made["h5"].stat().st_size + (256 << 10)
+    result, peak = saeda_peak_rss(import_args(h5, tmp_path))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert all(name in result.stderr for name in (str(h5), "lidar/frames", "chunk 0", "inflates past")), result.stderr
+    assert_nothing_left(tmp_path)
+    clean, baseline = saeda_peak_rss(["dataset", "import", made["h5"], tmp_path / "clean"])
+    assert clean.returncode == 0, clean.stderr
+    assert peak < baseline + BOMB // 4, (peak >> 20, baseline >> 20)  # before: + 128 MiB (2 MB of deflated zeros: 2.27 GB)
+
+
+@pytest.mark.parametrize("filters", [{"compression": "lzf"}, {"compression": "gzip", "shuffle": True}, {"fletcher32": True}], ids=["lzf", "shuffle", "fletcher32"])
+def test_hdf5_import_refuses_filters_an_export_never_writes(made, tmp_path, filters):
+    h5 = craft_h5(made, tmp_path, replace("radar/frames", lambda a: {"data": a, "chunks": (8, *a.shape[1:]), **filters}))
+    refused(import_args(h5, tmp_path), [str(h5), "radar/frames", "filter"])
+    assert_nothing_left(tmp_path)
+
+
+def test_a_pack_of_zstd_frames_declaring_no_size_is_refused_without_inflating_them(made, tmp_path):
+    """The lidar's zarr.json changed from blosc to zstd, every chunk a frame declaring nothing."""
+    def zstd_bombs(items: Items, s: str) -> None:
+        key = f"{s}/lidar/frames"
+        edit_json(items, f"{key}/zarr.json", lambda d: d.update(codecs=[c if c["name"] != "blosc" else {"name": "zstd", "configuration": {"level": 3, "checksum": False}} for c in d["codecs"]]))
+        payload = zstd_frame_without_size(BOMB)
+        for name in [n for n in items if n.startswith(f"{key}/c/")]:
+            items[name] = payload + struct.pack("<I", google_crc32c.value(payload))
+
+    pack = crafted(made, tmp_path, zstd_bombs)
+    result, peak = traced_peak(lambda: runner.invoke(app, ["dataset", "verify", str(pack)]))
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert f"sessions/{made['sid']}/lidar/frames chunk 0" in result.output and "declares no decoded size" in result.output, result.output
+    assert peak < BOMB // 4, peak >> 20  # before: 7 KB entries inflating to 230 MB each took `dataset verify` to 7.4 GB
+    refused(commands(pack, made["sid"], tmp_path)["review"], [made["sid"], "lidar/frames", "declares no decoded size"])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import pickle
 import shutil
+import zipfile
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
@@ -17,9 +18,11 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
+from bombs import saeda_peak_rss
 from fault_fixtures import readonly  # noqa: F401 - a fixture
 from model_datasets import build_dataset
 from saeda_collect.cli.main import app
+from saeda_model.methods.checkpoint import MAX_PICKLE_BYTES
 from saeda_model.methods.settings import MAX_BOTTLENECK, MAX_THREADS
 from saeda_model.transform import MAX_IMAGE_SIDE, MAX_IMAGE_VALUES, MAX_WINDOW_FRAMES
 
@@ -289,3 +292,55 @@ def test_a_complete_run_into_an_empty_existing_folder(trained, tmp_path):
     assert result.exit_code == 0, result.output
     assert {"config.json", "model.pt", "metrics.json"} <= {p.name for p in out.iterdir()}
     assert [p.name for p in tmp_path.iterdir()] == ["empty"]  # no temporary folder left beside it
+
+
+# ---- model.pt records: checked in the zip's directory before torch reads them (issue 20 part 5)
+
+EXTRA = 128 << 20  # bytes of the tensor a crafted checkpoint adds
+
+
+def with_extra_tensor(run: Path, nbytes: int = EXTRA) -> None:
+    edit_checkpoint(setitem(("weights", "extra"), torch.zeros(nbytes, dtype=torch.uint8)))(run)
+
+
+def rezipped_deflated(run: Path) -> None:
+    with zipfile.ZipFile(run / "model.pt") as z:
+        records = [(info.filename, z.read(info)) for info in z.infolist()]
+    with zipfile.ZipFile(run / "model.pt", "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in records:
+            z.writestr(name, data)
+
+
+@pytest.fixture(scope="module")
+def refusal_peak(trained, tmp_path_factory) -> int:
+    """Peak memory of `evaluate` refusing a run whose checkpoint adds a one-byte tensor: the
+    same refusal as the crafted runs below, without the bytes that make them bombs."""
+    run = tmp_path_factory.mktemp("small-extra") / "run"
+    shutil.copytree(trained[1], run)
+    with_extra_tensor(run, 1)
+    result, peak = saeda_peak_rss(["evaluate", run])
+    assert result.returncode == 2 and "'extra'" in result.stderr, result.stderr
+    return peak
+
+
+def test_a_checkpoint_with_compressed_records_is_refused_before_torch_inflates_them(crafted, refusal_peak):
+    with_extra_tensor(crafted)
+    rezipped_deflated(crafted)
+    assert (crafted / "model.pt").stat().st_size < EXTRA // 64
+    result, peak = saeda_peak_rss(["evaluate", crafted])
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "model.pt" in result.stderr and "compressed" in result.stderr, result.stderr
+    assert peak < refusal_peak + EXTRA // 4, (peak >> 20, refusal_peak >> 20)  # before: + 128 MiB (1.86 MB around 1 GiB: 1.46 GB)
+
+
+def test_a_checkpoint_with_an_extra_tensor_is_refused_without_reading_it(crafted, refusal_peak):
+    with_extra_tensor(crafted)
+    result, peak = saeda_peak_rss(["evaluate", crafted])
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "model.pt" in result.stderr and "'extra'" in result.stderr, result.stderr
+    assert peak < refusal_peak + EXTRA // 4, (peak >> 20, refusal_peak >> 20)  # the records are mapped, not read
+
+
+def test_a_checkpoint_whose_pickle_is_over_its_limit_is_refused_unread(crafted):
+    edit_checkpoint(setitem(("history", "padding"), "x" * (MAX_PICKLE_BYTES + 1)))(crafted)
+    refused(["evaluate", str(crafted)], ["model.pt", "data.pkl", "MiB"])

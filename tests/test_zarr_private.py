@@ -10,7 +10,8 @@ import pytest
 import zarr
 from zarr.codecs import BloscCodec, ZstdCodec
 
-from saeda_collect.zarr_private import DECODE_HOOK, adopt_shape, buffer_prototype, compressor_encoder, shape_documents, sync
+from saeda_collect.bounded_codecs import BoundedCodecPipeline, use_bounded_codecs
+from saeda_collect.zarr_private import DECODE_HOOK, CodecPipeline, adopt_shape, buffer_prototype, compressor_encoder, shape_documents, sync
 
 
 def test_sync_runs_a_coroutine_on_zarrs_loop():
@@ -48,11 +49,28 @@ def test_zarr_decodes_every_chunk_through_the_hook_bounded_codecs_override(codec
         return original(self, *args, **kwargs)
 
     monkeypatch.setattr(codec_class, DECODE_HOOK, counted)
+    use_bounded_codecs()
     store = zarr.storage.MemoryStore()
     zarr.create_array(store, shape=(6,), chunks=(2,), dtype="uint8", compressors=(codec_class(),))[:] = np.arange(6, dtype="uint8")
     array = zarr.open_array(store, mode="r")  # read as any stored array is: codecs from the registry
     assert list(array[:]) == list(range(6)) and len(calls) == 3  # one per chunk, through saeda's bounded subclass
     assert all(name.startswith("Bounded") for name in calls)
+
+
+def test_zarr_builds_every_arrays_pipeline_from_its_codecs_with_the_configured_class(monkeypatch):
+    built = []
+    original = CodecPipeline.from_codecs.__func__
+
+    def counted(cls, codecs, **kwargs):
+        built.append(cls)
+        return original(cls, codecs, **kwargs)
+
+    monkeypatch.setattr(CodecPipeline, "from_codecs", classmethod(counted))
+    use_bounded_codecs()
+    store = zarr.storage.MemoryStore()
+    zarr.create_array(store, shape=(4,), chunks=(2,), dtype="uint8")
+    zarr.open_array(store, mode="r")
+    assert built == [BoundedCodecPipeline, BoundedCodecPipeline]  # once for the created array, once for the opened one
 
 
 @pytest.mark.parametrize("shape", [(6, 3), (0, 3), (4, 3)])

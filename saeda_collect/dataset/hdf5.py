@@ -11,16 +11,17 @@ Import writes a new dataset repository in one commit, checks every chunk against
 the hashes written with the version, and tags it with the version it was
 exported from. The file comes from elsewhere: import reads only objects reached
 through hard links (no external or soft link, no external or virtual storage),
-checks every array's dtype, shape and chunks against its session's records before
-reading it, and builds the repository under a hidden name, renamed when complete,
+checks every array's dtype, shape and chunks against its session's records and its
+filters against export's (deflate or none) before reading it, inflates each chunk itself,
+stopping at the chunk's size, and builds the repository under a hidden name, renamed when complete,
 so a refused file leaves nothing behind.
 """
 
 from __future__ import annotations
 
 import contextlib
-
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,7 @@ import h5py
 import numpy as np
 import zarr
 
+from saeda_collect.bounded_codecs import inflate_within
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.dataset.repo import create_repository, read_attrs, write_attrs
@@ -39,6 +41,8 @@ from saeda_collect.session import layout as session_layout
 from saeda_collect.validation import validate
 
 ROOT_ATTR = "saeda_dataset"
+EXPORT_FILTERS = ((), (h5py.h5z.FILTER_DEFLATE,))  # what export writes (gzip level 1), or no filter at all
+ZLIB_WBITS = 15  # HDF5's deflate filter writes zlib streams
 SESSION_ATTR = "saeda_dataset_session"
 
 
@@ -131,17 +135,51 @@ def _dataset(f: h5py.File, name: str, doc: dict[str, Any], key: str, where: str)
 
 
 def _copy_rows(data: h5py.Dataset, target: zarr.Array, chunk_len: int, where: str) -> list[str]:
-    """Copy `data` into `target` in whole-chunk batches; returns the hashes of its chunks."""
-    step = integrity.batch_rows((chunk_len, *data.shape[1:]), data.dtype.itemsize)
+    """Copy `data` into `target` one chunk at a time; returns the hashes of its chunks."""
     found: list[str] = []
-    for start in range(0, data.shape[0], step):
-        try:
-            rows = data[start : start + step]
-        except OSError as err:  # a filter that fails or is missing
-            raise DatasetError(f"{where}: {data.name} from row {start} cannot be read ({str(err).splitlines()[0]})") from err
+    for start in range(0, data.shape[0], chunk_len):
+        rows = _stored_rows(data, start, chunk_len, where) if data.chunks else data[start : start + chunk_len]
         target[start : start + len(rows)] = rows
         found += integrity.chunk_hashes(rows, chunk_len)
     return found
+
+
+def _filters(data: h5py.Dataset) -> tuple[int, ...]:
+    plist = data.id.get_create_plist()
+    return tuple(plist.get_filter(i)[0] for i in range(plist.get_nfilters()))
+
+
+def _check_filters(data: h5py.Dataset, chunk_len: int, where: str) -> None:
+    """A chunked array must be stored as export stores it: chunks of whole frames, deflated or not."""
+    if data.chunks is None:
+        return  # contiguous: no filter can apply, what it holds is its shape's bytes
+    if data.chunks != (chunk_len, *data.shape[1:]):
+        raise DatasetError(f"{where}: {data.name} is chunked {data.chunks}, not in whole frames as an export writes it; refused")
+    filters = _filters(data)
+    if filters not in EXPORT_FILTERS:
+        raise DatasetError(f"{where}: {data.name} is stored with HDF5 filter(s) {list(filters)}; import reads only deflate "
+                           f"(filter {h5py.h5z.FILTER_DEFLATE}), as export writes, and bounds what it inflates to; refused")
+
+
+def _stored_rows(data: h5py.Dataset, start: int, chunk_len: int, where: str) -> np.ndarray:
+    """The rows of the chunk at row `start`, read as stored and inflated here, bounded by its size:
+    HDF5's deflate filter grows its buffer to whatever a chunk inflates to (2 MB of deflated
+    zeros took an import to 2.27 GB)."""
+    nbytes = math.prod(data.chunks) * data.dtype.itemsize
+    what = f"{data.name} chunk {start // chunk_len}"
+    try:
+        mask, raw = data.id.read_direct_chunk((start,) + (0,) * (data.ndim - 1))
+    except (KeyError, OSError, ValueError) as err:  # a chunk never written
+        raise DatasetError(f"{where}: {what} is not stored ({str(err).splitlines()[0]}); the file is not a whole saeda export") from err
+    if mask:
+        raise DatasetError(f"{where}: {what} is stored with its filter skipped (mask {mask}); an export never does that, refused")
+    try:
+        raw = inflate_within(raw, nbytes, wbits=ZLIB_WBITS, what="deflated chunk") if _filters(data) else raw
+    except ValueError as err:
+        raise DatasetError(f"{where}: {what}: {err}") from err
+    if len(raw) != nbytes:
+        raise DatasetError(f"{where}: {what} holds {len(raw)} bytes, not the {nbytes} of its chunk; the file is damaged")
+    return np.frombuffer(raw, dtype=data.dtype).reshape(data.chunks)[: data.shape[0] - start]
 
 
 def _array_bytes(version: DatasetVersion) -> int:
@@ -160,6 +198,8 @@ def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
     validate(doc, layout.SCHEMA_NAME, where)
     integrity.check_session_doc(doc, where)
     arrays = {key: _dataset(f, name, doc, key, where) for key in sorted(doc["chunk_hashes"])}  # all checked before any is read
+    for data, chunk_len in arrays.values():
+        _check_filters(data, chunk_len, where)
     group = root.create_group(name)
     for key, (data, chunk_len) in arrays.items():
         sensor, array_name = key.split("/")

@@ -25,6 +25,7 @@ from typing import NamedTuple
 
 import zarr
 
+from saeda_collect.bounded_codecs import use_bounded_codecs
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.integrity import MAX_METADATA_BYTES, check_array_layout, check_session_doc, sha256_file
 from saeda_collect.dataset.repo import read_attrs
@@ -96,6 +97,7 @@ def open_pack(path: str | Path) -> tuple[zarr.Group, str]:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"{path}: no such pack file")
+    use_bounded_codecs()
     sha256 = check_pack(path)
     try:
         with zipfile.ZipFile(path) as zf:

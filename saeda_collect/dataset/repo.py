@@ -29,6 +29,7 @@ import icechunk
 import zarr
 
 from saeda_collect import __version__
+from saeda_collect.bounded_codecs import use_bounded_codecs
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.storage import Location, location, storage_errors
 from saeda_collect.errors import DatasetError
@@ -66,6 +67,8 @@ def now_iso() -> str:
 
 
 def open_repository(path: str | Path | Location) -> icechunk.Repository:
+    """The repository at `path`; its arrays decode through the bounded codecs only."""
+    use_bounded_codecs()
     where = location(path)
     if not where.holds_repository():
         raise DatasetError(f"{where}: not a dataset repository; create one with `saeda dataset init {where} --task TASK`")

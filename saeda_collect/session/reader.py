@@ -13,6 +13,7 @@ from typing import Any
 
 import zarr
 
+from saeda_collect.bounded_codecs import UnboundedCodecError, use_bounded_codecs
 from saeda_collect.errors import SessionError
 from saeda_collect.session import layout
 from saeda_collect.session.confined import refuse_links
@@ -22,8 +23,10 @@ from saeda_collect.validation import check_schema_version, validate
 
 def open_session_group(path: Path, *, writable: bool) -> zarr.Group:
     """The session's root group; a folder holding a link, or metadata zarr cannot read
-    (broken JSON, wrong fields), is a SessionError naming the folder."""
+    (broken JSON, wrong fields), is a SessionError naming the folder. Its arrays decode
+    through the bounded codecs only."""
     refuse_links(path)
+    use_bounded_codecs()
     try:
         return zarr.open_group(zarr.storage.LocalStore(path, read_only=not writable), mode="r+" if writable else "r")
     except (ValueError, TypeError, KeyError, OSError) as err:  # JSONDecodeError is a ValueError
@@ -62,3 +65,5 @@ class Session(SessionView):
             return self.root[f"{sensor}/{name}"]
         except KeyError as err:
             raise SessionError(f"{self.path}: sensor {sensor!r} has no array {name!r}") from err
+        except UnboundedCodecError as err:
+            raise SessionError(f"{self.path}: {sensor}/{name}: {err}") from err

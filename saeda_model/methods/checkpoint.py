@@ -11,6 +11,7 @@ from __future__ import annotations
 import pickle
 import reprlib
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -25,22 +26,46 @@ CHECKPOINT_FIELDS: dict[str, tuple[type | tuple[type, ...], str]] = {
     "weights": (dict, "a dict of tensors"), "history": (dict, "a dict"), "inputs": ((dict, type(None)), "a dict or null"),
 }  # fmt: skip
 OPTIONAL_FIELDS: dict[str, Any] = {"history": {}, "inputs": None}  # older checkpoints lack them
+# The pickle of a checkpoint (settings, history, transform; the tensors are records beside
+# it) is read whole by torch.load: a few hundred KB for a long history.
+MAX_PICKLE_BYTES = 16 << 20
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
-    """The document in `path`, loaded with weights_only=True; its fields are checked (`check_fields`)."""
+    """The document in `path`, loaded with weights_only=True once its zip records pass
+    (`check_records`); its tensors are memory-mapped from the file, so one the nets do not
+    have is never read (`check_weights` refuses it)."""
     if not path.is_file():
         raise ModelError(f"checkpoint {path}: no such file")
+    check_records(path)
     try:
         with warnings.catch_warnings():  # torch warns about a foreign file's pickle protocol; the refusal says enough
             warnings.simplefilter("ignore")
-            doc = torch.load(path, map_location="cpu", weights_only=True)
+            doc = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
     except pickle.UnpicklingError as err:
         # torch's message advises weights_only=False, which runs the file's code: never that.
         raise ModelError(f"checkpoint {path}: not a saeda checkpoint (no torch file of tensors and plain values only); nothing in it was loaded or run") from err
     except Exception as e:  # torch raises several types for a damaged or foreign file
         raise ModelError(f"checkpoint {path}: not a saeda checkpoint ({type(e).__name__}: {_one_line(e)})") from e
     return doc
+
+
+def check_records(path: Path) -> None:
+    """torch.save's zip as torch writes it: every record stored, none compressed (torch.load
+    inflates a record before anything is checked: 1.86 MB re-zipped around a 1 GiB tensor
+    took `evaluate` to 1.46 GB), and a pickle within MAX_PICKLE_BYTES."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            records = zf.infolist()
+    except (zipfile.BadZipFile, OSError) as err:
+        raise ModelError(f"checkpoint {path}: not a saeda checkpoint (not the zip file torch.save writes: {err})") from err
+    for record in records:
+        if record.compress_type != zipfile.ZIP_STORED or record.compress_size != record.file_size:
+            raise ModelError(f"checkpoint {path}: record {record.filename!r} is compressed ({record.compress_size} bytes inflating to "
+                             f"{record.file_size}); torch.save stores its records as they are, so it is refused unread")
+        if record.filename.rpartition("/")[2] == "data.pkl" and record.file_size > MAX_PICKLE_BYTES:
+            raise ModelError(f"checkpoint {path}: record {record.filename!r} is {record.file_size} bytes, over the "
+                             f"{MAX_PICKLE_BYTES >> 20} MiB a checkpoint's settings and history take; refused unread")
 
 
 def check_fields(doc: Any) -> None:
