@@ -12,6 +12,8 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
+from bombs import traced_peak
+from cli_checks import refused
 from model_datasets import make_session
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import add_sessions, init_dataset
@@ -264,6 +266,26 @@ def test_claims_beyond_the_data_are_refused_without_reading_them(session, tmp_pa
     assert any(reason in p for p in problems), problems
     with pytest.raises(SaedaError, match=re.escape(reason)):
         add_sessions(dataset(tmp_path), [session])
+
+
+def claim_stamps(session: Path, rows: int) -> None:
+    """The probe's edit: only the lidar's stamps array claims `rows` (10**12 int64 stamps: 7.28 TiB)."""
+    meta = session / "lidar" / "stamps_ns" / "zarr.json"
+    doc = json.loads(meta.read_text())
+    doc["shape"][0] = rows
+    meta.write_text(json.dumps(doc))
+
+
+@pytest.mark.parametrize("rows", [10**12, 3 * 10**8])
+@pytest.mark.parametrize("command", [["session", "info"], ["session", "windows"], ["review"]], ids=["info", "windows", "review"])
+def test_every_session_reader_refuses_a_claimed_shape_in_one_line_without_reading_it(session, tmp_path, rows, command):
+    """`session info` at 3*10**8 stamps used 5.1 GB for 128 s, then MemoryError; at 10**12
+    info, windows and review gave 83-86-line tracebacks. They now run verify's structural check."""
+    claim_stamps(session, rows)
+    args = [*command, session, *(["--out", tmp_path / "x.rrd"] if command == ["review"] else [])]
+    _, peak = traced_peak(lambda: refused(args, [str(session), "lidar/stamps_ns", f"{rows} entries"]))
+    assert peak < 16 << 20, peak
+    assert not (tmp_path / "x.rrd").exists()
 
 
 @pytest.mark.parametrize(

@@ -10,6 +10,7 @@ import typer
 
 from saeda_collect.labels import load_session_labels
 from saeda_collect.session.reader import Session
+from saeda_collect.session.verify import open_checked
 from saeda_collect.tasks import label_text
 from saeda_collect.windows import Window, WindowParams, compute_windows
 
@@ -29,7 +30,7 @@ def windows_command(
     min_coverage: Optional[float] = typer.Option(None, "--min-coverage", help="coverage below this marks a window low quality (default 0.9)"),
 ) -> None:
     """List id, start/end seconds from session start, coverage per sensor, quality and label."""
-    session = Session(path)
+    session = open_checked(path)
     state = load_session_labels(session)
     params = _params(state.window_params, length, stride, min_coverage)
     windows = compute_windows(session, params)

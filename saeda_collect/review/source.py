@@ -15,7 +15,7 @@ import numpy as np
 
 from saeda_collect.errors import LabelError, SessionError
 from saeda_collect.labels import LabelChange, LabelState, load_session_labels
-from saeda_collect.session.reader import Session
+from saeda_collect.session.verify import open_checked
 from saeda_collect.session.view import SessionView
 from saeda_collect.targets import SESSION, resolve
 from saeda_collect.tasks import label_text
@@ -71,7 +71,7 @@ def open_review(target: str | Path, *, session_id: str | None = None, label: str
 
 
 def _from_session_folder(path: Path, session_id: str | None, label: str | None) -> ReviewItem:
-    session = Session(path)
+    session = open_checked(path)
     if session_id is not None and session_id != session.session_id:
         raise SessionError(f"{path}: holds session {session.session_id}, not {session_id!r}; drop --session or pick another folder")
     state = load_session_labels(session)

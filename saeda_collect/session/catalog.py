@@ -11,6 +11,7 @@ from saeda_collect.config import simulation_settings
 from saeda_collect.errors import SaedaError
 from saeda_collect.session.reader import Session
 from saeda_collect.session.semantics import sensor_semantics
+from saeda_collect.session.verify import open_checked
 
 
 def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
@@ -43,7 +44,7 @@ def describe(path: str | Path) -> dict[str, Any]:
     `label` is None for a session captured --unlabelled; `simulation` holds the
     simulator's seed and surface (None for a real rig).
     """
-    session = Session(path)
+    session = open_checked(path)
     a = session.attrs
     clock = a["clock"]
     stop = clock.get("stop_monotonic_ns")

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import zarr
 
-from saeda_collect.errors import SaedaError
+from saeda_collect.errors import SaedaError, SessionError
 from saeda_collect.session import layout
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import chunks_on_disk
@@ -130,6 +130,18 @@ def verify(path: str | Path, *, decode: bool = True) -> list[str]:
     for sensor in session.sensors:
         problems += _guarded(session, sensor, lambda s, n: _check_stamps(s, n) + _check_stats(s, n))
     return problems
+
+
+def open_checked(path: str | Path) -> Session:
+    """The session at `path` once verify's structural checks pass (shapes, dtypes, lengths and
+    chunks on disk agree), for readers that load whole arrays: a shape claiming more rows than
+    the disk holds would read fill values, or allocate what it claims (10**12 stamps: 7.28 TiB)."""
+    session = Session(path)
+    problems = [p for sensor in session.sensors for p in _guarded(session, sensor, _check_arrays)]
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise SessionError(f"{session.path}: {problems[0]}{more}; see `saeda session verify {session.path}`")
+    return session
 
 
 def _guarded(session: Session, sensor: str, check) -> list[str]:
