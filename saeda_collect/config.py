@@ -7,6 +7,7 @@ used by `saeda capture --simulate` and `saeda demo`.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,11 @@ HPS3D_SHAPE = (60, 160)  # rows x columns of the HPS-3D160 depth frame
 
 # The arena of design.md's example rig: R 10-200 cm, theta +-15 deg, phi +-45 deg.
 DEFAULT_ARENA = {"r": [10.0, 200.0, 2.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}
+# The most values one frame may hold, whatever gives its shape (a `shape` option or an
+# arena's bins): the lidar's frame holds 9,600, a 3-D Walabot image of the default arena
+# 40,992. A rig asking for more (60000 x 60000 asked the simulator for 26.8 GiB) is refused
+# before any driver allocates it.
+MAX_FRAME_VALUES = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -38,12 +44,20 @@ class SensorConfig:
         return self.options.get(key, default)
 
     def frame_shape(self) -> tuple[int, ...]:
-        """Shape of one frame as the driver delivers it."""
+        """Shape of one frame as the driver delivers it; ConfigError for an arena that is not
+        [min, max, resolution] with min < max and resolution > 0, or a frame over MAX_FRAME_VALUES."""
         if "shape" in self.options:
-            return tuple(self.options["shape"])
-        if self.driver == "hps3d" or self.modality == "lidar":
-            return HPS3D_SHAPE
-        return arena_shape(self.get("arena", DEFAULT_ARENA), self.get("profile", "sensor"), self.get("image", "slice"))
+            shape = tuple(self.options["shape"])
+        elif self.driver == "hps3d" or self.modality == "lidar":
+            shape = HPS3D_SHAPE
+        else:
+            profile = self.get("profile", "sensor")
+            arena = check_arena(self.get("arena", DEFAULT_ARENA), profile, f"sensors.{self.name}")
+            shape = arena_shape(arena, profile, self.get("image", "slice"))
+        if math.prod(shape) > MAX_FRAME_VALUES:
+            raise ConfigError(f"sensors.{self.name}: a frame of shape {list(shape)} holds {math.prod(shape)} values, "
+                              f"more than a frame may ({MAX_FRAME_VALUES}); fix shape or the arena (bins = (max - min) / res + 1)")
+        return shape
 
 
 @dataclass(frozen=True)
@@ -66,18 +80,32 @@ def bins(axis: list[float]) -> int:
     return int(round((hi - lo) / res)) + 1
 
 
+def arena_axes(profile: str) -> tuple[str, str, str]:
+    """The arena axes of a Walabot profile, in the order of its 3-D image."""
+    return ("x", "y", "z") if profile == "short_range_imaging" else ("theta", "phi", "r")
+
+
+def check_arena(arena: dict[str, list[float]], profile: str, where: str) -> dict[str, list[float]]:
+    """`arena` if each axis applies to `profile` and is [min, max, resolution] with min < max
+    and resolution > 0 (a zero resolution divided by zero; max below min made no bins)."""
+    stray = sorted(set(arena) - set(arena_axes(profile)))
+    if stray:
+        raise ConfigError(f"{where}.arena: axes {stray} do not apply to profile {profile!r}; use {list(arena_axes(profile))}")
+    for axis, values in arena.items():
+        lo, hi, res = values
+        if not (res > 0 and hi > lo):  # also refuses NaN
+            raise ConfigError(f"{where}.arena.{axis}: {values} must be [min, max, resolution] with min < max and resolution > 0")
+    return arena
+
+
 def arena_shape(arena: dict[str, list[float]], profile: str, image: str) -> tuple[int, ...]:
-    """Raw image shape the Walabot SDK returns for this arena.
+    """Raw image shape the Walabot SDK returns for this arena (checked: `check_arena`).
 
     Sensor profiles: a slice is [Phi][R], a 3-D image [Theta][Phi][R];
     short-range imaging uses X/Y/Z the same way.
     """
-    if profile == "short_range_imaging":
-        axes = ("x", "y", "z")
-    else:
-        axes = ("theta", "phi", "r")
     try:
-        full = tuple(bins(arena[a]) for a in axes)
+        full = tuple(bins(arena[a]) for a in arena_axes(profile))
     except KeyError as missing:
         raise ConfigError(f"arena: field {missing.args[0]} is required for profile {profile!r}") from missing
     return full if image == "3d" else full[1:]

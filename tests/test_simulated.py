@@ -1,6 +1,7 @@
 """The simulated rig: shapes, determinism, pacing, faults, physics and separability."""
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,3 +189,42 @@ def test_lidar_beats_radar_on_floors_and_radar_beats_lidar_on_sandpaper():
             score[task, modality] = F.session_split_score(task, x, y, groups, folds=4)
     assert score["floor", "lidar"] > score["floor", "radar"] + 0.05, score
     assert score["sandpaper", "radar"] > score["sandpaper", "lidar"], score
+
+
+# Rig values the simulator was given unchecked (issue 20 part 5): one line each, before a
+# frame is allocated, from the check the walabot driver makes (config.check_arena).
+
+BAD_RIG_VALUES = {
+    "zero resolution": ({"arena": {"r": [10.0, 200.0, 0.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}}, ["sensors.radar.arena.r", "resolution > 0"]),
+    "max below min": ({"arena": {"r": [200.0, 10.0, 2.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}}, ["sensors.radar.arena.r", "min < max"]),
+    "huge shape": ({"shape": [60000, 60000]}, ["sensors.radar", "[60000, 60000]", "3600000000 values"]),
+    "huge arena": ({"arena": {"r": [10.0, 200.0, 1e-4], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1e-3]}}, ["sensors.radar", "values"]),
+}
+
+
+def toml_value(value) -> str:
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + " }"
+    return "[" + ", ".join(map(str, value)) + "]"
+
+
+def rig_file(folder: Path, radar: dict) -> Path:
+    """A rig TOML of simulated sensors whose radar has `radar` options."""
+    options = "".join(f"{k} = {toml_value(v)}\n" for k, v in radar.items())
+    path = folder / "rig.toml"
+    path.write_text(f'name = "probe"\n[sensors.radar]\ndriver = "simulated"\nfps = 8\n{options}[sensors.lidar]\ndriver = "simulated"\nfps = 17\n')
+    return path
+
+
+@pytest.mark.parametrize("case", sorted(BAD_RIG_VALUES))
+def test_the_simulated_driver_refuses_bad_rig_values_before_allocating(tmp_path, case):
+    from bombs import traced_peak
+    from cli_checks import refused
+
+    options, names = BAD_RIG_VALUES[case]
+    with pytest.raises(ConfigError):
+        sensor("radar", **options)
+    rig = rig_file(tmp_path, options)
+    _, peak = traced_peak(lambda: refused(["capture", "--rig", rig, "--task", "floor", "--label", "tiles", "--duration", "1", "--out", tmp_path / "o"], names))
+    assert peak < 16 << 20, peak
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())  # no session started

@@ -19,7 +19,7 @@ import threading
 import time
 from collections.abc import Iterator
 
-from saeda_collect.config import DEFAULT_ARENA, SensorConfig
+from saeda_collect.config import DEFAULT_ARENA, SensorConfig, check_arena
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError
@@ -46,7 +46,8 @@ class SimulatedSensor(Sensor):
         self.unplug_at_s = config.get("unplug_at_s")
         self.unplug_for_s = float(config.get("unplug_for_s", 0.0))
         self.drop_every = int(config.get("drop_every", 0))
-        self.shape = tuple(config.frame_shape())
+        self.shape = tuple(config.frame_shape())  # checked: arena and frame size, before anything is rendered
+        self.arena = check_arena(dict(config.get("arena", DEFAULT_ARENA)), str(config.get("profile", "sensor")), f"sensors.{config.name}")
         self._renderer = None
         self._stop = threading.Event()
         self._opened = self._streaming = False
@@ -64,8 +65,7 @@ class SimulatedSensor(Sensor):
         if self._outage_until_ns is not None:
             self._resume_after_outage()
         if self._renderer is None:  # the costly precompute happens once per session
-            arena = self.config.get("arena", DEFAULT_ARENA)
-            self._renderer = make_renderer(self.modality, self.surface, self.task, self.shape, self.seed, self.scene_seed, arena)
+            self._renderer = make_renderer(self.modality, self.surface, self.task, self.shape, self.seed, self.scene_seed, self.arena)
         self._opened = True
 
     def _resume_after_outage(self) -> None:

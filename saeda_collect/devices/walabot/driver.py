@@ -26,7 +26,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from saeda_collect.config import SensorConfig
+from saeda_collect.config import SensorConfig, check_arena
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
 from saeda_collect.devices.walabot import sdk as walabot_sdk
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError, DeviceTimeoutError
@@ -64,15 +64,7 @@ class WalabotOptions:
     def from_config(cls, config: SensorConfig) -> WalabotOptions:
         where = f"sensors.{config.name}"
         profile = _choice(config, "profile", "sensor", PROFILES)
-        arena = dict(config.get("arena", {}))
-        wanted = CARTESIAN if profile == "short_range_imaging" else SPHERICAL
-        stray = sorted(set(arena) - {axis for axis, _ in wanted})
-        if stray:
-            raise ConfigError(f"{where}.arena: axes {stray} do not apply to profile {profile!r}; use {[a for a, _ in wanted]}")
-        for axis, values in arena.items():
-            lo, hi, res = values
-            if res <= 0 or hi <= lo:
-                raise ConfigError(f"{where}.arena.{axis}: {values} must be [min, max, resolution] with min < max and resolution > 0")
+        arena = check_arena(dict(config.get("arena", {})), profile, where)
         return cls(
             profile=profile,
             arena=arena,
