@@ -11,6 +11,8 @@ training, and the model predicts it. Optionally frames and predictions go to a R
 
 from __future__ import annotations
 
+import queue
+import threading
 import time
 from collections import deque
 from collections.abc import Iterator
@@ -20,13 +22,19 @@ from typing import Any
 
 import numpy as np
 
+from saeda_collect.capture.reader import DONE, FRAME, SensorReader
 from saeda_collect.config import SensorConfig, load_rig
+from saeda_collect.devices.base import Frame
 from saeda_collect.devices.registry import make_sensor
-from saeda_collect.errors import ConfigError
+from saeda_collect.errors import ConfigError, DeviceTimeoutError
 from saeda_collect.windows import WindowParams, frame_span, window_starts
 from saeda_model.evaluate import load_model
 from saeda_model.run import RunSpec
 from saeda_model.transform import WindowTransform
+
+
+GRACE_S = 5.0  # wall time beyond --duration for a late first frame; a stalled device must not hang the robot
+QUEUE_SLOTS = 64  # frames the reader may hold ahead of the model (more are dropped and counted, as in capture)
 
 
 @dataclass(frozen=True)
@@ -47,10 +55,12 @@ class WindowBuffer:
         self.seconds: deque[float] = deque()
         self.first: float | None = None
         self.emitted = 0  # windows handed out so far
+        self.received = 0  # frames added so far
 
     def add(self, data: np.ndarray, t_s: float) -> list[tuple[float, np.ndarray, np.ndarray]]:
         """Add one frame; return (start_s, frames, seconds) of every window it completes."""
         self.first = t_s if self.first is None else self.first
+        self.received += 1
         self.frames.append(data)
         self.seconds.append(t_s)
         ready = []
@@ -97,31 +107,60 @@ def run_live(
     spec = RunSpec.from_dict(config["spec"])
     robot = transform.restricted([spec.target])
     sensor_config = live_sensor_config(spec, config["dataset"]["task"], rig, simulate_label)
+    sensor = make_sensor(sensor_config)  # checks the rig's values (frame size included) before anything is opened
     log = _rerun_log(rrd, spec.target) if rrd is not None else None
     buffer = WindowBuffer(robot.window, robot.sensors[spec.target].fps)
-    sensor = make_sensor(sensor_config)
     with sensor:
         sensor.start()
-        try:
-            yield from _stream(sensor, spec.target, buffer, model, robot, duration_s, log)
-        finally:
-            sensor.stop()
+        predicted = 0
+        for predicted, p in enumerate(_predict(_frames_for(sensor, spec.target, duration_s), spec.target, buffer, model, robot, duration_s, log), 1):
+            yield p
     if log is not None:
         log.close()
+    if not predicted:
+        raise DeviceTimeoutError(f"sensors.{spec.target}: no window of {buffer.params.length_s:g} s completed in {duration_s:g} s "
+                                 f"({buffer.received} frame(s) at nominal {sensor_config.fps:g} fps); check the sensor or give a longer --duration")
 
 
-def _stream(sensor: Any, name: str, buffer: WindowBuffer, model: Any, transform: WindowTransform, duration_s: float, log: Any) -> Iterator[LivePrediction]:
-    t0_ns, deadline = None, time.monotonic() + duration_s + 5.0  # a stalled device must not hang the robot
-    for frame in sensor.frames():
+def _frames_for(sensor: Any, name: str, duration_s: float) -> Iterator[Frame]:
+    """The sensor's frames until `duration_s` (+ GRACE_S) of wall time have passed, whether or
+    not a frame comes: read on the capture's reader thread, so the deadline is checked
+    while waiting (a sensor at 0.001 fps held `predict --live --duration 8` for 100 s)."""
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    stop = threading.Event()
+    reader = SensorReader(name, sensor, inbox, slots=QUEUE_SLOTS, stop=stop, start_ns=time.monotonic_ns())
+    reader.mark_started()
+    reader.start()
+    deadline = time.monotonic() + duration_s + GRACE_S
+    try:
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                kind, _, payload = inbox.get(timeout=left)
+            except queue.Empty:
+                return
+            if kind == DONE:
+                return
+            if kind == FRAME:
+                reader.slots.release()
+                yield payload
+    finally:
+        stop.set()
+        sensor.stop()  # wakes a driver waiting for its next frame
+        reader.join(timeout=GRACE_S)
+
+
+def _predict(frames: Iterator[Frame], name: str, buffer: WindowBuffer, model: Any, transform: WindowTransform, duration_s: float, log: Any) -> Iterator[LivePrediction]:
+    t0_ns = None
+    for frame in frames:
         t0_ns = frame.stamp_ns if t0_ns is None else t0_ns
         t_s = (frame.stamp_ns - t0_ns) / 1e9
-        if t_s > duration_s or time.monotonic() > deadline:
-            break
+        if t_s > duration_s:
+            return
         if log is not None:
             log.frame(frame.data, t_s)
-        for start, frames, seconds in buffer.add(np.asarray(frame.data), t_s):
-            image = transform.image(name, frames, seconds, start)
-            p = LivePrediction(start, start + buffer.params.length_s, model.predict(image[None])[0], len(frames))
+        for start, window_frames, seconds in buffer.add(np.asarray(frame.data), t_s):
+            image = transform.image(name, window_frames, seconds, start)
+            p = LivePrediction(start, start + buffer.params.length_s, model.predict(image[None])[0], len(window_frames))
             if log is not None:
                 log.prediction(p)
             yield p

@@ -8,6 +8,9 @@ from __future__ import annotations
 import json
 import pickle
 import shutil
+import subprocess
+import sys
+import time
 import zipfile
 from collections.abc import Callable
 from fractions import Fraction
@@ -18,10 +21,11 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from bombs import saeda_peak_rss
+from bombs import saeda_peak_rss, traced_peak
 from fault_fixtures import readonly  # noqa: F401 - a fixture
 from model_datasets import build_dataset
 from saeda_collect.cli.main import app
+from saeda_model.live import GRACE_S
 from saeda_model.methods.checkpoint import MAX_PICKLE_BYTES
 from saeda_model.methods.settings import MAX_BOTTLENECK, MAX_THREADS
 from saeda_model.transform import MAX_IMAGE_SIDE, MAX_IMAGE_VALUES, MAX_WINDOW_FRAMES
@@ -29,6 +33,7 @@ from saeda_model.transform import MAX_IMAGE_SIDE, MAX_IMAGE_VALUES, MAX_WINDOW_F
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
 
 runner = CliRunner()
+SAEDA = str(Path(sys.executable).with_name("saeda"))
 TRAIN = ["--method", "saeda", "--labelled-per-class", "2", "--epochs", "2", "--size", "8x8"]
 
 
@@ -344,3 +349,33 @@ def test_a_checkpoint_with_an_extra_tensor_is_refused_without_reading_it(crafted
 def test_a_checkpoint_whose_pickle_is_over_its_limit_is_refused_unread(crafted):
     edit_checkpoint(setitem(("history", "padding"), "x" * (MAX_PICKLE_BYTES + 1)))(crafted)
     refused(["evaluate", str(crafted)], ["model.pt", "data.pkl", "MiB"])
+
+
+# ---- predict --live: the rig's values and a sensor that hardly sends (issue 20 part 5)
+
+
+def radar_rig(folder: Path, fps: float, extra: str = "") -> Path:
+    rig = folder / "rig.toml"
+    rig.write_text(f'name = "probe"\n[sensors.radar]\ndriver = "simulated"\nfps = {fps}\n{extra}')
+    return rig
+
+
+@pytest.mark.timing
+def test_predict_live_keeps_its_deadline_when_the_sensor_sends_nothing(trained, tmp_path):
+    """A simulated radar at 0.001 fps sends its first frame, then none for 1000 s: the stream
+    ends at --duration plus the grace for a late first frame, with one line saying why."""
+    _, run, _ = trained
+    began = time.monotonic()
+    result = subprocess.run([SAEDA, "predict", str(run), "--live", "--rig", str(radar_rig(tmp_path, 0.001)), "--duration", "2"],
+                            capture_output=True, text=True, timeout=120)  # before: no end until the next frame, 1000 s later
+    elapsed = time.monotonic() - began
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "sensors.radar" in result.stderr and "no window" in result.stderr and "1 frame(s)" in result.stderr, result.stderr
+    assert elapsed < 2 + GRACE_S + 60, elapsed  # startup (torch, the run) beside the 7 s the stream may take
+
+
+def test_predict_live_refuses_a_rig_frame_it_cannot_hold_before_allocating_it(trained, tmp_path):
+    _, run, _ = trained
+    rig = radar_rig(tmp_path, 8, "shape = [100000, 100000]\n")  # 38.8 GiB of renderer banks before
+    _, peak = traced_peak(lambda: refused(["predict", str(run), "--live", "--rig", str(rig), "--duration", "2"], ["sensors.radar", "[100000, 100000]"]))
+    assert peak < 64 << 20, peak
