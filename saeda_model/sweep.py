@@ -36,6 +36,7 @@ from saeda_collect.progress import SILENT, Progress
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import headline, score
 from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
+from saeda_model.sweep_resume import resumed_rows
 from saeda_model.transform import ViewSpec, WindowTransform
 
 REFERENCE_BUDGET = 5
@@ -217,10 +218,7 @@ def finished_rows(out: Path, grid: SweepGrid, resume: bool) -> list[dict[str, An
         raise ConfigError(f"--resume {out}: that sweep's grid ({out / GRID}) differs from this one; use the same options or a new --out")
     if not (out / CELLS).exists():
         return []
-    done = pd.read_csv(out / CELLS)
-    if "status" in done:
-        done = done[done["status"] != "failed"].drop(columns=["status", "error"])
-    return done.to_dict("records")
+    return resumed_rows(out / CELLS, {c.key for c in grid_cells(grid)})
 
 
 def aggregate(cells: pd.DataFrame) -> pd.DataFrame:
