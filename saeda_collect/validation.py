@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import re
 import reprlib
+import unicodedata
 from functools import cache
 from importlib import resources
 from typing import Any
@@ -20,8 +21,11 @@ import jsonschema
 
 from saeda_collect.errors import SaedaError, SchemaError
 
-# C0, DEL and C1: a newline forges a line of label history, an escape code drives the terminal.
-_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+# Characters that are not what a reader sees, by Unicode category: controls (Cc: C0, DEL and C1;
+# a newline forges a line of label history, an escape code drives the terminal), format
+# characters (Cf: U+202E reverses the text after it, U+200B and U+FEFF are invisible), line and
+# paragraph separators (Zl, Zp: U+2028 breaks a line), surrogates (Cs) and private use (Co).
+HIDDEN_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs", "Co"})
 
 
 @cache
@@ -56,11 +60,14 @@ def validate(document: Any, name: str, source: str) -> None:
 
 
 def check_text(value: str, field: str, source: str, *, error: type[SaedaError] = SchemaError) -> str:
-    """Refuse a name or note holding a control character; `error` names `source`, the field and the character."""
-    bad = _CONTROL.search(value)
-    if bad:
-        raise error(f"{source}: {field} {reprlib.repr(value)} holds control character {bad.group()!r} "
-                    f"at position {bad.start()}; use plain text, with no newlines or escape codes")
+    """Refuse a name, label or note holding a control or invisible character (HIDDEN_CATEGORIES);
+    `error` names `source`, the field and the character."""
+    for position, char in enumerate(value):
+        category = unicodedata.category(char)
+        if category in HIDDEN_CATEGORIES:
+            raise error(f"{source}: {field} {reprlib.repr(value)} holds control character {char!r} (U+{ord(char):04X}, "
+                        f"Unicode category {category}) at position {position}; use plain text, with no newlines, "
+                        "escape codes or invisible characters")
     return value
 
 

@@ -90,11 +90,25 @@ def test_a_newline_in_a_csv_annotator_is_refused(session, tmp_path):
     assert load_session_labels(Session(session)).history == []
 
 
+def test_a_label_csv_header_naming_a_column_twice_is_refused(session, tmp_path):
+    csv = tmp_path / "labels.csv"
+    csv.write_text("window,label,label\n0,leather,tiles\n")  # the last cell would have won
+    refused(["label", "import", csv, "--target", session], ["labels.csv", "'label'", "twice"])
+    assert load_session_labels(Session(session)).history == []
+
+
 @pytest.mark.parametrize(("option", "value", "field", "char"), [
     ("--note", "\x1b[31mred", "note", "'\\x1b'"),
     ("--annotator", "eve\nmallory", "annotator", "'\\n'"),
     ("--label", "tiles\x07", "label", "'\\x07'"),
     ("--note", "csi \x9b2J", "note", "'\\x9b'"),
+    # Invisible and reordering characters (issue 20 part 5): Unicode categories Zl, Cf, Co.
+    ("--note", "puddle\u2028forged line", "note", "'\\u2028'"),
+    ("--annotator", "ann\u202egpj.exe", "annotator", "'\\u202e'"),
+    ("--annotator", "a\u200bnn", "annotator", "'\\u200b'"),
+    ("--label", "tiles\u200b", "label", "'\\u200b'"),
+    ("--annotator", "\ufeffann", "annotator", "'\\ufeff'"),
+    ("--note", "private \ue000 use", "note", "'\\ue000'"),
 ])
 def test_control_characters_given_on_the_command_line_are_refused(session, option, value, field, char):
     args = {"--label": "leather", "--annotator": "ann", "--note": "", option: value}

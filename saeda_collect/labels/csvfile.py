@@ -49,6 +49,9 @@ def _check_header(path: Path, fieldnames: list[str] | None) -> None:
     unknown = [name for name in fieldnames if name not in columns()]
     if unknown:
         raise LabelError(f"{path}: unknown column {unknown[0]!r}; expected columns among {', '.join(columns())}")
+    repeated = next((name for i, name in enumerate(fieldnames) if name in fieldnames[:i]), None)
+    if repeated is not None:  # csv keeps the last of two cells under one name: the first would be lost unread
+        raise LabelError(f"{path}: column {repeated!r} appears twice in the header; keep one")
     if "label" not in fieldnames:
         raise LabelError(f"{path}: no 'label' column; every row needs a label")
 
