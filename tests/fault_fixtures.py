@@ -45,6 +45,22 @@ def readonly(tmp_path):
 
 
 @pytest.fixture
+def small_disk(tmp_path):
+    """(folder, leave): a 2 MiB tmpfs; leave(n) fills it but for n bytes (root only, as full_disk)."""
+    folder = tmp_path / "small"
+    folder.mkdir()
+    if os.geteuid() != 0 or not mount("-t", "tmpfs", "-o", "size=2m", "tmpfs", str(folder)):
+        pytest.skip("a full disk needs a small tmpfs, which this user may not mount")
+
+    def leave(free: int) -> None:
+        (folder / FILLER).unlink(missing_ok=True)
+        (folder / FILLER).write_bytes(b"\0" * (shutil.disk_usage(folder).free - free))
+
+    yield folder, leave
+    assert subprocess.run(["umount", "--lazy", str(folder)], capture_output=True).returncode == 0
+
+
+@pytest.fixture
 def full_disk(tmp_path):
     """A 1 MiB tmpfs, filled but for 16 KiB. Mounting it needs root with CAP_SYS_ADMIN (this
     project's machines and CI have it); elsewhere the test is reported as skipped, by name."""

@@ -12,9 +12,11 @@ from typer.testing import CliRunner
 
 from cli_checks import refused
 from dataset_helpers import build_dataset, make_session
-from fault_fixtures import FILLER, full_disk, readonly  # noqa: F401 - fixtures
+from fault_fixtures import FILLER, full_disk, readonly, small_disk  # noqa: F401 - fixtures
 from saeda_collect.cli.main import app
+from saeda_collect.dataset.reader import open_version
 from saeda_collect.labels.session_store import SessionLabels
+from saeda_collect.session.layout import ARRAYS
 
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
 
@@ -92,3 +94,22 @@ def test_an_export_that_cannot_fit_is_refused_before_writing(dataset, full_disk)
     output = one_line_error("dataset", "export", f"{ds}@1.0.0", "--out", full_disk / "x.h5")
     assert "the export needs up to" in output and "MB free" in output
     assert [p.name for p in full_disk.iterdir()] == [FILLER]
+
+
+def test_an_export_whose_hdf5_records_would_not_fit_is_refused_before_writing(dataset, small_disk):
+    """Room for the arrays but not for HDF5's own records: the export passed the check, the
+    disk filled mid-write and the process died (a 56-line RuntimeError, then SIGSEGV). The
+    check counts HDF5's records; where they fit, the export completes."""
+    ds, _ = dataset
+    folder, leave = small_disk
+    version = open_version(f"{ds}@1.0.0")
+    arrays = sum(version.array(s, sensor, name).nbytes for s in version.sessions() for sensor in ("lidar", "radar") for name in ARRAYS)
+    leave(arrays + 8192)
+    output = one_line_error("dataset", "export", f"{ds}@1.0.0", "--out", folder / "x.h5")
+    assert "the export needs up to" in output and "HDF5" in output and "MB free" in output
+    assert [p.name for p in folder.iterdir()] == [FILLER]
+    need = float(output.split("needs up to ")[1].split(" MB")[0]) * 1e6
+    leave(int(need) + 16384)
+    result = runner.invoke(app, ["dataset", "export", f"{ds}@1.0.0", "--out", str(folder / "x.h5")])
+    assert result.exit_code == 0, result.output
+    assert (folder / "x.h5").stat().st_size < need  # the estimate holds the file it was made for

@@ -43,6 +43,11 @@ from saeda_collect.validation import validate
 ROOT_ATTR = "saeda_dataset"
 EXPORT_FILTERS = ((), (h5py.h5z.FILTER_DEFLATE,))  # what export writes (gzip level 1), or no filter at all
 ZLIB_WBITS = 15  # HDF5's deflate filter writes zlib streams
+# HDF5's own bytes in an export, measured on exports of 1, 2 and 4 sessions (docs/decisions.md,
+# 2026-12-18): about 20 KB a file, 0.6 KB a dataset and 60 bytes a chunk; counted at 2-3x.
+HDF5_FILE_BYTES, HDF5_DATASET_BYTES, HDF5_CHUNK_BYTES = 64 << 10, 2 << 10, 128
+WINDOW_COLUMNS = 6  # id, start_s, end_s, low_quality, label, split (beside two per sensor)
+WINDOW_ROW_BYTES = 256  # one window's cells in them, labels and splits as fixed-width bytes
 SESSION_ATTR = "saeda_dataset_session"
 
 
@@ -68,7 +73,7 @@ def export_hdf5(target: str, out: str | Path, *, progress: Progress = SILENT) ->
     if out.exists():
         raise DatasetError(f"{out}: already exists; remove it or choose another name")
     version = open_version(target)
-    check_free_space(out, "the export", _array_bytes(version), "the arrays uncompressed")
+    check_free_space(out, "the export", _export_bytes(version), "the arrays uncompressed, the window columns and HDF5's own records")
     with written_whole(out) as tmp, h5py.File(tmp, "w") as f:
         f.attrs[ROOT_ATTR] = json.dumps(version.attrs)
         advance = progress.task("exporting", len(version.sessions()))
@@ -182,13 +187,20 @@ def _stored_rows(data: h5py.Dataset, start: int, chunk_len: int, where: str) -> 
     return np.frombuffer(raw, dtype=data.dtype).reshape(data.chunks)[: data.shape[0] - start]
 
 
-def _array_bytes(version: DatasetVersion) -> int:
-    """The decoded bytes of every array of the version: at most what an export writes (its
-    objects fail to close on a full disk, and the process then crashed at exit in trials)."""
-    return sum(
-        version.array(sid, sensor, name).nbytes
-        for sid in version.sessions() for sensor in sorted(version.session_doc(sid)["session"]["sensors"]) for name in session_layout.ARRAYS
-    )  # fmt: skip
+def _export_bytes(version: DatasetVersion) -> int:
+    """At most what an export of `version` writes: HDF5 cannot fail cleanly on a disk that
+    fills mid-write (the process crashed at exit with a segmentation fault), so the whole
+    file must fit first. The arrays uncompressed, the window columns, the JSON attributes,
+    and HDF5's own records, counted at 2-3x what exports of 1-4 sessions took."""
+    need = HDF5_FILE_BYTES + len(json.dumps(version.attrs))
+    for sid in version.sessions():
+        doc = version.session_doc(sid)
+        sensors = sorted(doc["session"]["sensors"])
+        arrays = [version.array(sid, sensor, name) for sensor in sensors for name in session_layout.ARRAYS]
+        columns = WINDOW_COLUMNS + 2 * len(sensors)  # and <sensor>_start, <sensor>_stop
+        need += sum(a.nbytes + HDF5_CHUNK_BYTES * -(-a.shape[0] // a.chunks[0]) for a in arrays) + len(json.dumps(doc))
+        need += HDF5_DATASET_BYTES * (len(arrays) + columns) + WINDOW_ROW_BYTES * len(doc["windows"])
+    return need
 
 
 def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
