@@ -44,3 +44,8 @@ class LabelError(SaedaError, ValueError):
 
 class DatasetError(SaedaError, ValueError):
     """A dataset repository, version or pack is missing or inconsistent."""
+
+
+class StorageTimeoutError(SaedaError, TimeoutError):
+    """A dataset's storage gave no answer in time; its request may still be in flight.
+    (Not a DatasetError: code that reads a failing codec as damaged data must not read this so.)"""

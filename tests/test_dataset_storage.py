@@ -3,9 +3,14 @@ server that stops mid-add, and the retry of a commit that lost a race."""
 
 from __future__ import annotations
 
+import functools
+import http.server
 import os
+import re
+import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -14,10 +19,12 @@ import zarr
 
 from dataset_helpers import build_dataset, make_session
 from s3_server import free_port
-from saeda_collect.dataset import open_version
+from saeda_collect.dataset import deadlines, open_version
+from saeda_collect.dataset.deadlines import REQUEST_TIMEOUT_S
 from saeda_collect.dataset.repo import Draft, commit_change, open_repository, read_attrs, write_attrs
 from saeda_collect.dataset.storage import location
-from saeda_collect.errors import DatasetError
+from saeda_collect.errors import DatasetError, StorageTimeoutError
+from stalling_proxy import StallingProxy
 
 SAEDA = str(Path(sys.executable).with_name("saeda"))
 BOUND_S = 30  # a hang, not a slow answer: the errors below come back in about a second
@@ -140,3 +147,87 @@ def test_train_and_review_read_a_version_on_s3_and_no_secret_reaches_the_run(tmp
     reviewed = CliRunner().invoke(app, ["review", f"{ds}@1.0.0", "--out", str(tmp_path / "r.rrd")])
     assert reviewed.exit_code == 0, reviewed.output
     assert (tmp_path / "r.rrd").stat().st_size > 0
+
+
+# Servers that stop answering, or are not S3 (issue 20 part 5): one line naming the endpoint.
+
+
+def never_accepting() -> tuple[socket.socket, str]:
+    """A listener whose connections the kernel takes and no one ever accepts."""
+    listener = socket.create_server(("127.0.0.1", 0))
+    return listener, f"http://127.0.0.1:{listener.getsockname()[1]}"
+
+
+@pytest.mark.slow
+@pytest.mark.timing
+def test_an_endpoint_that_takes_the_connection_but_never_answers_is_one_line_within_seconds(s3_env):
+    """A listener that never accepts waited 43 s, then said "dispatch failure"; a stopped
+    server (kill -STOP) held `dataset info` with no limit."""
+    env = dict(os.environ)
+    with StallingProxy(s3_env.url) as stalled:
+        stalled.stall()
+        listener, silent = never_accepting()
+        with listener:
+            for endpoint in (silent, stalled.url):
+                started = time.monotonic()
+                one_line_error(saeda("dataset", "info", f"s3://{s3_env.new_bucket()}/ds", env=env | {"AWS_ENDPOINT_URL": endpoint}),
+                               endpoint, "no answer within 3 s", "AWS_ENDPOINT_URL")
+                assert time.monotonic() - started < BOUND_S
+
+
+@pytest.mark.slow
+def test_https_to_an_http_server_and_an_http_server_that_is_not_s3_say_what_they_are(tmp_path, s3_env):
+    env = dict(os.environ)
+    https = s3_env.url.replace("http://", "https://")
+    one_line_error(saeda("dataset", "info", f"s3://{s3_env.new_bucket()}/ds", env=env | {"AWS_ENDPOINT_URL": https}),
+                   https, "does not speak https", "http://")  # it took 30 s, then "dispatch failure"
+    files = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(tmp_path)))
+    threading.Thread(target=files.serve_forever, daemon=True).start()
+    try:
+        plain = f"http://127.0.0.1:{files.server_port}"
+        one_line_error(saeda("dataset", "info", "s3://lab/ds", env=env | {"AWS_ENDPOINT_URL": plain}),
+                       plain, "is not an S3 server", "SimpleHTTP", "AWS_ENDPOINT_URL")  # it said "service error"
+    finally:
+        files.shutdown()
+
+
+@pytest.mark.slow
+@pytest.mark.timing
+def test_a_server_that_stops_answering_mid_add_is_one_line_naming_it_and_a_rerun_completes(tmp_path, s3_env):
+    """The proxy stalls once the upload has begun, as a server stopped with SIGSTOP: the add
+    waited 460 s; now each request has REQUEST_TIMEOUT_S."""
+    bucket = s3_env.new_bucket()
+    ds, _ = build_dataset(tmp_path, ["tiles"], 10.0, tag=None, at=f"s3://{bucket}/ds")
+    big = make_session(tmp_path / "more", "leather", 240.0, seed=3)
+    chunks_before = _chunks(s3_env, bucket)
+    with StallingProxy(s3_env.url) as proxy:
+        env = dict(os.environ) | {"AWS_ENDPOINT_URL": proxy.url}
+        proc = subprocess.Popen([SAEDA, "dataset", "add", ds, str(big)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        deadline = time.monotonic() + 60
+        while _chunks(s3_env, bucket) == chunks_before and time.monotonic() < deadline:
+            time.sleep(0.02)
+        proxy.stall()
+        stalled_at = time.monotonic()
+        _, stderr = proc.communicate(timeout=REQUEST_TIMEOUT_S + BOUND_S)
+        waited = time.monotonic() - stalled_at
+    assert proc.returncode == 2 and "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1, stderr[-2000:]
+    assert proxy.url in stderr and "no answer" in stderr, stderr
+    assert waited < REQUEST_TIMEOUT_S + BOUND_S, waited
+    assert len(open_version(ds).sessions()) == 1  # the previous head, untouched
+    assert saeda("dataset", "add", ds, big, env=dict(os.environ)).returncode == 0
+    assert len(open_version(ds).sessions()) == 2
+
+
+@pytest.mark.slow
+def test_a_repository_call_past_its_deadline_names_the_endpoint(tmp_path, s3_env, monkeypatch):
+    """Both kinds of request: Icechunk's blocking calls (tags) and the zarr store's chunk reads."""
+    with StallingProxy(s3_env.url) as proxy:
+        monkeypatch.setenv("AWS_ENDPOINT_URL", proxy.url)
+        ds, _ = build_dataset(tmp_path, ["tiles"], 10.0, at=f"s3://{s3_env.new_bucket()}/ds")
+        repo, version = open_repository(ds), open_version(f"{ds}@1.0.0")
+        monkeypatch.setattr(deadlines, "REQUEST_TIMEOUT_S", 1.0)
+        proxy.stall()
+        with pytest.raises(StorageTimeoutError, match=re.escape(proxy.url)):
+            repo.list_tags()
+        with pytest.raises(StorageTimeoutError, match="no answer"):
+            version.window_frames(version.sessions()[0], 0)

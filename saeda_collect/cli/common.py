@@ -10,7 +10,7 @@ from typing import Any
 import typer
 from typer.core import TyperGroup
 
-from saeda_collect.errors import SaedaError
+from saeda_collect.errors import SaedaError, StorageTimeoutError
 from saeda_collect.progress import Advance, Progress
 
 EXIT_ERROR = 2
@@ -27,6 +27,8 @@ class SaedaGroup(TyperGroup):
             return super().invoke(ctx)
         except SaedaError as err:
             typer.echo(f"error: {err}", err=True)
+            if isinstance(err, StorageTimeoutError):  # its request is still in flight: leave at once (main.main)
+                _storage_failed()
             raise typer.Exit(code=EXIT_ERROR) from None
         except OSError as err:
             typer.echo(f"error: {os_error_text(err)}", err=True)
@@ -37,9 +39,13 @@ class SaedaGroup(TyperGroup):
             from saeda_collect.dataset.storage import error_line
 
             typer.echo(f"error: {error_line(err, 'dataset storage')}", err=True)
-            global storage_failed
-            storage_failed = True
+            _storage_failed()
             raise typer.Exit(code=EXIT_ERROR) from None
+
+
+def _storage_failed() -> None:
+    global storage_failed
+    storage_failed = True
 
 
 def _is_storage_error(err: Exception) -> bool:

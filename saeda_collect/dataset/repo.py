@@ -73,7 +73,8 @@ def open_repository(path: str | Path | Location) -> icechunk.Repository:
     if not where.holds_repository():
         raise DatasetError(f"{where}: not a dataset repository; create one with `saeda dataset init {where} --task TASK`")
     with storage_errors(str(where)):
-        return icechunk.Repository.open(where.storage, config=where.config())
+        storage = where.storage
+        return where.answered(lambda: icechunk.Repository.open(storage, config=where.config()))
 
 
 def create_repository(path: str | Path | Location) -> icechunk.Repository:
@@ -88,7 +89,8 @@ def create_repository(path: str | Path | Location) -> icechunk.Repository:
             raise DatasetError(f"{local}: already exists and is not empty; choose a new dataset path")
         check_writable(local if local.exists() else local.parent)  # Icechunk panics (206 lines) on a read-only folder
     with storage_errors(str(where)):
-        return icechunk.Repository.create(where.storage, config=where.config())
+        storage = where.storage
+        return where.answered(lambda: icechunk.Repository.create(storage, config=where.config()))
 
 
 def _empty_repository(where: Location) -> icechunk.Repository:

@@ -17,21 +17,24 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import http.client
 import os
 import re
-import socket
-from collections.abc import Iterator
+import ssl
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ContextManager
+from typing import ContextManager, TypeVar
 from urllib.parse import urlsplit
 
 import icechunk
 
+from saeda_collect.dataset.deadlines import Answered, answered
 from saeda_collect.errors import DatasetError
 from saeda_collect.locks import exclusive
 from saeda_collect.targets import S3_SCHEME
 
+T = TypeVar("T")
 DEFAULT_REGION = "us-east-1"
 CONNECT_TIMEOUT_S = 3.0  # the SDK's own retries take 10-30 s to give up on a dead endpoint
 _BUCKET = re.compile(r"[a-z0-9][a-z0-9.-]{1,61}[a-z0-9]")
@@ -66,6 +69,9 @@ class LocalFolder:
     def config(self) -> icechunk.RepositoryConfig | None:
         return None
 
+    def answered(self, call: Callable[[], T]) -> T:
+        return call()  # a folder answers or fails by itself
+
 
 @dataclass(frozen=True)
 class S3Prefix:
@@ -79,16 +85,29 @@ class S3Prefix:
         return f"{S3_SCHEME}{self.bucket}/{self.prefix}"
 
     @functools.cached_property
+    def settings(self) -> dict[str, object]:
+        return s3_settings(str(self))
+
+    @property
+    def endpoint(self) -> str:
+        """The URL of the S3 endpoint (AWS's for the region where none is set)."""
+        return str(self.settings["endpoint_url"] or f"https://s3.{self.settings['region']}.amazonaws.com")
+
+    @functools.cached_property
     def storage(self) -> icechunk.Storage:
         """Built once per location: the environment read and the endpoint tried once, though
         opening a repository asks first whether one is there."""
-        settings = s3_settings(str(self))
-        _check_reachable(settings["endpoint_url"], settings["region"], str(self))
-        return icechunk.s3_storage(bucket=self.bucket, prefix=self.prefix, **settings)
+        _probe(self.endpoint, str(self), "AWS_ENDPOINT_URL" if self.settings["endpoint_url"] else "AWS_REGION")
+        return icechunk.s3_storage(bucket=self.bucket, prefix=self.prefix, **self.settings)
 
     def holds_repository(self) -> bool:
         with storage_errors(str(self)):
-            return bool(icechunk.Repository.exists(self.storage))
+            return bool(self.answered(lambda: icechunk.Repository.exists(self.storage)))
+
+    def answered(self, call: Callable[[], T]) -> T:
+        """`call()` (Icechunk) within the request deadline; a repository it returns keeps it (deadlines.py)."""
+        value = answered(call, str(self), self.endpoint)
+        return Answered(value, str(self), self.endpoint) if isinstance(value, icechunk.Repository) else value  # type: ignore[return-value]
 
     def writers(self) -> ContextManager[None]:
         return contextlib.nullcontext()  # conditional commits: the loser retries (repo.commit_change)
@@ -134,15 +153,37 @@ def s3_settings(where: str) -> dict[str, object]:
     }
 
 
-def _check_reachable(endpoint: str | None, region: str, where: str) -> None:
-    """A dead endpoint fails here within seconds instead of after the SDK's retries."""
-    url = urlsplit(endpoint or f"https://s3.{region}.amazonaws.com")
+# Endpoints whose answer to the probe had none of S3's marks, and what answered (for error_line).
+_NOT_S3: dict[str, str] = {}
+_S3_HEADERS = ("x-amz-request-id", "x-amzn-requestid", "x-amz-id-2")
+_PROBE_AUTHORIZATION = "AWS4-HMAC-SHA256 Credential=saeda-probe/20260101/us-east-1/s3/aws4_request, SignedHeaders=host, Signature=0"
+
+
+def _probe(endpoint: str, where: str, setting: str) -> None:
+    """One request to the endpoint before Icechunk's, answered within CONNECT_TIMEOUT_S or a
+    one-line error naming it: a dead endpoint, a listener that never answers (43 s, then
+    "dispatch failure" from Icechunk), https spoken to an http server (30 s). The request
+    carries a credential that no server knows, so an S3 server answers 403 at once."""
+    url = urlsplit(endpoint)
     port = url.port or (80 if url.scheme == "http" else 443)
+    name = f"{url.scheme}://{url.hostname}:{port}"
+    kind = http.client.HTTPConnection if url.scheme == "http" else http.client.HTTPSConnection
+    connection = kind(url.hostname or "", port, timeout=CONNECT_TIMEOUT_S)
     try:
-        socket.create_connection((url.hostname or "", port), timeout=CONNECT_TIMEOUT_S).close()
-    except OSError as err:
-        name = "AWS_ENDPOINT_URL" if endpoint else "AWS_REGION"
-        raise DatasetError(f"{where}: cannot reach {url.scheme}://{url.hostname}:{port} ({err.strerror or err}); check {name} and the network") from err
+        connection.request("GET", "/", headers={"Authorization": _PROBE_AUTHORIZATION})
+        reply = connection.getresponse()
+        if not any(reply.getheader(h) for h in _S3_HEADERS) and "xml" not in (reply.getheader("Content-Type") or ""):
+            _NOT_S3[endpoint] = f"HTTP {reply.status} ({reply.getheader('Content-Type', 'no content type')}) from {reply.getheader('Server', 'a server that does not name itself')!r}"
+    except ssl.SSLError as err:
+        raise DatasetError(f"{where}: {name} does not speak https ({err.reason or err}); "
+                           f"if it is a plain http server, say http:// in {setting}") from err
+    except TimeoutError as err:
+        raise DatasetError(f"{where}: {name} took the connection but sent no answer within {CONNECT_TIMEOUT_S:g} s; "
+                           f"check {setting} and the server") from err
+    except (OSError, http.client.HTTPException) as err:
+        raise DatasetError(f"{where}: cannot reach {name} ({getattr(err, 'strerror', None) or err}); check {setting} and the network") from err
+    finally:
+        connection.close()
 
 
 def error_line(err: Exception, where: str) -> str:
@@ -151,6 +192,9 @@ def error_line(err: Exception, where: str) -> str:
     found = _SERVICE_ERROR.search(text)
     if found is None:
         first = next((line.strip(" x|") for line in text.splitlines() if line.strip(" x|")), type(err).__name__)
+        if _NOT_S3:  # the server is not S3 at all: say what it is
+            endpoint, heard = next(iter(_NOT_S3.items()))
+            return f"{where}: {endpoint} is not an S3 server (it answered {heard}, with no S3 headers; {first}); check AWS_ENDPOINT_URL"
         return f"{where}: storage error: {first}"
     code, message = found["code"], found["message"] or ""
     if code == "NoSuchBucket":
