@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 import zarr
 
+from cli_checks import refused
 from dataset_helpers import build_dataset, make_session
 from s3_server import free_port
 from saeda_collect.dataset import deadlines, open_version
@@ -231,3 +232,15 @@ def test_a_repository_call_past_its_deadline_names_the_endpoint(tmp_path, s3_env
             repo.list_tags()
         with pytest.raises(StorageTimeoutError, match="no answer"):
             version.window_frames(version.sessions()[0], 0)
+
+
+@pytest.mark.slow
+def test_a_repository_holding_no_dataset_is_one_line_without_a_repr(tmp_path, dataset_at):
+    """It printed "No group found in store <icechunk.store.IcechunkStore object at 0x...>"."""
+    import icechunk
+
+    target = dataset_at("junk")
+    icechunk.Repository.create(location(target).storage)  # a repository, but no dataset in it
+    for args in (["dataset", "info", target], ["label", "show", target]):
+        out = refused(args, [target, "no saeda dataset"])
+        assert "object at 0x" not in out

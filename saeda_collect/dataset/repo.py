@@ -157,7 +157,7 @@ def commit_change(path: str | Path, message: str, change: Callable[[Draft], T]) 
         repo = open_repository(where)
         for attempt in range(COMMIT_TRIES):
             session = repo.writable_session(layout.BRANCH)
-            result = change(Draft(session, zarr.open_group(session.store, mode="r+")))
+            result = change(Draft(session, _root_group(session.store, "r+", where)))
             if not session.has_uncommitted_changes:
                 return result, None
             try:
@@ -180,7 +180,17 @@ def open_snapshot(path: str | Path | Location, version: str | None = None) -> tu
         known = ", ".join(sorted(repo.list_tags())) or "none yet"
         raise DatasetError(f"{path}: no version {version!r}; versions: {known}")
     session = repo.readonly_session(tag=version) if version else repo.readonly_session(branch=layout.BRANCH)
-    return zarr.open_group(session.store, mode="r"), str(session.snapshot_id)
+    return _root_group(session.store, "r", path), str(session.snapshot_id)
+
+
+def _root_group(store: Any, mode: str, where: Any) -> zarr.Group:
+    """The dataset's root group; an Icechunk repository without one (an init killed before
+    its commit, or a repository of other data) is one line, not zarr's repr of the store."""
+    try:
+        return zarr.open_group(store, mode=mode)
+    except zarr.errors.GroupNotFoundError as err:
+        raise DatasetError(f"{where}: holds an Icechunk repository but no saeda dataset (no root group); "
+                           "run `saeda dataset init` there again, or choose another path") from err
 
 
 def read_attrs(group: zarr.Group, source: str) -> dict[str, Any]:
