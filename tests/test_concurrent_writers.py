@@ -91,3 +91,20 @@ def test_a_real_conflict_fails_the_later_writer_naming_the_window_and_keeps_the_
     else:  # one ran after the other had finished: both applied, in order
         assert codes == [0, 0] and len(state.history) == 2
     assert state.overrides[3] == state.history[-1].new
+
+
+@pytest.mark.slow
+def test_concurrent_inits_of_one_s3_prefix_one_wins_and_the_others_say_so(s3_env):
+    """4 inits with --length 4/5/6/7, in rounds: two printed "created dataset" and the
+    --length 7 curator's setting was lost (stored: 5), or one gave a ConflictError traceback."""
+    lengths = (4, 5, 6, 7)
+    for _ in range(3):
+        target = f"s3://{s3_env.new_bucket()}/floor"
+        results = run_all([["dataset", "init", target, "--task", "floor", "--length", n] for n in lengths])
+        winners = [n for n, r in zip(lengths, results) if r.returncode == 0]
+        assert len(winners) == 1, [(r.returncode, r.stdout, r.stderr) for r in results]
+        for r in results:
+            if r.returncode != 0:
+                assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+                assert target in r.stderr and ("another `dataset init`" in r.stderr or "already holds a dataset" in r.stderr), r.stderr
+        assert open_version(target).attrs["window_params"]["length_s"] == winners[0]  # the winner's setting is the one stored

@@ -16,6 +16,7 @@ attributes are recomputed.
 from __future__ import annotations
 
 import copy
+import itertools
 import random
 import re
 import time
@@ -41,6 +42,7 @@ from saeda_collect.windows import WindowParams
 # Icechunk warns on every open that local storage is not for concurrent writers: ours take turns.
 icechunk.set_logs_filter("error")
 COMMIT_TRIES = 50  # a writer that lost this many races in a row reports it instead of spinning
+CREATE_TRIES = 5  # an S3 repository being created by another init appears within these
 _BACKOFF_S = (0.05, 2.0)  # first and longest pause between tries (random up to the doubling bound)
 
 T = TypeVar("T")
@@ -81,17 +83,31 @@ def create_repository(path: str | Path | Location) -> icechunk.Repository:
     """A new, empty Icechunk repository at `path` (which must not exist or be empty)."""
     where = location(path)
     if where.is_s3:
+        return _s3_repository(where)
+    local = where.path
+    if local.exists() and any(local.iterdir()):
+        raise DatasetError(f"{local}: already exists and is not empty; choose a new dataset path")
+    check_writable(local if local.exists() else local.parent)  # Icechunk panics (206 lines) on a read-only folder
+    with storage_errors(str(where)):
+        return icechunk.Repository.create(where.storage, config=where.config())
+
+
+def _s3_repository(where: Location) -> icechunk.Repository:
+    """A new repository under an S3 prefix, or the empty one there. Icechunk creates only in
+    a clean prefix, conditionally: where another init is creating one at the same moment
+    ("repositories can only be created in clean prefixes", "config was updated by other
+    session"), its repository is used once it is there, so the commit race decides."""
+    for attempt in itertools.count(1):
         if where.holds_repository():
             return _empty_repository(where)
-    else:
-        local = where.path
-        if local.exists() and any(local.iterdir()):
-            raise DatasetError(f"{local}: already exists and is not empty; choose a new dataset path")
-        check_writable(local if local.exists() else local.parent)  # Icechunk panics (206 lines) on a read-only folder
-    with storage_errors(str(where)):
-        storage = where.storage
-        return where.answered(lambda: icechunk.Repository.create(storage, config=where.config()))
-
+        try:
+            with storage_errors(str(where)):
+                storage = where.storage
+                return where.answered(lambda: icechunk.Repository.create(storage, config=where.config()))
+        except DatasetError:
+            if attempt >= CREATE_TRIES:
+                raise
+        time.sleep(random.uniform(0, _BACKOFF_S[0] * 2**attempt))
 
 def _empty_repository(where: Location) -> icechunk.Repository:
     """The repository at `where` if a killed init or import left it empty (Icechunk's first
@@ -122,9 +138,18 @@ def init_dataset(
     }
     validate(doc, layout.SCHEMA_NAME, str(path))
     session = create_repository(path).writable_session(layout.BRANCH)
-    root = zarr.open_group(session.store, mode="w", attributes=doc)
+    # Concurrent inits of one S3 prefix share its repository (an empty one is reused): the
+    # first commit wins, every other is refused, so one init's settings are the dataset's.
+    taken = DatasetError(f"{path}: another `dataset init` created a dataset there first; nothing of this one was stored")
+    try:
+        root = zarr.open_group(session.store, mode="w-", attributes=doc)
+    except (zarr.errors.ContainsGroupError, FileExistsError) as err:  # zarr raises either, by where it looked
+        raise taken from err
     root.create_group(layout.SESSIONS)
-    session.commit(f"init dataset for task {task}")
+    try:
+        session.commit(f"init dataset for task {task}")
+    except icechunk.ConflictError as err:
+        raise taken from err
 
 
 @dataclass
