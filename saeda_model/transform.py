@@ -203,8 +203,9 @@ class WindowTransform:
             got = other.sensors.get(name)
             if got is None:
                 raise DatasetError(f"{other.origin} has no sensor {name!r}, which the run (trained on {self.origin}) needs")
-            shape_matters = self.view.size is None
-            if (got.dtype, got.invalid_min) != (spec.dtype, spec.invalid_min) or (shape_matters and got.frame_shape != spec.frame_shape):
+            # Frames of another shape are refused even where images are resized: another radar
+            # arena (or lidar) samples other places, so a pixel would not mean what it meant.
+            if (got.dtype, got.invalid_min, got.frame_shape) != (spec.dtype, spec.invalid_min, spec.frame_shape):
                 raise DatasetError(f"sensor {name!r}: {other.origin} holds {_frames(got)}, the run was trained on {self.origin} with {_frames(spec)}")
 
     def restricted(self, sensors: Sequence[str]) -> WindowTransform:

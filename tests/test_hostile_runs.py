@@ -379,3 +379,12 @@ def test_predict_live_refuses_a_rig_frame_it_cannot_hold_before_allocating_it(tr
     rig = radar_rig(tmp_path, 8, "shape = [100000, 100000]\n")  # 38.8 GiB of renderer banks before
     _, peak = traced_peak(lambda: refused(["predict", str(run), "--live", "--rig", str(rig), "--duration", "2"], ["sensors.radar", "[100000, 100000]"]))
     assert peak < 64 << 20, peak
+
+
+def test_evaluate_refuses_a_version_of_other_frame_shapes_though_its_images_are_resized(trained, tmp_path):
+    """The run resizes its images (--size 8x8), which made radar frames of 6x9 fit a model
+    trained on 6x10 (another arena: the same pixel is another place), and they were scored."""
+    from dataset_helpers import build_dataset as build_with_other_frames  # radar 6x9, lidar 6x16
+
+    other, _ = build_with_other_frames(tmp_path, ["tiles", "thick_carpet", "wet_tiles"], 40.0)
+    refused(["evaluate", str(trained[1]), "--dataset", f"{other}@1.0.0"], ["sensor 'radar'", "6x9", "6x10"])
