@@ -10,6 +10,7 @@ Either way it comes back as a failed row, never dropped.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import functools
 from collections.abc import Callable, Iterator
@@ -18,6 +19,7 @@ from typing import Any
 
 import dask
 from distributed import Client, KilledWorker, LocalCluster, as_completed
+from distributed.comm import CommClosedError, connect
 
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError
@@ -52,6 +54,7 @@ def sweep_client(scheduler: str | None, workers: int | None) -> Iterator[Client]
     """A client of the cluster at `scheduler`, or of `workers` local processes started
     now (one thread each, no dashboard, on 127.0.0.1) and stopped on exit."""
     if scheduler is not None:
+        check_scheduler_answers(scheduler)
         try:
             client = Client(scheduler, timeout=CONNECT_S)
         except (OSError, TimeoutError, ValueError) as e:
@@ -66,6 +69,29 @@ def sweep_client(scheduler: str | None, workers: int | None) -> Iterator[Client]
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1")
     with cluster, Client(cluster) as client:
         yield client
+
+
+def check_scheduler_answers(scheduler: str) -> None:
+    """ConfigError unless `scheduler` answers as a dask scheduler within CONNECT_S: Client's
+    own timeout covers the TCP connect, not the handshake after it (a listener that took the
+    connection and never spoke held `sweep --scheduler` for 121 s, and Client for 300+ s)."""
+    try:
+        reply = asyncio.run(asyncio.wait_for(_identity(scheduler), CONNECT_S))
+    except TimeoutError as e:
+        raise ConfigError(f"--scheduler {scheduler}: took the connection but did not answer as a dask scheduler within {CONNECT_S} s; check the address") from e
+    except (OSError, ValueError, CommClosedError) as e:
+        raise ConfigError(f"--scheduler {scheduler}: cannot connect ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from e
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise ConfigError(f"--scheduler {scheduler}: answered, but not as a dask scheduler does ({str(reply)[:80]}); check the address")
+
+
+async def _identity(address: str) -> Any:
+    comm = await connect(address, timeout=CONNECT_S)
+    try:
+        await comm.write({"op": "identity"})
+        return await comm.read()
+    finally:
+        comm.abort()
 
 
 def fit_on_cluster(client: Client, grid: SweepGrid, cells: list[Cell], on_row: Callable[[dict[str, Any]], None], *, cache: Path | None = None) -> None:

@@ -22,12 +22,33 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import sys
 from collections.abc import Callable, Iterable, Iterator
+from datetime import timedelta
 from typing import Any
 
 import torch
 import torch.distributed as dist
 from torch.utils.data import Dataset, DistributedSampler
+
+from saeda_collect.errors import SaedaError
+
+LAUNCH_VARIABLES = ("RANK", "WORLD_SIZE", "MASTER_ADDR", "MASTER_PORT")
+# Ranks started together meet within seconds; a missing one, or one of another world size,
+# must not hang the others. SAEDA_JOIN_TIMEOUT_S gives ranks that start slowly longer.
+JOIN_TIMEOUT_S = 30.0
+
+
+def join_timeout_s() -> float:
+    """Seconds every rank has to meet: SAEDA_JOIN_TIMEOUT_S, or JOIN_TIMEOUT_S."""
+    value = os.environ.get("SAEDA_JOIN_TIMEOUT_S", "")
+    try:
+        seconds = float(value) if value else JOIN_TIMEOUT_S
+    except ValueError:
+        seconds = math.nan
+    if not 0 < seconds < math.inf:
+        raise DistributedError(f"SAEDA_JOIN_TIMEOUT_S={value!r}: must be a number of seconds above 0")
+    return seconds
 
 
 def launched() -> bool:
@@ -48,21 +69,97 @@ def is_main() -> bool:
     return rank() == 0
 
 
+class DistributedError(SaedaError, RuntimeError):
+    """The ranks of a job could not meet, or one of them stopped."""
+
+
 @contextlib.contextmanager
 def process_group(device: str = "cpu") -> Iterator[None]:
     """Join the job torchrun launched this process in (nccl for a CUDA device, else gloo)
-    and leave it at the end; outside torchrun, or already joined, nothing."""
+    and leave it at the end; outside torchrun, or already joined, nothing. A rank that
+    cannot meet its peers, or whose peer stopped, is one DistributedError line."""
     if dist.is_initialized() or not launched():
         yield
         return
     cuda = torch.device(device).type == "cuda"
     if cuda:
         torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))  # "cuda" then means this rank's GPU
-    dist.init_process_group("nccl" if cuda else "gloo")
+    backend = "nccl" if cuda else "gloo"
+    if os.environ.get("TORCHELASTIC_USE_AGENT_STORE") == "True":  # torchrun's agent met the peers already
+        dist.init_process_group(backend)
+    else:
+        rank_, size = _launch_variables()
+        dist.init_process_group(backend, store=_meet_peers(rank_, size), rank=rank_, world_size=size)
     try:
         yield
+    except RuntimeError as err:
+        if isinstance(err, SaedaError) or not _from_a_peer(err):
+            raise
+        raise DistributedError(f"rank {rank()} of {world_size()}: another rank stopped ({_first_line(err)}); "
+                               "nothing of this run was written, run the job again") from err
     finally:
         dist.destroy_process_group()
+
+
+def _launch_variables() -> tuple[int, int]:
+    """RANK and WORLD_SIZE of a job launched by hand (torchrun sets them and MASTER_ADDR/PORT)."""
+    missing = [name for name in LAUNCH_VARIABLES if not os.environ.get(name)]
+    if missing:
+        raise DistributedError(f"WORLD_SIZE={os.environ.get('WORLD_SIZE')} asks for a job of several processes, but {', '.join(missing)} "
+                               "are not set; launch it with torchrun (`torchrun --nproc_per_node=N \"$(command -v saeda)\" train ...`), which sets them")
+    try:
+        rank_, size = int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"])
+    except ValueError as err:
+        raise DistributedError(f"RANK={os.environ['RANK']!r} and WORLD_SIZE={os.environ['WORLD_SIZE']!r} must be whole numbers") from err
+    if not 0 <= rank_ < size:
+        raise DistributedError(f"RANK={rank_} is not one of the {size} ranks of WORLD_SIZE={size}")
+    return rank_, size
+
+
+def _meet_peers(rank_: int, size: int) -> dist.TCPStore:
+    """The job's store at MASTER_ADDR:MASTER_PORT (rank 0 holds it), once every rank has come
+    and says the same WORLD_SIZE, within join_timeout_s(): init_process_group alone waited
+    with no end for a peer never started, or one launched with another world size."""
+    where, timeout_s = f"{os.environ['MASTER_ADDR']}:{os.environ['MASTER_PORT']}", join_timeout_s()
+    try:
+        with _native_logs_kept_out():
+            store = dist.TCPStore(os.environ["MASTER_ADDR"], int(os.environ["MASTER_PORT"]), None, rank_ == 0,
+                                  timeout=timedelta(seconds=timeout_s), wait_for_workers=False)
+            store.set(f"saeda/world_size/{rank_}", str(size))
+            store.wait([f"saeda/world_size/{r}" for r in range(size)])
+    except RuntimeError as err:  # torch's DistStoreError / DistNetworkError: a timeout or a refused connection
+        raise DistributedError(f"rank {rank_} of WORLD_SIZE={size}: not every rank came to {where} within {timeout_s:g} s "
+                               f"({_first_line(err)}); start every rank, each with the same WORLD_SIZE, MASTER_ADDR and MASTER_PORT") from err
+    sizes = {r: store.get(f"saeda/world_size/{r}").decode() for r in range(size)}
+    other = next((r for r, s in sizes.items() if s != str(size)), None)
+    if other is not None:
+        raise DistributedError(f"rank {rank_} has WORLD_SIZE={size} but rank {other} has {sizes[other]}; give every rank the same WORLD_SIZE")
+    return store
+
+
+@contextlib.contextmanager
+def _native_logs_kept_out() -> Iterator[None]:
+    """The store's C++ code logs each retry and timeout to file descriptor 2 (with a C++
+    backtrace); while peers are awaited those lines go nowhere, the error says what failed."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as sink:
+            os.dup2(sink.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def _from_a_peer(err: RuntimeError) -> bool:
+    """A collective's failure because another rank went away (gloo's and NCCL's errors are
+    plain RuntimeErrors naming their transport; torch's own are DistError)."""
+    return isinstance(err, dist.DistError) or any(mark in str(err) for mark in ("gloo/transport", "NCCL", "ProcessGroup"))
+
+
+def _first_line(err: BaseException) -> str:
+    return next((line.strip() for line in str(err).splitlines() if line.strip()), type(err).__name__)[:200]
 
 
 def block_sizes(n: int) -> list[int]:
