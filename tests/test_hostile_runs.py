@@ -8,6 +8,10 @@ from __future__ import annotations
 import json
 import pickle
 import shutil
+import subprocess
+import sys
+import time
+import zipfile
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
@@ -17,15 +21,19 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
+from bombs import saeda_peak_rss, traced_peak
 from fault_fixtures import readonly  # noqa: F401 - a fixture
 from model_datasets import build_dataset
 from saeda_collect.cli.main import app
+from saeda_model.live import GRACE_S
+from saeda_model.methods.checkpoint import MAX_PICKLE_BYTES
 from saeda_model.methods.settings import MAX_BOTTLENECK, MAX_THREADS
 from saeda_model.transform import MAX_IMAGE_SIDE, MAX_IMAGE_VALUES, MAX_WINDOW_FRAMES
 
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
 
 runner = CliRunner()
+SAEDA = str(Path(sys.executable).with_name("saeda"))
 TRAIN = ["--method", "saeda", "--labelled-per-class", "2", "--epochs", "2", "--size", "8x8"]
 
 
@@ -289,3 +297,94 @@ def test_a_complete_run_into_an_empty_existing_folder(trained, tmp_path):
     assert result.exit_code == 0, result.output
     assert {"config.json", "model.pt", "metrics.json"} <= {p.name for p in out.iterdir()}
     assert [p.name for p in tmp_path.iterdir()] == ["empty"]  # no temporary folder left beside it
+
+
+# ---- model.pt records: checked in the zip's directory before torch reads them (issue 20 part 5)
+
+EXTRA = 128 << 20  # bytes of the tensor a crafted checkpoint adds
+
+
+def with_extra_tensor(run: Path, nbytes: int = EXTRA) -> None:
+    edit_checkpoint(setitem(("weights", "extra"), torch.zeros(nbytes, dtype=torch.uint8)))(run)
+
+
+def rezipped_deflated(run: Path) -> None:
+    with zipfile.ZipFile(run / "model.pt") as z:
+        records = [(info.filename, z.read(info)) for info in z.infolist()]
+    with zipfile.ZipFile(run / "model.pt", "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in records:
+            z.writestr(name, data)
+
+
+@pytest.fixture(scope="module")
+def refusal_peak(trained, tmp_path_factory) -> int:
+    """Peak memory of `evaluate` refusing a run whose checkpoint adds a one-byte tensor: the
+    same refusal as the crafted runs below, without the bytes that make them bombs."""
+    run = tmp_path_factory.mktemp("small-extra") / "run"
+    shutil.copytree(trained[1], run)
+    with_extra_tensor(run, 1)
+    result, peak = saeda_peak_rss(["evaluate", run])
+    assert result.returncode == 2 and "'extra'" in result.stderr, result.stderr
+    return peak
+
+
+def test_a_checkpoint_with_compressed_records_is_refused_before_torch_inflates_them(crafted, refusal_peak):
+    with_extra_tensor(crafted)
+    rezipped_deflated(crafted)
+    assert (crafted / "model.pt").stat().st_size < EXTRA // 64
+    result, peak = saeda_peak_rss(["evaluate", crafted])
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "model.pt" in result.stderr and "compressed" in result.stderr, result.stderr
+    assert peak < refusal_peak + EXTRA // 4, (peak >> 20, refusal_peak >> 20)  # before: + 128 MiB (1.86 MB around 1 GiB: 1.46 GB)
+
+
+def test_a_checkpoint_with_an_extra_tensor_is_refused_without_reading_it(crafted, refusal_peak):
+    with_extra_tensor(crafted)
+    result, peak = saeda_peak_rss(["evaluate", crafted])
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "model.pt" in result.stderr and "'extra'" in result.stderr, result.stderr
+    assert peak < refusal_peak + EXTRA // 4, (peak >> 20, refusal_peak >> 20)  # the records are mapped, not read
+
+
+def test_a_checkpoint_whose_pickle_is_over_its_limit_is_refused_unread(crafted):
+    edit_checkpoint(setitem(("history", "padding"), "x" * (MAX_PICKLE_BYTES + 1)))(crafted)
+    refused(["evaluate", str(crafted)], ["model.pt", "data.pkl", "MiB"])
+
+
+# ---- predict --live: the rig's values and a sensor that hardly sends (issue 20 part 5)
+
+
+def radar_rig(folder: Path, fps: float, extra: str = "") -> Path:
+    rig = folder / "rig.toml"
+    rig.write_text(f'name = "probe"\n[sensors.radar]\ndriver = "simulated"\nfps = {fps}\n{extra}')
+    return rig
+
+
+@pytest.mark.timing
+def test_predict_live_keeps_its_deadline_when_the_sensor_sends_nothing(trained, tmp_path):
+    """A simulated radar at 0.001 fps sends its first frame, then none for 1000 s: the stream
+    ends at --duration plus the grace for a late first frame, with one line saying why."""
+    _, run, _ = trained
+    began = time.monotonic()
+    result = subprocess.run([SAEDA, "predict", str(run), "--live", "--rig", str(radar_rig(tmp_path, 0.001)), "--duration", "2"],
+                            capture_output=True, text=True, timeout=120)  # before: no end until the next frame, 1000 s later
+    elapsed = time.monotonic() - began
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "sensors.radar" in result.stderr and "no window" in result.stderr and "1 frame(s)" in result.stderr, result.stderr
+    assert elapsed < 2 + GRACE_S + 60, elapsed  # startup (torch, the run) beside the 7 s the stream may take
+
+
+def test_predict_live_refuses_a_rig_frame_it_cannot_hold_before_allocating_it(trained, tmp_path):
+    _, run, _ = trained
+    rig = radar_rig(tmp_path, 8, "shape = [100000, 100000]\n")  # 38.8 GiB of renderer banks before
+    _, peak = traced_peak(lambda: refused(["predict", str(run), "--live", "--rig", str(rig), "--duration", "2"], ["sensors.radar", "[100000, 100000]"]))
+    assert peak < 64 << 20, peak
+
+
+def test_evaluate_refuses_a_version_of_other_frame_shapes_though_its_images_are_resized(trained, tmp_path):
+    """The run resizes its images (--size 8x8), which made radar frames of 6x9 fit a model
+    trained on 6x10 (another arena: the same pixel is another place), and they were scored."""
+    from dataset_helpers import build_dataset as build_with_other_frames  # radar 6x9, lidar 6x16
+
+    other, _ = build_with_other_frames(tmp_path, ["tiles", "thick_carpet", "wet_tiles"], 40.0)
+    refused(["evaluate", str(trained[1]), "--dataset", f"{other}@1.0.0"], ["sensor 'radar'", "6x9", "6x10"])

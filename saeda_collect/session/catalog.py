@@ -13,6 +13,7 @@ from saeda_collect.session import layout
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import sensor_frames_on_disk
 from saeda_collect.session.semantics import sensor_semantics
+from saeda_collect.session.verify import open_checked
 
 
 def frames_held(session: Session, sensor: str) -> int:
@@ -56,7 +57,7 @@ def describe(path: str | Path) -> dict[str, Any]:
     `label` is None for a session captured --unlabelled; `simulation` holds the
     simulator's seed and surface (None for a real rig).
     """
-    session = Session(path)
+    session = open_checked(path)
     a = session.attrs
     clock = a["clock"]
     stop = clock.get("stop_monotonic_ns")
