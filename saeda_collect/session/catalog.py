@@ -27,7 +27,7 @@ def frames_held(session: Session, sensor: str) -> int:
 
 def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
     held = frames_held(session, sensor)
-    t = session.seconds(sensor)[:held]  # beyond them, missing chunks read as fill values
+    t = (session.array(sensor, layout.STAMPS)[:held] - session.start_ns) / 1e9  # only what is on disk
     span = float(t[-1] - t[0]) if t.size > 1 else 0.0
     stats = session.stats.get(sensor, {})
     semantics = sensor_semantics(session.attrs, sensor)
@@ -57,7 +57,7 @@ def describe(path: str | Path) -> dict[str, Any]:
     `label` is None for a session captured --unlabelled; `simulation` holds the
     simulator's seed and surface (None for a real rig).
     """
-    session = open_checked(path)
+    session = open_checked(path, recording_ok=True)
     a = session.attrs
     clock = a["clock"]
     stop = clock.get("stop_monotonic_ns")

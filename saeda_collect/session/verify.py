@@ -24,6 +24,9 @@ from saeda_collect.tasks import get_task
 FINISHED = (layout.STATUS_COMPLETE, layout.STATUS_REPAIRED)
 
 
+MISSING_ON_DISK = " missing on disk"
+
+
 def _check_arrays(session: Session, sensor: str) -> list[str]:
     info = session.info(sensor)
     frames = session.frames(sensor)
@@ -44,7 +47,7 @@ def _check_arrays(session: Session, sensor: str) -> list[str]:
         need = -(-array.shape[0] // array.chunks[0])
         have = chunks_on_disk(array, session.path / sensor / name)
         if have < need:
-            problems.append(f"{sensor}/{name}: chunk {have} of {need} missing on disk")  # status 'recording' says to repair
+            problems.append(f"{sensor}/{name}: chunk {have} of {need}{MISSING_ON_DISK}")  # status 'recording' says to repair
     return problems
 
 
@@ -132,12 +135,16 @@ def verify(path: str | Path, *, decode: bool = True) -> list[str]:
     return problems
 
 
-def open_checked(path: str | Path) -> Session:
+def open_checked(path: str | Path, *, recording_ok: bool = False) -> Session:
     """The session at `path` once verify's structural checks pass (shapes, dtypes, lengths and
     chunks on disk agree), for readers that load whole arrays: a shape claiming more rows than
-    the disk holds would read fill values, or allocate what it claims (10**12 stamps: 7.28 TiB)."""
+    the disk holds would read fill values, or allocate what it claims (10**12 stamps: 7.28 TiB).
+    With `recording_ok`, a session still marked recording (a killed capture, whose arrays
+    grow ahead of their chunks) may miss its last chunks: its reader reads what is on disk."""
     session = Session(path)
     problems = [p for sensor in session.sensors for p in _guarded(session, sensor, _check_arrays)]
+    if recording_ok and session.status == layout.STATUS_RECORDING:
+        problems = [p for p in problems if not p.endswith(MISSING_ON_DISK)]
     if problems:
         more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
         raise SessionError(f"{session.path}: {problems[0]}{more}; see `saeda session verify {session.path}`")
