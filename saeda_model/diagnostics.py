@@ -1,31 +1,29 @@
-"""Signs that a fitted model has collapsed, said as warnings instead of left to a reader.
+"""Signs that a score means less than it seems, said as warnings instead of left to a reader.
 
-A model that predicts one class for every window, or whose bottleneck units are
-dead (constant over the windows), scores something, but the score means little: the
+A model that predicts one class for every window scores something, but the score
+means little; so does a score on test windows from sessions the run trained on. The
 CLI prints these and `metrics.json` keeps them under "warnings". A source-only score
 near or below chance is what that baseline should get, and is said so too.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import Any
+
 import numpy as np
 
-DEAD_SHARE = 0.5  # warn when more than this share of bottleneck units never vary
 
-
-def collapse_warnings(kind: str, y_pred: np.ndarray, features: np.ndarray) -> list[str]:
-    """Warnings about predictions (N,) and target bottleneck features (N, D) of test windows."""
+def collapse_warnings(kind: str, y_pred: np.ndarray) -> list[str]:
+    """Warnings about the predictions (N,) of test windows: one class (or one value) for all.
+    The share of constant bottleneck units is not read: healthy runs keep most of their
+    ReLU units at 0 (docs/decisions.md, 2026-12-18)."""
     warnings = []
     y_pred = np.asarray(y_pred)
     if kind == "classification" and len(y_pred) > 1 and len(set(y_pred.tolist())) == 1:
         warnings.append(f"collapsed: the model predicts {str(y_pred[0])!r} for every one of {len(y_pred)} test windows")
     if kind == "regression" and len(y_pred) > 1 and np.ptp(y_pred.astype(float)) < 1e-9:
         warnings.append(f"collapsed: the model predicts {float(y_pred[0]):.4g} for every one of {len(y_pred)} test windows")
-    feats = np.asarray(features, dtype=np.float64).reshape(len(features), -1)
-    if len(feats) > 1 and feats.shape[1]:
-        dead = float(np.mean(feats.std(axis=0) < 1e-8))
-        if dead > DEAD_SHARE:
-            warnings.append(f"collapsed bottleneck: {dead:.0%} of its {feats.shape[1]} units are constant over the test windows")
     return warnings
 
 
@@ -37,3 +35,16 @@ def source_only_note(source: str, target: str, kind: str, n_classes: int | None 
     else:
         expected = f"near or below chance ({f'1/{n_classes} = {1 / n_classes:.3f}' if n_classes else '1 / the number of classes'})"
     return f"source-only: trained on {source} alone and scored on {target}, a sensor it never saw: expected {expected}; it is the floor that adaptation starts from"
+
+
+def shared_scene_notes(trained_sessions: Iterable[str], test_sessions: Iterable[str]) -> dict[str, Any]:
+    """The test windows' sessions that also gave the run training windows, and the warning
+    that says so. A version splits each session into time blocks where a class has under 3
+    sessions (and another version may have drawn other splits): such test windows come
+    from the scenes the model trained on, and score higher than new scenes would."""
+    tested = sorted(set(test_sessions))
+    shared = sorted(set(tested) & set(trained_sessions))
+    warning = (f"{len(shared)} of the {len(tested)} test sessions also gave this run training windows (block splits: too few sessions "
+               "per class to hold whole sessions out), so its test windows share scenes with training windows and the score "
+               "overstates what new scenes would get; capture 3 or more sessions per class")  # fmt: skip
+    return {"test_sessions_in_training": shared, "warnings": [warning] if shared else []}

@@ -21,6 +21,7 @@ from saeda_collect.session.reader import Session
 from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
+from saeda_model.diagnostics import shared_scene_notes
 from saeda_model.metrics import score
 from saeda_model.preflight import open_release
 from saeda_model.run import CHECKPOINT, CONFIG, METHODS, RunSpec, read_config
@@ -60,6 +61,9 @@ def checked_config(run_dir: str | Path) -> dict[str, Any]:
     if not isinstance(dataset.get("task"), str):
         raise ConfigError(f"{path}: dataset.task: {reprlib.repr(dataset.get('task'))}, expected the task name")
     _check_spec(config.get("spec"), path)
+    trained = config.get("train_sessions", [])
+    if not isinstance(trained, list) or not all(isinstance(sid, str) for sid in trained):
+        raise ConfigError(f"{path}: train_sessions: {reprlib.repr(trained)}, expected a list of session ids")
     return config
 
 
@@ -106,9 +110,13 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
     if len(test) == 0:
         raise ConfigError(f"{version.source}: the test split has no windows to evaluate on")
     truth = test.labels()
-    metrics = score(version.task.kind, truth, model.predict(test.arrays(spec.target)))
-    if version.task.kind == "classification":
-        metrics |= unseen_class_notes(model.fitted.targets.levels, truth)
+    metrics = score(version.task.kind, truth, model.predict(test.arrays(spec.target))) | {"warnings": []}
+    notes = [unseen_class_notes(model.fitted.targets.levels, truth)] if version.task.kind == "classification" else []
+    if "train_sessions" in config:  # runs made before it was recorded are scored without the check
+        notes.append(shared_scene_notes(config["train_sessions"], test.table["session_id"]))
+    for note in notes:
+        metrics["warnings"] += note.pop("warnings")
+        metrics |= note
     return metrics | {"dataset": str(version.source), "direction": f"{spec.source} -> {spec.target}", "method": spec.method}
 
 

@@ -10,8 +10,8 @@ source uses every train-split label; under "rig" the unlabelled sessions give th
 pairs. With every label, the val split's held-out sessions decide when TargetOnly
 stops. Scores are on the test split. The run folder holds:
 
-    config.json             dataset version, package version, seed, method, settings, window transform
-    metrics.json            accuracy, macro F1, per-class scores, confusion matrix (or R^2, MSE, MAE)
+    config.json             dataset version, package version, seed, method, settings, window transform, train sessions
+    metrics.json            accuracy, macro F1, per-class scores, confusion matrix (or R^2, MSE, MAE), warnings
     predictions.csv         one row per test window: session, window, truth, prediction
     confusion_matrix.png    (classification) or predictions.png (regression)
     tsne.png                target test features before and after adaptation
@@ -39,7 +39,7 @@ from saeda_collect.dataset.reader import DatasetVersion
 from saeda_collect.errors import ConfigError, DatasetError, DiskError
 from saeda_model import distributed
 from saeda_model.data import WindowDataset
-from saeda_model.diagnostics import collapse_warnings, source_only_note
+from saeda_model.diagnostics import collapse_warnings, shared_scene_notes, source_only_note
 from saeda_model.methods.checks import ModelError
 from saeda_model.preflight import check_pairs, open_release, rig_needs_pairs
 from saeda_model.transform import ViewSpec, WindowTransform
@@ -240,7 +240,8 @@ def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec, val: Wi
     return RunData(
         train.arrays(spec.source, source), train.labels(source), train.arrays(spec.target, drawn), train.labels(drawn),
         train.arrays(spec.target, pairs) if len(pairs) else None, train.arrays(spec.source, pairs) if len(pairs) else None,
-        test.arrays(spec.target), test.labels(), test.table, [int(i) for i in drawn], budget_notes(train, drawn, spec), validation,
+        test.arrays(spec.target), test.labels(), test.table, [int(i) for i in drawn],
+        budget_notes(train, drawn, spec) | {"train_sessions": sorted(set(train.table["session_id"]))}, validation,
     )  # fmt: skip
 
 
@@ -338,7 +339,9 @@ def train_run(
         y_pred = model.predict(data.x_test)
         metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
         features = model.embed_target(data.x_test)
-        metrics["warnings"] = data.notes.get("warnings", []) + collapse_warnings(version.task.kind, y_pred, features)
+        scenes = shared_scene_notes(data.notes["train_sessions"], data.test_table["session_id"])
+        metrics["warnings"] = data.notes.get("warnings", []) + scenes.pop("warnings") + collapse_warnings(version.task.kind, y_pred)
+        metrics |= scenes
         if spec.method == "source-only":  # a low score that is the expected one, said as such
             metrics["warnings"].append(source_only_note(spec.source, spec.target, version.task.kind, len(set(data.y_test.tolist()))))
         if folder is None:

@@ -22,15 +22,12 @@ def test_constant_features_are_drawn_as_a_note_and_never_reach_tsne(tmp_path: Pa
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_collapse_warnings_name_one_class_and_dead_units():
-    features = np.zeros((6, 10))
-    features[:, :3] = np.random.default_rng(1).normal(size=(6, 3))
-    warnings = collapse_warnings("classification", np.array(["tiles"] * 6), features)
-    assert warnings == ["collapsed: the model predicts 'tiles' for every one of 6 test windows",
-                        "collapsed bottleneck: 70% of its 10 units are constant over the test windows"]  # fmt: skip
-    assert collapse_warnings("regression", np.full(4, 23.1), features[:4])[0].startswith("collapsed: the model predicts 23.1")
-    healthy = np.random.default_rng(2).normal(size=(6, 10))
-    assert collapse_warnings("classification", np.array(["tiles", "leather"] * 3), healthy) == []
+def test_collapse_warnings_name_one_predicted_class_and_read_no_features():
+    """Most bottleneck units constant is no collapse: healthy runs keep 60-76% of their
+    ReLU units at 0 over the test windows (docs/decisions.md, 2026-12-18)."""
+    assert collapse_warnings("classification", np.array(["tiles"] * 6)) == ["collapsed: the model predicts 'tiles' for every one of 6 test windows"]
+    assert collapse_warnings("regression", np.full(4, 23.1))[0].startswith("collapsed: the model predicts 23.1")
+    assert collapse_warnings("classification", np.array(["tiles", "leather"] * 3)) == []
 
 
 @pytest.mark.parametrize("n", [4, 12])
