@@ -6,61 +6,89 @@ tools/make_results.py build their data with these.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
-
-from saeda_collect.errors import DeviceError
 
 if TYPE_CHECKING:
     from saeda_collect.simulation.route import Leg
 
 DEMO_TASK = "floor"
-CAPTURE = "from saeda_collect.cli.main import main; main()"
+SEEDS_PER_DEMO = 10_000  # scene seeds of demo seed s: s * SEEDS_PER_DEMO + index, so each demo seed is a new world
 
 
-def capture_all(console: Any, folder: Path, seconds: float, sessions_per_class: int = 1) -> list[Path]:
-    """`sessions_per_class` `saeda capture --simulate` processes per class, all at once.
+@dataclass(frozen=True)
+class DemoSessions:
+    """The captured session folders: labelled ones, and unlabelled ones (the rig's pairs)
+    with the surface the simulator rendered, which an annotator would find by looking."""
 
-    Each session has its own seed, hence its own scene; with 3 or more per class the
-    dataset splits whole sessions, so test windows come from scenes never trained on.
+    labelled: list[Path]
+    unlabelled: dict[Path, str]
+
+
+def capture_sessions(console: Any, folder: Path, seconds: float, labelled: int, unlabelled: int = 0, seed: int = 0) -> DemoSessions:
+    """`labelled` labelled and `unlabelled` unlabelled simulated sessions per class, each
+    its own scene, captured at simulated time (`saeda capture --simulate --fast`: the
+    frames a real-time capture records, rendered as fast as the simulator can).
+
+    With 3 or more labelled sessions per class the dataset splits whole sessions, so test
+    windows come from scenes never trained on; unlabelled sessions are train-split pairs.
     """
-    from saeda_collect.session.verify import verify
+    from saeda_collect.capture.run import simulated_capture_rig
+    from saeda_collect.capture.simulated import record_simulated
     from saeda_collect.tasks import get_task
 
     labels = get_task(DEMO_TASK).labels
-    runs = [(label, i + len(labels) * k) for k in range(sessions_per_class) for i, label in enumerate(labels)]
-    console.print(f"1/4 capturing {len(runs)} simulated {DEMO_TASK} sessions of {seconds:g} s in parallel ...")
-    procs = []
-    for label, seed in runs:
-        cmd = [sys.executable, "-c", CAPTURE, "capture", "--simulate", "--task", DEMO_TASK, "--label", label,
-               "--duration", str(seconds), "--out", str(folder), "--seed", str(seed), "--quiet"]  # fmt: skip
-        procs.append((label, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
-    paths = []
-    for label, proc in procs:
-        stdout, stderr = proc.communicate()
-        if proc.returncode != 0:
-            raise DeviceError(f"simulated capture of {label!r} failed: {stderr.strip().splitlines()[-1] if stderr.strip() else proc.returncode}")
-        path = Path(stdout.strip().splitlines()[-1])
-        problems = verify(path)
-        console.print(f"    {label:<17} {path.name}  verify: {'ok' if not problems else problems}")
-        paths.append(path)
-    return paths
+    plan = [(label, k < labelled, seed * SEEDS_PER_DEMO + i + len(labels) * k) for k in range(labelled + unlabelled) for i, label in enumerate(labels)]
+    console.print(f"1/5 capturing {len(plan)} simulated {DEMO_TASK} sessions of {seconds:g} s, {labelled} labelled and {unlabelled} unlabelled per class, "
+                  "at simulated time (saeda capture --simulate --fast: rendered as fast as the simulator can, not paced in real time) ...")  # fmt: skip
+    captured = DemoSessions([], {})
+    for label, is_labelled, scene in plan:
+        rig = simulated_capture_rig(DEMO_TASK, label, seed=scene)
+        path = record_simulated(rig, folder, task=DEMO_TASK, label=label if is_labelled else None, duration_s=seconds).path
+        if is_labelled:
+            captured.labelled.append(path)
+        else:
+            captured.unlabelled[path] = label
+    return captured
 
 
 def build_version(console: Any, path: Path, sessions: list[Path]) -> str:
-    from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
+    """init, add `sessions`, tag 1.0.0; prints the windows per split and how they were split."""
+    from saeda_collect.dataset import add_sessions, init_dataset, tag_version
 
-    console.print(f"2/4 dataset {path}: init, add {len(sessions)} sessions, tag 1.0.0 ...")
+    console.print(f"2/5 dataset {path}: init, add {len(sessions)} sessions (each verified), tag 1.0.0 ...")
     init_dataset(path, DEMO_TASK)
     add_sessions(path, sessions)
     tag_version(path, "1.0.0", "saeda demo: simulated floor sessions")
     target = f"{path}@1.0.0"
-    counts = open_version(target).window_table()["split"].value_counts().to_dict()
-    console.print("    windows per split: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    print_splits(console, target)
     return target
+
+
+def print_splits(console: Any, target: str) -> None:
+    from saeda_collect.dataset import open_version
+
+    table = open_version(target).window_table(include_unlabelled=True)
+    per_split = table.groupby("split").agg(windows=("window", "size"), sessions=("session_id", "nunique"), unlabelled=("labelled", lambda s: int((~s).sum())))
+    parts = [f"{name} {r.windows} windows of {r.sessions} sessions" + (f" ({r.unlabelled} unlabelled)" if r.unlabelled else "") for name, r in per_split.iterrows()]
+    console.print("    " + "; ".join(parts))
+
+
+def label_afterwards(path: Path, surfaces: dict[Path, str], version: str) -> str:
+    """Label every window of the unlabelled sessions with its surface and tag `version`:
+    what an annotator does later (here the simulator's surface stands in for the
+    annotator's eye). Their windows stay in the train split (labels never move a session)."""
+    from saeda_collect.dataset import tag_version
+    from saeda_collect.dataset.labels import open_label_target
+    from saeda_collect.labels.model import LabelRequest, set_labels
+    from saeda_collect.session.reader import Session
+
+    requests = [LabelRequest(label, Session(p).session_id, start_s=0.0, end_s=float("inf")) for p, label in surfaces.items()]
+    set_labels(open_label_target(str(path)), requests, "saeda demo", "the unlabelled sessions labelled afterwards, for the every-label ceiling")
+    tag_version(path, version, "saeda demo: every session labelled")
+    return f"{path}@{version}"
 
 
 def route_sessions(folder: Path, task: str, routes: Sequence[Sequence[Leg]], seeds: Sequence[int]) -> list[Path]:

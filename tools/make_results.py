@@ -20,7 +20,7 @@ from pathlib import Path
 import pandas as pd
 from rich.console import Console
 
-from saeda_collect.demo_data import build_version, capture_all
+from saeda_collect.demo_data import build_version, capture_sessions
 from saeda_collect.cli.common import progress_bars
 from saeda_model.cli.commands import print_tables
 from saeda_model.options import parse_method_params
@@ -63,7 +63,7 @@ def main() -> None:
     args = ap.parse_args()
     console, began = Console(), time.perf_counter()
     args.out.mkdir(parents=True, exist_ok=True)
-    dataset = args.dataset or build_version(console, args.out / "floor-ds", capture_all(console, args.out / "sessions", args.seconds, args.sessions_per_class))
+    dataset = args.dataset or build_version(console, args.out / "floor-ds", capture_sessions(console, args.out / "sessions", args.seconds, args.sessions_per_class).labelled)
     grid = SweepGrid.parse(dataset, args.methods, str(args.budget), args.seeds, "lidar->radar,radar->lidar",
                            columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)),
                            params=parse_method_params(args.param))  # fmt: skip
