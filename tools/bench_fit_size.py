@@ -1,64 +1,139 @@
-"""Fit time against the amount of data: each method on a few and on many source windows.
+"""Fit time and accuracy against the amount of data, under the loop's rule and with no
+bound on repeats (`max_repeats=None` in every stage), side by side.
 
-    python tools/bench_fit_size.py DS@1.0.0 [--sizes 20,200] [--methods saeda,distill,target-only,coral,dann]
+    python tools/bench_fit_size.py DS@1.0.0 [--sizes 20,40,60,all] [--methods saeda,distill,target-only,coral,dann]
+                                  [--seeds 0,1,2] [--labelled-per-class 3]
 
-Decodes the version's train and test splits once (32x32 meanstd, lidar -> radar, 2
-labelled radar windows per class), then fits every method on a random subset of N train
-windows per size (the source windows and the pairs; the labelled target windows stay the
-same few) and prints, side by side, the seconds, the optimiser steps and the test accuracy
-per size, and the ratio of the seconds to the ratio of the sizes. One torch thread.
-Fit time should grow with the data: a 20-window fit takes seconds (TrainConfig.max_repeats).
+Decodes the version's train and test splits once (32x32 meanstd, lidar -> radar), then
+per size N fits every method on N train windows (the source windows and the pairs; "all":
+the whole train split) with `--labelled-per-class` labelled radar windows per class, both
+drawn by the seed, once under each rule on the same draw. Prints, per size and method,
+each rule's test accuracy (mean ± sample std over the seeds), mean seconds and optimiser steps,
+the stages that stopped at their cap (seeds x stages), and the mean paired difference of
+the accuracies; then, over every fit, the share of the target bottleneck's units that are
+constant over the test windows, for fits that predict one class and for the others (what
+the collapse warning once read). One torch thread.
+
+The loop's rule (training.TrainConfig): an epoch of a stage over the source or the pairs
+repeats its rows at most 3 times, and patience and the cap count optimiser steps too, so
+a small stage is checked every few steps yet trains as long as with no bound on repeats.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
-from dataclasses import replace
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
 from saeda_collect.dataset import open_version
+from saeda_model.methods.settings import MethodSettings
 from saeda_model.run import RunData, RunSpec, decode_splits, new_method, run_arrays, run_transform
 from saeda_model.transform import ViewSpec
 
-
-def subset(data: RunData, n: int, rng: np.random.Generator) -> RunData:
-    """n source windows and n pairs drawn from the run's (the labelled target rows kept)."""
-    s = np.sort(rng.choice(len(data.xs), size=min(n, len(data.xs)), replace=False))
-    p = np.sort(rng.choice(len(data.xu), size=min(n, len(data.xu)), replace=False))
-    return replace(data, xs=data.xs[s], ys=data.ys[s], xu=data.xu[p], xsp=data.xsp[p])
+RULES = ("loop's rule", "max_repeats=None")
 
 
-def fit_once(spec: RunSpec, data: RunData) -> tuple[float, int, float]:
+@contextlib.contextmanager
+def rule(name: str) -> Iterator[None]:
+    """Every stage's loop under `name`: the loop's own, or with no bound on repeats."""
+    original = MethodSettings.loop
+    if name == "max_repeats=None":
+        MethodSettings.loop = lambda self, lr=None, **o: original(self, lr, **(o | {"max_repeats": None}))  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        MethodSettings.loop = original  # type: ignore[method-assign]
+
+
+def draw(full: RunData, size: int | None, per_class: int, seed: int) -> RunData:
+    """`per_class` labelled target windows per class, `size` source windows and `size` pairs
+    (None: all), drawn by `seed` from the train split (the labelled ones left out). Row i
+    of `full` is one window in every array: a version whose windows are all labelled."""
+    rng = np.random.default_rng([seed, 11])
+    labelled = np.concatenate([rng.choice(np.flatnonzero(full.ys == c), per_class, replace=False) for c in np.unique(full.ys)])
+    rest = np.setdiff1d(np.arange(len(full.ys)), labelled)
+    n = len(rest) if size is None else min(size, len(rest))
+    s, p = np.sort(rng.choice(rest, size=n, replace=False)), np.sort(rng.choice(rest, size=n, replace=False))
+    return replace(full, xs=full.xs[s], ys=full.ys[s], xt=full.xt[labelled], yt=full.yt[labelled], xu=full.xu[p], xsp=full.xsp[p])
+
+
+@dataclass
+class Fit:
+    accuracy: float
+    seconds: float
+    steps: int
+    capped: int  # stages that stopped at their cap
+    classes: int  # classes predicted over the test windows
+    constant_units: float  # share of the target bottleneck's units constant over the test windows
+
+
+def fit_once(spec: RunSpec, data: RunData) -> Fit:
     model = new_method(spec, "classification")
     began = time.perf_counter()
     model.fit(data.xs, data.ys, data.xt, data.yt, data.xu, X_source_paired=data.xsp)
     seconds = time.perf_counter() - began
-    steps = sum(h["steps"] for h in model.history.values() if isinstance(h, dict) and "steps" in h)
-    return seconds, steps, float(np.mean(model.predict(data.x_test) == data.y_test))
+    stages = [h for h in model.history.values() if isinstance(h, dict) and "steps" in h]
+    predicted = model.predict(data.x_test)
+    constant = float(np.mean(model.embed_target(data.x_test).std(axis=0) < 1e-8))
+    return Fit(float(np.mean(predicted == data.y_test)), seconds, sum(h["steps"] for h in stages),
+               sum(h["stopped"] == "max_epochs" for h in stages), len(set(predicted.tolist())), constant)  # fmt: skip
+
+
+def cell(fits: list[Fit]) -> str:
+    acc = np.array([f.accuracy for f in fits])
+    capped = sum(f.capped for f in fits)
+    spread = acc.std(ddof=1) if len(acc) > 1 else 0.0  # as the sweep's tables
+    return f"{acc.mean():.3f} ± {spread:.3f} {np.mean([f.seconds for f in fits]):6.1f} s {np.mean([f.steps for f in fits]):6.0f} steps {capped} capped"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("dataset", help="dataset version PATH@VER")
-    ap.add_argument("--sizes", default="20,200", help="source windows per fit, comma-separated")
+    ap.add_argument("--sizes", default="20,40,60,all", help="source windows and pairs per fit, comma-separated; all: the train split")
     ap.add_argument("--methods", default="saeda,distill,target-only,coral,dann")
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--labelled-per-class", type=int, default=3)
     args = ap.parse_args()
     torch.set_num_threads(1)
     version = open_version(args.dataset)
-    spec = RunSpec(version.source, labelled_per_class=2, view=ViewSpec("meanstd", (32, 32)))
+    spec = RunSpec(version.source, labelled_per_class=None, view=ViewSpec("meanstd", (32, 32)))
     train, _, test = decode_splits(version, run_transform(version, spec), with_val=False)
     full = run_arrays(train, test, spec)
-    sizes = [int(s) for s in args.sizes.split(",")]
-    print(f"{version.source}: lidar -> radar, {len(full.yt)} labelled radar windows, sizes {sizes} source windows and pairs, 1 thread")
-    for method in args.methods.split(","):
-        run = replace(spec, method=method)
-        rows = [fit_once(run, subset(full, n, np.random.default_rng(0))) for n in sizes]
-        cells = "  ".join(f"{n:4d}: {s:6.1f} s {k:5d} steps acc {a:.2f}" for n, (s, k, a) in zip(sizes, rows))
-        growth = rows[-1][0] / rows[0][0]
-        print(f"{method:12s} {cells}   time x{growth:.1f} for data x{sizes[-1] / sizes[0]:.0f}", flush=True)
+    if full.xu is None or not len(full.ys) == len(full.yt) == len(full.xu):
+        raise SystemExit(f"{version.source}: every train window must be labelled (source, labelled target and pairs row by row)")
+    seeds = [int(s) for s in args.seeds.split(",")]
+    print(f"{version.source}: lidar -> radar, {args.labelled_per_class} labelled radar windows per class, seeds {seeds}, 1 thread")
+    print(f"{'':16s} {RULES[0]:^46s} | {RULES[1]:^46s} | accuracy difference")
+    every: list[Fit] = []
+    for size_text in args.sizes.split(","):
+        size = None if size_text == "all" else int(size_text)
+        for method in args.methods.split(","):
+            run = replace(spec, method=method, params={"lr": 1e-3} if method == "saeda" else {})  # as the demo and the README's runs
+            fits: dict[str, list[Fit]] = {name: [] for name in RULES}
+            for seed in seeds:
+                data = draw(full, size, args.labelled_per_class, seed)
+                for name in RULES:
+                    with rule(name):
+                        fits[name].append(fit_once(replace(run, seed=seed), data))
+            diff = np.mean([a.accuracy - b.accuracy for a, b in zip(*fits.values())])
+            print(f"{size_text:>4} {method:11s} {cell(fits[RULES[0]])} | {cell(fits[RULES[1]])} | {diff:+.3f}", flush=True)
+            every.extend(f for rule_fits in fits.values() for f in rule_fits)
+    print_constant_units(every)
+
+
+def print_constant_units(fits: list[Fit]) -> None:
+    """What the share of constant bottleneck units says about a collapse (one predicted class)."""
+    for name, group in (("predicting one class", [f for f in fits if f.classes == 1]), ("predicting more", [f for f in fits if f.classes > 1])):
+        shares = np.array([f.constant_units for f in group])
+        accuracy = np.array([f.accuracy for f in group])
+        if len(group):
+            print(f"constant bottleneck units, {len(group)} fits {name}: {shares.min():.0%}-{shares.max():.0%} (median {np.median(shares):.0%}); "
+                  f"accuracy {accuracy.min():.3f}-{accuracy.max():.3f}")  # fmt: skip
 
 
 if __name__ == "__main__":
