@@ -2,9 +2,8 @@
 
 One loop: Adam over shuffled minibatches of row-aligned tensors, a held-out split
 of the training rows, and stopping when the held-out loss has not improved by
-`min_delta` for `patience` epochs (or at `max_epochs`), both counted in optimiser
-steps too (see TrainConfig). The best weights (lowest held-out loss) are restored at
-the end. Design note: at the paper's lr 1e-4 the
+`min_delta` for `patience` epochs (or at `max_epochs`). The best weights (lowest
+held-out loss) are restored at the end. Design note: at the paper's lr 1e-4 the
 autoencoders need many more steps than a fixed short schedule gives, so every
 stage trains to convergence of a held-out loss. Under torchrun every rank runs this
 loop on the same global minibatches and the methods' losses spread each forward over
@@ -14,7 +13,6 @@ the ranks (saeda_model.distributed).
 from __future__ import annotations
 
 import copy
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -36,16 +34,12 @@ class TrainConfig:
     min_delta: float = 1e-4
     val_fraction: float = 0.15  # share of the rows held out for stopping
     weight_decay: float = 0.0
-    # An epoch is one pass or at least `min_steps` steps, repeating the rows at most
-    # `max_repeats` times (None: no bound; stages on the labelled target windows, a few
-    # per class by design, pass None), so a small stage is checked every few steps.
-    # Patience and the cap count steps as well as epochs: a stage stops after `patience`
-    # epochs AND patience * min_steps steps without improvement, at the latest after
-    # `max_epochs` epochs AND max_epochs * min_steps steps. An epoch of min_steps steps
-    # or more (97+ rows) stops as before; epochs of 3 steps no longer cut a small fit
-    # off at a third of the steps it needs to converge (docs/decisions.md, 2026-12-18).
+    # An epoch is one pass over the rows, or at least `min_steps` steps where a pass is
+    # fewer (the rows repeated), and patience and the cap count these epochs: however
+    # small the data, a stage waits patience x min_steps steps for an improvement and may
+    # take max_epochs x min_steps steps. Bounding the repeats (3 until 2026-12-18) made
+    # small fits fast by stopping them before their plateau (docs/decisions.md).
     min_steps: int = 10
-    max_repeats: int | None = 3
 
     def __post_init__(self) -> None:
         """Each refusal names the field, so a method's settings error says which one."""
@@ -54,24 +48,8 @@ class TrainConfig:
         for name in ("batch_size", "max_epochs", "patience", "min_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)}: must be >= 1")
-        if self.max_repeats is not None and self.max_repeats < 1:
-            raise ValueError(f"max_repeats={self.max_repeats}: must be >= 1 or None")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction={self.val_fraction}: must be in [0, 1)")
-
-    def passes(self, n_rows: int) -> int:
-        """Passes over `n_rows` rows that make one epoch: one, or enough for `min_steps` steps."""
-        size = min(self.batch_size, n_rows)
-        wanted = self.min_steps * size if self.max_repeats is None else min(self.min_steps * size, self.max_repeats * n_rows)
-        return max(1, -(-wanted // n_rows))
-
-    def epoch_steps(self, n_rows: int) -> int:
-        """Optimiser steps of one epoch over `n_rows` rows."""
-        return -(-self.passes(n_rows) * n_rows // min(self.batch_size, n_rows))
-
-    def epochs(self, count: int, n_rows: int) -> int:
-        """`count` epochs over `n_rows` rows, or more where they fall short of count * min_steps steps."""
-        return max(count, -(-count * self.min_steps // self.epoch_steps(n_rows)))
 
 
 class Progress(Protocol):
@@ -113,8 +91,7 @@ def train(
     `on_epoch(epoch)` runs after each epoch's steps (a method's per-epoch state);
     `progress` is told the epoch's losses.
     History: {"train": [...], "val": [...], "epochs": n, "steps": optimiser steps,
-    "best_epoch": k, "stopped": why, "max_epochs" and "patience": in epochs of this stage,
-    "seconds": wall time}.
+    "best_epoch": k, "stopped": why}.
     """
     if val_tensors is None:
         tr, va = split_indices(len(tensors[0]), cfg.val_fraction, rng)
@@ -122,12 +99,9 @@ def train(
         tensors = [take(t, tr) for t in tensors]
     params = [p for m in modules for p in m.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    n_rows = len(tensors[0])
-    max_epochs, patience = cfg.epochs(cfg.max_epochs, n_rows), cfg.epochs(cfg.patience, n_rows)
-    hist: dict[str, Any] = {"train": [], "val": [], "epochs": 0, "steps": 0, "best_epoch": 0, "stopped": "max_epochs",
-                            "max_epochs": max_epochs, "patience": patience}  # fmt: skip
-    best, best_state, waited, began = float("inf"), _snapshot(modules), 0, time.perf_counter()
-    for epoch in range(1, max_epochs + 1):
+    hist: dict[str, Any] = {"train": [], "val": [], "epochs": 0, "steps": 0, "best_epoch": 0, "stopped": "max_epochs"}
+    best, best_state, waited = float("inf"), _snapshot(modules), 0
+    for epoch in range(1, cfg.max_epochs + 1):
         train_loss, steps = _epoch(modules, loss_fn, tensors, cfg, opt, rng)
         hist["steps"] += steps
         if on_epoch is not None:
@@ -138,16 +112,15 @@ def train(
         hist["val"].append(val_loss)
         hist["epochs"] = epoch
         if progress is not None:
-            progress(stage, epoch, max_epochs, train_loss, val_loss)
+            progress(stage, epoch, cfg.max_epochs, train_loss, val_loss)
         if val_loss < best - cfg.min_delta:
             best, best_state, waited, hist["best_epoch"] = val_loss, _snapshot(modules), 0, epoch
         else:
             waited += 1
-            if waited >= patience:
+            if waited >= cfg.patience:
                 hist["stopped"] = "converged"
                 break
     _restore(modules, best_state)
-    hist["seconds"] = time.perf_counter() - began
     return hist
 
 
@@ -157,7 +130,10 @@ def _epoch(modules, loss_fn: LossFn, tensors, cfg: TrainConfig, opt: torch.optim
         m.train()
     n = len(tensors[0])
     size = min(cfg.batch_size, n)
-    order = torch.from_numpy(np.concatenate([rng.permutation(n) for _ in range(cfg.passes(n))]))
+    order = rng.permutation(n)
+    while len(order) < cfg.min_steps * size:
+        order = np.concatenate([order, rng.permutation(n)])
+    order = torch.from_numpy(order)
     total = 0.0
     starts = range(0, len(order), size)
     for start in starts:

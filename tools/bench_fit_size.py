@@ -1,5 +1,5 @@
-"""Fit time and accuracy against the amount of data, under the loop's rule and with no
-bound on repeats (`max_repeats=None` in every stage), side by side.
+"""Fit time and accuracy against the amount of data: every method on a few windows and on
+the whole train split, each stage trained to a plateau of its held-out loss.
 
     python tools/bench_fit_size.py DS@1.0.0 [--sizes 20,40,60,all] [--methods saeda,distill,target-only,coral,dann]
                                   [--seeds 0,1,2] [--labelled-per-class 3]
@@ -7,47 +7,26 @@ bound on repeats (`max_repeats=None` in every stage), side by side.
 Decodes the version's train and test splits once (32x32 meanstd, lidar -> radar), then
 per size N fits every method on N train windows (the source windows and the pairs; "all":
 the whole train split) with `--labelled-per-class` labelled radar windows per class, both
-drawn by the seed, once under each rule on the same draw. Prints, per size and method,
-each rule's test accuracy (mean ± sample std over the seeds), mean seconds and optimiser steps,
-the stages that stopped at their cap (seeds x stages), and the mean paired difference of
-the accuracies; then, over every fit, the share of the target bottleneck's units that are
-constant over the test windows, for fits that predict one class and for the others (what
-the collapse warning once read). One torch thread.
-
-The loop's rule (training.TrainConfig): an epoch of a stage over the source or the pairs
-repeats its rows at most 3 times, and patience and the cap count optimiser steps too, so
-a small stage is checked every few steps yet trains as long as with no bound on repeats.
+drawn by the seed. Prints, per size and method, the test accuracy (mean ± sample std over
+the seeds), the mean seconds and optimiser steps, the stages that stopped at their cap
+(seeds x stages), and the time against the smallest size's; then, over every fit, the
+share of the target bottleneck's units that are constant over the test windows, for fits
+that predict one class and for the others (what the collapse warning once read). One
+torch thread.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import time
-from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
 from saeda_collect.dataset import open_version
-from saeda_model.methods.settings import MethodSettings
 from saeda_model.run import RunData, RunSpec, decode_splits, new_method, run_arrays, run_transform
 from saeda_model.transform import ViewSpec
-
-RULES = ("loop's rule", "max_repeats=None")
-
-
-@contextlib.contextmanager
-def rule(name: str) -> Iterator[None]:
-    """Every stage's loop under `name`: the loop's own, or with no bound on repeats."""
-    original = MethodSettings.loop
-    if name == "max_repeats=None":
-        MethodSettings.loop = lambda self, lr=None, **o: original(self, lr, **(o | {"max_repeats": None}))  # type: ignore[method-assign]
-    try:
-        yield
-    finally:
-        MethodSettings.loop = original  # type: ignore[method-assign]
 
 
 def draw(full: RunData, size: int | None, per_class: int, seed: int) -> RunData:
@@ -86,9 +65,19 @@ def fit_once(spec: RunSpec, data: RunData) -> Fit:
 
 def cell(fits: list[Fit]) -> str:
     acc = np.array([f.accuracy for f in fits])
-    capped = sum(f.capped for f in fits)
     spread = acc.std(ddof=1) if len(acc) > 1 else 0.0  # as the sweep's tables
-    return f"{acc.mean():.3f} ± {spread:.3f} {np.mean([f.seconds for f in fits]):6.1f} s {np.mean([f.steps for f in fits]):6.0f} steps {capped} capped"
+    per_seed = " ".join(f"{a:.3f}" for a in acc)
+    return f"{acc.mean():.3f} ± {spread:.3f} ({per_seed}) {np.mean([f.seconds for f in fits]):6.1f} s {np.mean([f.steps for f in fits]):6.0f} steps {sum(f.capped for f in fits)} capped"
+
+
+def print_constant_units(fits: list[Fit]) -> None:
+    """What the share of constant bottleneck units says about a collapse (one predicted class)."""
+    for name, group in (("predicting one class", [f for f in fits if f.classes == 1]), ("predicting more", [f for f in fits if f.classes > 1])):
+        shares = np.array([f.constant_units for f in group])
+        accuracy = np.array([f.accuracy for f in group])
+        if len(group):
+            print(f"constant bottleneck units, {len(group)} fits {name}: {shares.min():.0%}-{shares.max():.0%} (median {np.median(shares):.0%}); "
+                  f"accuracy {accuracy.min():.3f}-{accuracy.max():.3f}")  # fmt: skip
 
 
 def main() -> None:
@@ -106,34 +95,19 @@ def main() -> None:
     full = run_arrays(train, test, spec)
     if full.xu is None or not len(full.ys) == len(full.yt) == len(full.xu):
         raise SystemExit(f"{version.source}: every train window must be labelled (source, labelled target and pairs row by row)")
-    seeds = [int(s) for s in args.seeds.split(",")]
+    seeds, sizes = [int(s) for s in args.seeds.split(",")], args.sizes.split(",")
     print(f"{version.source}: lidar -> radar, {args.labelled_per_class} labelled radar windows per class, seeds {seeds}, 1 thread")
-    print(f"{'':16s} {RULES[0]:^46s} | {RULES[1]:^46s} | accuracy difference")
     every: list[Fit] = []
-    for size_text in args.sizes.split(","):
-        size = None if size_text == "all" else int(size_text)
-        for method in args.methods.split(","):
-            run = replace(spec, method=method, params={"lr": 1e-3} if method == "saeda" else {})  # as the demo and the README's runs
-            fits: dict[str, list[Fit]] = {name: [] for name in RULES}
-            for seed in seeds:
-                data = draw(full, size, args.labelled_per_class, seed)
-                for name in RULES:
-                    with rule(name):
-                        fits[name].append(fit_once(replace(run, seed=seed), data))
-            diff = np.mean([a.accuracy - b.accuracy for a, b in zip(*fits.values())])
-            print(f"{size_text:>4} {method:11s} {cell(fits[RULES[0]])} | {cell(fits[RULES[1]])} | {diff:+.3f}", flush=True)
-            every.extend(f for rule_fits in fits.values() for f in rule_fits)
+    for method in args.methods.split(","):
+        run = replace(spec, method=method, params={"lr": 1e-3} if method == "saeda" else {})  # as the demo and the README's runs
+        first = None
+        for size in sizes:
+            fits = [fit_once(replace(run, seed=seed), draw(full, None if size == "all" else int(size), args.labelled_per_class, seed)) for seed in seeds]
+            seconds = float(np.mean([f.seconds for f in fits]))
+            first = first or seconds
+            print(f"{method:11s} {size:>4}: {cell(fits)}   time x{seconds / first:.1f} of {sizes[0]}'s", flush=True)
+            every.extend(fits)
     print_constant_units(every)
-
-
-def print_constant_units(fits: list[Fit]) -> None:
-    """What the share of constant bottleneck units says about a collapse (one predicted class)."""
-    for name, group in (("predicting one class", [f for f in fits if f.classes == 1]), ("predicting more", [f for f in fits if f.classes > 1])):
-        shares = np.array([f.constant_units for f in group])
-        accuracy = np.array([f.accuracy for f in group])
-        if len(group):
-            print(f"constant bottleneck units, {len(group)} fits {name}: {shares.min():.0%}-{shares.max():.0%} (median {np.median(shares):.0%}); "
-                  f"accuracy {accuracy.min():.3f}-{accuracy.max():.3f}")  # fmt: skip
 
 
 if __name__ == "__main__":

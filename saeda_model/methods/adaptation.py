@@ -71,8 +71,7 @@ class TermLog:
 class Schedule:
     """How far training is, for schedules (DANN's p): the share of the planned steps done.
     An epoch's length is the training loop's to decide, so the plan (steps per epoch
-    times `max_epochs`, the loop's cap in epochs: `TrainConfig.epochs`) is re-estimated
-    at each epoch's end."""
+    times `max_epochs`) is re-estimated at each epoch's end."""
 
     max_epochs: int
     steps_per_epoch: int
@@ -138,7 +137,7 @@ class AdaptationMethod(Method):
         s_tr, s_va = split_indices(len(data.xs), cfg.val_fraction, rng)
         t_tr, t_va = split_indices(len(data.xt), cfg.val_fraction, rng)
         unlabelled = data.xu if data.xu is not None else data.xt[t_tr]
-        terms, schedule = TermLog(), Schedule(cfg.epochs(cfg.max_epochs, len(s_tr)), -(-len(s_tr) // cfg.batch_size))
+        terms, schedule = TermLog(), Schedule(cfg.max_epochs, -(-len(s_tr) // cfg.batch_size))
 
         def draw(n: int) -> torch.Tensor:
             return torch.from_numpy(rng.integers(0, n, size=cfg.batch_size))

@@ -105,13 +105,13 @@ class SAEDA(Method):
         val = [zt, data.yt] if s.head_select == "target" else None
         self._fit_head(zs, data.ys, rng, "head_source", s.head_lr, val)
         self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)
-        self._fit_head(zt, data.yt, rng, "head_target", s.finetune_lr, max_repeats=None)  # the label budget: see TrainConfig
+        self._fit_head(zt, data.yt, rng, "head_target", s.finetune_lr)
 
-    def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str, lr: float, val: list | None = None, **overrides) -> None:
+    def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str, lr: float, val: list | None = None) -> None:
         """Steps 3 and 4: the head alone on frozen features, to convergence (class-wise
         MMD shrinks the bottleneck norms, so a short schedule under-fits)."""
         head = self.nets["head"]
-        self.fit_supervised([head], head, z, y, rng, stage=stage, lr=lr, max_epochs=self.settings.head_max_epochs, val_tensors=val, **overrides)
+        self.fit_supervised([head], head, z, y, rng, stage=stage, lr=lr, max_epochs=self.settings.head_max_epochs, val_tensors=val)
 
     def _train_autoencoders(self, data: FitData, rng: np.random.Generator) -> None:
         s_idx, t_idx, info = match_classes(data.gs.cpu().numpy(), data.gt.cpu().numpy(), rng)

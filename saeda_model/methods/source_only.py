@@ -14,7 +14,6 @@ import torch
 
 from saeda_model.methods.base import FitData, Method
 from saeda_model.scaling import match_shape
-from saeda_model.training import TrainConfig
 
 
 class OneDomainMethod(Method):
@@ -31,8 +30,7 @@ class OneDomainMethod(Method):
         enc, head = self.nets["encoder"], self.nets["head"]
         # Held-out sessions of the trained domain decide when to stop, where given.
         val = [data.xv, data.yv] if self.trained_on == "target" and data.xv is not None else None
-        repeats = None if self.trained_on == "target" else TrainConfig.max_repeats  # the label budget: see TrainConfig
-        hist = self.fit_supervised([enc, head], lambda b: head(enc(b)), x, y, rng, stage="supervised", val_tensors=val, max_repeats=repeats)
+        hist = self.fit_supervised([enc, head], lambda b: head(enc(b)), x, y, rng, stage="supervised", val_tensors=val)
         hist["held_out"] = "validation windows" if val else "a share of the training rows"
 
     def _to_model_input(self, x: torch.Tensor) -> torch.Tensor:
