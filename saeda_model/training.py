@@ -34,13 +34,12 @@ class TrainConfig:
     min_delta: float = 1e-4
     val_fraction: float = 0.15  # share of the rows held out for stopping
     weight_decay: float = 0.0
-    # On tiny data one pass is one step, and `patience` epochs would stop a model that
-    # has barely moved: an epoch is one pass or at least `min_steps` steps, repeating
-    # the rows at most `max_repeats` times (None: no bound) so that the cost of a
-    # stage over the source or the pairs grows with the data; stages on the labelled
-    # target windows (a few per class by design) pass None (docs/decisions.md).
+    # An epoch is one pass over the rows, or at least `min_steps` steps where a pass is
+    # fewer (the rows repeated), and patience and the cap count these epochs: however
+    # small the data, a stage waits patience x min_steps steps for an improvement and may
+    # take max_epochs x min_steps steps. Bounding the repeats (3 until 2026-12-18) made
+    # small fits fast by stopping them before their plateau (docs/decisions.md).
     min_steps: int = 10
-    max_repeats: int | None = 3
 
     def __post_init__(self) -> None:
         """Each refusal names the field, so a method's settings error says which one."""
@@ -49,8 +48,6 @@ class TrainConfig:
         for name in ("batch_size", "max_epochs", "patience", "min_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)}: must be >= 1")
-        if self.max_repeats is not None and self.max_repeats < 1:
-            raise ValueError(f"max_repeats={self.max_repeats}: must be >= 1 or None")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction={self.val_fraction}: must be in [0, 1)")
 
@@ -134,8 +131,7 @@ def _epoch(modules, loss_fn: LossFn, tensors, cfg: TrainConfig, opt: torch.optim
     n = len(tensors[0])
     size = min(cfg.batch_size, n)
     order = rng.permutation(n)
-    wanted = cfg.min_steps * size if cfg.max_repeats is None else min(cfg.min_steps * size, cfg.max_repeats * n)
-    while len(order) < wanted:
+    while len(order) < cfg.min_steps * size:
         order = np.concatenate([order, rng.permutation(n)])
     order = torch.from_numpy(order)
     total = 0.0
