@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import contextlib
 import json
+import signal
 import sys
 import threading
 from dataclasses import asdict
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
+from collections.abc import Iterator
 from typing import Any, TextIO
 
 from saeda_collect.annotate.annotation import Annotation, Outcome
@@ -122,11 +124,26 @@ class PadServer(ThreadingHTTPServer):
 
     def run(self, out: TextIO) -> None:
         """Print the page's URL and serve until q (or Ctrl-C); a failure that stopped the pad is raised."""
-        with contextlib.suppress(KeyboardInterrupt):
+        with self._ctrl_c_stops():
             print(f"label pad at {self.url} (open it in a browser; q or Ctrl-C stops it)", file=out, flush=True)
             self.serve_forever()
         if self.face.failure is not None:
             raise self.face.failure
+
+    @contextlib.contextmanager
+    def _ctrl_c_stops(self) -> Iterator[None]:
+        """Ctrl-C stops serving as q does, at the loop's next poll, once the key in hand is
+        written; a KeyboardInterrupt would land wherever the main thread stood (once in the
+        suite the pad then took over 20 s to exit). Off the main thread (a test's server)
+        Python keeps its own handler."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        previous = signal.signal(signal.SIGINT, lambda *_: self.stop_soon())
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
 
 
 def serve_pad(annotation: Annotation, *, port: int = 0, out: TextIO | None = None) -> None:
