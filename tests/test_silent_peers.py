@@ -106,7 +106,7 @@ def test_the_rank_that_survives_a_killed_peer_says_so_in_one_line(dataset, tmp_p
     port = free_port()
     long_fit = ["--epochs", "2000", "--param", "patience=2000"]  # still training when its peer dies
     survivor, doomed = (start(["train", dataset, *TRAIN, *long_fit, "--out", tmp_path / "run"], rank_env(rank, 2, port)) for rank in (0, 1))
-    time.sleep(15)  # both past the meeting (a kill before it is the bounded wait above, also one line)
+    time.sleep(10)  # both past the meeting, on a quiet host (a kill before it is the bounded wait above, also one line)
     doomed.kill()
     result = finished(survivor, JOIN_TIMEOUT_S + STARTUP_S)
     line = one_line(result, "rank 0")
