@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's test command under the conditions another machine brings, one run each:
+# The README's test command (2 pytest-xdist workers, a file each) under the conditions another machine brings, one run each:
 #   tools/suite_conditions.sh [quiet|one-core-hog|openblas-set|threads-1|threads-2|avx2|generic ...]
 # one-core-hog: pinned to core 0 beside a busy loop pinned there too; openblas-set: numpy's
 # OpenBLAS held to the Haswell kernels (unset is the quiet run); threads-N: the suite's torch
@@ -23,7 +23,7 @@ for condition in "${conditions[@]}"; do
   esac
   log="$(mktemp -t "suite-$condition.XXXX.log")"
   began=$(date +%s)
-  env -u OPENBLAS_CORETYPE "${env_args[@]}" "${prefix[@]}" python -m pytest -q -p no:cacheprovider >"$log" 2>&1
+  env -u OPENBLAS_CORETYPE "${env_args[@]}" "${prefix[@]}" python -m pytest -q -n 2 --dist loadfile -p no:cacheprovider >"$log" 2>&1
   status=$?
   [ -n "$hog" ] && kill "$hog"
   echo "$condition: $(tail -n 1 "$log") (exit $status, $(( $(date +%s) - began )) s wall; log $log)"
