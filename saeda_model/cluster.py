@@ -13,12 +13,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import dask
-from distributed import Client, KilledWorker, LocalCluster, as_completed
+from distributed import Client, Future, KilledWorker, LocalCluster, wait
 from distributed.comm import CommClosedError, connect
 
 from saeda_collect.dataset.reader import open_version
@@ -28,6 +29,8 @@ from saeda_model.sweep import Cell, FitCells, Splits, SweepGrid, decode_sweep, f
 from saeda_model.transform import ViewSpec
 
 CONNECT_S = 10
+POLL_S = 5.0  # how often a sweep looks at its cluster while it waits for fits
+NO_WORKERS_S = 120.0  # a cluster without a worker this long ends the sweep (long enough for a nanny's restart)
 # Retry a fit once after its worker dies, then KilledWorker; one task per worker at a
 # time (the default 1.1 queues a second one there), so a dying worker takes down only
 # the fit it was running.
@@ -98,17 +101,41 @@ async def _identity(address: str) -> Any:
 
 
 def fit_on_cluster(client: Client, grid: SweepGrid, cells: list[Cell], on_row: Callable[[dict[str, Any]], None], *, cache: Path | None = None) -> None:
-    """Fit `cells` on the cluster; `on_row(row)` as each finishes (a failed row for one that failed)."""
+    """Fit `cells` on the cluster; `on_row(row)` as each finishes (a failed row for one that
+    failed). A cluster left without a worker for NO_WORKERS_S ends it with one line."""
     target, folder = worker_target(grid.dataset), None if cache is None else str(Path(cache).resolve())
     futures = {
         client.submit(fit_remote, target, tuple(grid.sensors), grid.view, folder, cell, retries=1, pure=False): cell for cell in cells
     }  # fmt: skip
-    for future in as_completed(futures):
+    pending, workerless_since = set(futures), None
+    while pending:
         try:
-            row = future.result()
-        except Exception as e:  # the fit's own error (raised twice), or KilledWorker
-            row = failed_row(futures[future], error_line(e))
-        on_row(row)
+            done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        for future in done:
+            on_row(finished_row(future, futures[future]))
+        workerless_since = without_workers_since(client, workerless_since, len(pending))
+
+
+def finished_row(future: Future, cell: Cell) -> dict[str, Any]:
+    try:
+        return future.result()
+    except Exception as e:  # the fit's own error (raised twice), or KilledWorker
+        return failed_row(cell, error_line(e))
+
+
+def without_workers_since(client: Client, since: float | None, unfitted: int) -> float | None:
+    """When the cluster was last seen without a worker (None while it has one); ConfigError
+    once that lasts NO_WORKERS_S. Fits wait on a worker with no end of their own: a local
+    worker killed under load and never restarted held a sweep for over 10 minutes."""
+    if not unfitted or client.nthreads():
+        return None
+    now = time.monotonic()
+    if since is not None and now - since > NO_WORKERS_S:
+        raise ConfigError(f"the cluster has had no worker for {NO_WORKERS_S:g} s; {unfitted} cells are not fitted "
+                          "(the others are in cells.csv): start workers, then run the sweep again with --resume")  # fmt: skip
+    return now if since is None else since
 
 
 def fit_remote(target: str, sensors: tuple[str, ...], view: ViewSpec, cache: str | None, cell: Cell) -> dict[str, Any]:

@@ -209,6 +209,7 @@ def test_label_here_against_the_readmes_headless_viewer_of_a_review_file(tmp_pat
     port instead of 9876), then `label here` against it."""
     import os
     import shlex
+    import signal
     import subprocess
 
     readme = (Path(__file__).parents[1] / "README.md").read_text()
@@ -220,8 +221,10 @@ def test_label_here_against_the_readmes_headless_viewer_of_a_review_file(tmp_pat
     port = free_port()
     setting, program, *args = shlex.split(documented.replace("9876", str(port)).replace("FILE.rrd", str(rrd)))
     env = os.environ | dict([setting.split("=")])
+    # its own process group: `rerun` is a Python entry point whose child is the viewer, and
+    # terminating the entry point alone left the viewer running after the test
     viewer_process = subprocess.Popen([rerun_executable() if program == "rerun" else program, *args], env=env,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
     url = f"rerun+http://127.0.0.1:{port}/proxy"
     try:
         viewer = _connect(url, viewer_process)
@@ -229,7 +232,7 @@ def test_label_here_against_the_readmes_headless_viewer_of_a_review_file(tmp_pat
         viewer.set_time("session_time", duration=8.5, play_state="paused")
         result = _run("label", "here", session, "--label", "leather", "--viewer", url)
     finally:
-        viewer_process.terminate()
+        os.killpg(viewer_process.pid, signal.SIGTERM)
         viewer_process.wait(timeout=30)
     assert result.exit_code == 0, result.output
     assert result.output.endswith("window 2 (6.000 .. 11.000 s, cursor at 8.500 s): tiles -> leather\n")

@@ -121,3 +121,18 @@ def test_resume_fits_only_the_missing_cells(in_process, tmp_path, monkeypatch):
 def test_scheduler_and_workers_together_is_refused(tmp_path):
     result = runner.invoke(app, ["sweep", "unused@1.0.0", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2", "--out", str(tmp_path / "s")])
     assert result.exit_code == 2 and "--scheduler and --workers" in result.output and len(result.output.strip().splitlines()) == 1
+
+
+def test_a_cluster_without_workers_ends_the_sweep_in_one_line(in_process, tmp_path, monkeypatch):
+    """Fits wait on a worker with no end of their own: a sweep whose local workers were
+    killed under load and never restarted waited over 10 minutes."""
+    from saeda_model import cluster
+
+    dataset, _ = in_process
+    monkeypatch.setattr(cluster, "NO_WORKERS_S", 1.0)  # 120 s in use: the rule is tested, not its length
+    monkeypatch.setattr(cluster, "POLL_S", 0.2)
+    with LocalCluster(n_workers=0, processes=True, dashboard_address=None, host="127.0.0.1") as empty:
+        result = runner.invoke(app, sweep_args(dataset, tmp_path / "s", "--scheduler", empty.scheduler_address))
+    assert result.exit_code == 2, result.output
+    (line,) = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert "no worker for 1 s; 10 cells are not fitted" in line and "--resume" in line, result.output
