@@ -49,3 +49,8 @@ class DatasetError(SaedaError, ValueError):
 class StorageTimeoutError(SaedaError, TimeoutError):
     """A dataset's storage gave no answer in time; its request may still be in flight.
     (Not a DatasetError: code that reads a failing codec as damaged data must not read this so.)"""
+
+
+def first_line(err: BaseException) -> str:
+    """The first non-blank line of an error's message (a library's may run to many), or its type's name."""
+    return next((line.strip() for line in str(err).splitlines() if line.strip()), type(err).__name__)

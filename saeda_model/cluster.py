@@ -23,7 +23,7 @@ from distributed import Client, Future, KilledWorker, LocalCluster, wait
 from distributed.comm import CommClosedError, connect
 
 from saeda_collect.dataset.reader import open_version
-from saeda_collect.errors import ConfigError
+from saeda_collect.errors import ConfigError, first_line
 from saeda_collect.targets import VERSION, resolve
 from saeda_model.sweep import Cell, FitCells, Splits, SweepGrid, decode_sweep, failed_row, fit_cell
 from saeda_model.transform import ViewSpec
@@ -61,7 +61,7 @@ def sweep_client(scheduler: str | None, workers: int | None) -> Iterator[Client]
         try:
             client = Client(scheduler, timeout=CONNECT_S)
         except (OSError, TimeoutError, ValueError) as e:
-            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({str(e).splitlines()[0]})") from e
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({first_line(e)})") from e
         with client:
             yield client
         return
@@ -86,7 +86,7 @@ def check_scheduler_answers(scheduler: str) -> None:
     except TimeoutError as e:
         raise ConfigError(f"--scheduler {scheduler}: took the connection but did not answer as a dask scheduler within {CONNECT_S} s; check the address") from e
     except (OSError, ValueError, CommClosedError) as e:
-        raise ConfigError(f"--scheduler {scheduler}: cannot connect ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from e
+        raise ConfigError(f"--scheduler {scheduler}: cannot connect ({first_line(e)})") from e
     if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
         raise ConfigError(f"--scheduler {scheduler}: answered, but not as a dask scheduler does ({str(reply)[:80]}); check the address")
 
@@ -164,5 +164,4 @@ def error_line(error: BaseException) -> str:
     """One line for cells.csv and the terminal."""
     if isinstance(error, KilledWorker):
         return f"KilledWorker: its worker died on each of {error.allowed_failures + 1} tries"
-    lines = str(error).strip().splitlines()
-    return f"{type(error).__name__}: {lines[0]}" if lines else type(error).__name__
+    return f"{type(error).__name__}: {first_line(error)}" if str(error).strip() else type(error).__name__

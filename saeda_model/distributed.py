@@ -31,12 +31,13 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import Dataset, DistributedSampler
 
-from saeda_collect.errors import SaedaError
+from saeda_collect.errors import SaedaError, first_line
 
 LAUNCH_VARIABLES = ("RANK", "WORLD_SIZE", "MASTER_ADDR", "MASTER_PORT")
 # Ranks started together meet within seconds; a missing one, or one of another world size,
 # must not hang the others. SAEDA_JOIN_TIMEOUT_S gives ranks that start slowly longer.
 JOIN_TIMEOUT_S = 30.0
+MESSAGE_CHARS = 200  # of a peer's error quoted in ours (gloo's run long)
 
 
 def join_timeout_s() -> float:
@@ -95,7 +96,7 @@ def process_group(device: str = "cpu") -> Iterator[None]:
     except RuntimeError as err:
         if isinstance(err, SaedaError) or not _from_a_peer(err):
             raise
-        raise DistributedError(f"rank {rank()} of {world_size()}: another rank stopped ({_first_line(err)}); "
+        raise DistributedError(f"rank {rank()} of {world_size()}: another rank stopped ({first_line(err)[:MESSAGE_CHARS]}); "
                                "nothing of this run was written, run the job again") from err
     finally:
         dist.destroy_process_group()
@@ -129,7 +130,7 @@ def _meet_peers(rank_: int, size: int) -> dist.TCPStore:
             store.wait([f"saeda/world_size/{r}" for r in range(size)])
     except RuntimeError as err:  # torch's DistStoreError / DistNetworkError: a timeout or a refused connection
         raise DistributedError(f"rank {rank_} of WORLD_SIZE={size}: not every rank came to {where} within {timeout_s:g} s "
-                               f"({_first_line(err)}); start every rank, each with the same WORLD_SIZE, MASTER_ADDR and MASTER_PORT") from err
+                               f"({first_line(err)[:MESSAGE_CHARS]}); start every rank, each with the same WORLD_SIZE, MASTER_ADDR and MASTER_PORT") from err
     sizes = {r: store.get(f"saeda/world_size/{r}").decode() for r in range(size)}
     other = next((r for r, s in sizes.items() if s != str(size)), None)
     if other is not None:
@@ -156,10 +157,6 @@ def _from_a_peer(err: RuntimeError) -> bool:
     """A collective's failure because another rank went away (gloo's and NCCL's errors are
     plain RuntimeErrors naming their transport; torch's own are DistError)."""
     return isinstance(err, dist.DistError) or any(mark in str(err) for mark in ("gloo/transport", "NCCL", "ProcessGroup"))
-
-
-def _first_line(err: BaseException) -> str:
-    return next((line.strip() for line in str(err).splitlines() if line.strip()), type(err).__name__)[:200]
 
 
 def block_sizes(n: int) -> list[int]:

@@ -13,10 +13,9 @@ from typing import Any
 from saeda_collect.annotate.annotation import Annotation
 from saeda_collect.annotate.panel import log_labels
 from saeda_collect.annotate.viewer_link import RerunViewerLink
-from saeda_collect.errors import LabelError
+from saeda_collect.errors import LabelError, first_line
 from saeda_collect.labels import LabelTarget
 from saeda_collect.review.blueprint import review_blueprint
-from saeda_collect.review.cursor import first_line
 from saeda_collect.review.recording import log_review
 from saeda_collect.review.source import ReviewItem, open_review
 from saeda_collect.review.suggested import log_suggestions

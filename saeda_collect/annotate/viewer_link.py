@@ -17,8 +17,9 @@ import copy
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from saeda_collect.errors import first_line
 from saeda_collect.review import paths
-from saeda_collect.review.cursor import first_line, read_cursor, shown_recording
+from saeda_collect.review.cursor import read_cursor, shown_recording
 from saeda_collect.review.viewer import ViewerError
 
 TIME_PANEL = "/time_panel"

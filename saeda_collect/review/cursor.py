@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 from urllib.parse import parse_qs, urlsplit
 
-from saeda_collect.errors import LabelError
+from saeda_collect.errors import LabelError, first_line
 from saeda_collect.labels import LabelChange, LabelRequest, LabelTarget, set_labels
 from saeda_collect.review import paths
 from saeda_collect.review.viewer import DEFAULT_PORT, ViewerError
@@ -50,11 +50,6 @@ class Cursor:
     session_id: str | None
     t_s: float
     recording: str  # the viewer's store id, for messages
-
-
-def first_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
 
 
 def read_viewer_state(url: str = DEFAULT_VIEWER_URL) -> ViewerStateLike:
