@@ -27,7 +27,7 @@ def frames_held(session: Session, sensor: str) -> int:
 
 def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
     held = frames_held(session, sensor)
-    t = (session.array(sensor, layout.STAMPS)[:held] - session.start_ns) / 1e9  # only what is on disk
+    t = session.seconds(sensor, held)  # only what is on disk
     span = float(t[-1] - t[0]) if t.size > 1 else 0.0
     stats = session.stats.get(sensor, {})
     semantics = sensor_semantics(session.attrs, sensor)

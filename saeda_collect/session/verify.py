@@ -24,10 +24,13 @@ from saeda_collect.tasks import get_task
 FINISHED = (layout.STATUS_COMPLETE, layout.STATUS_REPAIRED)
 
 
-MISSING_ON_DISK = " missing on disk"
+def _structural_problems(session: Session, *, chunks_ahead_ok: bool = False) -> list[str]:
+    """Shapes, dtypes and lengths that disagree, and (unless `chunks_ahead_ok`: arrays grown
+    ahead of their chunks, as a killed capture leaves them) chunks missing on disk."""
+    return [p for sensor in session.sensors for p in _guarded(session, sensor, lambda s, n: _check_arrays(s, n, chunks_ahead_ok))]
 
 
-def _check_arrays(session: Session, sensor: str) -> list[str]:
+def _check_arrays(session: Session, sensor: str, chunks_ahead_ok: bool) -> list[str]:
     info = session.info(sensor)
     frames = session.frames(sensor)
     n = frames.shape[0]
@@ -42,12 +45,17 @@ def _check_arrays(session: Session, sensor: str) -> list[str]:
             problems.append(f"{sensor}/{name}: dtype {array.dtype}, expected int64")
         if array.shape[0] != n:
             problems.append(f"{sensor}/{name}: {array.shape[0]} entries but frames has {n}")
+    return problems if chunks_ahead_ok else problems + _missing_chunks(session, sensor)
+
+
+def _missing_chunks(session: Session, sensor: str) -> list[str]:
+    problems = []
     for name in layout.ARRAYS:
         array = session.array(sensor, name)
         need = -(-array.shape[0] // array.chunks[0])
         have = chunks_on_disk(array, session.path / sensor / name)
         if have < need:
-            problems.append(f"{sensor}/{name}: chunk {have} of {need}{MISSING_ON_DISK}")  # status 'recording' says to repair
+            problems.append(f"{sensor}/{name}: chunk {have} of {need} missing on disk")  # status 'recording' says to repair
     return problems
 
 
@@ -124,7 +132,7 @@ def verify(path: str | Path, *, decode: bool = True) -> list[str]:
     # Each step reads only what the previous one found sound: a shape claiming more
     # chunks than the disk holds would read fill values (or allocate what it claims),
     # and stamps read from damaged chunks mean nothing.
-    structural = [p for sensor in session.sensors for p in _guarded(session, sensor, _check_arrays)]
+    structural = _structural_problems(session)
     if structural:
         return problems + structural
     damaged = [p for sensor in session.sensors for p in _damaged_chunks(session, sensor)] if decode else []
@@ -142,9 +150,7 @@ def open_checked(path: str | Path, *, recording_ok: bool = False) -> Session:
     With `recording_ok`, a session still marked recording (a killed capture, whose arrays
     grow ahead of their chunks) may miss its last chunks: its reader reads what is on disk."""
     session = Session(path)
-    problems = [p for sensor in session.sensors for p in _guarded(session, sensor, _check_arrays)]
-    if recording_ok and session.status == layout.STATUS_RECORDING:
-        problems = [p for p in problems if not p.endswith(MISSING_ON_DISK)]
+    problems = _structural_problems(session, chunks_ahead_ok=recording_ok and session.status == layout.STATUS_RECORDING)
     if problems:
         more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
         raise SessionError(f"{session.path}: {problems[0]}{more}; see `saeda session verify {session.path}`")

@@ -77,9 +77,11 @@ class SessionView:
     def stamps_ns(self, sensor: str) -> np.ndarray:
         return self._stamps[sensor]
 
-    def seconds(self, sensor: str) -> np.ndarray:
-        """Frame arrival times in seconds from the session's start."""
-        return (self._stamps[sensor] - self.start_ns) / 1e9
+    def seconds(self, sensor: str, frames: int | None = None) -> np.ndarray:
+        """Frame arrival times in seconds from the session's start: of every frame, or of the
+        first `frames` only, read alone (a killed capture's arrays claim more than its disk holds)."""
+        stamps = self._stamps[sensor] if frames is None else self.array(sensor, layout.STAMPS)[:frames]
+        return (stamps - self.start_ns) / 1e9
 
     def counter(self, sensor: str) -> np.ndarray:
         return self.array(sensor, layout.COUNTER)[:]
