@@ -9,80 +9,13 @@ that overlaps a recorded gap, is kept but marked low quality.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
-from numbers import Real
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import pandas as pd
 
-from saeda_collect.errors import ConfigError
+from saeda_collect.records.dataset import DEFAULT_LENGTH_S, DEFAULT_MIN_COVERAGE, DEFAULT_STRIDE_S, SensorSpan, Window, WindowParams
 from saeda_collect.session.view import SessionView
-
-DEFAULT_LENGTH_S = 5.0
-DEFAULT_STRIDE_S = 3.0  # 40% overlap, as in the paper
-DEFAULT_MIN_COVERAGE = 0.9
-# Allowed ranges, so that no option or file asks for unbounded work: the stride bounds the
-# window count (at most 72,000 in a 1 h session), the length the frames per window.
-PARAM_RANGES = {"length_s": (0.1, 3600.0), "stride_s": (0.05, 3600.0), "min_coverage": (0.0, 1.0)}
-
-
-@dataclass(frozen=True)
-class WindowParams:
-    length_s: float = DEFAULT_LENGTH_S
-    stride_s: float = DEFAULT_STRIDE_S
-    min_coverage: float = DEFAULT_MIN_COVERAGE
-
-    def __post_init__(self) -> None:
-        for name, (low, high) in PARAM_RANGES.items():
-            value = getattr(self, name)
-            # `not low <= value <= high` also refuses NaN.
-            if isinstance(value, bool) or not isinstance(value, Real) or not low <= value <= high:
-                raise ConfigError(f"window {name} {value!r} must be a number within [{low:g}, {high:g}]")
-            object.__setattr__(self, name, float(value))  # frozen; floats, as the JSON documents hold
-
-    def to_dict(self) -> dict[str, float]:
-        return {"length_s": self.length_s, "stride_s": self.stride_s, "min_coverage": self.min_coverage}
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> WindowParams:
-        """Parameters read from a file (labels, dataset, run config); ConfigError names a missing or bad field."""
-        missing = [name for name in PARAM_RANGES if name not in d] if isinstance(d, Mapping) else list(PARAM_RANGES)
-        if missing:
-            raise ConfigError(f"window parameters lack {missing[0]}; expected {', '.join(PARAM_RANGES)}")
-        return cls(d["length_s"], d["stride_s"], d["min_coverage"])
-
-
-@dataclass(frozen=True)
-class SensorSpan:
-    """Frames [start, stop) of one sensor inside a window."""
-
-    start: int
-    stop: int
-    coverage: float
-
-
-@dataclass(frozen=True)
-class Window:
-    id: int
-    start_s: float  # seconds from session start
-    end_s: float
-    spans: dict[str, SensorSpan]
-    low_quality: bool
-    reasons: tuple[str, ...]
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: id, start_s, end_s, low_quality, reasons, spans {sensor: {start, stop, coverage}}."""
-        d = asdict(self)
-        d["reasons"] = list(self.reasons)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> Window:
-        """The window `to_dict` wrote (a dataset's stored windows, validated by its schema)."""
-        spans = {s: SensorSpan(int(v["start"]), int(v["stop"]), float(v["coverage"])) for s, v in d["spans"].items()}
-        return cls(int(d["id"]), float(d["start_s"]), float(d["end_s"]), spans, bool(d["low_quality"]), tuple(d["reasons"]))
-
 
 def common_span(session: SessionView) -> tuple[float, float]:
     """[start, end] seconds that every sensor covers; (0, 0) if a sensor has no frames."""
@@ -97,7 +30,7 @@ def common_span(session: SessionView) -> tuple[float, float]:
 
 
 def _gaps(session: SessionView, sensor: str) -> list[tuple[float, float]]:
-    return [(g["start_s"], g["end_s"]) for g in session.stats.get(sensor, {}).get("gaps", [])]
+    return [(g.start_s, g.end_s) for g in session.stats(sensor).gaps]
 
 
 def window_starts(first: float, last: float, params: WindowParams) -> np.ndarray:
@@ -115,7 +48,7 @@ def compute_windows(session: SessionView, params: WindowParams = WindowParams())
     Per sensor a window holds the frames that arrived in [start, end) and their
     coverage: frames present / (length_s * nominal fps). A window is low quality
     (kept, with reasons) where any sensor's coverage is below `min_coverage` or a
-    recorded gap (session.stats[sensor]["gaps"]) overlaps it.
+    recorded gap (session.stats(sensor).gaps) overlaps it.
     """
     seconds = {s: session.seconds(s) for s in session.sensors}
     fps = {s: session.fps(s) for s in session.sensors}

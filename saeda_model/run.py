@@ -284,7 +284,7 @@ def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData
         "world_size": distributed.world_size(),
         "spec": spec.to_dict(),
         "dataset": {"target": version.source, "version": version.version, "content_key": version.content_key, "task": version.task.name,
-                    "kind": version.task.kind, "window_params": version.attrs.get("window_params")},
+                    "kind": version.task.kind, "window_params": version.window_params.to_dict()},
         "method_class": type(model).__name__,
         "hyper_parameters": model.settings.to_dict(),
         "transform": transform.to_dict(),

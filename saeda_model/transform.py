@@ -38,7 +38,6 @@ import torch
 import torch.nn.functional as F
 
 from saeda_collect.errors import ConfigError, DatasetError
-from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.windows import WindowParams
 
 VIEWS = ("meanstd", "stack")
@@ -168,7 +167,7 @@ class WindowTransform:
     def for_version(cls, version: Any, sensors: Sequence[str], view: ViewSpec = ViewSpec()) -> WindowTransform:
         """The transform of `sensors` in a dataset version: its windowing, every session's
         recorded sensor semantics, and its train-split statistics per modality."""
-        window = WindowParams.from_dict(version.attrs["window_params"])
+        window = version.window_params
         return cls(window, view, {s: _sensor_input(version, s) for s in sensors}, str(version.source))
 
     def image(self, sensor: str, frames: np.ndarray, seconds: np.ndarray, start_s: float) -> np.ndarray:
@@ -286,12 +285,12 @@ def _sensor_input(version: Any, sensor: str) -> SensorInput:
     seen: dict[tuple[Any, ...], list[str]] = {}
     rates = []
     for sid in version.sessions():
-        attrs = version.session_doc(sid)["session"]
-        if sensor not in attrs["sensors"]:
+        sensors = version.session_group(sid).session.sensors
+        if sensor not in sensors:
             raise DatasetError(f"{version.source}: session {sid} has no sensor {sensor!r}")
-        sem, info = sensor_semantics(attrs, sensor), attrs["sensors"][sensor]
-        seen.setdefault((sem.modality, tuple(info["shape"][-2:]), sem.dtype, sem.invalid_min), []).append(sid)
-        rates.append(float(info["fps"]))
+        info = sensors[sensor]
+        seen.setdefault((info.modality, info.shape[-2:], info.dtype, info.invalid_min), []).append(sid)
+        rates.append(info.fps)
     if not seen:
         raise DatasetError(f"{version.source}: no sessions; add sessions and tag a version")
     if len(seen) > 1:
@@ -299,7 +298,7 @@ def _sensor_input(version: Any, sensor: str) -> SensorInput:
         raise DatasetError(f"{version.source}: sensor {sensor!r} differs between sessions {sa[0]} ({a}) and {sb[0]} ({b}); one version must hold one kind of frames per sensor")
     (modality, shape, dtype, invalid_min), _ = next(iter(seen.items()))
     stats = version.stats.get(modality)
-    if not stats or "mean" not in stats:
+    if stats is None or stats.mean is None or stats.std is None:
         raise DatasetError(f"{version.source}: no statistics for modality {modality!r} (train split empty?); add train sessions and tag a new version")
     # Sessions of one sensor may differ slightly in nominal rate (firmware); the median is the grid.
-    return SensorInput(modality, float(np.median(rates)), shape, dtype, invalid_min, float(stats["mean"]), float(stats["std"]) or 1.0)
+    return SensorInput(modality, float(np.median(rates)), shape, dtype, invalid_min, stats.mean, stats.std or 1.0)

@@ -131,7 +131,7 @@ def killed_session(out: Path, seconds: int = 3) -> Path:
     sensors = fake_pair()
     infos = {n: s.info() for n, s in sensors.items()}
     writer = SessionWriter(out, rig=fake_rig(sensors), sensors=infos, task="floor", label="tiles")
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = writer.record.clock.start_monotonic_ns
     for name, info in infos.items():
         for i in range(int(info.fps * seconds)):
             writer.add(name, Frame(np.full(info.shape, i % 200, info.dtype), t0 + 1 + int(i * 1e9 / info.fps), i))

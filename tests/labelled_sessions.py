@@ -9,6 +9,7 @@ import numpy as np
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
+from saeda_collect.records.session import Gap
 from session_clock import backdated_start
 
 FPS = {"radar": 8.0, "lidar": 17.0}
@@ -38,5 +39,5 @@ def make_session(
                 continue
             writer.add(name, Frame(np.full(info.shape, i % 250, dtype=np.uint8), t0 + int(t * 1e9), i))
     for name, g0, g1 in gaps:
-        writer.attrs["stats"][name]["gaps"].append({"start_s": g0, "end_s": g1, "reason": "test gap"})
+        writer.add_gap(name, Gap(start_s=g0, end_s=g1, reason="test gap"))
     return writer.close()

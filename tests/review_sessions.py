@@ -17,6 +17,7 @@ import rerun as rr
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
+from saeda_collect.records.session import Gap
 from session_clock import backdated_start
 
 LIDAR = SensorInfo("sim", "0", "0", (6, 16), "uint16", 17.0, "header")
@@ -59,7 +60,7 @@ def make_session(
     for i, counter in enumerate(counters[: int(RADAR.fps * seconds)]):
         writer.add("radar", Frame(radar_frame(i, RADAR.shape), t0 + round(i / RADAR.fps * 1e9), counter))
     if lidar_gap is not None:
-        writer.attrs["stats"]["lidar"]["gaps"].append({"start_s": lidar_gap[0], "end_s": lidar_gap[1], "reason": "unplugged"})
+        writer.add_gap("lidar", Gap(start_s=lidar_gap[0], end_s=lidar_gap[1], reason="unplugged"))
         writer.add_event("lidar", "unplug", lidar_gap[0], "USB device gone")
         writer.add_event("lidar", "reconnect", lidar_gap[1], "back on /dev/ttyACM0")
     if radar_lost:

@@ -25,6 +25,7 @@ from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.review import open_review, write_review
 from saeda_collect.session.writer import SessionWriter
+from saeda_collect.records.session import Gap
 
 BUDGET = 0.05  # review write time / session duration
 SENSORS = {
@@ -55,7 +56,7 @@ def build_session(out: Path, seconds: float) -> Path:
         for i in track(np.flatnonzero(keep), description=f"simulating {sensor}", transient=True):
             writer.add(sensor, Frame(frames[i], t0 + int(t[i] * 1e9), int(i)))
     if seconds > GAP_S[1]:
-        writer.attrs["stats"]["lidar"]["gaps"].append({"start_s": GAP_S[0], "end_s": GAP_S[1], "reason": "unplugged"})
+        writer.add_gap("lidar", Gap(start_s=GAP_S[0], end_s=GAP_S[1], reason="unplugged"))
         writer.add_event("lidar", "unplug", GAP_S[0], "bench")
         writer.add_event("lidar", "reconnect", GAP_S[1], "bench")
     return writer.close()

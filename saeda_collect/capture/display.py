@@ -53,6 +53,6 @@ def summary_table(result: CaptureResult) -> Table:
     for column in ("sensor", "frames", "device drops", "queue drops", "CRC errors", "gaps"):
         table.add_column(column, justify="left" if column == "sensor" else "right")
     for name, s in result.stats.items():
-        gaps = ", ".join(f"{g['start_s']:.1f}-{g['end_s']:.1f} s" for g in s["gaps"]) or "-"
-        table.add_row(name, str(s["frames"]), str(s["device_drops"]), str(s["queue_drops"]), str(s["crc_errors"]), gaps)
+        gaps = ", ".join(f"{g.start_s:.1f}-{g.end_s:.1f} s" for g in s.gaps) or "-"
+        table.add_row(name, str(s.frames), str(s.device_drops), str(s.queue_drops), str(s.crc_errors), gaps)
     return table

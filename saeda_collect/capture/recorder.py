@@ -28,6 +28,7 @@ from saeda_collect.capture.disk import check_space, check_writable
 from saeda_collect.capture.reader import DONE, EVENT, FRAME, GAP, SensorReader
 from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Sensor
+from saeda_collect.records.session import Gap, SensorStats, SessionEvent
 from saeda_collect.session.writer import ChunkWriteError, SessionWriter
 
 QUEUE_S = 2.0  # seconds of frames a sensor may have waiting for the writer
@@ -62,8 +63,8 @@ class CaptureResult:
     path: Path
     stop_reason: str
     elapsed_s: float
-    stats: dict[str, dict[str, Any]]
-    events: list[dict[str, Any]]
+    stats: Mapping[str, SensorStats]
+    events: tuple[SessionEvent, ...]
     bytes_written: int
 
     @property
@@ -125,7 +126,7 @@ class Recorder:
         return self._finish()
 
     def _start_readers(self) -> None:
-        start_ns = self.writer.attrs["clock"]["start_monotonic_ns"]
+        start_ns = self.writer.record.clock.start_monotonic_ns
         try:
             for name, sensor in self.sensors.items():
                 sensor.start()
@@ -140,7 +141,7 @@ class Recorder:
             reader.start()
 
     def elapsed_s(self) -> float:
-        return (time.monotonic_ns() - self.writer.attrs["clock"]["start_monotonic_ns"]) / 1e9
+        return (time.monotonic_ns() - self.writer.record.clock.start_monotonic_ns) / 1e9
 
     def _loop(self) -> None:
         live = set(self._readers)
@@ -188,7 +189,7 @@ class Recorder:
             if payload["end_s"] is None:
                 self._open_gaps[name] = payload
             else:
-                self.writer.attrs["stats"][name]["gaps"].append(payload)
+                self.writer.add_gap(name, Gap.from_json(payload))
 
     def status(self, last_frames: Mapping[str, int] | None = None, interval_s: float = 0.0) -> LiveStatus:
         """A snapshot for the live display; fps is measured since `last_frames`."""
@@ -232,13 +233,13 @@ class Recorder:
                 self._handle(kind, name, payload)
         end_s = self.elapsed_s()
         for name, gap in self._open_gaps.items():
-            self.writer.attrs["stats"][name]["gaps"].append({**gap, "end_s": end_s})
+            self.writer.add_gap(name, Gap.from_json({**gap, "end_s": end_s}))
         self._store_stats()
         reason = self._stop_reason or "stopped"
         self.writer.add_event("session", "stop", end_s, reason)
         path = self.writer.close()
-        attrs = self.writer.attrs
-        return CaptureResult(path, reason, end_s, attrs["stats"], attrs["events"], self.writer.bytes_written)
+        record = self.writer.record
+        return CaptureResult(path, reason, end_s, record.stats, record.events, self.writer.bytes_written)
 
 
 @contextmanager

@@ -47,7 +47,7 @@ def record_simulated(
         writer.add(name, frame)
     writer.add_event("session", "stop", duration_s, "duration")
     path = writer.close(stop_ns=start_ns + round(duration_s * 1e9) + 2 * ARRIVAL_NS)
-    return CaptureResult(path, "duration", duration_s, writer.attrs["stats"], writer.attrs["events"], writer.bytes_written)
+    return CaptureResult(path, "duration", duration_s, writer.record.stats, writer.record.events, writer.bytes_written)
 
 
 def _stream(name: str, sensor: SimulatedSensor, start_ns: int, duration_s: float) -> Iterator[tuple[str, Frame]]:

@@ -58,7 +58,7 @@ def capture(
         console.print(summary_table(result))
     typer.echo(result.path)
     if result.stop_reason in ("disk_full", "write_error"):
-        frames = ", ".join(f"{n} {s['frames']}" for n, s in result.stats.items())
+        frames = ", ".join(f"{n} {s.frames}" for n, s in result.stats.items())
         raise DiskError(f"{result.stop_reason} after {result.elapsed_s:.1f} s; session {result.path} kept with frames {frames} (status complete)")
 
 

@@ -22,11 +22,12 @@ import zarr
 
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.copy import copy_array
-from saeda_collect.dataset.repo import Draft, commit_change, new_fork, now_iso, open_repository, open_root, read_attrs, write_attrs
-from saeda_collect.dataset.sessions import new_session_doc, read_session_doc, resplit, write_session_doc
+from saeda_collect.dataset.repo import Draft, commit_change, new_fork, now_iso, open_repository, open_root, read_dataset, write_dataset
+from saeda_collect.dataset.sessions import read_session_group, resplit, write_session_group
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import load_session_labels
 from saeda_collect.progress import SILENT, Advance, Progress
+from saeda_collect.records.dataset import DatasetRecord, SessionEntry, SessionGroup
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import verify
@@ -40,24 +41,24 @@ class AddReport:
     skipped: list[str] = field(default_factory=list)  # already in the dataset, same content
 
 
-def _check(session: Session, task: str, doc: dict[str, Any]) -> bool:
+def _check(session: Session, record: DatasetRecord) -> bool:
     """True if the session must be copied, False if it is already there unchanged."""
-    if session.task != task:
-        raise DatasetError(f"{session.path}: session task is {session.task!r} but the dataset's task is {task!r}; add it to a {session.task} dataset")
+    if session.task != record.task:
+        raise DatasetError(f"{session.path}: session task is {session.task!r} but the dataset's task is {record.task!r}; add it to a {session.task} dataset")
     if session.status == session_layout.STATUS_RECORDING:
         raise DatasetError(f"{session.path}: session is still marked recording; run `saeda session repair {session.path}` first")
     problems = verify(session.path, decode=False)  # _copy decodes every chunk, checksums included
     if problems:
         more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
         raise DatasetError(f"{session.path}: refused, {problems[0]}{more}; see `saeda session verify {session.path}`")
-    known = doc["sessions"].get(session.session_id)
+    known = record.sessions.get(session.session_id)
     if known is None:
         return True
     hashes = {}
     for key in integrity.session_arrays(session.sensors):
         with _refused_if_damaged(session, key):
             hashes[key] = integrity.array_hashes(session.root[key])
-    if integrity.content_hash(hashes) != known["content_hash"]:
+    if integrity.content_hash(hashes) != known.content_hash:
         raise DatasetError(f"{session.path}: a different session with id {session.session_id} is already in the dataset; it cannot be replaced")
     return False
 
@@ -99,19 +100,6 @@ def _labels(session: Session, params: WindowParams) -> dict[str, Any]:
     return replace(state, window_params=params).to_dict()
 
 
-def _entry(session: Session, content_hash: str, n_windows: int) -> dict[str, Any]:
-    return {
-        "content_hash": content_hash,
-        "label": session.label,
-        "added_at": now_iso(),
-        "source": str(session.path),
-        "status": session.status,
-        "capture_stats": session.stats,
-        "sensors": {s: session.info(s) for s in session.sensors},
-        "n_windows": n_windows,
-    }
-
-
 @dataclass
 class _Upload:
     """A new session, uploaded, with everything its entry needs except the dataset's head."""
@@ -130,10 +118,10 @@ def add_sessions(path: str | Path, session_paths: Sequence[str | Path], progress
     (and on another writer's newer head: `repo.commit_change`), checking each session again.
     """
     sessions = [Session(p) for p in session_paths]
-    doc = read_attrs(open_root(path), str(path))
-    params = WindowParams.from_dict(doc["window_params"])
+    record = read_dataset(open_root(path), str(path))
+    params = record.window_params
     unique = list({s.session_id: s for s in sessions}.values())
-    checked = [(s, compute_windows(s, params), _labels(s, params)) for s in unique if _check(s, doc["task"], doc)]
+    checked = [(s, compute_windows(s, params), _labels(s, params)) for s in unique if _check(s, record)]
     advance = progress.task("adding sessions (frames)", sum(s.n_frames(sensor) for s, _, _ in checked for sensor in s.sensors))
     repo = open_repository(path)  # one for every upload
     uploads = [_Upload(s, *_upload(repo, s, advance), windows, labels) for s, windows, labels in checked]
@@ -146,21 +134,21 @@ def _add(draft: Draft, uploads: list[_Upload], source: str) -> list[str]:
     """One try: the uploads not in the head meanwhile become entries, and the splits are
     redrawn; returns the ids added."""
     added = []
-    doc = read_attrs(draft.root, source)
-    session_docs = {sid: read_session_doc(draft.root, sid) for sid in doc["sessions"]}
+    record = read_dataset(draft.root, source)
+    groups = {sid: read_session_group(draft.root, sid, source) for sid in record.sessions}
+    entries = dict(record.sessions)
     for up in uploads:
         sid, chash = up.session.session_id, integrity.content_hash(up.hashes)
-        if sid in doc["sessions"]:  # another writer added it since we looked
-            if doc["sessions"][sid]["content_hash"] != chash:
+        if sid in entries:  # another writer added it since we looked
+            if entries[sid].content_hash != chash:
                 raise DatasetError(f"{up.session.path}: a different session with id {sid} was added to the dataset meanwhile; it cannot be replaced")
             continue
         draft.include(up.fork)
-        session_docs[sid] = new_session_doc(up.session.attrs, chash, up.hashes, up.windows, up.labels)
-        write_session_doc(draft.root, sid, session_docs[sid])
-        doc["sessions"][sid] = _entry(up.session, chash, len(up.windows))
+        groups[sid] = SessionGroup.new(up.session.record, chash, up.hashes, up.windows, up.labels)
+        write_session_group(draft.root, sid, groups[sid])
+        entries[sid] = SessionEntry.of(up.session.record, str(up.session.path), chash, len(up.windows), now_iso())
         added.append(sid)
     if added:
-        resplit(draft.root, doc, session_docs)
-        write_attrs(draft.root, doc, source)
+        write_dataset(draft.root, resplit(draft.root, replace(record, sessions=entries), groups), source)
     return added
 

@@ -42,20 +42,20 @@ def diff_versions(a: DatasetVersion, b: DatasetVersion) -> VersionDiff:
 def describe(version: DatasetVersion) -> dict[str, Any]:
     """What `saeda dataset info` shows: sessions (label None: captured unlabelled), windows per
     class and split, the unlabelled (pairs-only) windows, splits, stats."""
-    sessions = {sid: {"label": e["label"], "windows": e["n_windows"], "content_hash": e["content_hash"]}
-                for sid, e in sorted(version.attrs["sessions"].items())}
+    record = version.record
+    sessions = {sid: {"label": e.label, "windows": e.n_windows, "content_hash": e.content_hash} for sid, e in sorted(record.sessions.items())}
     table = version.window_table(include_unlabelled=True)
     labelled = table["labelled"].astype(bool)
     return {
         "task": version.task.name,
         "version": version.version,
-        "release": version.attrs["release"],
+        "release": None if record.release is None else record.release.to_json(),
         "sessions": sessions,
         "windows_per_class": _per_class(table[labelled]).to_dict(orient="index"),
         "unlabelled_windows": int((~labelled).sum()),  # train-split pairs only
         "mixed_windows": int(table["mixed"].sum()),  # of those, across a change of label
         "label_policy": version.label_policy,
-        "splits": version.attrs["splits"],
-        "window_params": version.attrs["window_params"],
-        "stats": version.stats,
+        "splits": record.splits.to_json(),
+        "window_params": record.window_params.to_dict(),
+        "stats": {modality: stats.to_json() for modality, stats in record.stats.items()},
     }

@@ -32,13 +32,13 @@ import zarr
 from saeda_collect.bounded_codecs import inflate_within
 from saeda_collect.dataset import integrity, layout
 from saeda_collect.dataset.reader import DatasetVersion, open_version
-from saeda_collect.dataset.repo import create_repository, read_attrs, write_attrs
+from saeda_collect.dataset.repo import create_repository, write_dataset, write_document
 from saeda_collect.dataset.storage import location
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import check_free_space, written_whole
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session import layout as session_layout
-from saeda_collect.validation import validate
+from saeda_collect.records.dataset import DatasetRecord, SessionGroup
 
 ROOT_ATTR = "saeda_dataset"
 EXPORT_FILTERS = ((), (h5py.h5z.FILTER_DEFLATE,))  # what export writes (gzip level 1), or no filter at all
@@ -52,19 +52,19 @@ SESSION_ATTR = "saeda_dataset_session"
 
 
 def _write_windows(group: h5py.Group, version: DatasetVersion, session_id: str) -> None:
-    doc = version.session_doc(session_id)
+    stored = version.session_group(session_id)
     state = version.labels(session_id)
     windows = group.create_group("windows")
-    records = doc["windows"]
-    windows["id"] = np.array([r["id"] for r in records], dtype=np.int64)
-    windows["start_s"] = np.array([r["start_s"] for r in records], dtype=np.float64)
-    windows["end_s"] = np.array([r["end_s"] for r in records], dtype=np.float64)
-    windows["low_quality"] = np.array([r["low_quality"] for r in records], dtype=bool)
-    windows["label"] = np.array([(state.label(r["id"]) or "").encode() for r in records], dtype="S")
-    windows["split"] = np.array([s.encode() for s in doc["splits"]], dtype="S")
-    for sensor in sorted(records[0]["spans"]) if records else []:
-        windows[f"{sensor}_start"] = np.array([r["spans"][sensor]["start"] for r in records], dtype=np.int64)
-        windows[f"{sensor}_stop"] = np.array([r["spans"][sensor]["stop"] for r in records], dtype=np.int64)
+    records = stored.windows
+    windows["id"] = np.array([w.id for w in records], dtype=np.int64)
+    windows["start_s"] = np.array([w.start_s for w in records], dtype=np.float64)
+    windows["end_s"] = np.array([w.end_s for w in records], dtype=np.float64)
+    windows["low_quality"] = np.array([w.low_quality for w in records], dtype=bool)
+    windows["label"] = np.array([(state.label(w.id) or "").encode() for w in records], dtype="S")
+    windows["split"] = np.array([s.encode() for s in stored.splits], dtype="S")
+    for sensor in sorted(records[0].spans) if records else []:
+        windows[f"{sensor}_start"] = np.array([w.spans[sensor].start for w in records], dtype=np.int64)
+        windows[f"{sensor}_stop"] = np.array([w.spans[sensor].stop for w in records], dtype=np.int64)
 
 
 def export_hdf5(target: str, out: str | Path, *, progress: Progress = SILENT) -> Path:
@@ -75,13 +75,13 @@ def export_hdf5(target: str, out: str | Path, *, progress: Progress = SILENT) ->
     version = open_version(target)
     check_free_space(out, "the export", _export_bytes(version), "the arrays uncompressed, the window columns and HDF5's own records")
     with written_whole(out) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs[ROOT_ATTR] = json.dumps(version.attrs)
+        f.attrs[ROOT_ATTR] = json.dumps(version.record.to_json())
         advance = progress.task("exporting", len(version.sessions()))
         for sid in version.sessions():
-            doc = version.session_doc(sid)
+            stored = version.session_group(sid)
             group = f.create_group(layout.session_group(sid))
-            group.attrs[SESSION_ATTR] = json.dumps(doc)
-            for sensor in sorted(doc["session"]["sensors"]):
+            group.attrs[SESSION_ATTR] = json.dumps(stored.to_json())
+            for sensor in sorted(stored.session.sensors):
                 for name in session_layout.ARRAYS:
                     array = version.array(sid, sensor, name)
                     data = group.create_dataset(f"{sensor}/{name}", shape=array.shape, dtype=array.dtype,
@@ -131,11 +131,11 @@ def _json_attr(node: Any, name: str, source: str) -> dict[str, Any]:
     return doc
 
 
-def _dataset(f: h5py.File, name: str, doc: dict[str, Any], key: str, where: str) -> tuple[h5py.Dataset, int]:
+def _dataset(f: h5py.File, name: str, stored: SessionGroup, key: str, where: str) -> tuple[h5py.Dataset, int]:
     """Array `key` of a session and its chunk length, once its layout matches the session's records."""
     data = _object(f, f"{name}/{key}", h5py.Dataset)
     chunk_len = data.chunks[0] if data.chunks else max(1, data.shape[0])
-    integrity.check_array_layout(doc, key, data.shape, data.dtype, (chunk_len, *data.shape[1:]), where)
+    integrity.check_array_layout(stored, key, data.shape, data.dtype, (chunk_len, *data.shape[1:]), where)
     return data, chunk_len
 
 
@@ -192,39 +192,38 @@ def _export_bytes(version: DatasetVersion) -> int:
     fills mid-write (the process crashed at exit with a segmentation fault), so the whole
     file must fit first. The arrays uncompressed, the window columns, the JSON attributes,
     and HDF5's own records, counted at 2-3x what exports of 1-4 sessions took."""
-    need = HDF5_FILE_BYTES + len(json.dumps(version.attrs))
+    need = HDF5_FILE_BYTES + len(json.dumps(version.record.to_json()))
     for sid in version.sessions():
-        doc = version.session_doc(sid)
-        sensors = sorted(doc["session"]["sensors"])
+        stored = version.session_group(sid)
+        sensors = sorted(stored.session.sensors)
         arrays = [version.array(sid, sensor, name) for sensor in sensors for name in session_layout.ARRAYS]
         columns = WINDOW_COLUMNS + 2 * len(sensors)  # and <sensor>_start, <sensor>_stop
-        need += sum(a.nbytes + HDF5_CHUNK_BYTES * -(-a.shape[0] // a.chunks[0]) for a in arrays) + len(json.dumps(doc))
-        need += HDF5_DATASET_BYTES * (len(arrays) + columns) + WINDOW_ROW_BYTES * len(doc["windows"])
+        need += sum(a.nbytes + HDF5_CHUNK_BYTES * -(-a.shape[0] // a.chunks[0]) for a in arrays) + len(json.dumps(stored.to_json()))
+        need += HDF5_DATASET_BYTES * (len(arrays) + columns) + WINDOW_ROW_BYTES * len(stored.windows)
     return need
 
 
 def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
     where = f"{f.filename} session {sid}"
     name = layout.session_group(sid)
-    doc = _json_attr(_object(f, name, h5py.Group), SESSION_ATTR, where)
-    validate(doc, layout.SCHEMA_NAME, where)
-    integrity.check_session_doc(doc, where)
-    arrays = {key: _dataset(f, name, doc, key, where) for key in sorted(doc["chunk_hashes"])}  # all checked before any is read
+    stored = SessionGroup.from_json(_json_attr(_object(f, name, h5py.Group), SESSION_ATTR, where), where)
+    integrity.check_chunk_hashes(stored, where)
+    arrays = {key: _dataset(f, name, stored, key, where) for key in sorted(stored.chunk_hashes)}  # all checked before any is read
     for data, chunk_len in arrays.values():
         _check_filters(data, chunk_len, where)
     group = root.create_group(name)
     for key, (data, chunk_len) in arrays.items():
         sensor, array_name = key.split("/")
         if sensor not in group:  # the sensor group's attributes, as a session folder has them
-            group.create_group(sensor, attributes={"info": doc["session"]["sensors"][sensor]})
+            group.create_group(sensor, attributes={"info": stored.session.sensors[sensor].to_json()})
         # Every chunk stored, even one equal to the fill value: a pack of this dataset must hold them all.
         target = group[sensor].create_array(array_name, shape=data.shape, chunks=(chunk_len, *data.shape[1:]), dtype=data.dtype,
                                             config={"write_empty_chunks": True})
-        found, expected = _copy_rows(data, target, chunk_len, where), doc["chunk_hashes"][key]
+        found, expected = _copy_rows(data, target, chunk_len, where), list(stored.chunk_hashes[key])
         if found != expected:
-            bad = next((i for i, (a, b) in enumerate(zip(found, expected)) if a != b), min(len(found), len(expected)))
+            bad = next((i for i, (a, b) in enumerate(zip(found, expected, strict=False)) if a != b), min(len(found), len(expected)))  # either may be shorter
             raise DatasetError(f"{f.filename}: {key} of session {sid} chunk {bad} does not match its stored sha256; the file is damaged")
-    write_attrs(group, doc, where)
+    write_document(group, stored.to_json(), where)
 
 
 
@@ -244,19 +243,17 @@ def import_hdf5(source: str | Path, path: str | Path, *, progress: Progress = SI
     # A folder is built under a hidden name, so a refused file leaves nothing; on S3 nothing
     # is visible before the one commit (a killed import leaves an empty repository, reused).
     with f, (contextlib.nullcontext(where) if where.is_s3 else written_whole(where.path)) as target:
-        doc = _json_attr(f, ROOT_ATTR, str(source))
+        record = DatasetRecord.from_json(_json_attr(f, ROOT_ATTR, str(source)), str(source))  # refuses a newer major schema version
         repo = create_repository(target)
         session = repo.writable_session(layout.BRANCH)
         root = zarr.open_group(session.store, mode="w")
-        write_attrs(root, doc, str(source))
-        read_attrs(root, str(source))  # refuses a newer major schema version
+        write_dataset(root, record, str(source))
         root.create_group(layout.SESSIONS)
-        advance = progress.task("importing", len(doc["sessions"]))
-        for sid in sorted(doc["sessions"]):
+        advance = progress.task("importing", len(record.sessions))
+        for sid in sorted(record.sessions):
             _import_session(f, root, sid)
             advance(1)
-        release = doc["release"]
         snapshot = session.commit(f"import {source.name}")
-        if release:
-            repo.create_tag(release["version"], snapshot)
-    return release["version"] if release else None
+        if record.release:
+            repo.create_tag(record.release.version, snapshot)
+    return record.release.version if record.release else None

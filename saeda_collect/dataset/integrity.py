@@ -27,7 +27,7 @@ import zarr
 from saeda_collect.dataset import layout
 from saeda_collect.errors import DatasetError
 from saeda_collect.session import layout as session_layout
-from saeda_collect.validation import validate
+from saeda_collect.records.dataset import DatasetRecord, SessionGroup
 
 BATCH_CHUNKS = 64  # chunks read or written per zarr call (zarr parallelises inside a call)
 BATCH_BYTES = 64 << 20  # and at most about this many decoded bytes per call
@@ -75,22 +75,21 @@ def session_arrays(sensors: list[str]) -> list[str]:
     return [layout.array_key(s, a) for s in sorted(sensors) for a in session_layout.ARRAYS]
 
 
-def check_session_doc(doc: dict[str, Any], source: str) -> None:
-    """Refuse a session group's attributes (already valid against the dataset schema) whose
-    captured attributes are invalid or whose chunk hashes do not list exactly its arrays."""
-    validate(doc["session"], "session", f"{source} captured attributes")
-    want = sorted(session_arrays(list(doc["session"]["sensors"])))
-    if sorted(doc["chunk_hashes"]) != want:
-        raise DatasetError(f"{source}: chunk_hashes lists {sorted(doc['chunk_hashes'])}, expected one entry per array: {want}")
+def check_chunk_hashes(group: SessionGroup, source: str) -> None:
+    """Refuse a session group whose chunk hashes do not list exactly its arrays (its
+    documents were checked when it was parsed)."""
+    want = sorted(session_arrays(list(group.session.sensors)))
+    if sorted(group.chunk_hashes) != want:
+        raise DatasetError(f"{source}: chunk_hashes lists {sorted(group.chunk_hashes)}, expected one entry per array: {want}")
 
 
-def check_array_layout(doc: dict[str, Any], key: str, shape: tuple[int, ...], dtype: np.dtype, chunks: tuple[int, ...], source: str) -> None:
-    """Refuse array `key` of a session (`doc`, passed by `check_session_doc`) unless its dtype and
+def check_array_layout(group: SessionGroup, key: str, shape: tuple[int, ...], dtype: np.dtype, chunks: tuple[int, ...], source: str) -> None:
+    """Refuse array `key` of a session (`group`, passed by `check_chunk_hashes`) unless its dtype and
     frame shape are its sensor's, a chunk decodes to at most MAX_CHUNK_BYTES and it has one
     chunk per stored hash. Needs only the metadata: call it before reading any chunk."""
     sensor, name = key.split("/")
-    info = doc["session"]["sensors"][sensor]
-    want_dtype, frame = (info["dtype"], list(info["shape"])) if name == session_layout.FRAMES else ("int64", [])
+    info = group.session.sensors[sensor]
+    want_dtype, frame = (info.dtype, list(info.shape)) if name == session_layout.FRAMES else ("int64", [])
     where = f"{source}: {key}"
     if str(dtype) != want_dtype:
         raise DatasetError(f"{where}: dtype {dtype}, but the session records {want_dtype}")
@@ -99,7 +98,7 @@ def check_array_layout(doc: dict[str, Any], key: str, shape: tuple[int, ...], dt
     nbytes = chunks[0] * math.prod(frame) * np.dtype(dtype).itemsize
     if nbytes > MAX_CHUNK_BYTES:
         raise DatasetError(f"{where}: a chunk of {chunks[0]} rows decodes to {nbytes} bytes, over the {MAX_CHUNK_BYTES >> 20} MiB limit")
-    n_chunks, n_hashes = -(-shape[0] // chunks[0]), len(doc["chunk_hashes"][key])
+    n_chunks, n_hashes = -(-shape[0] // chunks[0]), len(group.chunk_hashes[key])
     if n_chunks != n_hashes:
         raise DatasetError(f"{where}: {shape[0]} rows make {n_chunks} chunks of {chunks[0]}, but the version wrote {n_hashes} chunk hashes")
 
@@ -160,13 +159,11 @@ def _chunk_hashes_or_errors(array: zarr.Array) -> Iterator[str]:
 
 def verify_root(root: zarr.Group, source: str) -> list[Problem]:
     """Every chunk of every session of one version (root group) against its stored hashes."""
-    from saeda_collect.dataset.repo import read_attrs  # repo sits above this module
-
     problems = []
-    for session_id in sorted(read_attrs(root, source)["sessions"]):
+    for session_id in sorted(DatasetRecord.from_json(dict(root.attrs), source).sessions):
         group = root[layout.session_group(session_id)]
-        doc = read_attrs(group, f"{source} session {session_id}")
-        problems += verify_session(group, session_id, doc["chunk_hashes"])
+        hashes = SessionGroup.from_json(dict(group.attrs), f"{source} session {session_id}").chunk_hashes
+        problems += verify_session(group, session_id, {key: list(v) for key, v in hashes.items()})
     return problems
 
 

@@ -8,12 +8,13 @@ releases them as a new version. Released tags are never touched.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import zarr
 
-from saeda_collect.dataset.repo import commit_change, open_root, read_attrs, write_attrs
-from saeda_collect.dataset.sessions import read_session_doc, resplit, write_session_doc
+from saeda_collect.dataset.repo import commit_change, open_root, read_dataset, write_dataset
+from saeda_collect.dataset.sessions import read_session_group, resplit, write_session_group
 from saeda_collect.errors import LabelError
 from saeda_collect.labels import LabelChange, LabelState, LabelTarget, SessionLabels, apply_changes
 from saeda_collect.labels.model import rebase_changes
@@ -44,7 +45,7 @@ class VersionLabels:
         raise LabelError(f"{self._head.source}: a released version is never rewritten; label the branch, then tag a new version")
 
     def _check(self, session_id: str) -> str:
-        if session_id not in self._head.attrs["sessions"]:
+        if session_id not in self._head.record.sessions:
             raise LabelError(f"{self._head.source}: no session {session_id!r} in the dataset; see `saeda dataset info {self._head.source}`")
         return session_id
 
@@ -66,15 +67,14 @@ class DatasetLabels(VersionLabels):
 
     def _apply(self, root: zarr.Group, changes: dict[str, list[LabelChange]]) -> None:
         """One try: the changes rebased onto the head (another writer's, after a lost race)."""
-        doc = read_attrs(root, self.path)
-        session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
+        record = read_dataset(root, self.path)
+        groups = {sid: read_session_group(root, sid, self.path) for sid in record.sessions}
         for sid, session_changes in changes.items():
-            stored = LabelState.from_dict(session_docs[sid]["labels"], f"{self.path} session {sid} labels")
+            stored = LabelState.from_dict(dict(groups[sid].labels), f"{self.path} session {sid} labels")
             mine = rebase_changes(stored, session_changes, self.path)
-            session_docs[sid]["labels"] = apply_changes(stored, mine).to_dict()
-            write_session_doc(root, sid, session_docs[sid])
-        resplit(root, doc, session_docs)
-        write_attrs(root, doc, self.path)
+            groups[sid] = replace(groups[sid], labels=apply_changes(stored, mine).to_dict())
+            write_session_group(root, sid, groups[sid])
+        write_dataset(root, resplit(root, record, groups), self.path)
 
 
 def open_label_target(target: str, *, read_only: bool = False) -> LabelTarget:

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from saeda_collect.validation import check_session_id
 
-SCHEMA_ID = "saeda.dataset"
-SESSION_SCHEMA_ID = "saeda.dataset.session"
-SCHEMA_NAME = "dataset"
+from saeda_collect.records.dataset import SCHEMA_ID, SCHEMA_NAME, SESSION_SCHEMA_ID
+
+__all__ = ["SCHEMA_ID", "SCHEMA_NAME", "SESSION_SCHEMA_ID", "BRANCH", "SESSIONS", "SPLITS", "DROPPED", "VERSION_PATTERN", "session_group", "array_key"]
 BRANCH = "main"
 SESSIONS = "sessions"
 SPLITS = ("train", "val", "test")

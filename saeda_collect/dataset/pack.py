@@ -27,8 +27,9 @@ import zarr
 
 from saeda_collect.bounded_codecs import use_bounded_codecs
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.integrity import MAX_METADATA_BYTES, check_array_layout, check_session_doc, sha256_file
-from saeda_collect.dataset.repo import read_attrs
+from saeda_collect.dataset.integrity import MAX_METADATA_BYTES, check_array_layout, check_chunk_hashes, sha256_file
+from saeda_collect.dataset.repo import read_dataset
+from saeda_collect.dataset.sessions import read_session_group
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import written_whole
 from saeda_collect.progress import SILENT, Progress
@@ -155,17 +156,18 @@ class _Chunk(NamedTuple):
 
 def _layout(path: Path, root: zarr.Group) -> tuple[set[str], dict[str, _Chunk]]:
     """The metadata entries of the version's hierarchy, and its chunk entries."""
-    attrs = read_attrs(root, str(path))
+    record = read_dataset(root, str(path))
     metadata, chunks = {METADATA, f"{layout.SESSIONS}/{METADATA}"}, {}
     _node(path, root, layout.SESSIONS, zarr.Group)
-    for sid in sorted(attrs["sessions"]):
+    for sid in sorted(record.sessions):
         name = layout.session_group(sid)
-        doc = read_attrs(_node(path, root, name, zarr.Group), f"{path} session {sid}")
-        check_session_doc(doc, f"{path} session {sid}")
+        _node(path, root, name, zarr.Group)
+        group = read_session_group(root, sid, str(path))
+        check_chunk_hashes(group, f"{path} session {sid}")
         metadata.add(f"{name}/{METADATA}")
-        for key in sorted(doc["chunk_hashes"]):
+        for key in sorted(group.chunk_hashes):
             array = _node(path, root, f"{name}/{key}", zarr.Array)
-            check_array_layout(doc, key, array.shape, array.dtype, array.chunks, f"{path} session {sid}")
+            check_array_layout(group, key, array.shape, array.dtype, array.chunks, f"{path} session {sid}")
             metadata |= {f"{name}/{key.split('/')[0]}/{METADATA}", f"{array.path}/{METADATA}"}
             chunks |= _chunk_entries(array)
     return metadata, chunks

@@ -13,6 +13,7 @@ against the version's chunk hashes when first used.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,11 +25,12 @@ from saeda_collect.dataset import layout
 from saeda_collect.dataset.integrity import verify_array
 from saeda_collect.dataset.frames_cache import mapped_frames
 from saeda_collect.dataset.pack import open_pack
-from saeda_collect.dataset.repo import open_root, open_snapshot, read_attrs
-from saeda_collect.dataset.sessions import windows_from_records
+from saeda_collect.dataset.repo import open_root, open_snapshot, read_dataset
+from saeda_collect.dataset.sessions import read_session_group
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels import LabelState
 from saeda_collect.labels.mixed import LABEL_POLICY, mixed_windows
+from saeda_collect.records.dataset import ModalityStats, SessionGroup, WindowParams
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.view import SessionView
 from saeda_collect.targets import PACK, PACK_SUFFIX, SESSION, Target, resolve
@@ -78,12 +80,11 @@ class DatasetVersion:
     ) -> None:
         self.root, self.source, self.snapshot_id, self.frames_cache = root, source, snapshot_id, frames_cache
         self._content_key = content_key or snapshot_id
-        self.attrs: dict[str, Any] = read_attrs(root, source)
-        self.task: Task = get_task(self.attrs["task"])
-        release = self.attrs["release"]
-        self.version: str | None = version or (release["version"] if release and source.endswith(PACK_SUFFIX) else None)
-        self.stats: dict[str, Any] = self.attrs["stats"]
-        self._docs: dict[str, dict[str, Any]] = {}
+        self.record = read_dataset(root, source)
+        self.task: Task = get_task(self.record.task)
+        release = self.record.release
+        self.version: str | None = version or (release.version if release and source.endswith(PACK_SUFFIX) else None)
+        self._groups: dict[str, SessionGroup] = {}
         self._arrays: dict[tuple[str, str], zarr.Array] = {}
         self._mapped: dict[tuple[str, str], np.ndarray] = {}  # (session, sensor) -> frames cache map
 
@@ -96,24 +97,33 @@ class DatasetVersion:
         return self._content_key
 
     def sessions(self) -> list[str]:
-        return sorted(self.attrs["sessions"])
+        return sorted(self.record.sessions)
 
-    def session_doc(self, session_id: str) -> dict[str, Any]:
-        """The attributes of a session group (captured attributes, windows, labels, splits)."""
-        if session_id not in self._docs:
-            if session_id not in self.attrs["sessions"]:
+    @property
+    def stats(self) -> Mapping[str, ModalityStats]:
+        """Per modality, over the version's train split."""
+        return self.record.stats
+
+    @property
+    def window_params(self) -> WindowParams:
+        return self.record.window_params
+
+    def session_group(self, session_id: str) -> SessionGroup:
+        """A session's group (captured attributes, hashes, windows, labels, splits), read once."""
+        if session_id not in self._groups:
+            if session_id not in self.record.sessions:
                 raise DatasetError(f"{self.source}: no session {session_id!r}; see `saeda dataset info {self.source}`")
-            self._docs[session_id] = read_attrs(self.root[layout.session_group(session_id)], f"{self.source} session {session_id}")
-        return self._docs[session_id]
+            self._groups[session_id] = read_session_group(self.root, session_id, self.source)
+        return self._groups[session_id]
 
     def windows(self, session_id: str) -> list[Window]:
-        return windows_from_records(self.session_doc(session_id)["windows"])
+        return list(self.session_group(session_id).windows)
 
     def labels(self, session_id: str) -> LabelState:
-        return LabelState.from_dict(self.session_doc(session_id)["labels"], f"{self.source} session {session_id} labels")
+        return LabelState.from_dict(dict(self.session_group(session_id).labels), f"{self.source} session {session_id} labels")
 
     def splits(self, session_id: str) -> list[str]:
-        return list(self.session_doc(session_id)["splits"])
+        return list(self.session_group(session_id).splits)
 
     def array(self, session_id: str, sensor: str, name: str = session_layout.FRAMES) -> zarr.Array:
         key = (session_id, layout.array_key(sensor, name))
@@ -127,15 +137,15 @@ class DatasetVersion:
     def _check_hashes(self, session_id: str, key: str, array: zarr.Array) -> None:
         """Refuse a pack's array whose data differ from the version's hashes: its .sha256 can be
         rewritten with it, and its chunks decode without complaint."""
-        problems = verify_array(array, session_id, key, self.session_doc(session_id)["chunk_hashes"][key])
+        problems = verify_array(array, session_id, key, list(self.session_group(session_id).chunk_hashes[key]))
         if problems:
             raise DatasetError(f"{self.source}: {problems[0]}; the pack does not hold the data of its version")
 
     def window_frames(self, session_id: str, window: int) -> dict[str, np.ndarray]:
         """The frames of one window per sensor: a slice read (never the whole array), or a
         read-only view of the memory-mapped frames cache."""
-        record = self.session_doc(session_id)["windows"][window]
-        return {s: self._frames(session_id, s)[span["start"] : span["stop"]] for s, span in record["spans"].items()}
+        spans = self.session_group(session_id).windows[window].spans
+        return {s: self._frames(session_id, s)[span.start : span.stop] for s, span in spans.items()}
 
     def _frames(self, session_id: str, sensor: str) -> zarr.Array | np.ndarray:
         if self.frames_cache is None:
@@ -154,35 +164,35 @@ class DatasetVersion:
         """
         rows = []
         for sid in self.sessions():
-            doc = self.session_doc(sid)
+            group = self.session_group(sid)
             state = self.labels(sid)
-            labels = [state.label(record["id"]) for record in doc["windows"]]
-            mixed = mixed_windows(self.windows(sid), labels)
-            for i, (record, split, label) in enumerate(zip(doc["windows"], doc["splits"], labels, strict=True)):
-                if split == layout.DROPPED or (record["low_quality"] and not include_low_quality):
+            labels = [state.label(window.id) for window in group.windows]
+            mixed = mixed_windows(list(group.windows), labels)
+            for i, (window, split, label) in enumerate(zip(group.windows, group.splits, labels, strict=True)):
+                if split == layout.DROPPED or (window.low_quality and not include_low_quality):
                     continue
                 if label is None and not include_unlabelled:
                     continue
-                rows.append(self._row(sid, record, split, label, i in mixed))
+                rows.append(self._row(sid, window, split, label, i in mixed))
         return pd.DataFrame(rows, columns=self._columns())
 
     @property
     def label_policy(self) -> str:
         """How windows across a change of label are kept (labels/mixed.py); versions made
         before it was recorded kept them the same way."""
-        return str(self.attrs.get("label_policy", LABEL_POLICY))
+        return self.record.label_policy or LABEL_POLICY
 
-    def _row(self, sid: str, record: dict[str, Any], split: str, label: str | None, mixed: bool) -> dict[str, Any]:
+    def _row(self, sid: str, window: Window, split: str, label: str | None, mixed: bool) -> dict[str, Any]:
         target = self.task.target(label) if self.task.kind == "regression" and label is not None else math.nan
-        row = {"session_id": sid, "window": record["id"], "start_s": record["start_s"], "end_s": record["end_s"],
+        row = {"session_id": sid, "window": window.id, "start_s": window.start_s, "end_s": window.end_s,
                "label": label, "target": target, "labelled": label is not None, "mixed": mixed, "split": split,
-               "low_quality": record["low_quality"]}
-        for sensor, span in sorted(record["spans"].items()):
-            row.update({f"{sensor}_start": span["start"], f"{sensor}_stop": span["stop"], f"{sensor}_coverage": span["coverage"]})
+               "low_quality": window.low_quality}
+        for sensor, span in sorted(window.spans.items()):
+            row.update({f"{sensor}_start": span.start, f"{sensor}_stop": span.stop, f"{sensor}_coverage": span.coverage})
         return row
 
     def _columns(self) -> list[str]:
-        sensors = sorted({s for entry in self.attrs["sessions"].values() for s in entry["sensors"]})
+        sensors = sorted({s for entry in self.record.sessions.values() for s in entry.sensors})
         base = ["session_id", "window", "start_s", "end_s", "label", "target", "labelled", "mixed", "split", "low_quality"]
         return base + [f"{s}_{c}" for s in sensors for c in ("start", "stop", "coverage")]
 
@@ -195,7 +205,7 @@ class DatasetSession(SessionView):
 
     def __init__(self, version: DatasetVersion, session_id: str) -> None:
         self._version = version
-        self.attrs: dict[str, Any] = version.session_doc(session_id)["session"]
+        self.record = version.session_group(session_id).session
         self.path = f"{version.source}#{session_id}"
 
     def array(self, sensor: str, name: str) -> zarr.Array:

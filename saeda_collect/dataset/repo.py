@@ -37,8 +37,8 @@ from saeda_collect.errors import DatasetError
 from saeda_collect.labels.mixed import LABEL_POLICY
 from saeda_collect.outputs import check_writable
 from saeda_collect.tasks import get_task
-from saeda_collect.validation import check_schema_version, schema_version, validate
-from saeda_collect.windows import WindowParams
+from saeda_collect.records.dataset import DatasetRecord, SplitSummary, WindowParams
+from saeda_collect.validation import schema_version, validate
 
 # Icechunk warns on every open that local storage is not for concurrent writers: ours take turns.
 icechunk.set_logs_filter("error")
@@ -124,21 +124,10 @@ def init_dataset(
     path: str | Path, task: str, *, window_params: WindowParams = WindowParams(), split_params: SplitParams = SplitParams()
 ) -> None:
     """Create an empty dataset for `task` at `path` (which must not exist or be empty)."""
-    doc = {
-        "schema": layout.SCHEMA_ID,
-        "schema_version": schema_version(layout.SCHEMA_NAME),
-        "saeda_version": __version__,
-        "task": get_task(task).name,
-        "created_at": now_iso(),
-        "window_params": window_params.to_dict(),
-        "split_params": asdict(split_params),
-        "label_policy": LABEL_POLICY,
-        "sessions": {},
-        "splits": {"modes": {}, "dropped_windows": 0, "windows": {}},
-        "stats": {},
-        "stats_key": "",
-        "release": None,
-    }
+    record = DatasetRecord(schema_version=schema_version(layout.SCHEMA_NAME), saeda_version=__version__, task=get_task(task).name,
+                           created_at=now_iso(), window_params=window_params, split_params=asdict(split_params), sessions={},
+                           splits=SplitSummary(), stats={}, stats_key="", release=None, label_policy=LABEL_POLICY)  # fmt: skip
+    doc = record.to_json()
     validate(doc, layout.SCHEMA_NAME, str(path))
     session = create_repository(path).writable_session(layout.BRANCH)
     # Concurrent inits of one S3 prefix share its repository (an empty one is reused): the
@@ -221,20 +210,20 @@ def _root_group(store: Any, mode: str, where: Any) -> zarr.Group:
                            "run `saeda dataset init` there again, or choose another path") from err
 
 
-def read_attrs(group: zarr.Group, source: str) -> dict[str, Any]:
-    """Root or session-group attributes, checked for schema version and validated."""
-    doc = copy.deepcopy(dict(group.attrs))
-    if doc.get("schema") not in (layout.SCHEMA_ID, layout.SESSION_SCHEMA_ID):
-        raise DatasetError(f"{source}: attribute schema is {doc.get('schema')!r}, expected {layout.SCHEMA_ID!r}")
-    check_schema_version(layout.SCHEMA_NAME, doc.get("schema_version", "0"), source)
-    validate(doc, layout.SCHEMA_NAME, source)
-    return doc
+def read_dataset(root: zarr.Group, source: str) -> DatasetRecord:
+    """The root's document, checked for schema version and validated."""
+    return DatasetRecord.from_json(copy.deepcopy(dict(root.attrs)), source)
 
 
-def write_attrs(group: zarr.Group, doc: dict[str, Any], source: str) -> None:
+def write_dataset(root: zarr.Group, record: DatasetRecord, source: str) -> None:
+    write_document(root, record.to_json(), source)
+
+
+def write_document(group: zarr.Group, doc: dict[str, Any], source: str) -> None:
+    """A root or session-group document, validated; zarr keeps the dict it is given (and
+    clears it on the next put), so `doc` must be the caller's own fresh copy."""
     validate(doc, layout.SCHEMA_NAME, source)
-    # zarr keeps the dict it is given and clears it on the next put: hand it a copy.
-    group.attrs.put(copy.deepcopy(doc))
+    group.attrs.put(doc)
 
 
 def check_version_name(version: str) -> str:
@@ -244,4 +233,4 @@ def check_version_name(version: str) -> str:
 
 
 def session_ids(root: zarr.Group) -> list[str]:
-    return sorted(read_attrs(root, "dataset")["sessions"])
+    return sorted(read_dataset(root, "dataset").sessions)

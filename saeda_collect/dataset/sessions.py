@@ -7,58 +7,38 @@ their history, and the split of each window.
 
 from __future__ import annotations
 
-from typing import Any
+import copy
+from dataclasses import replace
 
 import zarr
 
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.repo import SplitParams, read_attrs, write_attrs
+from saeda_collect.dataset.repo import SplitParams, write_document
 from saeda_collect.dataset.splits import SplitInput, assign_splits
-from saeda_collect.validation import schema_version
-from saeda_collect.windows import Window
+from saeda_collect.labels import LabelState
+from saeda_collect.records.dataset import DatasetRecord, SessionGroup, SplitSummary
 
 
-def window_records(windows: list[Window]) -> list[dict[str, Any]]:
-    return [w.to_dict() for w in windows]
+def read_session_group(root: zarr.Group, session_id: str, source: str = "dataset") -> SessionGroup:
+    group = root[layout.session_group(session_id)]
+    return SessionGroup.from_json(copy.deepcopy(dict(group.attrs)), f"{source} session {session_id}")
 
 
-def windows_from_records(records: list[dict[str, Any]]) -> list[Window]:
-    return [Window.from_dict(r) for r in records]
+def write_session_group(root: zarr.Group, session_id: str, group: SessionGroup) -> None:
+    write_document(root[layout.session_group(session_id)], group.to_json(), f"dataset session {session_id}")
 
 
-def new_session_doc(
-    session_attrs: dict[str, Any], content_hash: str, hashes: dict[str, list[str]], windows: list[Window], labels: dict[str, Any]
-) -> dict[str, Any]:
-    return {
-        "schema": layout.SESSION_SCHEMA_ID,
-        "schema_version": schema_version(layout.SCHEMA_NAME),
-        "session": session_attrs,
-        "content_hash": content_hash,
-        "chunk_hashes": hashes,
-        "windows": window_records(windows),
-        "labels": labels,
-        "splits": [],
-    }
+def resplit(root: zarr.Group, record: DatasetRecord, groups: dict[str, SessionGroup]) -> DatasetRecord:
+    """Recompute every session's splits; write (and replace in `groups`) the session groups
+    whose splits changed; returns `record` with the new split summary.
 
-
-def read_session_doc(root: zarr.Group, session_id: str) -> dict[str, Any]:
-    return read_attrs(root[layout.session_group(session_id)], f"dataset session {session_id}")
-
-
-def write_session_doc(root: zarr.Group, session_id: str, doc: dict[str, Any]) -> None:
-    write_attrs(root[layout.session_group(session_id)], doc, f"dataset session {session_id}")
-
-
-def resplit(root: zarr.Group, doc: dict[str, Any], session_docs: dict[str, dict[str, Any]]) -> None:
-    """Recompute every session's splits; write the session docs that changed; update `doc`.
-
-    `session_docs` must hold every session of the dataset (id -> its attributes).
+    `groups` must hold every session of the dataset.
     """
-    params = SplitParams(**doc["split_params"])
-    items = [SplitInput(sid, d["labels"]["default"], windows_from_records(d["windows"])) for sid, d in session_docs.items()]
+    params = SplitParams(**record.split_params)
+    items = [SplitInput(sid, LabelState.from_dict(dict(g.labels), f"dataset session {sid} labels").default, list(g.windows)) for sid, g in groups.items()]
     splits, summary = assign_splits(items, params)
-    for sid, session_doc in session_docs.items():
-        if session_doc["splits"] != splits[sid]:
-            session_doc["splits"] = splits[sid]
-            write_session_doc(root, sid, session_doc)
-    doc["splits"] = summary
+    for sid, group in list(groups.items()):
+        if group.splits != tuple(splits[sid]):
+            groups[sid] = replace(group, splits=tuple(splits[sid]))
+            write_session_group(root, sid, groups[sid])
+    return replace(record, splits=SplitSummary.from_json(summary))

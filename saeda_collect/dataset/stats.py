@@ -17,7 +17,8 @@ import zarr
 from saeda_collect.dataset import layout
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session import layout as session_layout
-from saeda_collect.session.semantics import sensor_semantics
+from saeda_collect.records.dataset import ModalityStats
+from saeda_collect.records.session import SessionRecord
 from saeda_collect.windows import Window
 
 QUANTILES = {"q01": 0.01, "q50": 0.50, "q99": 0.99}
@@ -73,27 +74,26 @@ class _Histogram:
 
 
 def train_stats(
-    sessions: dict[str, tuple[zarr.Group, dict[str, Any], list[Window], list[str]]],
+    sessions: dict[str, tuple[zarr.Group, SessionRecord, list[Window], list[str]]],
     progress: Progress = SILENT,
-) -> dict[str, dict[str, Any]]:
+) -> dict[str, ModalityStats]:
     """Statistics per modality over the train windows of every session (each frame once,
     though windows overlap).
 
-    `sessions` maps id -> (session group, its original attributes, windows, split per window).
+    `sessions` maps id -> (session group, its session record, windows, split per window).
     """
     work = [
-        (group, attrs, sensor, frame_ranges(windows, splits, sensor))
-        for _, (group, attrs, windows, splits) in sorted(sessions.items())
-        for sensor in sorted(attrs["sensors"])
+        (group, record.sensors[sensor], sensor, frame_ranges(windows, splits, sensor))
+        for _, (group, record, windows, splits) in sorted(sessions.items())
+        for sensor in sorted(record.sensors)
     ]
     advance = progress.task("statistics of the train split", sum(hi - lo for *_, ranges in work for lo, hi in ranges))
     hists: dict[str, _Histogram] = {}
-    for group, attrs, sensor, ranges in work:
-        semantics = sensor_semantics(attrs, sensor)
+    for group, semantics, sensor, ranges in work:
         frames = group[layout.array_key(sensor, session_layout.FRAMES)]
         for lo, hi in ranges:
             for start in range(lo, hi, 512):
                 block = frames[start : min(start + 512, hi)]
                 hists.setdefault(semantics.modality, _Histogram()).add(block, semantics.invalid_min)
                 advance(len(block))
-    return {kind: h.summary() for kind, h in sorted(hists.items())}
+    return {kind: ModalityStats.from_json(h.summary()) for kind, h in sorted(hists.items())}

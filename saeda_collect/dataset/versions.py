@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import reprlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,12 +18,13 @@ import icechunk
 import zarr
 
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.repo import Draft, check_version_name, commit_change, now_iso, open_repository, read_attrs, write_attrs
+from saeda_collect.dataset.repo import Draft, check_version_name, commit_change, now_iso, open_repository, read_dataset, write_dataset
 from saeda_collect.dataset.storage import location
-from saeda_collect.dataset.sessions import read_session_doc, windows_from_records
+from saeda_collect.dataset.sessions import read_session_group
 from saeda_collect.dataset.stats import train_stats
 from saeda_collect.errors import DatasetError
 from saeda_collect.progress import SILENT, Progress
+from saeda_collect.records.dataset import DatasetRecord, Release, SessionGroup
 from saeda_collect.validation import check_text
 
 MAX_TAG_CHARS = 128
@@ -40,23 +41,19 @@ class VersionInfo:
     n_sessions: int
 
 
-def _stats_key(session_docs: dict[str, dict[str, Any]]) -> str:
-    key = {sid: [d["content_hash"], d["splits"]] for sid, d in sorted(session_docs.items())}
+def _stats_key(groups: dict[str, SessionGroup]) -> str:
+    key = {sid: [g.content_hash, list(g.splits)] for sid, g in sorted(groups.items())}
     return hashlib.sha256(json.dumps(key).encode()).hexdigest()
 
 
-def refresh_stats(root: zarr.Group, doc: dict[str, Any], *, progress: Progress = SILENT) -> None:
-    """Recompute `doc["stats"]` over the train split where sessions or splits changed."""
-    session_docs = {sid: read_session_doc(root, sid) for sid in doc["sessions"]}
-    key = _stats_key(session_docs)
-    if key == doc["stats_key"]:
-        return
-    inputs = {
-        sid: (root[layout.session_group(sid)], d["session"], windows_from_records(d["windows"]), d["splits"])
-        for sid, d in session_docs.items()
-    }
-    doc["stats"] = train_stats(inputs, progress)
-    doc["stats_key"] = key
+def refresh_stats(root: zarr.Group, record: DatasetRecord, *, progress: Progress = SILENT) -> DatasetRecord:
+    """`record` with its stats recomputed over the train split where sessions or splits changed."""
+    groups = {sid: read_session_group(root, sid) for sid in record.sessions}
+    key = _stats_key(groups)
+    if key == record.stats_key:
+        return record
+    inputs = {sid: (root[layout.session_group(sid)], g.session, list(g.windows), list(g.splits)) for sid, g in groups.items()}
+    return replace(record, stats=train_stats(inputs, progress), stats_key=key)
 
 
 def tag_version(path: str | Path, version: str, message: str, *, progress: Progress = SILENT) -> str:
@@ -67,12 +64,11 @@ def tag_version(path: str | Path, version: str, message: str, *, progress: Progr
 
     def release(draft: Draft) -> None:
         _check_new_tag(repo, path, version)  # again on every try: another tagger may have won meanwhile
-        doc = read_attrs(draft.root, str(path))
-        if not doc["sessions"]:
+        record = read_dataset(draft.root, str(path))
+        if not record.sessions:
             raise DatasetError(f"{path}: the dataset has no sessions; add some with `saeda dataset add` before tagging")
-        refresh_stats(draft.root, doc, progress=progress)
-        doc["release"] = {"version": version, "message": message, "at": now_iso()}
-        write_attrs(draft.root, doc, str(path))
+        record = refresh_stats(draft.root, record, progress=progress)
+        write_dataset(draft.root, replace(record, release=Release(version=version, message=message, at=now_iso())), str(path))
 
     with where.writers():  # on a folder, tagging is one turn; on S3, Icechunk refuses a second tag
         _, snapshot = commit_change(where, f"release {version}: {message}", release)
@@ -107,8 +103,8 @@ def list_versions(path: str | Path) -> list[VersionInfo]:
     out = []
     for tag in sorted(repo.list_tags(), key=_version_key):
         root = zarr.open_group(repo.readonly_session(tag=tag).store, mode="r")
-        doc = read_attrs(root, f"{path}@{tag}")
-        release = doc["release"] or {"message": "", "at": ""}
-        out.append(VersionInfo(tag, release["message"], release["at"], repo.lookup_tag(tag),
-                               doc["splits"]["windows"], doc["splits"]["dropped_windows"], len(doc["sessions"])))
+        record = read_dataset(root, f"{path}@{tag}")
+        release = record.release or Release(version=tag, message="", at="")
+        out.append(VersionInfo(tag, release.message, release.at, repo.lookup_tag(tag),
+                               dict(record.splits.windows), record.splits.dropped_windows, len(record.sessions)))
     return out

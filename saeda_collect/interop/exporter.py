@@ -36,7 +36,6 @@ from saeda_collect.labels import load_session_labels
 from saeda_collect.outputs import refuse_existing, written_whole
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session.reader import Session
-from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.session.verify import verify
 from saeda_collect.windows import compute_windows
 
@@ -82,7 +81,7 @@ def export_session(session_path: str | Path, out: str | Path, *, compression: st
 
 
 def _encoding(session: Session, sensor: str) -> str:
-    dtype = session.info(sensor)["dtype"]
+    dtype = session.info(sensor).dtype
     if dtype not in ENCODINGS:
         raise SessionError(f"{session.path}: sensor {sensor} holds {dtype} frames; RawImage export takes {', '.join(ENCODINGS)}")
     return ENCODINGS[dtype]
@@ -90,8 +89,8 @@ def _encoding(session: Session, sensor: str) -> str:
 
 def wall_ns(session: Session, stamp_ns: int) -> int:
     """A session stamp on the wall clock: the session's start_unix_ns plus its offset from the start."""
-    clock = session.attrs["clock"]
-    return clock["start_unix_ns"] + (stamp_ns - clock["start_monotonic_ns"])
+    clock = session.record.clock
+    return clock.start_unix_ns + (stamp_ns - clock.start_monotonic_ns)
 
 
 def _write_frames(writer: Writer, session: Session, encodings: dict[str, str], progress: Progress) -> dict[str, int]:
@@ -125,7 +124,7 @@ def _write_labels(writer: Writer, session: Session) -> int:
     state = load_session_labels(session)
     windows = compute_windows(session, state.window_params)
     channel = writer.register_channel(topic=LABELS_TOPIC, message_encoding="protobuf", schema_id=register_schema(writer, Event))
-    start = session.attrs["clock"]["start_unix_ns"]
+    start = session.record.clock.start_unix_ns
     count = 0
     for window in windows:
         label = state.label(window.id)
@@ -139,11 +138,9 @@ def _write_labels(writer: Writer, session: Session) -> int:
 
 def _write_session_records(writer: Writer, session: Session) -> None:
     """The session's identity at its start and its capture statistics at its stop (JSON)."""
-    a = session.attrs
-    clock = a["clock"]
-    stop = wall_ns(session, clock.get("stop_monotonic_ns", clock["start_monotonic_ns"]))
-    about = {k: a[k] for k in ("session_id", "task", "label", "operator", "note", "rig", "clock", "sensors")}
-    for topic, when, doc in ((SESSION_TOPIC, clock["start_unix_ns"], about), (STATS_TOPIC, stop, {"stats": a["stats"], "events": a["events"]})):
+    record = session.record
+    stop = wall_ns(session, record.clock.stop_monotonic_ns or record.clock.start_monotonic_ns)
+    for topic, when, doc in ((SESSION_TOPIC, record.clock.start_unix_ns, record.identity_json()), (STATS_TOPIC, stop, record.capture_json())):
         channel = writer.register_channel(topic=topic, message_encoding="json", schema_id=0)
         writer.add_message(channel, log_time=when, publish_time=when, data=json.dumps(doc).encode())
 
@@ -152,10 +149,10 @@ def export_map(session: Session, encodings: dict[str, str]) -> ImportMap:
     """The map that imports the export back: every value kept as stored, the labels from the events."""
     sensors = {}
     for name in session.sensors:
-        info, semantics = session.info(name), sensor_semantics(session.attrs, name)
-        shape = tuple(info["shape"]) if len(info["shape"]) != 2 else None
-        sensors[name] = SensorMap(name=name, topic=f"/{name}", fps=float(info["fps"]), shape=shape, modality=semantics.modality,
-                                  units=semantics.units, invalid_min=semantics.invalid_min)
+        info = session.info(name)
+        shape = info.shape if len(info.shape) != 2 else None
+        sensors[name] = SensorMap(name=name, topic=f"/{name}", fps=info.fps, shape=shape, modality=info.modality,
+                                  units=info.units, invalid_min=info.invalid_min)
     state = load_session_labels(session)
     return ImportMap(task=session.task, label=session.label, clock="log_time", sensors=sensors,
                      labels=LabelsMap(LABELS_TOPIC, LABEL_KEY, state.window_params))

@@ -191,7 +191,7 @@ class _Run:
         for name, checks in self.checks.items():
             if not checks.stored:
                 raise RecordingError(f"{self.recording.path}: topic {checks.topic!r} (sensor {name}) gave no frame a session can hold")
-            writer.update_stats(name, warnings=checks.warnings())
+            writer.update_stats(name, warnings=tuple(checks.warnings()))
             sensor_warnings += checks.warnings()
         self.all_warnings[:0] = sensor_warnings
         start, stop = self._span()

@@ -9,11 +9,12 @@ no instants for them): they are in the summary.
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 import rerun as rr
 
+from saeda_collect.records.session import Gap, SessionEvent
 from saeda_collect.review import paths
 from saeda_collect.review.pairing import Pairing
 from saeda_collect.review.source import ReviewItem, frame_times
@@ -30,7 +31,7 @@ def log_capture_stats(rec: rr.RecordingStream, session: SessionView) -> None:
         if seconds.size:
             _log_rate(rec, sensor, seconds)
             _log_drops(rec, sensor, frame_times(session, sensor), np.asarray(session.counter(sensor)))
-        _log_gaps(rec, sensor, session.stats.get(sensor, {}).get("gaps", []))
+        _log_gaps(rec, sensor, session.stats(sensor).gaps)
     _log_events(rec, session.events)
 
 
@@ -56,27 +57,27 @@ def _log_drops(rec: rr.RecordingStream, sensor: str, times: np.ndarray, counter:
     )
 
 
-def _log_gaps(rec: rr.RecordingStream, sensor: str, gaps: list[dict[str, Any]]) -> None:
+def _log_gaps(rec: rr.RecordingStream, sensor: str, gaps: Sequence[Gap]) -> None:
     if not gaps:
         return
     times, states = [], []
-    for gap in sorted(gaps, key=lambda g: g["start_s"]):
-        times += [gap["start_s"], gap["end_s"]]
-        reason = gap.get("reason") or "no reason recorded"
+    for gap in sorted(gaps, key=lambda g: g.start_s):
+        times += [gap.start_s, gap.end_s]
+        reason = gap.reason or "no reason recorded"
         states += [f"{sensor} gap: {reason}", ""]
     rec.send_columns(paths.gaps(sensor), indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))], columns=rr.StateChange.columns(state=states))
 
 
-def _log_events(rec: rr.RecordingStream, events: list[dict[str, Any]]) -> None:
-    by_sensor: dict[str, list[dict[str, Any]]] = {}
-    for event in sorted(events, key=lambda e: e["t_s"]):
-        by_sensor.setdefault(event.get("sensor") or "session", []).append(event)
+def _log_events(rec: rr.RecordingStream, events: Sequence[SessionEvent]) -> None:
+    by_sensor: dict[str, list[SessionEvent]] = {}
+    for event in sorted(events, key=lambda e: e.t_s):
+        by_sensor.setdefault(event.sensor or "session", []).append(event)
     for sensor, items in by_sensor.items():
-        text = [f"{e['kind']}: {e['detail']}" if e.get("detail") else e["kind"] for e in items]
-        level = [rr.TextLogLevel.WARN if e["kind"] in _WARN_KINDS else rr.TextLogLevel.INFO for e in items]
+        text = [f"{e.kind}: {e.detail}" if e.detail else e.kind for e in items]
+        level = [rr.TextLogLevel.WARN if e.kind in _WARN_KINDS else rr.TextLogLevel.INFO for e in items]
         rec.send_columns(
             paths.events(sensor),
-            indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray([e["t_s"] for e in items], dtype=np.float64))],
+            indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray([e.t_s for e in items], dtype=np.float64))],
             columns=rr.TextLog.columns(text=text, level=level),
         )
 
@@ -87,10 +88,10 @@ def summary_text(item: ReviewItem, pairing: Pairing | None) -> str:
     lines = [f"## {s.session_id}", f"task **{s.task}**, captured as **{label_text(s.label)}**, from {item.origin}", ""]
     lines += ["| sensor | frames | fps | device drops | queue drops | CRC errors | gaps |", "|---|---|---|---|---|---|---|"]
     for sensor in s.sensors:
-        st = s.stats.get(sensor, {})
+        st = s.stats(sensor)
         lines.append(
-            f"| {sensor} | {s.n_frames(sensor)} | {s.fps(sensor):g} | {st.get('device_drops', 0)} | "
-            f"{st.get('queue_drops', 0)} | {st.get('crc_errors', 0)} | {len(st.get('gaps', []))} |"
+            f"| {sensor} | {s.n_frames(sensor)} | {s.fps(sensor):g} | {st.device_drops} | "
+            f"{st.queue_drops} | {st.crc_errors} | {len(st.gaps)} |"
         )
     if pairing is not None:
         n = pairing.partner.size

@@ -12,7 +12,6 @@ from saeda_collect.errors import SaedaError
 from saeda_collect.session import layout
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import sensor_frames_on_disk
-from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.session.verify import open_checked
 
 
@@ -29,8 +28,7 @@ def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
     held = frames_held(session, sensor)
     t = session.seconds(sensor, held)  # only what is on disk
     span = float(t[-1] - t[0]) if t.size > 1 else 0.0
-    stats = session.stats.get(sensor, {})
-    semantics = sensor_semantics(session.attrs, sensor)
+    stats, info = session.stats(sensor), session.info(sensor)
     return {
         "frames": held,
         "fps_nominal": session.fps(sensor),
@@ -38,16 +36,19 @@ def _sensor_summary(session: Session, sensor: str) -> dict[str, Any]:
         "first_s": round(float(t[0]), 6) if t.size else None,
         "last_s": round(float(t[-1]), 6) if t.size else None,
         "max_interval_s": round(float(np.max(np.diff(t))), 6) if t.size > 1 else None,
-        "shape": session.info(sensor)["shape"],
-        "dtype": session.info(sensor)["dtype"],
-        "model": session.info(sensor)["model"],
-        "serial": session.info(sensor)["serial"],
-        "modality": semantics.modality,
-        "units": semantics.units,
-        "invalid_min": semantics.invalid_min,
-        **{k: stats.get(k) for k in ("device_drops", "queue_drops", "crc_errors", "gaps")},
-        "discarded_bytes": stats.get("discarded_bytes", 0),
-        "warnings": stats.get("warnings", []),  # what an import skipped or found odd (schema 1.3)
+        "shape": list(info.shape),
+        "dtype": info.dtype,
+        "model": info.model,
+        "serial": info.serial,
+        "modality": info.modality,
+        "units": info.units,
+        "invalid_min": info.invalid_min,
+        "device_drops": stats.device_drops,
+        "queue_drops": stats.queue_drops,
+        "crc_errors": stats.crc_errors,
+        "gaps": [g.to_json() for g in stats.gaps],
+        "discarded_bytes": stats.discarded_bytes or 0,
+        "warnings": list(stats.warnings or ()),  # what an import skipped or found odd (schema 1.3)
     }
 
 
@@ -58,26 +59,25 @@ def describe(path: str | Path) -> dict[str, Any]:
     simulator's seed and surface (None for a real rig).
     """
     session = open_checked(path, recording_ok=True)
-    a = session.attrs
-    clock = a["clock"]
-    stop = clock.get("stop_monotonic_ns")
+    record = session.record
+    duration_s = record.clock.duration_s
     return {
         "path": str(session.path),
         "session_id": session.session_id,
         "status": session.status,
         "task": session.task,
         "label": session.label,
-        "operator": a["operator"],
-        "note": a["note"],
-        "rig": a["rig"]["name"],
-        "simulation": simulation_settings(a["rig"]),
-        "started": clock["start_iso"],
-        "duration_s": round((stop - clock["start_monotonic_ns"]) / 1e9, 3) if stop else None,
-        "planned_duration_s": a.get("planned_duration_s"),
-        "saeda_version": a["saeda_version"],
+        "operator": record.operator,
+        "note": record.note,
+        "rig": record.rig_name,
+        "simulation": simulation_settings(record.rig),
+        "started": record.clock.start_iso,
+        "duration_s": None if duration_s is None else round(duration_s, 3),
+        "planned_duration_s": record.planned_duration_s,
+        "saeda_version": record.saeda_version,
         "sensors": {s: _sensor_summary(session, s) for s in session.sensors},
-        "events": session.events,
-        "imported": a.get("imported"),  # where `saeda session import` took it from; None when captured here
+        "events": [e.to_json() for e in session.events],
+        "imported": record.imported,  # where `saeda session import` took it from; None when captured here
     }
 
 
@@ -93,7 +93,7 @@ def list_sessions(directory: str | Path) -> list[dict[str, Any]]:
             session = Session(path)
             rows.append({
                 "path": str(path), "session_id": session.session_id, "status": session.status,
-                "task": session.task, "label": session.label, "started": session.attrs["clock"]["start_iso"],
+                "task": session.task, "label": session.label, "started": session.record.clock.start_iso,
                 "frames": {s: frames_held(session, s) for s in session.sensors}, "error": None,
             })
         except SaedaError as err:

@@ -15,15 +15,13 @@ from __future__ import annotations
 
 import math
 
-SCHEMA_ID = "saeda.session"
+from saeda_collect.records.session import SCHEMA_ID, STATUS_COMPLETE, STATUS_RECORDING, STATUS_REPAIRED
+
+__all__ = ["SCHEMA_ID", "STATUS_COMPLETE", "STATUS_RECORDING", "STATUS_REPAIRED", "FRAMES", "STAMPS", "COUNTER", "ARRAYS", "chunk_length"]
 FRAMES = "frames"
 STAMPS = "stamps_ns"
 COUNTER = "counter"
 ARRAYS = (FRAMES, STAMPS, COUNTER)
-
-STATUS_RECORDING = "recording"
-STATUS_COMPLETE = "complete"
-STATUS_REPAIRED = "repaired"
 
 
 def chunk_length(fps: float) -> int:

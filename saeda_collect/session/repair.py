@@ -13,13 +13,13 @@ some of their arrays had reached the disk. Frames still buffered in memory at th
 
 from __future__ import annotations
 
-import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import zarr
 
 from saeda_collect.errors import SessionError
+from saeda_collect.records.session import SessionEvent, SessionRecord
 from saeda_collect.session import layout
 from saeda_collect.session.reader import open_session_group
 from saeda_collect.validation import validate
@@ -107,27 +107,23 @@ def repair(path: str | Path) -> RepairReport:
     if not (path / "zarr.json").is_file():
         raise SessionError(f"{path}: not a session folder (no zarr.json)")
     root = open_session_group(path, writable=True)  # refuses links: resizing through one truncated another session
-    attrs = copy.deepcopy(dict(root.attrs))
-    if attrs.get("schema") != layout.SCHEMA_ID:
-        raise SessionError(f"{path}: attribute schema is {attrs.get('schema')!r}, expected {layout.SCHEMA_ID!r}")
-    status = attrs.get("status")
+    record = SessionRecord.from_json(dict(root.attrs), str(path), SessionError)
+    status = record.status
     if status != layout.STATUS_RECORDING:
         return RepairReport(path, status, ())
     _remove_partial_files(path)
-    sensors = sorted(attrs["sensors"])
+    sensors = sorted(record.sensors)
     done = tuple(_repair_sensor(root, path, s) for s in sensors)
     end_s = None
     last = _last_stamp(root, sensors)
     if last is not None:
-        attrs["clock"]["stop_monotonic_ns"] = last
-        end_s = (last - attrs["clock"]["start_monotonic_ns"]) / 1e9
+        record = replace(record, clock=replace(record.clock, stop_monotonic_ns=last))
+        end_s = (last - record.clock.start_monotonic_ns) / 1e9
     for fix in done:
-        attrs["stats"][fix.sensor]["frames"] = fix.kept
-        attrs["events"].append({
-            "sensor": fix.sensor, "kind": "repaired", "t_s": end_s or 0.0, "trimmed": fix.trimmed, "kept": fix.kept,
-            "detail": f"{fix.describe()}; frames buffered in memory at the kill (at most 1 s) are lost",
-        })
-    attrs["status"] = layout.STATUS_REPAIRED
-    validate(attrs, "session", str(path))
-    root.attrs.put(attrs)
+        detail = f"{fix.describe()}; frames buffered in memory at the kill (at most 1 s) are lost"
+        event = SessionEvent(sensor=fix.sensor, kind="repaired", t_s=end_s or 0.0, detail=detail, extra={"trimmed": fix.trimmed, "kept": fix.kept})
+        record = record.with_stats(fix.sensor, frames=fix.kept).with_event(event)
+    attributes = replace(record, status=layout.STATUS_REPAIRED).to_json()
+    validate(attributes, "session", str(path))
+    root.attrs.put(attributes)
     return RepairReport(path, status, done)

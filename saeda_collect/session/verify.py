@@ -35,10 +35,10 @@ def _check_arrays(session: Session, sensor: str, chunks_ahead_ok: bool) -> list[
     frames = session.frames(sensor)
     n = frames.shape[0]
     problems = []
-    if list(frames.shape[1:]) != list(info["shape"]):
-        problems.append(f"{sensor}/frames: frame shape {list(frames.shape[1:])} != sensor info shape {info['shape']}")
-    if str(frames.dtype) != info["dtype"]:
-        problems.append(f"{sensor}/frames: dtype {frames.dtype} != sensor info dtype {info['dtype']}")
+    if tuple(frames.shape[1:]) != info.shape:
+        problems.append(f"{sensor}/frames: frame shape {list(frames.shape[1:])} != sensor info shape {list(info.shape)}")
+    if str(frames.dtype) != info.dtype:
+        problems.append(f"{sensor}/frames: dtype {frames.dtype} != sensor info dtype {info.dtype}")
     for name in (layout.STAMPS, layout.COUNTER):
         array = session.array(sensor, name)
         if str(array.dtype) != "int64":
@@ -100,20 +100,20 @@ def _check_stamps(session: Session, sensor: str) -> list[str]:
         problems.append(f"{sensor}/stamps_ns: not strictly increasing at frame {first}")
     if stamps.size and stamps[0] < session.start_ns:
         problems.append(f"{sensor}/stamps_ns: first stamp is before the session's clock.start_monotonic_ns")
-    stop = session.attrs["clock"].get("stop_monotonic_ns")
+    stop = session.record.clock.stop_monotonic_ns
     if stop is not None and stamps.size and stamps[-1] > stop:
         problems.append(f"{sensor}/stamps_ns: last stamp is after clock.stop_monotonic_ns")
     return problems
 
 
 def _check_stats(session: Session, sensor: str) -> list[str]:
-    stats = session.stats.get(sensor)
+    stats = session.record.stats.get(sensor)
     if stats is None:
         return [f"stats: no entry for sensor {sensor!r}"]
     problems = []
-    if stats["frames"] != session.n_frames(sensor):
-        problems.append(f"stats.{sensor}.frames is {stats['frames']} but the arrays hold {session.n_frames(sensor)}")
-    problems += [f"stats.{sensor}.gaps: gap ends ({g['end_s']}) before it starts ({g['start_s']})" for g in stats["gaps"] if g["end_s"] < g["start_s"]]
+    if stats.frames != session.n_frames(sensor):
+        problems.append(f"stats.{sensor}.frames is {stats.frames} but the arrays hold {session.n_frames(sensor)}")
+    problems += [f"stats.{sensor}.gaps: gap ends ({g.end_s}) before it starts ({g.start_s})" for g in stats.gaps if g.end_s < g.start_s]
     return problems
 
 

@@ -2,7 +2,7 @@
 
 A session folder (`reader.Session`) and a session inside a dataset version
 (`dataset.reader.DatasetSession`) differ only in where the attributes and the arrays
-come from; both subclass `SessionView`, which derives every accessor from `attrs`
+come from; both subclass `SessionView`, which derives every accessor from `record`
 and `array(sensor, name)`. Windows, the review and training read any of them.
 """
 
@@ -14,13 +14,15 @@ from typing import Any
 import numpy as np
 import zarr
 
+from saeda_collect.errors import SessionError
+from saeda_collect.records.session import SensorRecord, SensorStats, SessionEvent, SessionRecord
 from saeda_collect.session import layout
 
 
 class SessionView:
-    """A session, read only: subclasses set `attrs` and `path` and implement `array`."""
+    """A session, read only: subclasses set `record` and `path` and implement `array`."""
 
-    attrs: dict[str, Any]
+    record: SessionRecord
     path: Any  # the folder, or "DATASET@VERSION#SESSION" for a session in a dataset
 
     def array(self, sensor: str, name: str) -> zarr.Array:
@@ -29,42 +31,42 @@ class SessionView:
 
     @property
     def session_id(self) -> str:
-        return self.attrs["session_id"]
+        return self.record.session_id
 
     @property
     def status(self) -> str:
-        return self.attrs["status"]
+        return self.record.status
 
     @property
     def task(self) -> str:
-        return self.attrs["task"]
+        return self.record.task
 
     @property
     def label(self) -> str | None:
         """The label given at capture; None for a session captured --unlabelled."""
-        return self.attrs["label"]
+        return self.record.label
 
     @property
     def sensors(self) -> list[str]:
-        return sorted(self.attrs["sensors"])
+        return sorted(self.record.sensors)
 
     @property
     def start_ns(self) -> int:
-        return int(self.attrs["clock"]["start_monotonic_ns"])
+        return self.record.clock.start_monotonic_ns
+
+    def info(self, sensor: str) -> SensorRecord:
+        """What the sensor is and how to read its frames."""
+        return self.record.sensor(sensor, SessionError)
+
+    def stats(self, sensor: str) -> SensorStats:
+        return self.record.sensor_stats(sensor)
 
     @property
-    def stats(self) -> dict[str, Any]:
-        return self.attrs["stats"]
-
-    @property
-    def events(self) -> list[dict[str, Any]]:
-        return self.attrs["events"]
-
-    def info(self, sensor: str) -> dict[str, Any]:
-        return self.attrs["sensors"][sensor]
+    def events(self) -> tuple[SessionEvent, ...]:
+        return self.record.events
 
     def fps(self, sensor: str) -> float:
-        return float(self.info(sensor)["fps"])
+        return self.info(sensor).fps
 
     def frames(self, sensor: str) -> zarr.Array:
         """The (N, *shape) frame array, read lazily (slice it to load)."""

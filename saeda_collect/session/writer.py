@@ -26,11 +26,10 @@ and `close()` still writes the final attributes.
 
 from __future__ import annotations
 
-import copy
 import getpass
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -41,6 +40,7 @@ from saeda_collect import __version__
 from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.errors import ConfigError, DiskError
+from saeda_collect.records.session import Clock, Gap, SensorRecord, SensorStats, SessionEvent, SessionRecord
 from saeda_collect.session import layout
 from saeda_collect.session.chunks import COLUMN_COMPRESSORS, COUNTER_COMPRESSORS, ChunkEncoder, frame_compressors, frame_filters, write_files
 from saeda_collect.session.skeleton import create_hierarchy
@@ -99,30 +99,19 @@ class SessionWriter:
         now = datetime.now(timezone.utc)
         self.session_id = new_session_id(task, label, now)
         self.path = Path(out_dir) / self.session_id
-        self.attrs: dict[str, Any] = {
-            "schema": layout.SCHEMA_ID,
-            "schema_version": schema_version("session"),
-            "saeda_version": __version__,
-            "session_id": self.session_id,
-            "status": layout.STATUS_RECORDING,
-            "task": task,
-            "label": label,
-            "operator": operator or getpass.getuser(),
-            "note": note,
-            "rig": rig.to_dict(),
-            "clock": {
-                "start_monotonic_ns": time.monotonic_ns(),
-                "start_unix_ns": time.time_ns(),
-                "start_iso": now.isoformat(),
-            },
-            "planned_duration_s": planned_duration_s,
-            "sensors": {name: info.to_dict() for name, info in sensors.items()},
-            "stats": {name: empty_stats() for name in sensors},
-            "events": [],
-        }
-        validate(self.attrs, "session", str(self.path))
+        rig_doc = rig.to_dict()
+        self.record = SessionRecord(
+            schema_version=schema_version("session"), saeda_version=__version__, session_id=self.session_id,
+            status=layout.STATUS_RECORDING, task=task, label=label, operator=operator or getpass.getuser(), note=note, rig=rig_doc,
+            clock=Clock(start_monotonic_ns=time.monotonic_ns(), start_unix_ns=time.time_ns(), start_iso=now.isoformat()),
+            planned_duration_s=planned_duration_s,
+            sensors={name: SensorRecord.from_info(info, rig_doc["sensors"].get(name, {}), name=name) for name, info in sensors.items()},
+            stats={name: SensorStats() for name in sensors},
+        )  # fmt: skip
+        attributes = self.record.to_json()
+        validate(attributes, "session", str(self.path))
         groups = {name: ({"info": info.to_dict()}, _array_specs(info)) for name, info in sensors.items()}
-        self.root, self._arrays = create_hierarchy(self.path, copy.deepcopy(self.attrs), groups)
+        self.root, self._arrays = create_hierarchy(self.path, attributes, groups)
         self._encoders = {name: {key: ChunkEncoder(a) for key, a in arrays.items()} for name, arrays in self._arrays.items()}
         self._shape_documents = {name: {key: shape_documents(a) for key, a in arrays.items()} for name, arrays in self._arrays.items()}
         self._buffers = {name: _Buffer(layout.chunk_length(info.fps)) for name, info in sensors.items()}
@@ -178,7 +167,7 @@ class SessionWriter:
         finally:
             del buf.frames[:count], buf.stamps[:count], buf.counters[:count]
         self._stored[sensor] = stop
-        self.attrs["stats"][sensor]["frames"] = stop
+        self.record = self.record.with_stats(sensor, frames=stop)
         self.bytes_written += sum(frame.nbytes for frame in columns[layout.FRAMES]) + columns[layout.STAMPS].nbytes + columns[layout.COUNTER].nbytes
 
     def _store_length(self, sensor: str, length: int) -> None:
@@ -201,19 +190,20 @@ class SessionWriter:
         """Start the clock `seconds` ago and return the start, for a recording written
         faster than real time (synthesised, or replayed from elsewhere): stamps taken from
         it at the nominal rate then end before `close()` stamps the stop, as verify wants."""
-        self.attrs["clock"]["start_monotonic_ns"] = time.monotonic_ns() - int(seconds * 1e9)
-        return self.attrs["clock"]["start_monotonic_ns"]
+        start_ns = time.monotonic_ns() - int(seconds * 1e9)
+        self.record = replace(self.record, clock=replace(self.record.clock, start_monotonic_ns=start_ns))
+        return start_ns
 
     def start_clock_at(self, start_ns: int, unix_ns: int) -> None:
         """Start the session's clock at `start_ns` (wall clock `unix_ns`), for a recording made
         elsewhere whose stamps are on its own clock (`saeda session import`); `close(stop_ns=...)`
         then ends it where the recording ends."""
-        self.attrs["clock"].update(start_monotonic_ns=start_ns, start_unix_ns=unix_ns,
-                                   start_iso=datetime.fromtimestamp(unix_ns / 1e9, timezone.utc).isoformat())
+        start_iso = datetime.fromtimestamp(unix_ns / 1e9, timezone.utc).isoformat()
+        self.record = replace(self.record, clock=Clock(start_monotonic_ns=start_ns, start_unix_ns=unix_ns, start_iso=start_iso))
 
     def set_imported(self, provenance: dict[str, Any]) -> None:
         """Keep where an imported session's frames came from (the session schema's `imported`)."""
-        self.attrs["imported"] = provenance
+        self.record = replace(self.record, imported=provenance)
 
     def frames_written(self, sensor: str) -> int:
         return self._stored[sensor]
@@ -237,11 +227,15 @@ class SessionWriter:
                 array.resize((length, *array.shape[1:]))
 
     def update_stats(self, sensor: str, **counts: Any) -> None:
-        self.attrs["stats"][sensor].update(counts)
+        """Set some of the sensor's counters (SensorStats fields)."""
+        self.record = self.record.with_stats(sensor, **counts)
+
+    def add_gap(self, sensor: str, gap: Gap) -> None:
+        self.record = self.record.with_stats(sensor, gaps=(*self.record.sensor_stats(sensor).gaps, gap))
 
     def add_event(self, sensor: str, kind: str, t_s: float, detail: str = "", **extra: Any) -> None:
         """Record something that happened (gap, unplug, reconnect, disk_full, ...)."""
-        self.attrs["events"].append({"sensor": sensor, "kind": kind, "t_s": t_s, "detail": detail, **extra})
+        self.record = self.record.with_event(SessionEvent(sensor=sensor, kind=kind, t_s=t_s, detail=detail, extra=extra))
 
     def checkpoint(self) -> None:
         """Store the attributes as they are now (status stays "recording").
@@ -265,8 +259,8 @@ class SessionWriter:
                 self._flush(sensor)
             except ChunkWriteError:
                 pass  # recorded in self.failed; the frames stored so far stay valid
-        self.attrs["status"] = status
-        self.attrs["clock"]["stop_monotonic_ns"] = time.monotonic_ns() if stop_ns is None else stop_ns
+        stop = time.monotonic_ns() if stop_ns is None else stop_ns
+        self.record = replace(self.record, status=status, clock=replace(self.record.clock, stop_monotonic_ns=stop))
         try:
             self._trim()
             self._put_attrs()
@@ -275,9 +269,9 @@ class SessionWriter:
         return self.path
 
     def _put_attrs(self) -> None:
-        validate(self.attrs, "session", str(self.path))
-        # zarr keeps the dict it is given and clears it on the next put: hand it a copy.
-        self.root.attrs.put(copy.deepcopy(self.attrs))
+        attributes = self.record.to_json()
+        validate(attributes, "session", str(self.path))
+        self.root.attrs.put(attributes)
 
 
 def _array_specs(info: SensorInfo) -> dict[str, dict[str, Any]]:
@@ -291,6 +285,3 @@ def _array_specs(info: SensorInfo) -> dict[str, dict[str, Any]]:
     }
     return {layout.FRAMES: frames, layout.STAMPS: column, layout.COUNTER: column | {"compressors": COUNTER_COMPRESSORS}}
 
-
-def empty_stats() -> dict[str, Any]:
-    return {"frames": 0, "device_drops": 0, "queue_drops": 0, "crc_errors": 0, "discarded_bytes": 0, "gaps": []}

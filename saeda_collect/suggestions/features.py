@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.session.view import SessionView
 from saeda_collect.windows import common_span
 
@@ -101,7 +100,7 @@ def session_features(session: SessionView, *, bin_s: float = BIN_S) -> FeatureSe
     n_bins = max(0, math.floor((last - first) / bin_s))
     columns, names = [], []
     for sensor in session.sensors:
-        invalid_min = sensor_semantics(session.attrs, sensor).invalid_min
+        invalid_min = session.info(sensor).invalid_min
         own = DEPTH_FEATURES if invalid_min is not None else POWER_FEATURES
         columns.append(_binned(session, sensor, invalid_min, first, bin_s, n_bins))
         names += [f"{sensor}.{name}" for name in own]

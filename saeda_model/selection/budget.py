@@ -66,6 +66,6 @@ def split_pool(version: DatasetVersion, train: WindowDataset, sensors: tuple[str
     """The decoded windows of `train` as a selection pool, `sensors` = (teacher, student)."""
     table = train.table
     overlaps = Overlaps(table["session_id"].astype("category").cat.codes.to_numpy(), table["start_s"].to_numpy(float),
-                        WindowParams.from_dict(version.attrs["window_params"]).length_s)  # fmt: skip
+                        version.window_params.length_s)  # fmt: skip
     teacher, student = (np.asarray(train.arrays(s)) for s in sensors)
     return Pool(teacher, student, overlaps, len(version.task.labels), sensors)
