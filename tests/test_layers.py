@@ -1,4 +1,5 @@
-"""The lab side's layers (.importlinter): no module imports from a layer above its own."""
+"""The import layers (.importlinter): no module imports from a layer above its own, and every
+module of saeda_collect and saeda_model has a layer and a line in docs/ARCHITECTURE.md."""
 
 from __future__ import annotations
 
