@@ -3,6 +3,7 @@ module of saeda_collect and saeda_model has a layer and a line in docs/ARCHITECT
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -15,6 +16,20 @@ def test_import_linter_contracts_are_kept():
     result = subprocess.run([str(lint), "--config", str(ROOT / ".importlinter")], capture_output=True, text=True, cwd=ROOT)
     assert result.returncode == 0, result.stdout[-3000:]
     assert "0 broken" in result.stdout
+
+
+def module_names() -> set[str]:
+    """Every module of both packages by its dotted name (a package by its folder's)."""
+    files = [p.relative_to(ROOT).with_suffix("") for pkg in ("saeda_collect", "saeda_model") for p in (ROOT / pkg).rglob("*.py")]
+    return {".".join(f.parts[:-1] if f.name == "__init__" else f.parts) for f in files}
+
+
+def test_every_module_has_one_line_in_the_architecture():
+    lines = re.findall(r"^\| `(saeda_(?:collect|model)[\w.]*)` \|", (ROOT / "docs" / "ARCHITECTURE.md").read_text(), flags=re.M)
+    modules = module_names()
+    assert sorted(modules - set(lines)) == [], "modules without a line in docs/ARCHITECTURE.md"
+    assert sorted(set(lines) - modules) == [], "lines in docs/ARCHITECTURE.md naming no module"
+    assert len(lines) == len(set(lines)), "a module with two lines in docs/ARCHITECTURE.md"
 
 
 MISSING_TORCH = "import sys; sys.modules['torch'] = None; from saeda_collect.cli.main import main; main()"  # as on a lab install
