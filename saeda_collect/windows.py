@@ -135,7 +135,7 @@ def frame_span(t: np.ndarray, start: float, end: float, expected: float) -> Sens
     """The frames (stamps `t` in seconds, sorted) that arrived in [start, end), and their
     coverage against `expected` frames (used by curation and by the live robot alike).
     Coverage is capped at 1: a frame more than expected is stamp jitter at a window's
-    edge, not more data (docs/decisions.md, 2026-12-18)."""
+    edge, not more data (docs/decisions.md, D-09)."""
     lo, hi = np.searchsorted(t, [start, end], side="left")
     return SensorSpan(int(lo), int(hi), round(min(1.0, float((hi - lo) / expected)), 4))
 

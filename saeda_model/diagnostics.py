@@ -17,7 +17,7 @@ import numpy as np
 def collapse_warnings(kind: str, y_pred: np.ndarray) -> list[str]:
     """Warnings about the predictions (N,) of test windows: one class (or one value) for all.
     The share of constant bottleneck units is not read: healthy runs keep most of their
-    ReLU units at 0 (docs/decisions.md, 2026-12-18)."""
+    ReLU units at 0 (docs/decisions.md, D-16)."""
     warnings = []
     y_pred = np.asarray(y_pred)
     if kind == "classification" and len(y_pred) > 1 and len(set(y_pred.tolist())) == 1:

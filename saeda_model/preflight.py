@@ -4,7 +4,7 @@ takes minutes; a refusal after it wastes them).
 - A released tag or a pack: main's head moves with every `dataset add` (which redraws
   the splits) and `label set`, so a run trained on it could never be scored again on the
   data it names, and no command can name a head's snapshot. `train`, `sweep` and
-  `evaluate --dataset` refuse it, naming the tag to make (docs/decisions.md, 2026-12-18).
+  `evaluate --dataset` refuse it, naming the tag to make (docs/decisions.md, D-09).
 - `--protocol rig` needs pairs: unlabelled train windows, or `--hide-sessions K`.
 """
 

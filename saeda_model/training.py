@@ -38,7 +38,7 @@ class TrainConfig:
     # fewer (the rows repeated), and patience and the cap count these epochs: however
     # small the data, a stage waits patience x min_steps steps for an improvement and may
     # take max_epochs x min_steps steps. Bounding the repeats (3 until 2026-12-18) made
-    # small fits fast by stopping them before their plateau (docs/decisions.md).
+    # small fits fast by stopping them before their plateau (docs/decisions.md, D-16).
     min_steps: int = 10
 
     def __post_init__(self) -> None:

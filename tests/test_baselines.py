@@ -88,7 +88,7 @@ def accuracy(model: Method, p: dict[str, np.ndarray]) -> float:
 
 
 # Each method's floor on its one seed, below the lowest of `python tools/calibrate_tests.py
-# baselines` (10 seeds x 2 CPU kernel sets, docs/decisions.md 2026-12-18): TargetOnly 0.995,
+# baselines` (10 seeds x 2 CPU kernel sets, docs/decisions.md, D-12): TargetOnly 0.995,
 # CORAL 0.870, DANN 0.965, VADA 0.995, APE 0.555 (APE's perturbations now and then leave a
 # class behind), and above chance (0.33).
 MIN_ACCURACY = {"TargetOnly": 0.8, "CORAL": 0.7, "DANN": 0.8, "VADA": 0.8, "APE": 0.45}

@@ -71,8 +71,8 @@ def test_pairs_carry_the_teacher_to_the_student_beyond_target_only(pairs):
     t = TargetOnly(seed=0, **FAST).fit(xs, y, xt[lab], y[lab])
     distill, target_only = np.mean(m.predict(xt_test) == y_test), np.mean(t.predict(xt_test) == y_test)
     print(f"Distill {distill:.3f} TargetOnly {target_only:.3f}")
-    # `python tools/calibrate_tests.py distill` (10 seeds x 2 CPU kernel sets, decisions.md
-    # 2026-12-18): Distill 0.84-0.87, TargetOnly 0.24-0.70 (its seed 0 is one of its best),
+    # `python tools/calibrate_tests.py distill` (10 seeds x 2 CPU kernel sets, decisions.md,
+    # D-12): Distill 0.84-0.87, TargetOnly 0.24-0.70 (its seed 0 is one of its best),
     # teacher agreement 0.88-0.92. A Distill no better than every TargetOnly seen fails.
     assert distill > 0.75 and distill > target_only + 0.05
     assert m.history["student"]["teacher_agreement"] > 0.8

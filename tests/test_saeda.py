@@ -100,7 +100,7 @@ def test_class_wise_mmd_lands_target_windows_next_to_their_class_source_centroid
     """The transfer is the class-wise alignment, not only the fine-tuned head: unseen
     target windows sit nearest their own class's source centroid, and without the MMD
     (beta 0) they do not. Margin: `python tools/calibrate_tests.py saeda` (decisions.md,
-    2026-12-18) put the two seeds' gain at 0.48-0.51 on three CPU kernel sets, and no
+    D-12) put the two seeds' gain at 0.48-0.51 on three CPU kernel sets, and no
     seed below 0.08; 0.15 still fails an MMD that does half its work."""
     gained = transfer["centroid_accuracy"].mean() - transfer["centroid_accuracy_beta0"].mean()
     assert gained > 0.15, transfer

@@ -49,7 +49,7 @@ def _suggested(path: Path):
 
 
 def test_change_points_fall_within_a_stride_of_the_route_in_every_scene(sessions):
-    # The calibration's location errors were 0.27-0.30 s on average, none beyond 2 s (docs/decisions.md).
+    # The calibration's location errors were 0.27-0.30 s on average, none beyond 2 s (docs/decisions.md, D-14).
     for path in sessions:
         _, windows, found = _suggested(path)
         assert len(found.change_points_s) == 2, found.change_points_s

@@ -43,8 +43,8 @@ from saeda_collect.validation import validate
 ROOT_ATTR = "saeda_dataset"
 EXPORT_FILTERS = ((), (h5py.h5z.FILTER_DEFLATE,))  # what export writes (gzip level 1), or no filter at all
 ZLIB_WBITS = 15  # HDF5's deflate filter writes zlib streams
-# HDF5's own bytes in an export, measured on exports of 1, 2 and 4 sessions (docs/decisions.md,
-# 2026-12-18): about 20 KB a file, 0.6 KB a dataset and 60 bytes a chunk; counted at 2-3x.
+# HDF5's own bytes in an export, measured on exports of 1, 2 and 4 sessions (2026-12-18):
+# about 20 KB a file, 0.6 KB a dataset and 60 bytes a chunk; counted at 2-3x.
 HDF5_FILE_BYTES, HDF5_DATASET_BYTES, HDF5_CHUNK_BYTES = 64 << 10, 2 << 10, 128
 WINDOW_COLUMNS = 6  # id, start_s, end_s, low_quality, label, split (beside two per sensor)
 WINDOW_ROW_BYTES = 256  # one window's cells in them, labels and splits as fixed-width bytes

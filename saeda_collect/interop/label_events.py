@@ -1,4 +1,4 @@
-"""Window labels as time-range events: `foxglove.Event` messages (docs/decisions.md says why).
+"""Window labels as time-range events: `foxglove.Event` messages (docs/decisions.md, D-10, says why).
 
 Export writes one event per labelled window: its start and end on the recording's clock,
 and metadata `label` (the window's label) and `window` (its id). Import reads events of

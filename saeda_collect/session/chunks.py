@@ -33,7 +33,7 @@ from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, TransposeCodec, Zst
 
 from saeda_collect.zarr_private import compressor_encoder
 
-# Frames, by bytes per sample (the measurements behind each choice: docs/decisions.md).
+# Frames, by bytes per sample (the measurements behind each choice: docs/decisions.md, D-07).
 # uint8 radar power: zstd-1 (levels up to 9 compress these frames no better).
 # Wider samples (uint16 lidar depth): the chunk transposed so that each pixel's second of
 # samples lies together (a pixel's depth changes less over a second than from one pixel

@@ -7,7 +7,7 @@ that differs little from its neighbours hides behind the large contrasts of a se
 (leather beside tiles, in a session that also crosses thick carpet), so every segment
 found is searched again, z-scored on its own, until a pass finds nothing new (at most
 PASSES). PENALTY and the passes were calibrated on SIMULATED route sessions:
-`python tools/bench_annotation.py --calibrate` (docs/decisions.md, 2026-12-18).
+`python tools/bench_annotation.py --calibrate` (docs/decisions.md, D-14).
 
 A span longer than MAX_BINS is searched on bins averaged MAX_BINS-wise (the kernel
 search holds a bins x bins matrix), and each change it finds is placed again at full

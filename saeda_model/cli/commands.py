@@ -23,7 +23,7 @@ SEED = typer.Option(0, "--seed", help="seed of the labelled draw and of training
 EPOCHS = typer.Option(None, "--epochs", help="cap on epochs per training stage (default: the method's; stages stop at convergence)")
 VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal mean + std, + valid-return fraction for the lidar) or stack (frames as channels)")
 # 32x32 by default: on native lidar frames (60x160) one small-data SAEDA fit took 4x
-# as long (docs/decisions.md); "native" keeps each sensor's size.
+# as long (docs/decisions.md, D-01); "native" keeps each sensor's size.
 SIZE = typer.Option("32x32", "--size", help="resize window images to HxW, or 'native' to keep each sensor's size")
 PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
 PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, every train window a pair; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")

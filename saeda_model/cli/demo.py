@@ -28,7 +28,7 @@ from saeda_collect.errors import ConfigError
 DEMO_SECONDS = 30.0  # per session: 9 windows
 LABELLED, UNLABELLED = 3, 3  # sessions per class: 3 labelled give 1 train, 1 val and 1 test session; 3 unlabelled, the pairs
 DEMO_METHODS = "distill,target-only"
-# The paper's lr 1e-4 needs several times more epochs than 1e-3 to converge (docs/decisions.md).
+# The paper's lr 1e-4 needs several times more epochs than 1e-3 to converge (docs/decisions.md, D-04).
 DEMO_PARAMS = {"saeda": {"lr": 1e-3}}
 CEILING = "target-only"
 

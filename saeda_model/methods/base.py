@@ -43,7 +43,7 @@ class FitData:
     xsp: ScaledRows | None = None  # the source's view of the same moments as xu, if given
     # Labelled target windows of held-out SESSIONS (the dataset's val split), for stopping:
     # windows of one session overlap in time, so a random share of the training rows is
-    # a leaky held-out set (docs/decisions.md).
+    # a leaky held-out set (docs/decisions.md, D-01).
     xv: ScaledRows | None = None
     yv: torch.Tensor | None = None
 

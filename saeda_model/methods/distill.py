@@ -38,7 +38,7 @@ class DistillSettings(MethodSettings):
 
     temperature: float = 4.0
     distill_weight: float = 1.0
-    # Stage length as SAEDA's (docs/decisions.md): on ~900 pairs the student's held-out
+    # Stage length as SAEDA's (docs/decisions.md, D-01): on ~900 pairs the student's held-out
     # loss creeps down by 1e-4 for 100+ epochs without changing the accuracy.
     max_epochs: int = 60
     patience: int = 10

@@ -76,7 +76,7 @@ def _scaler(value: Any, channels: int, field: str) -> Scaler:
 @contextlib.contextmanager
 def threads(n: int) -> Iterator[None]:
     """Run torch on n intra-op threads, then restore. These nets are small, so one thread
-    is the default: more threads mostly add synchronisation (docs/decisions.md)."""
+    is the default: more threads mostly add synchronisation (docs/decisions.md, D-04)."""
     before = torch.get_num_threads()
     torch.set_num_threads(n)
     try:

@@ -24,7 +24,7 @@ A known weakness: the class-wise MMD can shrink both ReLU bottlenecks until unit
 and the stage-3 head then fits the source poorly; history["bottleneck_norm"] and
 history["head_source"]["score"] show it, and `bottleneck_activation="leaky_relu"` (not the
 paper's) keeps the units alive. What was measured, and what did not help, is in
-docs/decisions.md ("figures moved out of the code").
+docs/decisions.md, D-04 ("figures moved out of the code").
 
 Held-out rows of stage 2 are pairs; with few target labels their target halves are
 resampled copies of training windows, so that loss tracks convergence, not target
@@ -60,7 +60,7 @@ class SAEDASettings(MethodSettings):
     # autoencoders do not converge within minutes of a fit (the paper says it tuned
     # lr); min_delta 1e-3 stops at the plateau of a held-out loss of order 1; the heads
     # keep lr 1e-3 (higher fit the source better and transferred worse). Measured
-    # figures: docs/decisions.md ("figures moved out of the code").
+    # figures: docs/decisions.md, D-04 ("figures moved out of the code").
     beta: float = 0.25
     mmd: str = "classwise"
     head_lr: float = 1e-3
@@ -101,7 +101,7 @@ class SAEDA(Method):
         head[0].fit(zs)
         # Stage 3 stops on a held-out split of the source (head_select="source", the
         # paper's), or on the labelled target windows seen through the frozen target
-        # encoder ("target", which stopped too early in trials: docs/decisions.md).
+        # encoder ("target", which stopped too early in trials: docs/decisions.md, D-04).
         val = [zt, data.yt] if s.head_select == "target" else None
         self._fit_head(zs, data.ys, rng, "head_source", s.head_lr, val)
         self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)

@@ -47,7 +47,7 @@ class MethodSettings:
     min_delta: float = 1e-4
     val_fraction: float = 0.15
     # "quantile" (1st-99th percentile per channel): radar windows carry rare bright
-    # bins that, with "minmax", squeeze the rest into a sliver of [0, 1] (docs/decisions.md).
+    # bins that, with "minmax", squeeze the rest into a sliver of [0, 1] (docs/decisions.md, D-04).
     scaling: str = "quantile"
     device: str = "cpu"
     n_threads: int = 1

@@ -4,7 +4,7 @@ so it never imports saeda_model).
 
 The candidates are the train-split windows without a label; windows labelled already
 count as labelled (covered, or the training set of a model-driven strategy). The
-strategy is the one tools/bench_selection.py kept (`KEPT`; docs/decisions.md, 2026-12-18).
+strategy is the one tools/bench_selection.py kept (`KEPT`; docs/decisions.md, D-15).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from saeda_model.selection.strategies import Overlaps
 from saeda_model.transform import ViewSpec, WindowTransform
 
 # The benchmark's verdict: ProbCover's picks beat random's beyond the seeds' spread for the
-# rig's model (Distill); margin and disagreement did not (docs/decisions.md, 2026-12-18).
+# rig's model (Distill); margin and disagreement did not (docs/decisions.md, D-15).
 KEPT = "probcover"
 VIEW = ViewSpec("meanstd", (32, 32))  # the images the benchmark measured on
 SENSORS = ("lidar", "radar")  # teacher (the rig's rich sensor), student (the robot's)

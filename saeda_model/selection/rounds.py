@@ -23,7 +23,7 @@ from saeda_model.selection import strategies as s
 COLD_START = "probcover"
 # Every chosen label trains: a held-out share of 8-40 labels is 1-6 windows, on which the
 # default stopping restored the one-epoch weights of a model that predicts one class
-# (measured, docs/decisions.md 2026-12-18); the training loss decides instead.
+# (measured, docs/decisions.md, D-15); the training loss decides instead.
 FIT_SETTINGS: dict[str, Any] = {"val_fraction": 0.0, "max_epochs": 100}
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 Picks = tuple[np.ndarray, np.ndarray]  # (rows best first, their scores)
-EMBEDDING_DIMS = 16  # PCA components of the cold-start embedding (docs/decisions.md, 2026-12-18)
+EMBEDDING_DIMS = 16  # PCA components of the cold-start embedding (docs/decisions.md, D-15)
 TYPICALITY_NEIGHBOURS = 20  # TypiClust's k for typicality, the paper's choice
 # ProbCover holds every pairwise distance: 4000 windows (5.6 h of 5 s windows at a 3 s
 # stride) are 128 MB of them; a larger pool is covered through a seeded sample of it.
