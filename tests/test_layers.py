@@ -25,7 +25,7 @@ def module_names() -> set[str]:
 
 
 def test_every_module_has_one_line_in_the_architecture():
-    lines = re.findall(r"^\| `(saeda_(?:collect|model)[\w.]*)` \|", (ROOT / "docs" / "ARCHITECTURE.md").read_text(), flags=re.M)
+    lines = re.findall(r"^\| `(saeda_(?:collect|model)[\w.]*)` \|", (ROOT / "docs" / "ARCHITECTURE.md").read_text(), flags=re.MULTILINE)
     modules = module_names()
     assert sorted(modules - set(lines)) == [], "modules without a line in docs/ARCHITECTURE.md"
     assert sorted(set(lines) - modules) == [], "lines in docs/ARCHITECTURE.md naming no module"
