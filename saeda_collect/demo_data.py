@@ -82,7 +82,7 @@ def label_afterwards(path: Path, surfaces: dict[Path, str], version: str) -> str
     annotator's eye). Their windows stay in the train split (labels never move a session)."""
     from saeda_collect.dataset import tag_version
     from saeda_collect.dataset.labels import open_label_target
-    from saeda_collect.labels.model import LabelRequest, set_labels
+    from saeda_collect.labels.state import LabelRequest, set_labels
     from saeda_collect.session.reader import Session
 
     requests = [LabelRequest(label, Session(p).session_id, start_s=0.0, end_s=float("inf")) for p, label in surfaces.items()]

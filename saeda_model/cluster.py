@@ -24,7 +24,7 @@ from distributed.comm import CommClosedError, connect
 
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError, first_line
-from saeda_collect.targets import VERSION, resolve
+from saeda_collect.addresses import VERSION, resolve
 from saeda_model.sweep import Cell, FitCells, Splits, SweepGrid, decode_sweep, failed_row, fit_cell
 from saeda_model.transform import ViewSpec
 

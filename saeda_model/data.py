@@ -62,7 +62,7 @@ class WindowDataset(Dataset):
         self.table = (table if split is None else table[table["split"] == split]).reset_index(drop=True)
         missing = [s for s in self.sensors if f"{s}_start" not in self.table.columns]
         if missing:
-            raise DatasetError(f"{self.version.source}: no sensor {missing[0]!r} in this version (sensors: {self._known()})")
+            raise DatasetError(f"{self.version.address}: no sensor {missing[0]!r} in this version (sensors: {self._known()})")
         self.is_regression = self.version.task.kind == "regression"
         self._y = self._labels()
         self._cache: dict[int, dict[str, np.ndarray]] = {}
@@ -97,7 +97,7 @@ class WindowDataset(Dataset):
         """Class names (object array) or regression targets (float64) of labelled `rows`."""
         y = self._y if rows is None else self._y[np.asarray(rows, dtype=int)]
         if any(v is None for v in y):
-            raise DatasetError(f"{self.version.source}: asked for labels of unlabelled windows")
+            raise DatasetError(f"{self.version.address}: asked for labels of unlabelled windows")
         return y.astype(np.float64) if self.is_regression else y
 
     def images(self, i: int) -> dict[str, np.ndarray]:
@@ -128,7 +128,7 @@ class WindowDataset(Dataset):
         rows = range(len(self)) if rows is None else rows
         images = [self.images(int(i))[sensor] for i in rows]
         if not images:
-            raise DatasetError(f"{self.version.source}: no windows to stack for sensor {sensor!r}")
+            raise DatasetError(f"{self.version.address}: no windows to stack for sensor {sensor!r}")
         return np.stack(images)
 
     def decode(self, on_batch: Callable[[int], None] | None = None) -> None:

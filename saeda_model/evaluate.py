@@ -104,12 +104,12 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
     spec = RunSpec.from_dict(config["spec"])
     version = open_release(dataset or spec.dataset)
     if version.task.name != config["dataset"]["task"]:
-        raise ConfigError(f"{version.source} is a {version.task.name} dataset; the run {run_dir} predicts {config['dataset']['task']}")
+        raise ConfigError(f"{version.address} is a {version.task.name} dataset; the run {run_dir} predicts {config['dataset']['task']}")
     robot = transform.restricted([spec.target])
     robot.check_applies_to(WindowTransform.for_version(version, [spec.target], robot.view))
     test = WindowDataset(version, robot, split="test")
     if len(test) == 0:
-        raise ConfigError(f"{version.source}: the test split has no windows to evaluate on")
+        raise ConfigError(f"{version.address}: the test split has no windows to evaluate on")
     truth = test.labels()
     metrics = score(version.task.kind, truth, model.predict(test.arrays(spec.target))) | {"warnings": []}
     notes = [unseen_class_notes(model.fitted.targets.levels, truth)] if version.task.kind == "classification" else []
@@ -118,7 +118,7 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
     for note in notes:
         metrics["warnings"] += note.pop("warnings")
         metrics |= note
-    return metrics | {"dataset": str(version.source), "direction": f"{spec.source} -> {spec.target}", "method": spec.method}
+    return metrics | {"dataset": str(version.address), "direction": f"{spec.source} -> {spec.target}", "method": spec.method}
 
 
 def unseen_class_notes(trained: tuple[Any, ...], truth: np.ndarray) -> dict[str, Any]:

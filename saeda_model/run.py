@@ -221,7 +221,7 @@ def decode_splits(
         ds = WindowDataset(version, transform, split=name, include_unlabelled=name == "train", cache=cache)
         if not ds.labelled.any():
             if name != "val":
-                raise DatasetError(f"{version.source}: the {name} split has no labelled windows; add sessions or check the splits (saeda dataset info)")
+                raise DatasetError(f"{version.address}: the {name} split has no labelled windows; add sessions or check the splits (saeda dataset info)")
             decoded[name] = None
             continue
         ds.decode(None if on_window is None else lambda done, n=name, d=ds: on_window(n, done, len(d)))
@@ -283,7 +283,7 @@ def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "world_size": distributed.world_size(),
         "spec": spec.to_dict(),
-        "dataset": {"target": version.source, "version": version.version, "content_key": version.content_key, "task": version.task.name,
+        "dataset": {"target": version.address, "version": version.version, "content_key": version.content_key, "task": version.task.name,
                     "kind": version.task.kind, "window_params": version.window_params.to_dict()},
         "method_class": type(model).__name__,
         "hyper_parameters": model.settings.to_dict(),
@@ -354,7 +354,7 @@ def train_run(
             if pictures:
                 from saeda_model.pictures import run_pictures
 
-                context = f"{spec.method} {spec.source} -> {spec.target}, {version.source}"
+                context = f"{spec.method} {spec.source} -> {spec.target}, {version.address}"
                 run_pictures(folder, version.task.kind, type(model).__name__, data, y_pred, features, metrics, context)
         except OSError as e:  # a full disk, mostly
             raise DiskError(f"--out {out}: writing the run failed ({e.strerror or e}); free some space or pick another folder") from e

@@ -307,7 +307,7 @@ def run_sweep(
     columns = five_columns(table, grid) if grid.columns else None
     files = write_outputs(out, table, columns, {"grid": _grid_doc(grid), "metric": metric, "version": version.version})
     curve_rows = table[table["direction"].str.contains("->")].to_dict("records")
-    curve_picture(out / "curve.png", curve_rows, metric, f"{version.task.name} ({version.source}): {metric} vs labelled target windows")
+    curve_picture(out / "curve.png", curve_rows, metric, f"{version.task.name} ({version.address}): {metric} vs labelled target windows")
     files.append(out / "curve.png")
     return SweepResult(cells, table, columns, files, time.perf_counter() - began, metric)
 

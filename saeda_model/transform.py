@@ -168,7 +168,7 @@ class WindowTransform:
         """The transform of `sensors` in a dataset version: its windowing, every session's
         recorded sensor semantics, and its train-split statistics per modality."""
         window = version.window_params
-        return cls(window, view, {s: _sensor_input(version, s) for s in sensors}, str(version.source))
+        return cls(window, view, {s: _sensor_input(version, s) for s in sensors}, str(version.address))
 
     def image(self, sensor: str, frames: np.ndarray, seconds: np.ndarray, start_s: float) -> np.ndarray:
         """The (C, H, W) image of a window starting at `start_s` from the frames that
@@ -287,18 +287,18 @@ def _sensor_input(version: Any, sensor: str) -> SensorInput:
     for sid in version.sessions():
         sensors = version.session_group(sid).session.sensors
         if sensor not in sensors:
-            raise DatasetError(f"{version.source}: session {sid} has no sensor {sensor!r}")
+            raise DatasetError(f"{version.address}: session {sid} has no sensor {sensor!r}")
         info = sensors[sensor]
         seen.setdefault((info.modality, info.shape[-2:], info.dtype, info.invalid_min), []).append(sid)
         rates.append(info.fps)
     if not seen:
-        raise DatasetError(f"{version.source}: no sessions; add sessions and tag a version")
+        raise DatasetError(f"{version.address}: no sessions; add sessions and tag a version")
     if len(seen) > 1:
         (a, sa), (b, sb) = list(seen.items())[:2]
-        raise DatasetError(f"{version.source}: sensor {sensor!r} differs between sessions {sa[0]} ({a}) and {sb[0]} ({b}); one version must hold one kind of frames per sensor")
+        raise DatasetError(f"{version.address}: sensor {sensor!r} differs between sessions {sa[0]} ({a}) and {sb[0]} ({b}); one version must hold one kind of frames per sensor")
     (modality, shape, dtype, invalid_min), _ = next(iter(seen.items()))
     stats = version.stats.get(modality)
     if stats is None or stats.mean is None or stats.std is None:
-        raise DatasetError(f"{version.source}: no statistics for modality {modality!r} (train split empty?); add train sessions and tag a new version")
+        raise DatasetError(f"{version.address}: no statistics for modality {modality!r} (train split empty?); add train sessions and tag a new version")
     # Sessions of one sensor may differ slightly in nominal rate (firmware); the median is the grid.
     return SensorInput(modality, float(np.median(rates)), shape, dtype, invalid_min, stats.mean, stats.std or 1.0)

@@ -90,7 +90,7 @@ def test_protocols_decide_labels_and_pairs(with_pairs):
 
 def test_rig_sweep_trains_distill_on_the_unlabelled_sessions(with_pairs, tmp_path):
     out = tmp_path / "rig"
-    args = ["sweep", with_pairs.source, "--protocol", "rig", "--methods", "target-only,distill", "--budgets", "0", "--seeds", "1",
+    args = ["sweep", with_pairs.address, "--protocol", "rig", "--methods", "target-only,distill", "--budgets", "0", "--seeds", "1",
             "--epochs", "2", "--directions", "lidar->radar", "--size", "4x4", "--out", str(out)]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
@@ -102,5 +102,5 @@ def test_rig_sweep_trains_distill_on_the_unlabelled_sessions(with_pairs, tmp_pat
 
 
 def test_sweep_refuses_settings_of_a_method_it_does_not_run(with_pairs, tmp_path):
-    result = runner.invoke(app, ["sweep", with_pairs.source, "--methods", "target-only", "--param", "saeda.beta=1", "--out", str(tmp_path / "s")])
+    result = runner.invoke(app, ["sweep", with_pairs.address, "--methods", "target-only", "--param", "saeda.beta=1", "--out", str(tmp_path / "s")])
     assert result.exit_code == 2 and "method 'saeda' is not in this sweep" in result.output

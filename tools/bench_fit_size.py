@@ -90,13 +90,13 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     version = open_version(args.dataset)
-    spec = RunSpec(version.source, labelled_per_class=None, view=ViewSpec("meanstd", (32, 32)))
+    spec = RunSpec(version.address, labelled_per_class=None, view=ViewSpec("meanstd", (32, 32)))
     train, _, test = decode_splits(version, run_transform(version, spec), with_val=False)
     full = run_arrays(train, test, spec)
     if full.xu is None or not len(full.ys) == len(full.yt) == len(full.xu):
-        raise SystemExit(f"{version.source}: every train window must be labelled (source, labelled target and pairs row by row)")
+        raise SystemExit(f"{version.address}: every train window must be labelled (source, labelled target and pairs row by row)")
     seeds, sizes = [int(s) for s in args.seeds.split(",")], args.sizes.split(",")
-    print(f"{version.source}: lidar -> radar, {args.labelled_per_class} labelled radar windows per class, seeds {seeds}, 1 thread")
+    print(f"{version.address}: lidar -> radar, {args.labelled_per_class} labelled radar windows per class, seeds {seeds}, 1 thread")
     every: list[Fit] = []
     for method in args.methods.split(","):
         run = replace(spec, method=method, params={"lr": 1e-3} if method == "saeda" else {})  # as the demo and the README's runs

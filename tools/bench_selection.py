@@ -75,12 +75,12 @@ def main() -> None:
     args = ap.parse_args()
     one_thread()
     version = open_version(args.dataset)
-    train, _, test = decode_splits(version, run_transform(version, RunSpec(version.source, view=VIEW)), with_val=False, cache=args.cache)
+    train, _, test = decode_splits(version, run_transform(version, RunSpec(version.address, view=VIEW)), with_val=False, cache=args.cache)
     DATA.update(pool=split_pool(version, train), y=train.labels(), x_test=np.asarray(test.arrays("radar")), y_test=test.labels())
     budgets = [int(k) for k in args.per_class.split(",")]
     per_round, strategies, seeds = DATA["pool"].n_classes, args.strategies.split(","), range(args.seeds)
     sizes = [per_round * (b - a) for a, b in zip([0, *budgets[:-1]], budgets)]
-    print(f"{version.source}: {len(DATA['pool'])} candidate windows ({train.table.session_id.nunique()} train sessions), "
+    print(f"{version.address}: {len(DATA['pool'])} candidate windows ({train.table.session_id.nunique()} train sessions), "
           f"{len(DATA['y_test'])} radar test windows, K = {per_round} x k for k = {budgets}, {args.seeds} seeds, "
           f"TargetOnly {FIT_SETTINGS} (SIMULATED)", flush=True)  # fmt: skip
     scores = {n: {k: [0.0] * args.seeds for k in budgets} for n in strategies}
@@ -94,7 +94,7 @@ def main() -> None:
             print(f"seed {seed} {name:12s} " + " ".join(f"{a:.3f}" for a in accs) + f"   ({seconds:.0f} s)", flush=True)
         report(scores, budgets, per_round)
         print("classes among the first round's picks, per seed: " + "; ".join(f"{n} {[len(set(DATA['y'][c[0]])) for c in chosen[n]]}" for n in strategies))
-        save(args.json, {"dataset": version.source, "budgets": budgets, "target_only": scores, "chosen": chosen})
+        save(args.json, {"dataset": version.address, "budgets": budgets, "target_only": scores, "chosen": chosen})
         at = [int(k) for k in args.distill_at.split(",") if k]
         tasks = [(n, s, k, chosen[n][s][budgets.index(k)]) for n in unique_picks(chosen, budgets, at) for s in seeds for k in at]
         for name, seed, k, acc, seconds in workers.imap_unordered(call, [(distill_task, t) for t in tasks]):
@@ -102,7 +102,7 @@ def main() -> None:
             print(f"distill seed {seed} {name:12s} k={k} {acc:.3f}   ({seconds:.0f} s)", flush=True)
     for name, by_k in distilled.items():
         print(f"Distill {name:12s} " + " ".join(f"k={k}: {np.mean(v):.3f} ± {np.std(v):.3f} (TargetOnly {np.mean(scores[name][k]):.3f})" for k, v in by_k.items()))
-    save(args.json, {"dataset": version.source, "budgets": budgets, "target_only": scores, "distill": distilled, "chosen": chosen})
+    save(args.json, {"dataset": version.address, "budgets": budgets, "target_only": scores, "distill": distilled, "chosen": chosen})
 
 
 def unique_picks(chosen: dict[str, list[Any]], budgets: list[int], at: list[int]) -> list[str]:

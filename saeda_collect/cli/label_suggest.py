@@ -53,7 +53,7 @@ def suggest_command(
 def _items(target: str, session_id: str | None, progress: Any) -> Iterator[tuple[Any, Any]]:
     """Each session of TARGET (or the one --session names) opened for review, with a progress step."""
     from saeda_collect.review.source import open_review
-    from saeda_collect.targets import SESSION, resolve
+    from saeda_collect.addresses import SESSION, resolve
 
     if session_id is not None or resolve(target, error=SessionError).kind == SESSION:
         ids: list[str | None] = [session_id]

@@ -17,9 +17,9 @@ from saeda_collect.dataset.repo import commit_change, open_root, read_dataset, w
 from saeda_collect.dataset.sessions import read_session_group, resplit, write_session_group
 from saeda_collect.errors import LabelError
 from saeda_collect.labels import LabelChange, LabelState, LabelTarget, SessionLabels, apply_changes
-from saeda_collect.labels.model import rebase_changes
+from saeda_collect.labels.state import rebase_changes
 from saeda_collect.dataset.reader import DatasetVersion, open_version
-from saeda_collect.targets import SESSION, resolve
+from saeda_collect.addresses import SESSION, resolve
 from saeda_collect.tasks import Task
 from saeda_collect.windows import Window
 
@@ -42,11 +42,11 @@ class VersionLabels:
         return self._head.labels(self._check(session_id))
 
     def commit(self, changes: dict[str, list[LabelChange]], message: str) -> None:
-        raise LabelError(f"{self._head.source}: a released version is never rewritten; label the branch, then tag a new version")
+        raise LabelError(f"{self._head.address}: a released version is never rewritten; label the branch, then tag a new version")
 
     def _check(self, session_id: str) -> str:
         if session_id not in self._head.record.sessions:
-            raise LabelError(f"{self._head.source}: no session {session_id!r} in the dataset; see `saeda dataset info {self._head.source}`")
+            raise LabelError(f"{self._head.address}: no session {session_id!r} in the dataset; see `saeda dataset info {self._head.address}`")
         return session_id
 
 

@@ -34,7 +34,7 @@ from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import written_whole
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.zarr_private import buffer_prototype
-from saeda_collect.targets import PACK_SUFFIX
+from saeda_collect.addresses import PACK_SUFFIX
 
 METADATA = "zarr.json"
 # Every part of an entry name: no empty part (a leading "/"), no "..", no "\\" or ":".

@@ -33,7 +33,7 @@ from saeda_collect.labels.mixed import LABEL_POLICY, mixed_windows
 from saeda_collect.records.dataset import ModalityStats, SessionGroup, WindowParams
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.view import SessionView
-from saeda_collect.targets import PACK, PACK_SUFFIX, SESSION, Target, resolve
+from saeda_collect.addresses import PACK, PACK_SUFFIX, SESSION, Address, resolve
 from saeda_collect.tasks import Task, get_task
 from saeda_collect.windows import Window
 
@@ -58,7 +58,7 @@ def open_version(target: str, *, frames_cache: str | Path | None = None) -> Data
     return DatasetVersion(root, str(target), named.version, snapshot, frames_cache=cache)
 
 
-def _dataset_target(target: str) -> Target:
+def _dataset_target(target: str) -> Address:
     named = resolve(target, error=DatasetError)
     if named.kind == SESSION:
         raise DatasetError(f"{target}: a session folder, not a dataset; add it to one with `saeda dataset add DATASET {target}`")
@@ -71,19 +71,19 @@ class DatasetVersion:
     def __init__(
         self,
         root: zarr.Group,
-        source: str,
+        address: str,
         version: str | None = None,
         snapshot_id: str | None = None,
         *,
         content_key: str | None = None,
         frames_cache: Path | None = None,
     ) -> None:
-        self.root, self.source, self.snapshot_id, self.frames_cache = root, source, snapshot_id, frames_cache
+        self.root, self.address, self.snapshot_id, self.frames_cache = root, address, snapshot_id, frames_cache
         self._content_key = content_key or snapshot_id
-        self.record = read_dataset(root, source)
+        self.record = read_dataset(root, address)
         self.task: Task = get_task(self.record.task)
         release = self.record.release
-        self.version: str | None = version or (release.version if release and source.endswith(PACK_SUFFIX) else None)
+        self.version: str | None = version or (release.version if release and address.endswith(PACK_SUFFIX) else None)
         self._groups: dict[str, SessionGroup] = {}
         self._arrays: dict[tuple[str, str], zarr.Array] = {}
         self._mapped: dict[tuple[str, str], np.ndarray] = {}  # (session, sensor) -> frames cache map
@@ -93,7 +93,7 @@ class DatasetVersion:
         """What names this version's content (its Icechunk snapshot id, or the sha256 its
         pack was checked against when opened): anything derived from it can be cached under it."""
         if self._content_key is None:
-            raise DatasetError(f"{self.source}: opened without its snapshot id; open it with open_version to cache what is derived from it")
+            raise DatasetError(f"{self.address}: opened without its snapshot id; open it with open_version to cache what is derived from it")
         return self._content_key
 
     def sessions(self) -> list[str]:
@@ -112,15 +112,15 @@ class DatasetVersion:
         """A session's group (captured attributes, hashes, windows, labels, splits), read once."""
         if session_id not in self._groups:
             if session_id not in self.record.sessions:
-                raise DatasetError(f"{self.source}: no session {session_id!r}; see `saeda dataset info {self.source}`")
-            self._groups[session_id] = read_session_group(self.root, session_id, self.source)
+                raise DatasetError(f"{self.address}: no session {session_id!r}; see `saeda dataset info {self.address}`")
+            self._groups[session_id] = read_session_group(self.root, session_id, self.address)
         return self._groups[session_id]
 
     def windows(self, session_id: str) -> list[Window]:
         return list(self.session_group(session_id).windows)
 
     def labels(self, session_id: str) -> LabelState:
-        return LabelState.from_dict(dict(self.session_group(session_id).labels), f"{self.source} session {session_id} labels")
+        return LabelState.from_dict(dict(self.session_group(session_id).labels), f"{self.address} session {session_id} labels")
 
     def splits(self, session_id: str) -> list[str]:
         return list(self.session_group(session_id).splits)
@@ -129,7 +129,7 @@ class DatasetVersion:
         key = (session_id, layout.array_key(sensor, name))
         if key not in self._arrays:
             array = self.root[f"{layout.session_group(session_id)}/{key[1]}"]
-            if self.source.endswith(PACK_SUFFIX):
+            if self.address.endswith(PACK_SUFFIX):
                 self._check_hashes(session_id, key[1], array)
             self._arrays[key] = array
         return self._arrays[key]
@@ -139,7 +139,7 @@ class DatasetVersion:
         rewritten with it, and its chunks decode without complaint."""
         problems = verify_array(array, session_id, key, list(self.session_group(session_id).chunk_hashes[key]))
         if problems:
-            raise DatasetError(f"{self.source}: {problems[0]}; the pack does not hold the data of its version")
+            raise DatasetError(f"{self.address}: {problems[0]}; the pack does not hold the data of its version")
 
     def window_frames(self, session_id: str, window: int) -> dict[str, np.ndarray]:
         """The frames of one window per sensor: a slice read (never the whole array), or a
@@ -206,7 +206,7 @@ class DatasetSession(SessionView):
     def __init__(self, version: DatasetVersion, session_id: str) -> None:
         self._version = version
         self.record = version.session_group(session_id).session
-        self.path = f"{version.source}#{session_id}"
+        self.path = f"{version.address}#{session_id}"
 
     def array(self, sensor: str, name: str) -> zarr.Array:
         return self._version.array(self.session_id, sensor, name)

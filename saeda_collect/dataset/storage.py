@@ -32,7 +32,7 @@ import icechunk
 from saeda_collect.dataset.deadlines import Answered, answered
 from saeda_collect.errors import DatasetError
 from saeda_collect.locks import exclusive
-from saeda_collect.targets import S3_SCHEME
+from saeda_collect.addresses import S3_SCHEME
 
 T = TypeVar("T")
 DEFAULT_REGION = "us-east-1"

@@ -1,7 +1,7 @@
 """Labels of windows, with the history of every change (who, when, old, new)."""
 
 from saeda_collect.labels.csvfile import read_label_csv
-from saeda_collect.labels.model import (
+from saeda_collect.labels.state import (
     LabelChange,
     LabelRequest,
     LabelState,

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from saeda_collect.errors import LabelError
-from saeda_collect.labels.model import SCHEMA_NAME, LabelRequest
+from saeda_collect.labels.state import SCHEMA_NAME, LabelRequest
 from saeda_collect.validation import load_schema, validate
 
 _LINE_BREAK = re.compile(r"\r\n?|\n")  # what the file's line iterator splits on (newline="")

@@ -16,7 +16,7 @@ from pathlib import Path
 import zarr
 
 from saeda_collect.errors import LabelError
-from saeda_collect.labels.model import SCHEMA_NAME, LabelChange, LabelState, apply_changes, rebase_changes
+from saeda_collect.labels.state import SCHEMA_NAME, LabelChange, LabelState, apply_changes, rebase_changes
 from saeda_collect.locks import exclusive
 from saeda_collect.session.reader import Session
 from saeda_collect.tasks import Task, get_task

@@ -19,7 +19,7 @@ from saeda_collect.labels.mixed import MIXED, mixed_windows
 from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import open_checked
 from saeda_collect.session.view import SessionView
-from saeda_collect.targets import SESSION, resolve
+from saeda_collect.addresses import SESSION, resolve
 from saeda_collect.tasks import label_text
 from saeda_collect.windows import Window, compute_windows
 

@@ -1,4 +1,4 @@
-"""What a TARGET names, decided in one place for every command that takes one.
+"""What a TARGET argument addresses (its `Address`), decided in one place for every command that takes one.
 
 A session folder (it holds `zarr.json`), a pack (`*.zarr.zip`), a released version
 (`PATH@TAG`), or a dataset repository (a folder: main's head); a dataset or version
@@ -20,7 +20,7 @@ SESSION, DATASET, VERSION, PACK = "session folder", "dataset", "released version
 
 
 @dataclass(frozen=True)
-class Target:
+class Address:
     text: str  # as the user gave it
     kind: str  # SESSION, DATASET, VERSION or PACK
     where: str  # the folder, file or s3:// prefix (for VERSION: the dataset's)
@@ -37,20 +37,20 @@ class Target:
         return self.kind in (VERSION, PACK)
 
 
-def resolve(text: str | Path, *, error: type[SaedaError] = SaedaError) -> Target:
-    """The Target `text` names; `error` (one line) where it names nothing."""
+def resolve(text: str | Path, *, error: type[SaedaError] = SaedaError) -> Address:
+    """The Address `text` names; `error` (one line) where it names nothing."""
     text = str(text)
     path = Path(text)
     if text.startswith(S3_SCHEME):  # checked when opened: a wrong bucket or prefix is the storage's to say
         repo, at, tag = text.rpartition("@")
-        return Target(text, VERSION, repo, tag) if at and tag and "/" not in tag else Target(text, DATASET, text)
+        return Address(text, VERSION, repo, tag) if at and tag and "/" not in tag else Address(text, DATASET, text)
     if (path / "zarr.json").is_file():
-        return Target(text, SESSION, text)
+        return Address(text, SESSION, text)
     if text.endswith(PACK_SUFFIX):
-        return Target(text, PACK, text)
+        return Address(text, PACK, text)
     repo, at, tag = text.rpartition("@")
     if at and tag and "/" not in tag:
-        return Target(text, VERSION, repo, tag)
+        return Address(text, VERSION, repo, tag)
     if path.is_dir():
-        return Target(text, DATASET, text)
+        return Address(text, DATASET, text)
     raise error(f"{text}: no such session folder, dataset (PATH, PATH@VERSION or s3://BUCKET/PREFIX[@VERSION]) or pack (*{PACK_SUFFIX})")
