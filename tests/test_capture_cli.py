@@ -46,10 +46,10 @@ def test_capture_writes_one_session_that_list_info_verify_show(tmp_path, fake_dr
     (folder,) = list(tmp_path.iterdir())
     assert str(folder) in result.output
     session = Session(folder)
-    assert (session.status, session.task, session.label, session.attrs["operator"], session.attrs["note"]) == ("complete", "floor", "wet_tiles", "ana", "hall B")
+    assert (session.status, session.task, session.label, session.record.operator, session.record.note) == ("complete", "floor", "wet_tiles", "ana", "hall B")
     assert {s.config.get("surface") for s in fake_drivers} == {"wet_tiles"}
     assert {s.config.get("task") for s in fake_drivers} == {"floor"}
-    assert session.attrs["rig"]["sensors"]["lidar"]["surface"] == "wet_tiles"
+    assert session.record.rig["sensors"]["lidar"]["surface"] == "wet_tiles"
 
     listing = runner.invoke(app, ["session", "list", str(tmp_path)])
     assert listing.exit_code == 0 and session.session_id in listing.output and "complete" in listing.output
@@ -106,11 +106,11 @@ def test_each_simulated_capture_draws_its_own_seed_and_records_it(tmp_path):
     a, b = (_simulated_capture(tmp_path / name) for name in "ab")
     seeds = [json.loads(runner.invoke(app, ["session", "info", str(s.path), "--json"]).output)["simulation"]["seed"] for s in (a, b)]
     assert all(isinstance(seed, int) for seed in seeds) and seeds[0] != seeds[1]
-    assert {s["scene_seed"] for s in a.attrs["rig"]["sensors"].values()} == {seeds[0]}
+    assert {s["scene_seed"] for s in a.record.rig["sensors"].values()} == {seeds[0]}
     assert all(not np.array_equal(_first_frames(a)[s], _first_frames(b)[s]) for s in a.sensors)
 
     c, d = (_simulated_capture(tmp_path / name, "--seed", "7") for name in "cd")
-    assert c.attrs["rig"] == d.attrs["rig"] and c.attrs["rig"]["sensors"]["lidar"]["scene_seed"] == 7
+    assert c.record.rig == d.record.rig and c.record.rig["sensors"]["lidar"]["scene_seed"] == 7
     assert all(np.array_equal(_first_frames(c)[s], _first_frames(d)[s]) for s in c.sensors)
     assert "simulated surface tiles  seed 7" in runner.invoke(app, ["session", "info", str(c.path)]).output
 

@@ -107,4 +107,4 @@ def test_concurrent_inits_of_one_s3_prefix_one_wins_and_the_others_say_so(s3_env
             if r.returncode != 0:
                 assert r.returncode == 2 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
                 assert target in r.stderr and ("another `dataset init`" in r.stderr or "already holds a dataset" in r.stderr), r.stderr
-        assert open_version(target).attrs["window_params"]["length_s"] == winners[0]  # the winner's setting is the one stored
+        assert open_version(target).window_params.length_s == winners[0]  # the winner's setting is the one stored

@@ -73,7 +73,7 @@ def test_window_matches_raw_frames_normalised_with_version_stats(version):
     row = ds.table.iloc[3]
     raw = version.window_frames(row["session_id"], int(row["window"]))["lidar"].astype(np.float64)
     stats = version.stats["lidar"]
-    expected = (raw[:, 3, 5].mean() - stats["mean"]) / stats["std"]
+    expected = (raw[:, 3, 5].mean() - stats.mean) / stats.std
     # the 85-point grid at 17 fps over 5 s takes each raw frame once
     assert ds[3][0]["lidar"][0, 3, 5].item() == pytest.approx(expected, rel=1e-4)
     assert ds[3][0]["lidar"][0, 0, 0].item() == 0.0  # always-invalid corner: masked

@@ -39,7 +39,7 @@ def test_label_changes_commit_once_and_release_as_new_version(tmp_path, dataset_
     old, new = open_version(f"{path}@1.0.0"), open_version(f"{path}@1.1.0")
     assert old.labels(tiles).label(2) == "tiles"  # a released version never changes
     assert new.labels(tiles).label(5) == "wet_tiles"
-    assert old.attrs["splits"] == new.attrs["splits"]  # relabelling windows moves no window between splits
+    assert old.record.splits == new.record.splits  # relabelling windows moves no window between splits
 
     result = runner.invoke(app, ["dataset", "diff", f"{path}@1.0.0", f"{path}@1.1.0"])
     assert result.exit_code == 0, result.output

@@ -28,7 +28,7 @@ def test_window_table_frames_and_sessions(tmp_path, dataset_at):
         assert inside.fps("lidar") == 17.0 and inside.n_frames("radar") == original.n_frames("radar")
         np.testing.assert_array_equal(inside.seconds("lidar"), original.seconds("lidar"))
         np.testing.assert_array_equal(inside.counter("radar"), original.counter("radar"))
-        assert inside.stats == original.stats and inside.events == original.events
+        assert inside.record.stats == original.record.stats and inside.events == original.events
         row = table[table.session_id == sid].iloc[0]
         frames = v.window_frames(sid, int(row.window))
         np.testing.assert_array_equal(frames["lidar"], original.frames("lidar")[row.lidar_start : row.lidar_stop])

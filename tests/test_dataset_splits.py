@@ -79,11 +79,11 @@ def test_stored_splits_and_train_stats(tmp_path):
     pixels = np.concatenate(frames).ravel()
     pixels = pixels[pixels < 65300].astype(float)
     stats = v.stats["lidar"]
-    assert stats["n_pixels"] == pixels.size
-    np.testing.assert_allclose([stats["mean"], stats["std"], stats["min"], stats["max"]],
+    assert stats.n_pixels == pixels.size
+    np.testing.assert_allclose([stats.mean, stats.std, stats.min, stats.max],
                                [pixels.mean(), pixels.std(), pixels.min(), pixels.max()], rtol=1e-9)
-    assert abs(stats["q50"] - np.quantile(pixels, 0.5)) <= 1
-    assert abs(stats["q99"] - np.quantile(pixels, 0.99)) <= 1
+    assert abs(stats.q50 - np.quantile(pixels, 0.5)) <= 1
+    assert abs(stats.q99 - np.quantile(pixels, 0.99)) <= 1
 
 
 @pytest.mark.slow

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -22,7 +23,7 @@ from dataset_helpers import build_dataset, make_session
 from s3_server import free_port
 from saeda_collect.dataset import deadlines, open_version
 from saeda_collect.dataset.deadlines import REQUEST_TIMEOUT_S
-from saeda_collect.dataset.repo import Draft, commit_change, open_repository, read_attrs, write_attrs
+from saeda_collect.dataset.repo import Draft, commit_change, open_repository, read_dataset, write_dataset
 from saeda_collect.dataset.storage import location
 from saeda_collect.errors import DatasetError, StorageTimeoutError
 from stalling_proxy import StallingProxy
@@ -103,21 +104,19 @@ def test_a_commit_that_loses_a_race_is_applied_again_to_the_winners_head(tmp_pat
     tries = []
 
     def note(draft: Draft) -> str:
-        doc = read_attrs(draft.root, ds)
+        record = read_dataset(draft.root, ds)
         if not tries:  # another writer commits between our read and our commit
             other = open_repository(ds).writable_session("main")
             root = zarr.open_group(other.store, mode="r+")
-            theirs = read_attrs(root, ds)
-            theirs["split_params"]["seed"] = 7
-            write_attrs(root, theirs, ds)
+            theirs = read_dataset(root, ds)
+            write_dataset(root, replace(theirs, split_params={**theirs.split_params, "seed": 7}), ds)
             other.commit("the other writer")
-        tries.append(doc["split_params"]["seed"])
-        doc["split_params"]["n_blocks"] = 12
-        write_attrs(draft.root, doc, ds)
+        tries.append(record.split_params["seed"])
+        write_dataset(draft.root, replace(record, split_params={**record.split_params, "n_blocks": 12}), ds)
         return "mine"
 
     result, snapshot = commit_change(ds, "my change", note)
-    head = open_version(ds).attrs["split_params"]
+    head = open_version(ds).record.split_params
     assert tries == [0, 7] and result == "mine" and snapshot  # the second try read the winner's head
     assert (head["seed"], head["n_blocks"]) == (7, 12)  # both changes landed
 

@@ -67,10 +67,10 @@ def test_provenance_and_newer_schema_refused(tmp_path, dataset_at):
     assert _run("dataset", "init", ds, "--task", "floor").exit_code == 0
     assert _run("dataset", "add", ds, s).exit_code == 0
     v = open_version(str(ds))
-    entry = v.attrs["sessions"][v.sessions()[0]]
-    assert entry["content_hash"].startswith("sha256:") and entry["capture_stats"]["lidar"]["frames"] == 170
-    assert v.attrs["window_params"] == {"length_s": 5.0, "stride_s": 3.0, "min_coverage": 0.9}
-    assert v.attrs["saeda_version"] and v.attrs["schema_version"] == "1.1"
+    entry = v.record.sessions[v.sessions()[0]]
+    assert entry.content_hash.startswith("sha256:") and entry.capture_stats["lidar"]["frames"] == 170
+    assert v.record.window_params.to_dict() == {"length_s": 5.0, "stride_s": 3.0, "min_coverage": 0.9}
+    assert v.record.saeda_version and v.record.schema_version == "1.1"
 
     session = open_repository(ds).writable_session("main")
     root = zarr.open_group(session.store, mode="r+")

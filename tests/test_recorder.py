@@ -10,6 +10,7 @@ from capture_fakes import HANG_S, NOISE_PER_DROP, FakeSensor, fake_pair, fake_ri
 from saeda_collect.capture import disk
 from saeda_collect.capture.recorder import Recorder
 from saeda_collect.errors import DiskError
+from saeda_collect.records.session import Gap
 from saeda_collect.session import chunks as session_chunks
 from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import verify
@@ -22,7 +23,7 @@ def _record(tmp_path, sensors, duration_s, **kwargs):
 
 
 def _kinds(events, sensor):
-    return [e["kind"] for e in events if e["sensor"] == sensor]
+    return [e.kind for e in events if e.sensor == sensor]
 
 
 def _recorded_through(session, sensor, gap):
@@ -30,7 +31,7 @@ def _recorded_through(session, sensor, gap):
     recording between the gap's start and end (another sensor's outage)."""
     counter, t = session.counter(sensor), session.seconds(sensor)
     assert np.array_equal(counter, np.arange(counter[0], counter[0] + len(counter)))
-    inside = np.count_nonzero((t > gap["start_s"]) & (t < gap["end_s"]))
+    inside = np.count_nonzero((t > gap.start_s) & (t < gap.end_s))
     assert inside >= 2, (gap, inside)  # several per 0.1 s at 17 fps; none if it waited on the other
 
 
@@ -44,13 +45,13 @@ def test_unplug_and_reconnect_leave_a_gap_while_the_other_sensor_records(tmp_pat
     session = Session(result.path)
     assert session.status == "complete"
     assert _kinds(session.events, "radar") == ["unplug", "reconnect"]
-    (gap,) = session.stats["radar"]["gaps"]
+    (gap,) = session.stats("radar").gaps
     # The radar (8 fps) vanishes at frame 5, the first due 0.6 s into its stream, and reopens 0.5 s later.
     radar, radar_t = session.counter("radar"), session.seconds("radar")
     assert list(radar) == [0, 1, 2, 3, 4, *range(6, len(radar) + 1)] and len(radar) >= 7, radar
-    assert radar_t[4] <= gap["start_s"] and gap["start_s"] >= 0.6 and gap["end_s"] <= radar_t[5], gap
-    assert gap["end_s"] - gap["start_s"] >= 0.4, gap  # the gap spans the outage
-    assert session.stats["lidar"]["gaps"] == []
+    assert radar_t[4] <= gap.start_s and gap.start_s >= 0.6 and gap.end_s <= radar_t[5], gap
+    assert gap.end_s - gap.start_s >= 0.4, gap  # the gap spans the outage
+    assert session.stats("lidar").gaps == ()
     _recorded_through(session, "lidar", gap)
     assert sensors["radar"].opens == 2
     assert any(not u.sensors["radar"].connected for u in updates)
@@ -64,13 +65,13 @@ def test_a_sensor_that_does_not_come_back_is_lost_and_the_other_keeps_recording(
     result = _record(tmp_path, sensors, 2.5)
     session = Session(result.path)
     assert _kinds(session.events, "radar") == ["unplug", "lost"]
-    (gap,) = session.stats["radar"]["gaps"]
-    assert gap["end_s"] == pytest.approx(result.elapsed_s)  # open until the session ended
-    unplug, lost = [e for e in session.events if e["sensor"] == "radar"]
+    (gap,) = session.stats("radar").gaps
+    assert gap.end_s == pytest.approx(result.elapsed_s)  # open until the session ended
+    unplug, lost = [e for e in session.events if e.sensor == "radar"]
     assert list(session.counter("radar")) == [0, 1, 2, 3]
-    assert session.seconds("radar")[-1] <= unplug["t_s"] and unplug["t_s"] >= 0.4
-    assert lost["t_s"] - unplug["t_s"] >= 0.5  # reconnect_s of retries came first
-    _recorded_through(session, "lidar", {"start_s": lost["t_s"], "end_s": gap["end_s"]})
+    assert session.seconds("radar")[-1] <= unplug.t_s and unplug.t_s >= 0.4
+    assert lost.t_s - unplug.t_s >= 0.5  # reconnect_s of retries came first
+    _recorded_through(session, "lidar", Gap(start_s=lost.t_s, end_s=gap.end_s, reason="lost"))
     assert verify(result.path) == []
 
 
@@ -84,10 +85,10 @@ def test_a_full_queue_drops_and_counts_frames_instead_of_blocking(tmp_path, monk
     monkeypatch.setattr(SessionWriter, "add", slow_add)
     sensors = {"lidar": FakeSensor("lidar", 10, n_frames=400, throttle=False)}
     result = _record(tmp_path, sensors, 5.0, queue_s=0.3)
-    stats = Session(result.path).stats["lidar"]
+    stats = Session(result.path).stats("lidar")
     assert result.stop_reason == "sensors_ended"
-    assert stats["queue_drops"] > 0
-    assert stats["frames"] + stats["queue_drops"] == 400
+    assert stats.queue_drops > 0
+    assert stats.frames + stats.queue_drops == 400
     assert verify(result.path) == []
 
 
@@ -96,12 +97,12 @@ def test_device_drops_and_discarded_bytes_from_the_driver_are_stored(tmp_path):
     sensors = {"lidar": FakeSensor("lidar", 50, drops_every=5)}
     result = _record(tmp_path, sensors, 1.0)
     session = Session(result.path)
-    stats, counter = session.stats["lidar"], session.counter("lidar")
+    stats, counter = session.stats("lidar"), session.counter("lidar")
     never_sent = np.setdiff1d(np.arange(counter[-1] + 1), counter).size
     # Each counter value the device skipped is a drop; one more when the stream ended on a dropped frame.
-    assert stats["queue_drops"] == 0 and 0 < never_sent <= stats["device_drops"] <= never_sent + 1
-    assert stats["device_drops"] == sensors["lidar"].stats().device_drops
-    assert stats["discarded_bytes"] == sensors["lidar"].stats().discarded_bytes == NOISE_PER_DROP * stats["device_drops"]
+    assert stats.queue_drops == 0 and 0 < never_sent <= stats.device_drops <= never_sent + 1
+    assert stats.device_drops == sensors["lidar"].stats().device_drops
+    assert stats.discarded_bytes == sensors["lidar"].stats().discarded_bytes == NOISE_PER_DROP * stats.device_drops
 
 
 @pytest.mark.slow
@@ -122,7 +123,7 @@ def test_disk_full_mid_capture_stops_cleanly_with_what_was_written(tmp_path, mon
     assert verify(result.path) == []
     session = Session(result.path)
     assert session.status == "complete"
-    assert "disk_full" in [e["kind"] for e in session.events]
+    assert "disk_full" in [e.kind for e in session.events]
     # 9 chunk files = 3 whole flushes (frames, stamps, counter each); the 4th left nothing behind.
     radar, lidar = session.n_frames("radar"), session.n_frames("lidar")
     assert radar % 8 == 0 and lidar % 17 == 0 and radar // 8 + lidar // 17 == 3
@@ -154,7 +155,7 @@ def test_request_stop_finishes_a_complete_session(tmp_path):
     result = recorder.run()
     assert result.stop_reason == "SIGINT"
     session = Session(result.path)
-    assert session.status == "complete" and session.events[-1]["detail"] == "SIGINT"
+    assert session.status == "complete" and session.events[-1].detail == "SIGINT"
     assert session.n_frames("lidar") >= 10
     assert verify(result.path) == []
 
@@ -174,8 +175,8 @@ def test_simulated_radar_unplug_leaves_a_gap_and_a_jump_in_its_counter(tmp_path)
     result = Recorder(sensors, tmp_path, rig=rig, task="floor", label="tiles", duration_s=2.2).run()
     session = Session(result.path)
     assert _kinds(session.events, "radar") == ["unplug", "reconnect"] and _kinds(session.events, "lidar") == []
-    (gap,) = session.stats["radar"]["gaps"]
-    assert gap["end_s"] - gap["start_s"] >= 0.5  # the gap spans the 0.6 s outage
+    (gap,) = session.stats("radar").gaps
+    assert gap.end_s - gap.start_s >= 0.5  # the gap spans the 0.6 s outage
     assert np.max(np.diff(session.counter("radar"))) >= 4  # the frames lost in the outage
     _recorded_through(session, "lidar", gap)
     assert verify(result.path) == []

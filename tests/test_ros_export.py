@@ -66,9 +66,10 @@ def test_export_then_import_gives_the_same_frames_stamps_and_labels(tmp_path, ma
         assert b.frames(sensor).dtype == a.frames(sensor).dtype
         assert b.frames(sensor)[:].tobytes() == a.frames(sensor)[:].tobytes()
         assert np.array_equal(b.stamps_ns(sensor) - b.start_ns, a.stamps_ns(sensor) - a.start_ns)
-        assert {k: b.info(sensor)[k] for k in ("units", "invalid_min", "shape")} == {k: a.info(sensor).get(k, b.info(sensor)[k]) for k in ("units", "invalid_min", "shape")}
+        stored_a, stored_b = a.info(sensor).to_json(), b.info(sensor).to_json()
+        assert {k: stored_b[k] for k in ("units", "invalid_min", "shape")} == {k: stored_a.get(k, stored_b[k]) for k in ("units", "invalid_min", "shape")}
     assert b.label == a.label and labels_by_window(copy) == labels_by_window(original)
-    assert b.attrs["clock"]["stop_monotonic_ns"] - b.start_ns == a.attrs["clock"]["stop_monotonic_ns"] - a.start_ns
+    assert b.record.clock.stop_monotonic_ns - b.start_ns == a.record.clock.stop_monotonic_ns - a.start_ns
 
 
 def test_the_export_holds_foxglove_images_label_events_and_the_capture_stats(tmp_path):
@@ -89,7 +90,8 @@ def test_the_export_holds_foxglove_images_label_events_and_the_capture_stats(tmp
     assert (first.encoding, first.height, first.width) == ("16UC1", 6, 16)
     assert np.frombuffer(first.data, "<u2").reshape(6, 16).tolist() == session.frames("lidar")[0].tolist()
     assert [{kv.key: kv.value for kv in e.metadata}["label"] for e in decoded["/saeda/labels"]] == ["tiles", "wet_tiles", "tiles"]
-    assert stats == [{"stats": session.stats, "events": session.events}]
+    stored = session.record.to_json()
+    assert stats == [{"stats": stored["stats"], "events": stored["events"]}]
 
 
 def test_an_existing_output_is_refused(tmp_path):

@@ -22,7 +22,6 @@ from saeda_collect.interop.importer import import_recording
 from saeda_collect.interop.importmap import load_map, map_from_dict
 from saeda_collect.interop.messages import NO_DEPTH
 from saeda_collect.session.reader import Session
-from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.session.verify import verify
 from saeda_collect.windows import compute_windows
 
@@ -62,9 +61,9 @@ def test_a_ros2_bag_becomes_a_session_that_verifies_with_the_frames_written(bags
     delay = LOG_DELAY_NS if clock == "log_time" else 0
     assert np.array_equal(session.stamps_ns("lidar"), stamps(len(LIDAR), LIDAR_FPS) + delay)
     assert np.array_equal(session.stamps_ns("radar"), stamps(len(RADAR), RADAR_FPS) + delay)
-    assert session.attrs["imported"]["clock"] == clock and session.attrs["imported"]["stopped"] is None
-    assert sensor_semantics(session.attrs, "lidar") == sensor_semantics({"sensors": {"l": {"modality": "lidar", "units": "mm",
-                                                                                         "dtype": "uint16", "invalid_min": INVALID_MIN}}}, "l")
+    assert session.record.imported["clock"] == clock and session.record.imported["stopped"] is None
+    lidar = session.info("lidar")
+    assert (lidar.modality, lidar.units, lidar.dtype, lidar.invalid_min) == ("lidar", "mm", "uint16", INVALID_MIN)
     assert len(compute_windows(session)) == 1  # 6 s: one 5 s window over both sensors
 
 
@@ -95,7 +94,7 @@ def test_a_protobuf_mcap_reads_rep118_depth_and_keeps_what_the_map_says(tmp_path
     expected = np.where((depth == 0) | (depth >= INVALID_MIN), NO_DEPTH, depth)
     assert np.array_equal(session.frames("lidar")[:], expected)
     assert np.array_equal(session.frames("radar")[:], radar)  # 32FC1 with units given: as it is, not metres
-    assert session.info("radar")["units"] == "power" and session.info("radar")["invalid_min"] is None
+    assert session.info("radar").units == "power" and session.info("radar").invalid_min is None
     assert np.array_equal(session.stamps_ns("radar"), stamps(len(radar), RADAR_FPS))
 
 
@@ -127,7 +126,7 @@ def test_a_bag_cut_in_the_middle_is_refused_or_imported_up_to_the_cut(bags, tmp_
     session = Session(session_path)
     n = session.n_frames("lidar")
     assert 0 < n < len(LIDAR) and np.array_equal(session.frames("lidar")[:], stored_lidar(LIDAR[:n]))
-    assert session.attrs["imported"]["stopped"].startswith("at byte") and session.events[-1]["kind"] == "recording_cut"
+    assert session.record.imported["stopped"].startswith("at byte") and session.events[-1].kind == "recording_cut"
 
 
 def test_a_cut_sqlite_bag_is_refused_in_one_line(bags, tmp_path):
@@ -200,8 +199,8 @@ def test_backward_repeated_and_reshaped_frames_are_skipped_and_an_odd_rate_is_ke
     session = Session(report.session)
     assert np.array_equal(session.array("lidar", "counter")[:], [k for k in range(40) if k not in (10, 20, 30)])
     assert np.array_equal(session.frames("lidar")[:, 0, 0], [k + 1 for k in range(40) if k not in (10, 20, 30)])
-    lidar_warnings, radar_warnings = session.stats["lidar"]["warnings"], session.stats["radar"]["warnings"]
-    assert len(lidar_warnings) == 2 and radar_warnings and report.warnings == lidar_warnings + radar_warnings
+    lidar_warnings, radar_warnings = session.stats("lidar").warnings, session.stats("radar").warnings
+    assert len(lidar_warnings) == 2 and radar_warnings and report.warnings == [*lidar_warnings, *radar_warnings]
     assert "2 of 40 messages skipped, their stamp went back or repeated (first: message 10" in lidar_warnings[0]
     assert "1 of 40 messages skipped, their frame's shape" in lidar_warnings[1] and "[1, 5]" in lidar_warnings[1]
     assert "4 frames/s measured" in radar_warnings[0] and "nominal rate is 8" in radar_warnings[0]
@@ -243,6 +242,6 @@ def test_a_ros1_bag_imports_with_the_types_it_embeds(tmp_path):
     (tmp_path / "map.toml").write_text(LIDAR_ONLY)
     report = import_recording(bag, load_map(tmp_path / "map.toml"), tmp_path / "s")
     session = Session(report.session)
-    assert verify(report.session) == [] and session.attrs["imported"]["format"] == "rosbag1"
+    assert verify(report.session) == [] and session.record.imported["format"] == "rosbag1"
     assert np.array_equal(session.frames("lidar")[:], stored_lidar(lidar))
     assert np.array_equal(session.stamps_ns("lidar"), stamps(len(lidar), LIDAR_FPS))

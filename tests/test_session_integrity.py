@@ -108,9 +108,9 @@ def dataset(tmp_path: Path) -> Path:
 
 
 def sessions_in(path: Path) -> list[str]:
-    from saeda_collect.dataset.repo import open_root, read_attrs
+    from saeda_collect.dataset.repo import open_root, read_dataset
 
-    return sorted(read_attrs(open_root(path), str(path))["sessions"])
+    return sorted(read_dataset(open_root(path), str(path)).sessions)
 
 
 def test_add_refuses_a_session_with_a_damaged_chunk_and_adds_nothing(session, pristine, tmp_path):

@@ -69,8 +69,8 @@ def test_sigkill_loses_at_most_one_second_per_sensor_and_repair_makes_it_valid(t
         lost_s = (killed_ns - stamps[-1]) / 1e9
         # one chunk (1 s) buffered + one frame period + the capture's lag + scheduling slack
         assert lost_s <= 1.0 + 1 / session.fps(sensor) + 2 * behind_s + 0.25, (sensor, lost_s, behind_s)
-        assert session.stats[sensor]["frames"] == session.n_frames(sensor) > 0
-    assert {e["kind"] for e in session.events} >= {"repaired"}
+        assert session.stats(sensor).frames == session.n_frames(sensor) > 0
+    assert {e.kind for e in session.events} >= {"repaired"}
     assert runner.invoke(app, ["session", "verify", str(path)]).exit_code == 0
 
 
@@ -86,7 +86,7 @@ def test_sigint_and_sigterm_finish_the_session_cleanly(tmp_path, sig):
     assert out.strip().splitlines()[-1] == str(path)
     session = Session(path)
     assert session.status == "complete"
-    assert session.events[-1] == {**session.events[-1], "kind": "stop", "detail": sig.name}
+    assert (session.events[-1].kind, session.events[-1].detail) == ("stop", sig.name)
     assert verify(path) == []
 
 
@@ -108,9 +108,9 @@ def test_repair_after_a_kill_between_resize_and_chunk_write(tmp_path):
     session = Session(path)
     assert [session.n_frames(s) for s in ("lidar", "radar")] == [51, 24]
     np.testing.assert_array_equal(session.counter("lidar"), np.arange(51))
-    trimmed = {e["sensor"]: e["trimmed"] for e in session.events if e["kind"] == "repaired"}
+    trimmed = {e.sensor: e.extra["trimmed"] for e in session.events if e.kind == "repaired"}
     assert trimmed == {"lidar": 17, "radar": 0}
-    detail = next(e["detail"] for e in session.events if e["kind"] == "repaired" and e["sensor"] == "lidar")
+    detail = next(e.detail for e in session.events if e.kind == "repaired" and e.sensor == "lidar")
     assert "trimmed 17 whose chunks" in detail and "68 that the arrays' shape counted but no chunk held" in detail
     assert not list(path.rglob("*.partial"))
 

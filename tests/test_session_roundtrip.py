@@ -17,7 +17,7 @@ def _info(shape, fps, dtype):
 def test_written_frames_read_back_and_window(tmp_path):
     infos = {"radar": _info((4, 5), 8.0, "uint8"), "lidar": _info((3, 6), 17.0, "uint16")}
     writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = writer.record.clock.start_monotonic_ns
     rng = np.random.default_rng(0)
     sent = {"radar": [], "lidar": []}
     for name, info in infos.items():
@@ -48,7 +48,7 @@ def test_all_zero_chunks_are_on_disk_and_close_sets_exact_shapes(tmp_path):
 
     infos = {"lidar": _info((3, 4), 5.0, "uint16")}
     writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = writer.record.clock.start_monotonic_ns
     for i in range(12):  # two whole chunks of 5 and a partial one of 2
         writer.add("lidar", Frame(np.zeros((3, 4), "uint16"), t0 + 1 + i * 200_000_000, i))
     assert writer.frames_written("lidar") == 10
@@ -58,7 +58,7 @@ def test_all_zero_chunks_are_on_disk_and_close_sets_exact_shapes(tmp_path):
         array = session.array("lidar", name)
         assert array.shape[0] == 12
         assert chunks_on_disk(array, session.path / "lidar" / name) == 3  # zero frames were written, not skipped
-    assert session.stats["lidar"]["frames"] == 12
+    assert session.stats("lidar").frames == 12
 
 
 @pytest.mark.parametrize("refused", ["frames/c/", "counter/c/"])  # the first file of a flush, or the last
@@ -72,7 +72,7 @@ def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, 
 
     infos = {"lidar": _info((2, 2), 4.0, "uint8")}
     writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = writer.record.clock.start_monotonic_ns
     monkeypatch.setattr("saeda_collect.session.writer.BATCH_SPAN_NS", 0)  # flush every whole chunk
     frame = lambda i: Frame(np.full((2, 2), i, "uint8"), t0 + 1 + i, i)  # noqa: E731
     for i in range(8):
@@ -105,7 +105,7 @@ def test_frames_far_faster_than_real_time_are_written_several_chunks_at_once(tmp
 
     infos = {"lidar": _info((2, 3), 10.0, "uint8")}
     writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
-    t0 = writer.attrs["clock"]["start_monotonic_ns"]
+    t0 = writer.record.clock.start_monotonic_ns
     batch = writer_module.MAX_BATCH_CHUNKS * 10
     for i in range(batch - 1):  # 1 ms apart: 100x real time
         writer.add("lidar", Frame(np.full((2, 3), i % 250, "uint8"), t0 + 1 + i * 1_000_000, i))

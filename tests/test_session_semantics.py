@@ -14,9 +14,9 @@ from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.simulation.sensor import SimulatedSensor
 from saeda_collect.devices.walabot.driver import WalabotSensor
 from saeda_collect.errors import SessionError
+from saeda_collect.records.session import SensorRecord
 from saeda_collect.session.catalog import describe
 from saeda_collect.session.reader import Session
-from saeda_collect.session.semantics import SensorSemantics, sensor_semantics
 from saeda_collect.session.writer import SessionWriter
 from saeda_collect.validation import schema_version
 from session_clock import backdated_start
@@ -37,6 +37,11 @@ def _session(out, sensors=None, seconds=10):
                 data[0] = 65300
             writer.add(name, Frame(data, t0 + int(i * 1e9 / info.fps), i))
     return writer.close()
+
+
+def _semantics(info: SensorRecord):
+    """What the old SensorSemantics held: modality, units, dtype, invalid_min."""
+    return (info.modality, info.units, info.dtype, info.invalid_min)
 
 
 def _to_old_format(path):
@@ -63,10 +68,11 @@ def test_every_driver_declares_its_semantics():
 
 def test_recorded_semantics_are_read_back(tmp_path):
     session = Session(_session(tmp_path, {"depth": LIDAR, "rf": RADAR}))
-    assert session.attrs["schema_version"] == schema_version("session") == "1.3"
-    assert session.info("depth")["invalid_min"] == INVALID_MIN and session.info("rf")["invalid_min"] is None
-    assert sensor_semantics(session.attrs, "depth") == SensorSemantics("lidar", "mm", "uint16", INVALID_MIN)
-    assert sensor_semantics(session.attrs, "rf") == SensorSemantics("radar", "power", "uint8", None)
+    assert session.record.schema_version == schema_version("session") == "1.3"
+    assert session.info("depth").to_json()["invalid_min"] == INVALID_MIN and session.info("rf").to_json()["invalid_min"] is None
+    assert session.info("depth").declared and session.info("rf").declared
+    assert _semantics(session.info("depth")) == ("lidar", "mm", "uint16", INVALID_MIN)
+    assert _semantics(session.info("rf")) == ("radar", "power", "uint8", None)
     info = describe(session.path)["sensors"]["depth"]
     assert (info["modality"], info["units"], info["invalid_min"]) == ("lidar", "mm", INVALID_MIN)
 
@@ -76,9 +82,10 @@ def test_a_session_in_the_old_format_still_reads_and_its_semantics_are_derived(t
     path = _session(tmp_path, seconds=30)  # long enough for train blocks of its own
     _to_old_format(path)
     session = Session(path)
-    assert session.attrs["schema_version"] == "1.0" and "modality" not in session.info("lidar")
-    assert sensor_semantics(session.attrs, "lidar") == SensorSemantics("lidar", "mm", "uint16", INVALID_MIN)
-    assert sensor_semantics(session.attrs, "radar") == SensorSemantics("radar", "power", "uint8", None)
+    assert session.record.schema_version == "1.0" and "modality" not in session.info("lidar").to_json()
+    assert not session.info("lidar").declared
+    assert _semantics(session.info("lidar")) == ("lidar", "mm", "uint16", INVALID_MIN)
+    assert _semantics(session.info("radar")) == ("radar", "power", "uint8", None)
     assert describe(path)["label"] == "tiles"
 
     ds = tmp_path / "ds"
@@ -86,8 +93,8 @@ def test_a_session_in_the_old_format_still_reads_and_its_semantics_are_derived(t
     add_sessions(ds, [path])
     tag_version(ds, "1.0.0", "old session")
     stats = open_version(f"{ds}@1.0.0").stats
-    assert stats["lidar"]["n_invalid"] > 0 and stats["lidar"]["max"] < INVALID_MIN
-    assert stats["radar"]["n_invalid"] == 0
+    assert stats["lidar"].n_invalid > 0 and stats["lidar"].max < INVALID_MIN
+    assert stats["radar"].n_invalid == 0
 
 
 @pytest.mark.parametrize(
@@ -102,13 +109,17 @@ def test_a_session_in_the_old_format_still_reads_and_its_semantics_are_derived(t
     ],
 )
 def test_derived_semantics_follow_the_rig_config(rig_sensor, expected):
-    attrs = {"session_id": "s", "sensors": {"thermal": dataclasses.replace(RADAR, modality=None).to_dict()},
-             "rig": {"name": "r", "sensors": {"thermal": rig_sensor} if rig_sensor else {}}}
-    assert sensor_semantics(attrs, "thermal") == SensorSemantics(expected[0], expected[1], "uint8", expected[2])
+    doc = dataclasses.replace(RADAR, modality=None).to_dict()
+    info = SensorRecord.from_json(doc, rig_sensor or {}, name="thermal")
+    assert _semantics(info) == (expected[0], expected[1], "uint8", expected[2])
+    assert not info.declared and info.to_json() == doc  # derived semantics are never written back
 
 
-def test_a_sensor_that_declares_nothing_stores_no_semantics_and_an_unknown_sensor_is_named():
-    undeclared = SensorInfo("sim", "0", "0", (2, 2), "uint8", 8.0, "arrival").to_dict()
+def test_a_sensor_that_declares_nothing_stores_no_semantics_and_an_unknown_sensor_is_named(tmp_path):
+    undeclared_info = SensorInfo("sim", "0", "0", (2, 2), "uint8", 8.0, "arrival")
+    undeclared = undeclared_info.to_dict()
     assert not {"modality", "units", "invalid_min"} & set(undeclared)
+    session = Session(_session(tmp_path, {"radar": undeclared_info}, seconds=1))
+    assert not {"modality", "units", "invalid_min"} & set(session.info("radar").to_json())
     with pytest.raises(SessionError, match="no sensor 'sonar'; sensors: radar"):
-        sensor_semantics({"session_id": "s", "sensors": {"radar": undeclared}}, "sonar")
+        session.info("sonar")

@@ -53,7 +53,7 @@ def test_capture_unlabelled_from_a_rig_stores_a_null_label(tmp_path, fake_driver
     assert result.exit_code == 0, result.output
     (folder,) = list(out.iterdir())
     session = Session(folder)
-    assert session.label is None and session.attrs["label"] is None and "-unlabelled-" in session.session_id
+    assert session.label is None and session.record.label is None and "-unlabelled-" in session.session_id
     info = json.loads(_run("session", "info", folder, "--json").output)
     assert info["label"] is None and info["simulation"] == {"seed": None, "surface": None, "route": None}
     assert "label unlabelled" in _run("session", "info", folder).output
@@ -71,7 +71,7 @@ def test_simulated_unlabelled_capture_renders_the_surface_but_stores_no_label(tm
     session = Session(folder)
     assert session.label is None and "wet_tiles" not in session.session_id
     assert {s.config.get("surface") for s in fake_drivers} == {"wet_tiles"}
-    assert {s["surface"] for s in session.attrs["rig"]["sensors"].values()} == {"wet_tiles"}
+    assert {s["surface"] for s in session.record.rig["sensors"].values()} == {"wet_tiles"}
     assert SessionLabels(folder).state(session.session_id).default is None
 
 
@@ -134,9 +134,9 @@ def test_unlabelled_sessions_are_train_pairs_in_a_dataset(tmp_path):
     path = build_dataset(tmp_path, sessions_per_class=3, seconds=12.0, unlabelled_per_class=1)
     v = open_version(f"{path}@1.0.0")
     unlabelled = [sid for sid in v.sessions() if v.session(sid).label is None]
-    assert len(unlabelled) == 3 and all(v.attrs["sessions"][sid]["label"] is None for sid in unlabelled)
+    assert len(unlabelled) == 3 and all(v.record.sessions[sid].label is None for sid in unlabelled)
     assert all(set(v.splits(sid)) == {"train"} for sid in unlabelled)
-    assert set(v.attrs["splits"]["modes"]) == {"tiles", "thick_carpet", "wet_tiles"}
+    assert set(v.record.splits.modes) == {"tiles", "thick_carpet", "wet_tiles"}
 
     table = v.window_table()
     assert not set(table.session_id) & set(unlabelled) and table["labelled"].all() and table["label"].notna().all()
@@ -148,7 +148,7 @@ def test_unlabelled_sessions_are_train_pairs_in_a_dataset(tmp_path):
 
     # The train statistics count the unlabelled train windows' frames too.
     frames = {sid: sum(hi - lo for lo, hi in frame_ranges(v.windows(sid), v.splits(sid), "lidar")) for sid in v.sessions()}
-    assert v.stats["lidar"]["n_frames"] == sum(frames.values()) > sum(n for sid, n in frames.items() if sid not in unlabelled)
+    assert v.stats["lidar"].n_frames == sum(frames.values()) > sum(n for sid, n in frames.items() if sid not in unlabelled)
 
     info = json.loads(_run("dataset", "info", f"{path}@1.0.0", "--json").output)
     assert info["unlabelled_windows"] == len(pairs)

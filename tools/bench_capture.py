@@ -94,9 +94,9 @@ def throughput_table(runs: Mapping[str, CaptureResult], nominal: Mapping[str, fl
         table.add_column(column, justify="right")
     for run, result in runs.items():
         for name, s in result.stats.items():
-            rate = s["frames"] / result.elapsed_s
+            rate = s.frames / result.elapsed_s
             mb_s = f"{result.bytes_written / 1e6 / result.elapsed_s:.1f}"
-            table.add_row(run, name, str(s["frames"]), f"{rate:.0f}", f"{rate / nominal[name]:.0f}x", str(s["queue_drops"]), str(s["device_drops"]), mb_s)
+            table.add_row(run, name, str(s.frames), f"{rate:.0f}", f"{rate / nominal[name]:.0f}x", str(s.queue_drops), str(s.device_drops), mb_s)
     return table
 
 
@@ -128,8 +128,8 @@ def main() -> None:
     table.add_row("sensors + recorder + writer", f"{cpu:.3f}", f"{cpu / live.elapsed_s:.4f}")
     table.add_row("recorder + writer (difference)", f"{cpu - alone:.3f}", f"{per_s:.4f} ({per_s:.1%} of one core)")
     console.print(table)
-    drops = {n: s["queue_drops"] + s["device_drops"] for n, s in live.stats.items()}
-    frames = ", ".join(f"{n} {s['frames']}" for n, s in live.stats.items())
+    drops = {n: s.queue_drops + s.device_drops for n, s in live.stats.items()}
+    frames = ", ".join(f"{n} {s.frames}" for n, s in live.stats.items())
     console.print(f"real-time frames: {frames}; drops {drops}")
 
 
