@@ -15,13 +15,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from saeda_collect.devices.hps3d import protocol as hps3d
+from saeda_collect.devices.walabot import facts as walabot
 from saeda_collect.errors import ConfigError
 from saeda_collect.validation import schema_problems
 
-HPS3D_SHAPE = (60, 160)  # rows x columns of the HPS-3D160 depth frame
-
-# The arena of design.md's example rig: R 10-200 cm, theta +-15 deg, phi +-45 deg.
-DEFAULT_ARENA = {"r": [10.0, 200.0, 2.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}
 # The most values one frame may hold, whatever gives its shape (a `shape` option or an
 # arena's bins): the lidar's frame holds 9,600, a 3-D Walabot image of the default arena
 # 40,992. A rig asking for more (60000 x 60000 asked the simulator for 26.8 GiB) is refused
@@ -51,10 +49,10 @@ class SensorConfig:
         if "shape" in self.options:
             shape = tuple(self.options["shape"])
         elif self.driver == "hps3d" or self.modality == "lidar":
-            shape = HPS3D_SHAPE
+            shape = hps3d.DEPTH_SHAPE
         else:
             profile = self.get("profile", "sensor")
-            arena = check_arena(self.get("arena", DEFAULT_ARENA), profile, f"sensors.{self.name}")
+            arena = check_arena(self.get("arena", walabot.DEFAULT_ARENA), profile, f"sensors.{self.name}")
             shape = arena_shape(arena, profile, self.get("image", "slice"))
         if math.prod(shape) > MAX_FRAME_VALUES:
             raise ConfigError(f"sensors.{self.name}: a frame of shape {list(shape)} holds {math.prod(shape)} values, "
@@ -179,9 +177,9 @@ def simulated_rig(seed: int = 0) -> RigConfig:
         {
             "name": "simulated-rig",
             "sensors": {
-                "radar": {"driver": "simulated", "fps": 8, "profile": "sensor", "arena": DEFAULT_ARENA, "seed": seed, "scene_seed": seed},
+                "radar": {"driver": "simulated", "fps": walabot.NOMINAL_FPS, "profile": "sensor", "arena": walabot.DEFAULT_ARENA, "seed": seed, "scene_seed": seed},
                 # One scene_seed for both: the simulated sensors observe the same scene.
-                "lidar": {"driver": "simulated", "fps": 17, "seed": seed + 1, "scene_seed": seed},
+                "lidar": {"driver": "simulated", "fps": hps3d.NOMINAL_FPS, "seed": seed + 1, "scene_seed": seed},
             },
         },
         "<simulated rig>",

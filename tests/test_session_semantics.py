@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import zarr
 
-from saeda_collect.config import DEFAULT_ARENA, SensorConfig, simulated_rig
+from saeda_collect.config import SensorConfig, simulated_rig
 from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.devices.hps3d.driver import HPS3DSensor
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.simulation.sensor import SimulatedSensor
 from saeda_collect.devices.walabot.driver import WalabotSensor
+from saeda_collect.devices.walabot.facts import DEFAULT_ARENA
 from saeda_collect.errors import SessionError
 from saeda_collect.session.catalog import describe
 from saeda_collect.session.reader import Session

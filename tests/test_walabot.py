@@ -14,8 +14,7 @@ from capture_fakes import frames_after_stop_from_another_thread, stream_until_st
 from saeda_collect.config import rig_from_dict
 from saeda_collect.devices.base import Frame
 from saeda_collect.devices.registry import make_sensor
-from saeda_collect.devices.walabot import WalabotSensor
-from saeda_collect.devices.walabot.driver import QUEUE_SIZE
+from saeda_collect.devices.walabot.driver import QUEUE_SIZE, WalabotSensor
 from saeda_collect.devices.walabot import sdk as walabot_sdk
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError, DeviceTimeoutError
 

@@ -16,6 +16,7 @@ from rich.table import Table
 from saeda_collect.cli.common import make_app, progress_bars
 from saeda_collect.errors import DatasetError
 from saeda_collect.tasks import label_text
+from saeda_collect.windows import DEFAULT_LENGTH_S, DEFAULT_MIN_COVERAGE, DEFAULT_STRIDE_S, WindowParams
 
 app = make_app("dataset commands: init, add, tag, list, info, diff, verify, pack, export, import")
 TARGET = typer.Argument(..., help="PATH@VERSION, PATH (main's head) or a .zarr.zip pack; PATH: a folder or s3://BUCKET/PREFIX")
@@ -31,14 +32,13 @@ def _console() -> Console:
 def init_cmd(
     path: str = typer.Argument(..., help="new dataset repository: a folder or s3://BUCKET/PREFIX"),
     task: str = typer.Option(..., "--task", help="floor, sandpaper or activity"),
-    length: float = typer.Option(5.0, "--length", help="window length, seconds"),
-    stride: float = typer.Option(3.0, "--stride", help="window stride, seconds"),
-    min_coverage: float = typer.Option(0.9, "--min-coverage", help="coverage below which a window is low quality"),
+    length: float = typer.Option(DEFAULT_LENGTH_S, "--length", help="window length, seconds"),
+    stride: float = typer.Option(DEFAULT_STRIDE_S, "--stride", help="window stride, seconds"),
+    min_coverage: float = typer.Option(DEFAULT_MIN_COVERAGE, "--min-coverage", help="coverage below which a window is low quality"),
     seed: int = typer.Option(0, "--seed", help="seed of the split assignment"),
 ) -> None:
     """Create an empty dataset for TASK."""
     from saeda_collect.dataset import SplitParams, init_dataset
-    from saeda_collect.windows import WindowParams
 
     init_dataset(path, task, window_params=WindowParams(length, stride, min_coverage), split_params=SplitParams(seed=seed))
     typer.echo(f"created dataset {path} for task {task}")

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from saeda_collect.config import DEFAULT_ARENA
+from saeda_collect.devices.walabot.facts import DEFAULT_ARENA
 from saeda_collect.errors import ConfigError
 from saeda_collect.simulation import surfaces as S
 from saeda_collect.simulation.scene import Scene, default_scene_seed, gaussian_field, shared_scene, stable_hash

@@ -51,7 +51,7 @@ def gaussian_field(rng: np.random.Generator, shape: tuple[int, ...], corr_px: tu
     white = rng.standard_normal(shape, dtype=np.float32)  # single precision: half the FFT work
     spectrum = np.fft.rfftn(white)  # real input: half the work of a complex FFT
     last = len(shape) - 1
-    for axis, (n, corr) in enumerate(zip(shape, corr_px)):
+    for axis, (n, corr) in enumerate(zip(shape, corr_px, strict=True)):
         freq = np.fft.rfftfreq(n) if axis == last else np.fft.fftfreq(n)
         kernel = np.exp(-2.0 * (math.pi * freq * max(corr, 1e-3)) ** 2)
         spectrum *= kernel.reshape([-1 if a == axis else 1 for a in range(len(shape))])

@@ -21,9 +21,10 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from saeda_collect.config import DEFAULT_ARENA, SensorConfig, check_arena
+from saeda_collect.config import SensorConfig, check_arena
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
+from saeda_collect.devices.walabot.facts import DEFAULT_ARENA
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError
 from saeda_collect.simulation.render import make_renderer
 from saeda_collect.simulation.route import make_route_renderer, route_from_legs

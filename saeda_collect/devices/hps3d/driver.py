@@ -17,7 +17,7 @@ from typing import NoReturn
 
 import serial
 
-from saeda_collect.config import HPS3D_SHAPE, SensorConfig, check_port
+from saeda_collect.config import SensorConfig, check_port
 from saeda_collect.devices.base import Frame, Sensor, SensorInfo, StreamStats
 from saeda_collect.devices.hps3d import protocol as p
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError, DeviceTimeoutError
@@ -113,7 +113,7 @@ class HPS3DSensor(Sensor):
             model="HPS-3D160",
             serial=self._serial_no,
             firmware=self._firmware,
-            shape=HPS3D_SHAPE,
+            shape=p.DEPTH_SHAPE,
             dtype="uint16",
             fps=self.config.fps,
             stamp_point="header",

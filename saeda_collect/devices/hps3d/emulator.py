@@ -61,7 +61,7 @@ class HPS3DEmulator:
     def __init__(
         self,
         *,
-        fps: float = 17.0,
+        fps: float = p.NOMINAL_FPS,
         address: int = 0,
         serial: str = "HPS3D160-EMU-0001",
         firmware: bytes = b"\x01\x07\x02",

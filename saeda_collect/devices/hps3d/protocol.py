@@ -63,6 +63,8 @@ INVALID_CODES = (INVALID_LOW_AMPLITUDE, INVALID_SATURATED, INVALID_ADC_OVERFLOW,
 INVALID_MIN = min(INVALID_CODES)
 
 DEPTH_ROWS, DEPTH_COLS = 60, 160
+DEPTH_SHAPE = (DEPTH_ROWS, DEPTH_COLS)  # rows x columns of a depth frame
+NOMINAL_FPS = 17.0  # full depth frames a second, the rate the rig runs it at (design.md)
 DEPTH_PIXELS = DEPTH_ROWS * DEPTH_COLS
 DEPTH_OFFSET = 30  # first depth byte inside a full depth packet
 FULL_DEPTH_SIZE = 19234  # whole packet, header to trailer

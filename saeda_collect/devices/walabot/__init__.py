@@ -1,5 +1,6 @@
-"""Vayyar Walabot radar driver (vendor WalabotAPI imported lazily on open)."""
+"""Vayyar Walabot radar driver (vendor WalabotAPI imported lazily on open).
 
-from saeda_collect.devices.walabot.driver import WalabotOptions, WalabotSensor
-
-__all__ = ["WalabotOptions", "WalabotSensor"]
+`facts` holds its defaults (arena, rate); `driver.WalabotSensor` is the `Sensor`,
+imported through the device registry (or by name), so that the rig config can read
+`facts` without importing the driver, which imports the config.
+"""
