@@ -38,6 +38,7 @@ import torch
 import torch.nn.functional as F
 
 from saeda_collect.errors import ConfigError, DatasetError
+from saeda_collect.meanstd import meanstd
 from saeda_collect.session.semantics import sensor_semantics
 from saeda_collect.windows import WindowParams
 
@@ -137,18 +138,14 @@ def grid_indices(seconds: np.ndarray, start_s: float, fps: float, length_s: floa
 
 def frames_to_image(frames: np.ndarray, sensor: SensorInput, view: ViewSpec) -> np.ndarray:
     """(T, H, W) raw frames on the grid -> (C, H', W') float32, normalised, masked, resized."""
-    x = frames.astype(np.float32)
     has_codes = sensor.invalid_min is not None
     valid = frames < sensor.invalid_min if has_codes else np.ones(frames.shape, bool)
-    z = np.where(valid, (x - sensor.mean) / sensor.std, np.nan).astype(np.float32)
+    z = ((frames.astype(np.float32) - sensor.mean) / sensor.std).astype(np.float32)
     if view.view == "stack":
-        image = np.nan_to_num(z, nan=0.0)
+        image = np.where(valid, z, np.float32(0.0))
     else:
-        count = valid.sum(axis=0)
-        mean = np.where(count > 0, np.nansum(z, axis=0) / np.maximum(count, 1), 0.0)
-        var = np.where(count > 0, np.nansum((z - mean) ** 2, axis=0) / np.maximum(count, 1), 0.0)
-        channels = [mean, np.sqrt(var)] + ([count / len(frames)] if has_codes else [])
-        image = np.stack(channels).astype(np.float32)
+        mean, std, valid_fraction = meanstd(z, valid)
+        image = np.stack([mean, std] + ([valid_fraction] if has_codes else [])).astype(np.float32)
     if view.size is not None and tuple(image.shape[1:]) != tuple(view.size):
         t = F.interpolate(torch.from_numpy(image)[None], size=view.size, mode="bilinear", antialias=True, align_corners=False)
         image = t[0].numpy()

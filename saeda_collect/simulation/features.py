@@ -14,13 +14,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from saeda_collect.devices.hps3d.protocol import INVALID_MIN
+from saeda_collect.config import arena_shape
+from saeda_collect.devices.hps3d import protocol as hps3d
+from saeda_collect.devices.walabot import facts as walabot
+from saeda_collect.meanstd import meanstd
 from saeda_collect.simulation.render import make_renderer
 from saeda_collect.simulation.scene import stable_hash
 from saeda_collect.tasks import get_task
 
-FPS = {"lidar": 17.0, "radar": 8.0}
-SHAPE = {"lidar": (60, 160), "radar": (61, 96)}
+# The simulated rig's sensors: the drivers' nominal rates and default frames.
+FPS = {"lidar": hps3d.NOMINAL_FPS, "radar": walabot.NOMINAL_FPS}
+SHAPE = {"lidar": hps3d.DEPTH_SHAPE, "radar": arena_shape(walabot.DEFAULT_ARENA, "sensor", "slice")}
 BLOCK = {"lidar": (4, 8), "radar": (3, 4)}
 
 
@@ -33,23 +37,18 @@ def block_mean(image: np.ndarray, block: tuple[int, int]) -> np.ndarray:
 
 def window_features(modality: str, frames: np.ndarray) -> np.ndarray:
     """One window (N, H, W) of raw frames -> a flat feature vector."""
-    block = BLOCK[modality]
     if modality == "lidar":
-        valid = frames < INVALID_MIN
-        count = valid.sum(axis=0)
+        valid = frames < hps3d.INVALID_MIN
         # Deviations from a per-window reference keep float32 sums exact enough (and fast).
         ref = np.float32(np.median(frames[0][valid[0]])) if valid[0].any() else np.float32(0)
-        depth = np.where(valid, frames.astype(np.float32) - ref, 0)
-        mean = depth.sum(axis=0) / np.maximum(count, 1)
-        var = (depth**2).sum(axis=0) / np.maximum(count, 1) - mean**2
-        mean = mean + ref
-        fill = np.where(count > 0, mean, np.nan)
-        fill = np.where(np.isnan(fill), np.nanmean(fill) if np.isfinite(fill).any() else 0.0, fill)
-        parts = [fill, np.sqrt(np.maximum(var, 0)), 100.0 * count / len(frames)]  # mm, mm, % valid
+        mean, std, valid_fraction = meanstd(frames.astype(np.float32) - ref, valid)
+        seen = valid_fraction > 0
+        fill = np.where(seen, mean + ref, (mean[seen].mean() + ref) if seen.any() else 0.0)  # a pixel never seen: the others' mean
+        parts = [fill, std, 100.0 * valid_fraction]  # mm, mm, % valid
     else:
-        x = frames.astype(np.float32)
-        parts = [x.mean(axis=0), x.std(axis=0)]
-    return np.concatenate([block_mean(p, block).ravel() for p in parts])
+        mean, std, _ = meanstd(frames.astype(np.float32), np.ones(frames.shape, bool))
+        parts = [mean, std]
+    return np.concatenate([block_mean(p, BLOCK[modality]).ravel() for p in parts])
 
 
 @dataclass(frozen=True)
