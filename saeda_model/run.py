@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import secrets
-import shutil
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -37,6 +35,7 @@ import pandas as pd
 from saeda_collect import __version__
 from saeda_collect.dataset.reader import DatasetVersion
 from saeda_collect.errors import ConfigError, DatasetError, DiskError
+from saeda_collect.outputs import whole_folder, write_file
 from saeda_model import distributed
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import collapse_warnings, shared_scene_notes, source_only_note
@@ -250,7 +249,8 @@ def run_transform(version: DatasetVersion, spec: RunSpec) -> WindowTransform:
 
 
 def write_json(path: Path, doc: dict[str, Any]) -> None:
-    path.write_text(json.dumps(doc, indent=2, default=_jsonable) + "\n")
+    """`doc` as indented JSON in the file `path`, whole or absent (outputs.write_file)."""
+    write_file(path, (json.dumps(doc, indent=2, default=_jsonable) + "\n").encode())
 
 
 def _jsonable(value: Any) -> Any:
@@ -317,7 +317,7 @@ def train_run(
     cache: Path | None = None,
 ) -> RunResult:
     """Train `spec` and write its run folder `out` (new, or an empty folder; checked
-    before training, and appearing only when complete: see `partial_run_folder`);
+    before training, and appearing only when complete: see `main_rank_folder`);
     `cache`: a folder for decoded windows (see `WindowDataset`). Under torchrun every rank
     trains (saeda_model.distributed) and rank 0 alone writes the run folder; the others
     return files []."""
@@ -364,13 +364,15 @@ def train_run(
 
 @contextlib.contextmanager
 def main_rank_folder(out: Path) -> Iterator[Path | None]:
-    """`partial_run_folder` on rank 0; the other ranks of a torchrun job check --out as
-    rank 0 does (so they fail alike) and get None: they never create or touch it."""
+    """On rank 0, a new folder beside `out` to write the run into (outputs.whole_folder:
+    made before training, so an unwritable --out fails first; renamed to `out` when complete,
+    removed if the run fails); the other ranks of a torchrun job check --out as rank 0 does
+    (so they fail alike) and get None: they never create or touch it."""
+    check_out(out)
     if distributed.is_main():
-        with partial_run_folder(out) as folder:
+        with whole_folder(out, option="--out") as folder:
             yield folder
         return
-    check_out(out)
     yield None
 
 
@@ -382,25 +384,3 @@ def check_out(out: Path) -> None:
         raise ConfigError(f"--out {out}: exists and is not empty (not a folder, or holds other files); pick a new folder")
 
 
-@contextlib.contextmanager
-def partial_run_folder(out: Path) -> Iterator[Path]:
-    """A new hidden folder beside `out` to write a run into, made now (so an unwritable
-    --out fails before training, not after), renamed to `out` when the block completes
-    and removed if it fails: a kill or a full disk never leaves a partial run under the
-    final name (a kill -9 leaves only the hidden folder)."""
-    check_out(out)
-    partial = out.parent / f".{out.name}.partial-{secrets.token_hex(4)}"
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        partial.mkdir()
-    except OSError as e:
-        raise DiskError(f"--out {out}: cannot create a folder in {out.parent} ({e.strerror or e}); pick a writable place") from e
-    try:
-        yield partial
-    except BaseException:
-        shutil.rmtree(partial, ignore_errors=True)
-        raise
-    try:
-        partial.replace(out)  # one rename, also onto an empty folder
-    except OSError as e:
-        raise DiskError(f"--out {out}: the finished run could not be moved there ({e.strerror or e}); it is kept in {partial}") from e

@@ -63,6 +63,19 @@ class FakeSensor(ReplaySensor):
         return StreamStats(device_drops=self._drops, discarded_bytes=NOISE_PER_DROP * self._drops)
 
 
+
+class StubbornSensor(FakeSensor):
+    """A FakeSensor whose stop() and close() do their work, then raise: a driver whose device
+    answers the stop with an error (over two lines, as some SDK errors are)."""
+
+    def stop(self) -> None:
+        super().stop()
+        raise DeviceError(f"{self.config.name}: stop not acknowledged\n(device busy)")
+
+    def close(self) -> None:
+        super().close()
+        raise DeviceError(f"{self.config.name}: port already closed")
+
 def fake_rig(sensors: dict[str, FakeSensor]) -> RigConfig:
     return RigConfig("fake-rig", {n: SensorConfig(n, "simulated", s.config.fps) for n, s in sensors.items()})
 

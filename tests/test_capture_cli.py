@@ -12,7 +12,8 @@ import pytest
 from typer.testing import CliRunner
 
 from capture_fakes import FakeSensor
-from saeda_collect.capture import disk, run
+from saeda_collect import outputs
+from saeda_collect.capture import run
 from saeda_collect.cli.main import app
 from saeda_collect.session.reader import Session
 
@@ -131,9 +132,9 @@ def test_unwritable_out_and_too_little_space_fail_before_capture(tmp_path, fake_
     result = _capture(blocker / "sessions")
     assert result.exit_code == 2 and "not writable" in result.output
 
-    monkeypatch.setattr(disk.shutil, "disk_usage", lambda p: type("U", (), {"free": 50 * 2**20})())
+    monkeypatch.setattr(outputs.shutil, "disk_usage", lambda p: type("U", (), {"free": 50 * 2**20})())
     result = _capture(tmp_path / "small", duration="300")
-    assert result.exit_code == 2 and "MiB free but 300 s of capture may need up to" in result.output
+    assert result.exit_code == 2 and "--duration 300 s of capture needs up to" in result.output
     assert list((tmp_path / "small").iterdir()) == []
 
 

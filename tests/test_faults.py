@@ -83,8 +83,8 @@ def test_a_dataset_in_a_read_only_folder_is_one_line(dataset, readonly, tmp_path
     assert runner.invoke(app, ["dataset", "export", f"{ds}@1.0.0", "--out", str(export)]).exit_code == 0
     _, seal = readonly
     folder = seal()
-    assert "cannot write there" in one_line_error("dataset", "init", folder / "new", "--task", "floor")
-    assert "cannot write there" in one_line_error("dataset", "import", export, folder / "copy")
+    assert "not writable" in one_line_error("dataset", "init", folder / "new", "--task", "floor")
+    assert "not writable" in one_line_error("dataset", "import", export, folder / "copy")
 
 
 def test_an_export_that_cannot_fit_is_refused_before_writing(dataset, full_disk):

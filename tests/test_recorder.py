@@ -1,13 +1,14 @@
 """The recorder driven directly with fake sensors, writing real Zarr sessions."""
 
 import errno
+import logging
 import time
 
 import numpy as np
 import pytest
 
-from capture_fakes import HANG_S, NOISE_PER_DROP, FakeSensor, fake_pair, fake_rig
-from saeda_collect.capture import disk
+from capture_fakes import HANG_S, NOISE_PER_DROP, FakeSensor, StubbornSensor, fake_pair, fake_rig
+from saeda_collect import outputs
 from saeda_collect.capture.recorder import Recorder
 from saeda_collect.errors import DiskError
 from saeda_collect.session import chunks as session_chunks
@@ -129,9 +130,9 @@ def test_disk_full_mid_capture_stops_cleanly_with_what_was_written(tmp_path, mon
 
 
 def test_too_little_free_space_fails_before_capture(tmp_path, monkeypatch):
-    monkeypatch.setattr(disk.shutil, "disk_usage", lambda p: type("U", (), {"free": 20 * 2**20})())
+    monkeypatch.setattr(outputs.shutil, "disk_usage", lambda p: type("U", (), {"free": 20 * 2**20})())
     sensors = {"lidar": FakeSensor("lidar", 17, (60, 160), "uint16")}  # 326 kB/s -> 5 min need ~107 MB
-    with pytest.raises(DiskError, match="MiB free but 300 s"):
+    with pytest.raises(DiskError, match="300 s of capture needs up to 1.*MB free"):
         _record(tmp_path / "out", sensors, 300.0)
     assert list((tmp_path / "out").iterdir()) == []
     assert sensors["lidar"].opens == 1  # opened to read its frame size, never started
@@ -145,6 +146,26 @@ def test_unwritable_out_folder_fails_before_any_sensor_opens(tmp_path):
         _record(blocker / "sessions", sensors, 1.0)
     assert sensors["radar"].opens == 0
 
+
+
+def test_a_sensor_whose_stop_and_close_fail_leaves_events_and_does_not_keep_the_other_running(tmp_path):
+    sensors = {"radar": StubbornSensor("radar", 8, (5, 7), "uint8"), "lidar": FakeSensor("lidar", 17, (6, 16), "uint16")}
+    result = _record(tmp_path, sensors, 0.5)
+    assert result.stop_reason == "duration" and verify(result.path) == []
+    session = Session(result.path)
+    assert session.status == "complete" and session.n_frames("lidar") > 0
+    failed = {e["kind"]: e["detail"] for e in session.events if e["sensor"] == "radar"}
+    assert failed == {"stop_failed": "DeviceError: radar: stop not acknowledged (device busy)",
+                      "close_failed": "DeviceError: radar: port already closed"}
+
+
+def test_a_stop_that_fails_before_the_session_exists_is_logged(tmp_path, monkeypatch, caplog):
+    monkeypatch.setattr(outputs.shutil, "disk_usage", lambda p: type("U", (), {"free": 0})())
+    sensors = {"radar": StubbornSensor("radar", 8, (5, 7), "uint8")}
+    with caplog.at_level(logging.WARNING), pytest.raises(DiskError, match="MB free"):
+        _record(tmp_path / "out", sensors, 60.0)
+    assert [r.getMessage() for r in caplog.records] == ["radar: stop_failed (DeviceError: radar: stop not acknowledged (device busy))",
+                                                        "radar: close_failed (DeviceError: radar: port already closed)"]
 
 @pytest.mark.slow
 def test_request_stop_finishes_a_complete_session(tmp_path):

@@ -12,6 +12,7 @@ finished with status "complete" and the reason in an event.
 from __future__ import annotations
 
 import errno
+import logging
 import math
 import queue
 import shutil
@@ -24,11 +25,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from saeda_collect.capture.disk import check_space, check_writable
+from saeda_collect.capture.disk import check_space
 from saeda_collect.capture.reader import DONE, EVENT, FRAME, GAP, SensorReader
 from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Sensor
+from saeda_collect.outputs import check_writable
 from saeda_collect.session.writer import ChunkWriteError, SessionWriter
+
+log = logging.getLogger(__name__)
 
 QUEUE_S = 2.0  # seconds of frames a sensor may have waiting for the writer
 TICK_S = 0.05  # longest the writer waits for a message before checking the clock
@@ -109,12 +113,12 @@ class Recorder:
 
     def run(self) -> CaptureResult:
         """Check the disk, open and start the sensors, record, and finish the session."""
-        check_writable(self.out_dir)
-        opened: list[Sensor] = []
+        check_writable(self.out_dir, create=True, option="--out")
+        opened: dict[str, Sensor] = {}
         try:
-            for sensor in self.sensors.values():
+            for name, sensor in self.sensors.items():
                 sensor.open()
-                opened.append(sensor)
+                opened[name] = sensor
             infos = {name: s.info() for name, s in self.sensors.items()}
             check_space(self.out_dir, infos, self.duration_s)
             self.writer = SessionWriter(self.out_dir, sensors=infos, **self.session_args)
@@ -205,21 +209,31 @@ class Recorder:
             stats = reader.stats()
             self.writer.update_stats(name, queue_drops=reader.queue_drops, **asdict(stats))
 
-    def _shutdown(self, opened: list[Sensor]) -> None:
-        """Stop the sensors, let the readers return, then release the devices."""
+    def _shutdown(self, opened: Mapping[str, Sensor]) -> None:
+        """Stop the sensors, let the readers return, then release the devices. A stop() or
+        close() that fails does not keep the others running; it is recorded (`_release`)."""
         self._stop.set()
-        for sensor in opened:
-            try:
-                sensor.stop()
-            except Exception:  # a failing stop must not keep the others running
-                pass
+        for name, sensor in opened.items():
+            self._release(name, sensor.stop, "stop_failed")
         for reader in self._readers.values():
             reader.join(JOIN_S)
-        for sensor in opened:
-            try:
-                sensor.close()
-            except Exception:
-                pass
+        for name, sensor in opened.items():
+            self._release(name, sensor.close, "close_failed")
+
+    def _release(self, name: str, step: Callable[[], None], kind: str) -> None:
+        """Run a sensor's stop or close; a failure becomes a session event of `kind` (stored
+        when `_finish` closes the session). Before the session exists (a sensor failed to
+        open, the space check refused) there is none to record it in: it is logged, beside
+        the error that ended the run."""
+        try:
+            step()
+        except Exception as err:
+            detail = " ".join(f"{type(err).__name__}: {err}".split())  # one line
+            writer = getattr(self, "writer", None)  # set once the session exists
+            if writer is None:
+                log.warning("%s: %s (%s)", name, kind, detail)
+            else:
+                writer.add_event(name, kind, self.elapsed_s(), detail)
 
     def _finish(self) -> CaptureResult:
         """Write what the readers queued before stopping, then close the session."""

@@ -14,13 +14,14 @@ import heapq
 from collections.abc import Iterator
 from pathlib import Path
 
-from saeda_collect.capture.disk import check_space, check_writable
+from saeda_collect.capture.disk import check_space
 from saeda_collect.capture.recorder import CaptureResult
 from saeda_collect.capture.run import check_request
 from saeda_collect.config import RigConfig
 from saeda_collect.devices.base import Frame
 from saeda_collect.devices.registry import make_sensor
 from saeda_collect.errors import ConfigError
+from saeda_collect.outputs import check_writable
 from saeda_collect.session.writer import SessionWriter
 from saeda_collect.simulation.sensor import SimulatedSensor
 
@@ -36,7 +37,7 @@ def record_simulated(
     if not all(isinstance(s, SimulatedSensor) for s in sensors.values()):
         raise ConfigError("a capture at simulated time needs simulated sensors (--simulate)")
     out_dir = Path(out_dir)
-    check_writable(out_dir)
+    check_writable(out_dir, create=True, option="--out")
     for sensor in sensors.values():
         sensor.open()
     infos = {name: s.info() for name, s in sensors.items()}

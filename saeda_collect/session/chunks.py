@@ -18,10 +18,8 @@ into the dataset) and every reader of the dataset.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import struct
-import uuid
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +29,7 @@ import numpy as np
 import zarr
 from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, TransposeCodec, ZstdCodec
 
+from saeda_collect.outputs import write_file
 from saeda_collect.zarr_private import compressor_encoder
 
 # Frames, by bytes per sample (the measurements behind each choice: docs/decisions.md).
@@ -143,34 +142,3 @@ def write_files(root: Path, items: list[tuple[str, bytes]]) -> None:
     for key, data in items:
         write_file(f"{folder}/{key}", data)
 
-
-# Created exclusively: a temporary name is never shared. O_BINARY matters on Windows only.
-_CREATE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0) | getattr(os, "O_CLOEXEC", 0)
-
-
-def write_file(path: str | Path, data: bytes) -> None:
-    """Write `data` to a temporary file beside `path`, then rename it to `path` (as zarr's
-    local store does): a process killed at any point leaves `path` whole or absent."""
-    tmp = f"{path}.{uuid.uuid4().hex}.partial"
-    try:
-        fd = _create(tmp)
-        try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view) :]
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def _create(path: str) -> int:
-    """Open a new file for writing, making its folders first if they are missing."""
-    try:
-        return os.open(path, _CREATE_FLAGS, 0o666)
-    except FileNotFoundError:
-        os.makedirs(os.path.dirname(path), exist_ok=True)  # a new chunk's folder or two
-        return os.open(path, _CREATE_FLAGS, 0o666)
