@@ -86,7 +86,7 @@ class WindowDataset(Dataset):
     def _labels(self) -> np.ndarray:
         values = self.table["target" if self.is_regression else "label"].to_numpy(dtype=object)
         kind = float if self.is_regression else str
-        return np.array([kind(v) if labelled else None for v, labelled in zip(values, self.labelled)], dtype=object)
+        return np.array([kind(v) if labelled else None for v, labelled in zip(values, self.labelled, strict=True)], dtype=object)
 
     @property
     def labelled(self) -> np.ndarray:

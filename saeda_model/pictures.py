@@ -83,7 +83,7 @@ def tsne_picture(
     a degenerate panel (see `degenerate`) is drawn as a note instead."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
     numeric = np.issubdtype(np.asarray(labels).dtype, np.number)
-    for ax, feats, title in zip(axes, (before, after), titles):
+    for ax, feats, title in zip(axes, (before, after), titles, strict=True):
         ax.set_title(title, fontsize=9)
         ax.set_xticks([])
         ax.set_yticks([])
@@ -126,10 +126,10 @@ def curve_picture(path: Path, rows: list[dict[str, Any]], metric_name: str, titl
     one panel per direction. rows: {direction, method, budget, mean, std}."""
     directions = sorted({r["direction"] for r in rows})
     fig, axes = plt.subplots(1, len(directions), figsize=(5.5 * len(directions), 4.2), squeeze=False)
-    for ax, direction in zip(axes[0], directions):
+    for ax, direction in zip(axes[0], directions, strict=True):
         for method in sorted({r["method"] for r in rows if r["direction"] == direction}):
             pts = sorted((r["budget"], r["mean"], r["std"]) for r in rows if r["direction"] == direction and r["method"] == method)
-            b, m, s = (np.array(v, dtype=float) for v in zip(*pts))
+            b, m, s = (np.array(v, dtype=float) for v in zip(*pts, strict=True))
             ax.plot(b, m, marker="o", label=method)
             ax.fill_between(b, m - s, m + s, alpha=0.2)
         budgets = sorted({r["budget"] for r in rows if r["direction"] == direction})

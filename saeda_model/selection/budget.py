@@ -48,7 +48,7 @@ def select_for_budget(target: str, budget: int, *, run: str | None = None, seed:
     rows = np.flatnonzero(train.labelled)
     picked, why = STRATEGIES[KEPT](Round(pool, rows, train.labels(rows), budget, seed, Fits(pool, seed)))
     table = train.table
-    return [{"session_id": str(table.session_id[i]), "window": int(table.window[i]), "why": w} for i, w in zip(picked, why)]
+    return [{"session_id": str(table.session_id[i]), "window": int(table.window[i]), "why": w} for i, w in zip(picked, why, strict=True)]
 
 
 def _transform(version: DatasetVersion, run: str | None) -> tuple[WindowTransform, tuple[str, str]]:

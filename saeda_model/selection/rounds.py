@@ -126,7 +126,7 @@ def margin_round(r: Round) -> Picked:
     proba, classes = r.fits.proba("student", r.rows, r.labels)
     rows, scores = s.pick_margin(proba, r.labelled, r.k, r.pool.overlaps)
     model = f"the {r.pool.names[1]} model on {len(r.rows)} labels"
-    return rows, [f"margin: {_top(proba[i], classes)} by {v:.2f} for {model}" for i, v in zip(rows, scores)]
+    return rows, [f"margin: {_top(proba[i], classes)} by {v:.2f} for {model}" for i, v in zip(rows, scores, strict=True)]
 
 
 def disagreement_round(r: Round) -> Picked:
@@ -136,7 +136,7 @@ def disagreement_round(r: Round) -> Picked:
     student, _ = r.fits.proba("student", r.rows, r.labels)
     rows, scores = s.pick_disagreement(teacher, student, r.labelled, r.k, r.pool.overlaps)
     t, u = r.pool.names
-    return rows, [f"disagreement: {t} teacher {classes[teacher[i].argmax()]}, {u} student {classes[student[i].argmax()]} (KL {v:.2f})" for i, v in zip(rows, scores)]
+    return rows, [f"disagreement: {t} teacher {classes[teacher[i].argmax()]}, {u} student {classes[student[i].argmax()]} (KL {v:.2f})" for i, v in zip(rows, scores, strict=True)]
 
 
 def _top(p: np.ndarray, classes: np.ndarray) -> str:
