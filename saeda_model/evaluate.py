@@ -23,9 +23,10 @@ from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import shared_scene_notes
+from saeda_model.methods.registry import METHODS
 from saeda_model.metrics import score
 from saeda_model.preflight import open_release
-from saeda_model.run import CHECKPOINT, CONFIG, METHODS, RunSpec, read_config
+from saeda_model.run import CHECKPOINT, CONFIG, RunSpec, read_config
 from saeda_model.transform import ViewSpec, WindowTransform
 
 

@@ -1,6 +1,6 @@
 """One training run: a dataset version in, a run folder out.
 
-    result = train_run(RunSpec("floor-ds@1.0.0", source="lidar", target="radar", method="saeda",
+    result = train_run(RunSpec(dataset="floor-ds@1.0.0", source="lidar", target="radar", method="saeda",
                                labelled_per_class=5), out="runs/saeda-5")
 
 Where labels and pairs come from is the spec's protocol (see RunSpec): under "paper"
@@ -27,7 +27,6 @@ import shutil
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
-from importlib import import_module
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +40,8 @@ from saeda_model import distributed
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import collapse_warnings, shared_scene_notes, source_only_note
 from saeda_model.methods.checks import ModelError
+from saeda_model.methods.model import Model
+from saeda_model.methods.registry import UnknownMethod, registered_class
 from saeda_model.preflight import check_pairs, open_release, rig_needs_pairs
 from saeda_model.transform import ViewSpec, WindowTransform
 
@@ -48,37 +49,18 @@ CONFIG, METRICS, PREDICTIONS, CHECKPOINT = "config.json", "metrics.json", "predi
 RUN_FORMAT = "saeda-run/1"
 EPOCH_CAPS = ("max_epochs", "head_max_epochs")  # constructor arguments that --epochs caps
 
-# CLI name -> "module:Class"; imported only when used, so a method still landing
-# does not break the others.
-METHODS: dict[str, str] = {
-    "saeda": "saeda_model.methods.saeda:SAEDA",
-    "target-only": "saeda_model.methods.target_only:TargetOnly",
-    "source-only": "saeda_model.methods.source_only:SourceOnly",
-    "coral": "saeda_model.baselines:CORAL",
-    "dann": "saeda_model.baselines:DANN",
-    "vada": "saeda_model.baselines:VADA",
-    "ape": "saeda_model.baselines:APE",
-    "distill": "saeda_model.methods.distill:Distill",
-    "fusion": "saeda_model.methods.fusion:Fusion",
-}
-
-
-def method_class(name: str) -> type:
-    """The class behind a CLI method name, e.g. 'saeda' -> SAEDA."""
+def method_class(name: str) -> type[Model]:
+    """The class behind a CLI method name (methods/registry.py), e.g. 'saeda' -> SAEDA."""
     try:
-        module, cls = METHODS[name].split(":")
-    except KeyError as err:
-        raise ConfigError(f"--method {name!r}: use one of {', '.join(METHODS)}") from err
-    try:
-        return getattr(import_module(module), cls)
-    except (ImportError, AttributeError) as e:
-        raise ConfigError(f"--method {name!r}: {module}.{cls} is not available in this install ({e})") from e
+        return registered_class(name)
+    except UnknownMethod as e:
+        raise ConfigError(f"--method {e}") from e
 
 
 PROTOCOLS = ("paper", "rig")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunSpec:
     """Everything that decides a run (written to config.json).
 
@@ -106,16 +88,17 @@ class RunSpec:
     def __post_init__(self) -> None:
         if self.labelled_per_class is not None and self.labelled_per_class < 1:
             raise ConfigError(f"--labelled-per-class {self.labelled_per_class}: must be >= 1")
-        if self.source == self.target and self.method not in ("target-only",):
+        if self.source == self.target and not method_class(self.method).trains_on_target_only:
             raise ConfigError(f"--source and --target are both {self.source!r}: name two different sensors")
         if self.protocol not in PROTOCOLS:
             raise ConfigError(f"--protocol {self.protocol!r}: use one of {', '.join(PROTOCOLS)}")
         if self.hidden_sessions < 0 or (self.hidden_sessions and self.protocol != "rig"):
             raise ConfigError(f"--hide-sessions {self.hidden_sessions}: a count >= 0, with --protocol rig only")
 
-    def method_settings(self, cls: type, task_kind: str) -> dict[str, Any]:
-        """The settings `cls` is built with; `epochs` caps every stage its settings have."""
-        settings = {"task": task_kind, "seed": self.seed} | self.params
+    def method_settings(self, cls: type[Model], problem: str) -> dict[str, Any]:
+        """The settings `cls` is built with for `problem` ("classification" | "regression",
+        the settings' `task`); `epochs` caps every stage its settings have."""
+        settings = {"task": problem, "seed": self.seed} | self.params
         if self.epochs:
             settings |= {k: self.epochs for k in EPOCH_CAPS if k in cls.settings_type.names()}
         return settings
@@ -128,11 +111,11 @@ class RunSpec:
         return cls(**(d | {"view": ViewSpec.from_dict(d["view"])}))
 
 
-def new_method(spec: RunSpec, kind: str, progress: Any = None) -> Any:
+def new_method(spec: RunSpec, problem: str, progress: Any = None) -> Any:
     """The unfitted method of `spec`: bad settings fail here, before any window is decoded."""
     cls = method_class(spec.method)
     try:
-        return cls(**spec.method_settings(cls, kind), progress=progress)
+        return cls(**spec.method_settings(cls, problem), progress=progress)
     except ModelError as e:  # the settings name the one refused
         raise ConfigError(f"--param for {spec.method}: {e}") from e
 
@@ -323,27 +306,28 @@ def train_run(
     return files []."""
     from saeda_model.metrics import score, write_predictions
 
-    if spec.method == "fusion":  # fit(X_a, y, X_b): there is no source/target split to fit on
-        raise ConfigError("--method fusion needs both sensors at inference: it is the 'radar + lidar' column of `saeda sweep`")
+    if method_class(spec.method).fuses_sensors:  # fit(X_a, y, X_b): there is no source/target split to fit on
+        raise ConfigError(f"--method {spec.method} needs both sensors at inference: it is the 'radar + lidar' column of `saeda sweep`")
     out = Path(out)
     started = time.perf_counter()
     with distributed.process_group(spec.params.get("device", "cpu")), main_rank_folder(out) as folder:
         version = open_release(spec.dataset)
+        problem = version.task.kind
         check_pairs(version, spec)
-        model = new_method(spec, version.task.kind, progress)
+        model = new_method(spec, problem, progress)
         transform = run_transform(version, spec)
         train, val, test = decode_splits(version, transform, on_window, with_val=spec.labelled_per_class is None, cache=cache)
         data = run_arrays(train, test, spec, val)
         fit_method(model, data)
         model.inputs = transform.to_dict()
         y_pred = model.predict(data.x_test)
-        metrics = score(version.task.kind, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
+        metrics = score(problem, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
         features = model.embed_target(data.x_test)
         scenes = shared_scene_notes(data.notes["train_sessions"], data.test_table["session_id"])
-        metrics["warnings"] = data.notes.get("warnings", []) + scenes.pop("warnings") + collapse_warnings(version.task.kind, y_pred)
+        metrics["warnings"] = data.notes.get("warnings", []) + scenes.pop("warnings") + collapse_warnings(problem, y_pred)
         metrics |= scenes
-        if spec.method == "source-only":  # a low score that is the expected one, said as such
-            metrics["warnings"].append(source_only_note(spec.source, spec.target, version.task.kind, len(set(data.y_test.tolist()))))
+        if model.trains_on_source_only:  # a low score that is the expected one, said as such
+            metrics["warnings"].append(source_only_note(spec.source, spec.target, problem, len(set(data.y_test.tolist()))))
         if folder is None:
             return RunResult(out, metrics, time.perf_counter() - started, [])
         try:
@@ -355,7 +339,7 @@ def train_run(
                 from saeda_model.pictures import run_pictures
 
                 context = f"{spec.method} {spec.source} -> {spec.target}, {version.source}"
-                run_pictures(folder, version.task.kind, type(model).__name__, data, y_pred, features, metrics, context)
+                run_pictures(folder, problem, type(model).__name__, data, y_pred, features, metrics, context)
         except OSError as e:  # a full disk, mostly
             raise DiskError(f"--out {out}: writing the run failed ({e.strerror or e}); free some space or pick another folder") from e
     files = sorted(p.name for p in out.iterdir())

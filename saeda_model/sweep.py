@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,13 +36,15 @@ from saeda_collect.progress import SILENT, Progress
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import headline, score
 from saeda_model.preflight import check_pairs, open_release
-from saeda_model.run import PROTOCOLS, RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
+from saeda_model.run import RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
 from saeda_model.sweep_resume import resumed_rows
 from saeda_model.transform import ViewSpec, WindowTransform
 
 REFERENCE_BUDGET = 5
 GRID, CELLS = "grid.json", "cells.csv"
 KEYS = ["direction", "method", "budget"]
+# The methods of the supervised columns: "<sensor> alone" and "<a> + <b>" (both sensors at inference)
+ALONE, BOTH = "target-only", "fusion"
 CELL_COLUMNS = ("direction", "method", "budget", "seed", "score", "macro_f1", "mse", "seconds", "status", "error")
 
 
@@ -75,9 +77,9 @@ class SweepGrid:
         pairs = tuple(tuple(p.strip() for p in d.split("->")) for d in directions.split(",") if d.strip())
         if not names or not sizes or min(sizes) < 0 or seeds < 1 or any(len(p) != 2 or p[0] == p[1] for p in pairs):
             raise ConfigError(f"sweep grid: need methods, budgets >= 0, --seeds >= 1 and directions like lidar->radar (got {directions!r})")
-        if kw.get("protocol", "paper") not in PROTOCOLS:
-            raise ConfigError(f"--protocol {kw['protocol']!r}: use one of {', '.join(PROTOCOLS)}")
-        return cls(dataset, names, sizes, seeds, pairs, **kw)  # type: ignore[arg-type]
+        grid = cls(dataset, names, sizes, seeds, pairs, **kw)  # type: ignore[arg-type]
+        grid.spec(pairs[0], names[0], None, 0)  # RunSpec's own checks (--protocol, --hide-sessions), now
+        return grid
 
     @property
     def sensors(self) -> list[str]:
@@ -91,8 +93,8 @@ class SweepGrid:
         """One cell's run; budget 0 or None: every label. The supervised columns use the paper protocol."""
         protocol = protocol or self.protocol
         hidden = self.hidden_sessions if protocol == "rig" else 0
-        return RunSpec(self.dataset, direction[0], direction[1], method, budget or None, seed, self.epochs, self.view,
-                       self.params.get(method, {}), protocol, hidden)  # fmt: skip
+        return RunSpec(dataset=self.dataset, source=direction[0], target=direction[1], method=method, labelled_per_class=budget or None,
+                       seed=seed, epochs=self.epochs, view=self.view, params=self.params.get(method, {}), protocol=protocol, hidden_sessions=hidden)  # fmt: skip
 
 
 @dataclass
@@ -124,21 +126,21 @@ def grid_cells(grid: SweepGrid) -> list[Cell]:
     cells = [Cell(f"{d[0]} -> {d[1]}", g.spec(d, m, b, seed)) for d in g.directions for m in g.methods for b in g.budgets for seed in range(g.seeds)]
     if not g.columns:
         return cells
-    cells += [Cell(f"{s} alone", g.spec((s, s), "target-only", None, seed, protocol="paper")) for s in g.sensors for seed in range(g.seeds)]
+    cells += [Cell(f"{s} alone", g.spec((s, s), ALONE, None, seed, protocol="paper")) for s in g.sensors for seed in range(g.seeds)]
     if len(g.sensors) >= 2:
         a, b = g.sensors[:2]
-        cells += [Cell(f"{a} + {b}", g.spec((a, b), "fusion", None, seed, protocol="paper")) for seed in range(g.seeds)]
+        cells += [Cell(f"{a} + {b}", g.spec((a, b), BOTH, None, seed, protocol="paper")) for seed in range(g.seeds)]
     return cells
 
 
 @dataclass(frozen=True)
 class Splits:
-    """The decoded windows every cell of a sweep fits on, and the task kind."""
+    """The decoded windows every cell of a sweep fits on, and the problem ("classification" | "regression")."""
 
     train: WindowDataset
     val: WindowDataset | None
     test: WindowDataset
-    kind: str
+    problem: str
 
 
 def decode_sweep(version: DatasetVersion, sensors: list[str], view: ViewSpec, on_window: Any = None, cache: Path | None = None) -> Splits:
@@ -151,14 +153,14 @@ def fit_cell(splits: Splits, cell: Cell) -> dict[str, Any]:
     """Fit and score one cell: its cells.csv row."""
     began = time.perf_counter()
     spec, s = cell.spec, splits
-    if spec.method == "fusion":  # both sensors at inference: Fusion on the paired train windows, all labels
+    if method_class(spec.method).fuses_sensors:  # both sensors at inference: on the paired train windows, all labels
         a, b, rows = spec.source, spec.target, np.flatnonzero(s.train.labelled)
-        model = new_method(spec, s.kind).fit(s.train.arrays(a, rows), s.train.labels(rows), s.train.arrays(b, rows))
-        metrics = score(s.kind, s.test.labels(), model.predict(s.test.arrays(a), s.test.arrays(b)))
+        model = new_method(spec, s.problem).fit(s.train.arrays(a, rows), s.train.labels(rows), s.train.arrays(b, rows))
+        metrics = score(s.problem, s.test.labels(), model.predict(s.test.arrays(a), s.test.arrays(b)))
     else:
         data = run_arrays(s.train, s.test, spec, s.val)
-        model = fit_method(new_method(spec, s.kind), data)
-        metrics = score(s.kind, data.y_test, model.predict(data.x_test))
+        model = fit_method(new_method(spec, s.problem), data)
+        metrics = score(s.problem, data.y_test, model.predict(data.x_test))
     extra = {"mse": metrics["mse"]} if metrics["kind"] == "regression" else {"macro_f1": metrics["macro_f1"]}
     return _row(cell) | {"score": headline(metrics), **extra, "seconds": round(time.perf_counter() - began, 2)}
 
@@ -169,7 +171,7 @@ def failed_row(cell: Cell, error: str) -> dict[str, Any]:
 
 
 def _row(cell: Cell) -> dict[str, Any]:
-    return dict(zip(("direction", "method", "budget", "seed"), cell.key))
+    return dict(zip(("direction", "method", "budget", "seed"), cell.key, strict=True))
 
 
 def cells_frame(rows: list[dict[str, Any]], grid: SweepGrid) -> pd.DataFrame:
@@ -215,7 +217,7 @@ def finished_rows(out: Path, grid: SweepGrid, resume: bool) -> list[dict[str, An
         saved = json.loads((out / GRID).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ConfigError(f"--out {out}: no readable {GRID} to resume from ({e})") from e
-    if saved != json.loads(json.dumps(_grid_doc(grid))):
+    if saved != _grid_doc(grid):
         raise ConfigError(f"--resume {out}: that sweep's grid ({out / GRID}) differs from this one; use the same options or a new --out")
     if not (out / CELLS).exists():
         return []
@@ -238,7 +240,7 @@ def five_columns(table: pd.DataFrame, grid: SweepGrid) -> pd.DataFrame:
     fusion = [f"{grid.sensors[0]} + {grid.sensors[1]}"] if len(grid.sensors) >= 2 else []
     transfers = [f"{d[0]} -> {d[1]}" for d in grid.directions]
     names = a_b + sorted(transfers, reverse=True) + fusion
-    supervised = {c: _cell(table, c, "target-only", 0) for c in a_b} | {c: _cell(table, c, "fusion", 0) for c in fusion}
+    supervised = {c: _cell(table, c, ALONE, 0) for c in a_b} | {c: _cell(table, c, BOTH, 0) for c in fusion}
     rows = [{"method": "supervised (all labels)"} | supervised]
     for method in grid.methods:
         rows.append({"method": method} | {c: _cell(table, c, method, grid.reference_budget) for c in transfers})
@@ -281,10 +283,10 @@ def run_sweep(
     log = CellLog(out, grid, finished_rows(out, grid, resume))
     began = time.perf_counter()
     version = open_release(grid.dataset)
-    kind = version.task.kind
-    metric = "R^2" if kind == "regression" else "accuracy"
+    problem = version.task.kind
+    metric = "R^2" if problem == "regression" else "accuracy"
     for method in grid.methods:  # bad settings fail before any window is decoded
-        new_method(grid.spec(grid.directions[0], method, None, 0), kind)
+        new_method(grid.spec(grid.directions[0], method, None, 0), problem)
     check_pairs(version, grid.spec(grid.directions[0], grid.methods[0], None, 0))
     done = {_key(r) for r in log.rows}
     todo = [c for c in grid_cells(grid) if c.key not in done]
@@ -335,9 +337,10 @@ def window_progress(progress: Progress) -> Callable[[str, int, int], None]:
 
 
 def _grid_doc(grid: SweepGrid) -> dict[str, Any]:
-    return {"dataset": grid.dataset, "methods": list(grid.methods), "budgets": list(grid.budgets), "seeds": grid.seeds,
-            "directions": [list(d) for d in grid.directions], "epochs": grid.epochs, "view": grid.view.to_dict(),
-            "params": grid.params, "protocol": grid.protocol, "hidden_sessions": grid.hidden_sessions, "columns": grid.columns}  # fmt: skip
+    """grid.json: every field of the grid, as JSON reads it back (so --resume compares a
+    new field too)."""
+    doc: dict[str, Any] = json.loads(json.dumps(asdict(grid) | {"view": grid.view.to_dict()}))
+    return doc
 
 
 def write_outputs(out: Path, table: pd.DataFrame, columns: pd.DataFrame | None, meta: dict[str, Any]) -> list[Path]:

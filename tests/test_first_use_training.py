@@ -46,7 +46,7 @@ def two_classes(tmp_path_factory) -> Path:
 @pytest.mark.slow
 def test_mains_head_is_refused_for_training_and_scoring_naming_the_tag_to_make(two_classes, tmp_path, command):
     if command[0] == "evaluate":
-        train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
+        train_run(RunSpec(dataset=f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
     args = [a.format(ds=two_classes, tmp=tmp_path) for a in command]
     refused(args, [str(two_classes), "main's head", "saeda dataset tag"])
     assert not (tmp_path / "sweep").exists()
@@ -54,7 +54,7 @@ def test_mains_head_is_refused_for_training_and_scoring_naming_the_tag_to_make(t
 
 @pytest.mark.slow
 def test_a_run_records_the_snapshot_of_the_version_it_trained_on(two_classes, tmp_path):
-    train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
+    train_run(RunSpec(dataset=f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
     recorded = json.loads((tmp_path / "run" / "config.json").read_text())["dataset"]
     assert recorded["version"] == "1.0.0" and recorded["content_key"] == open_version(f"{two_classes}@1.0.0").snapshot_id
 
@@ -73,14 +73,14 @@ def test_the_short_budget_warning_gives_each_class_its_own_count():
     from saeda_model.run import budget_notes
 
     train = _Labels(["tiles"] + ["thick_carpet"] * 3 + ["wet_tiles"] * 5)
-    notes = budget_notes(train, np.arange(9), RunSpec("x@1.0.0", labelled_per_class=5))
+    notes = budget_notes(train, np.arange(9), RunSpec(dataset="x@1.0.0", labelled_per_class=5))
     assert notes["warnings"] == ["--labelled-per-class 5: only 3 available for thick_carpet, 1 available for tiles"]
 
 
 @pytest.mark.slow
 def test_evaluate_on_a_version_with_more_classes_names_those_the_model_never_saw(two_classes, tmp_path):
     wider = tagged_dataset(tmp_path, ["tiles", "thick_carpet", "wet_tiles"])
-    train_run(RunSpec(f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
+    train_run(RunSpec(dataset=f"{two_classes}@1.0.0", method="target-only", epochs=2), tmp_path / "run", pictures=False)
     result = runner.invoke(app, ["evaluate", str(tmp_path / "run"), "--dataset", f"{wider}@1.0.0", "--json"])
     assert result.exit_code == 0, result.output
     warning = "warning: the model was trained on 2 classes (thick_carpet, tiles); the test split has wet_tiles, which it can never predict"

@@ -10,7 +10,9 @@ import pytest
 from saeda_collect.errors import ConfigError
 from saeda_model import Method, MethodSettings, Model, ModelError
 from saeda_model.methods.settings import kinds
-from saeda_model.run import METHODS, RunSpec, method_class, new_method
+from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT
+from saeda_model.methods.registry import METHODS
+from saeda_model.run import RunSpec, method_class, new_method
 
 pytestmark = pytest.mark.train
 CLASSES = {name: method_class(name) for name in METHODS}
@@ -68,14 +70,32 @@ def test_values_out_of_range_are_refused_by_name(name: str, values: dict, messag
 
 def test_param_errors_name_the_method_and_the_setting() -> None:
     with pytest.raises(ConfigError, match="^--param for saeda: colour: not a setting of SAEDA"):
-        new_method(RunSpec("ds@1.0.0", params={"colour": "red"}), "classification")
+        new_method(RunSpec(dataset="ds@1.0.0", params={"colour": "red"}), "classification")
     with pytest.raises(ConfigError, match="^--param for coral: coral_weight=-1.0: must be >= 0"):
-        new_method(RunSpec("ds@1.0.0", method="coral", params={"coral_weight": -1}), "classification")
+        new_method(RunSpec(dataset="ds@1.0.0", method="coral", params={"coral_weight": -1}), "classification")
 
 
 def test_epochs_caps_the_stages_each_method_has() -> None:
-    saeda = RunSpec("ds@1.0.0", epochs=3).method_settings(CLASSES["saeda"], "classification")
-    coral = RunSpec("ds@1.0.0", method="coral", epochs=3).method_settings(CLASSES["coral"], "classification")
+    saeda = RunSpec(dataset="ds@1.0.0", epochs=3).method_settings(CLASSES["saeda"], "classification")
+    coral = RunSpec(dataset="ds@1.0.0", method="coral", epochs=3).method_settings(CLASSES["coral"], "classification")
     assert saeda["max_epochs"] == saeda["head_max_epochs"] == 3
     assert coral["max_epochs"] == 3 and "head_max_epochs" not in coral
     assert issubclass(CLASSES["saeda"], Method) and not issubclass(CLASSES["fusion"], Method)
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_one_sensor_on_both_sides_is_for_a_method_that_trains_on_the_target_only(name: str) -> None:
+    def spec() -> RunSpec:
+        return RunSpec(dataset="ds@1.0.0", source="radar", target="radar", method=name)
+
+    if CLASSES[name].trains_on_target_only:  # the class says so, not its name
+        assert spec().method == name
+    else:
+        with pytest.raises(ConfigError, match="are both 'radar'"):
+            spec()
+
+
+def test_the_checkpoint_loader_knows_the_registered_classes() -> None:
+    doc = {"format": CHECKPOINT_FORMAT, "method": "Magic", "config": {}, "fitted": {}, "weights": {}}
+    with pytest.raises(ModelError, match=r"'Magic', which is no saeda method \(known: APE, CORAL, DANN, Distill, Fusion, SAEDA, SourceOnly, TargetOnly, VADA\)"):
+        Model.from_checkpoint(doc)

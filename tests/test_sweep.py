@@ -80,12 +80,12 @@ def test_protocols_decide_labels_and_pairs(with_pairs):
     transform = WindowTransform.for_version(with_pairs, ["lidar", "radar"], ViewSpec("meanstd", (4, 4)))
     train = WindowDataset(with_pairs, transform, split="train", include_unlabelled=True)
     unlabelled = set(np.flatnonzero(~train.labelled).tolist())
-    source, drawn, pairs = protocol_rows(train, RunSpec("x", labelled_per_class=1))
+    source, drawn, pairs = protocol_rows(train, RunSpec(dataset="x", labelled_per_class=1))
     assert len(drawn) == 3 and set(pairs.tolist()) == set(range(len(train))) and not unlabelled & set(source)
-    source, drawn, pairs = protocol_rows(train, RunSpec("x", labelled_per_class=None, protocol="rig"))
+    source, drawn, pairs = protocol_rows(train, RunSpec(dataset="x", labelled_per_class=None, protocol="rig"))
     assert set(pairs.tolist()) == unlabelled and set(drawn) == set(source) == set(np.flatnonzero(train.labelled).tolist())
     with pytest.raises(ConfigError, match="keep at least one labelled"):
-        protocol_rows(train, RunSpec("x", protocol="rig", hidden_sessions=1))  # one labelled train session per class
+        protocol_rows(train, RunSpec(dataset="x", protocol="rig", hidden_sessions=1))  # one labelled train session per class
 
 
 def test_rig_sweep_trains_distill_on_the_unlabelled_sessions(with_pairs, tmp_path):

@@ -9,6 +9,7 @@ finished in-process sweep of it writes (scores made up), then damaged.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import pandas as pd
 import pytest
 
 from cli_checks import refused
+from saeda_collect.errors import ConfigError
 from saeda_model import sweep
 from saeda_model.options import view_spec
 from saeda_model.sweep import GRID, SweepGrid, finished_rows, grid_cells
@@ -87,3 +89,17 @@ def test_failed_rows_are_fitted_again_and_ok_rows_kept(out):
     frame.to_csv(out / "cells.csv", index=False)
     kept = finished_rows(out, the_grid(), resume=True)
     assert len(kept) == len(frame) - 1 and all("status" not in r and "error" not in r for r in kept)
+
+
+def test_resume_compares_every_field_of_the_grid_a_new_one_too(out):
+    @dataclasses.dataclass(frozen=True)
+    class Wider(SweepGrid):
+        new_field: int = 0
+
+    grid = the_grid()
+    wider = Wider(**{f.name: getattr(grid, f.name) for f in dataclasses.fields(grid)})
+    assert sweep._grid_doc(wider) == sweep._grid_doc(grid) | {"new_field": 0}
+    (out / GRID).write_text(json.dumps(sweep._grid_doc(wider)))
+    assert len(finished_rows(out, wider, resume=True)) == len(grid_cells(grid))
+    with pytest.raises(ConfigError, match="differs from this one"):
+        finished_rows(out, dataclasses.replace(wider, new_field=1), resume=True)

@@ -13,6 +13,7 @@ from model_datasets import LABELS, build_dataset, make_session, train_run
 from saeda_collect.cli.main import app
 from saeda_collect.session.reader import Session
 from saeda_collect.windows import WindowParams, compute_windows
+from saeda_model.methods.registry import METHODS
 from saeda_model.transform import WindowTransform
 
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
@@ -125,7 +126,8 @@ def test_settings_are_checked_before_any_window_is_decoded(trained, monkeypatch)
     assert unknown.exit_code == 2 and unknown.output.strip().count("\n") == 0 and "foo: not a setting of SAEDA" in unknown.output
     bad = runner.invoke(app, ["train", f"{ds}@1.0.0", "--param", "beta=-1", "--out", str(run.parent / "p2")])
     assert bad.exit_code == 2 and "beta=-1" in bad.output
-    assert "fusion" not in runner.invoke(app, ["train", "--help"]).output
+    helped = " ".join(runner.invoke(app, ["train", "--help"]).output.split())
+    assert all(name in helped for name in METHODS)  # the registry's names, not a list by hand
 
 
 def test_fewer_labels_than_asked_is_said_and_recorded(trained):

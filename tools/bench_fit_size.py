@@ -90,7 +90,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     version = open_version(args.dataset)
-    spec = RunSpec(version.source, labelled_per_class=None, view=ViewSpec("meanstd", (32, 32)))
+    spec = RunSpec(dataset=version.source, labelled_per_class=None, view=ViewSpec("meanstd", (32, 32)))
     train, _, test = decode_splits(version, run_transform(version, spec), with_val=False)
     full = run_arrays(train, test, spec)
     if full.xu is None or not len(full.ys) == len(full.yt) == len(full.xu):

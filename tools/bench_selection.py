@@ -75,7 +75,7 @@ def main() -> None:
     args = ap.parse_args()
     one_thread()
     version = open_version(args.dataset)
-    train, _, test = decode_splits(version, run_transform(version, RunSpec(version.source, view=VIEW)), with_val=False, cache=args.cache)
+    train, _, test = decode_splits(version, run_transform(version, RunSpec(dataset=version.source, view=VIEW)), with_val=False, cache=args.cache)
     DATA.update(pool=split_pool(version, train), y=train.labels(), x_test=np.asarray(test.arrays("radar")), y_test=test.labels())
     budgets = [int(k) for k in args.per_class.split(",")]
     per_round, strategies, seeds = DATA["pool"].n_classes, args.strategies.split(","), range(args.seeds)

@@ -33,7 +33,7 @@ SAEDA = Path(sys.executable).with_name("saeda")
 
 def warm_cache(dataset: str, labelled_per_class: int, cache: Path) -> None:
     """Decode the splits a run reads into `cache` (the CLI's default view and size)."""
-    spec = RunSpec(dataset, labelled_per_class=labelled_per_class or None, view=view_spec("meanstd", "32x32"))
+    spec = RunSpec(dataset=dataset, labelled_per_class=labelled_per_class or None, view=view_spec("meanstd", "32x32"))
     version = open_version(dataset)
     decode_splits(version, run_transform(version, spec), with_val=spec.labelled_per_class is None, cache=cache)
 

@@ -16,6 +16,7 @@ import typer
 
 from saeda_collect.cli.common import progress_bars
 from saeda_collect.errors import ConfigError
+from saeda_model.methods.registry import METHODS
 
 SOURCE = typer.Option("lidar", "--source", help="the sensor whose labels are all used")
 TARGET = typer.Option("radar", "--target", help="the sensor the model will run on (few labels)")
@@ -28,6 +29,8 @@ SIZE = typer.Option("32x32", "--size", help="resize window images to HxW, or 'na
 PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
 PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, every train window a pair; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")
 CACHE = typer.Option(None, "--cache", help="folder for decoded windows, keyed by the version's snapshot: later runs on the same version skip decoding")
+# The registry's names (a lab install, without torch, lists them too); what a method can do is its class's.
+METHOD_NAMES = ", ".join(METHODS)
 HIDE = typer.Option(0, "--hide-sessions", help="--protocol rig: treat this many labelled train sessions per class as unlabelled (their labels hidden), to compare pairs with labels")
 
 
@@ -91,7 +94,7 @@ def train_command(
     out: Path = typer.Option(..., "--out", help="the new run folder"),
     source: str = SOURCE,
     target: str = TARGET,
-    method: str = typer.Option("saeda", "--method", help="saeda, distill, target-only, source-only, coral, dann, vada, ape"),
+    method: str = typer.Option("saeda", "--method", help=f"one of {METHOD_NAMES} (one that fuses both sensors runs in `saeda sweep` only)"),
     labelled_per_class: int = typer.Option(5, "--labelled-per-class", help="labelled target windows per class (0: all of the train split)"),
     seed: int = SEED,
     epochs: Optional[int] = EPOCHS,
@@ -113,8 +116,8 @@ def train_command(
     from saeda_model.run import RunSpec, train_run
 
     params = parse_params(param) | ({} if device == "cpu" else {"device": check_device(device)})
-    spec = RunSpec(dataset, source, target, method, labelled_per_class or None, seed, epochs, view_spec(view, size), params,
-                   protocol, hide_sessions)  # fmt: skip
+    spec = RunSpec(dataset=dataset, source=source, target=target, method=method, labelled_per_class=labelled_per_class or None, seed=seed,
+                   epochs=epochs, view=view_spec(view, size), params=params, protocol=protocol, hidden_sessions=hide_sessions)  # fmt: skip
     with distributed.process_group(params.get("device", "cpu")):
         if not distributed.is_main():  # the other ranks train silently: rank 0 reports
             train_run(spec, out, cache=cache)
@@ -196,7 +199,7 @@ def predict_command(
 def sweep_command(
     dataset: str = typer.Argument(..., help="dataset version PATH@1.0.0"),
     out: Path = typer.Option(..., "--out", help="folder for the table (JSON, CSV) and the curve picture"),
-    methods: str = typer.Option("saeda,distill,target-only,coral,dann,vada,ape", "--methods", help="comma-separated methods"),
+    methods: str = typer.Option("saeda,distill,target-only,coral,dann,vada,ape", "--methods", help=f"comma-separated methods, of {METHOD_NAMES}"),
     budgets: str = typer.Option("1,2,5,10,20", "--budgets", help="labelled target windows per class, comma-separated (0: every label)"),
     seeds: int = typer.Option(5, "--seeds", help="seeds per cell (mean and std over them)"),
     directions: str = typer.Option("lidar->radar,radar->lidar", "--directions", help="source->target pairs"),
@@ -216,6 +219,7 @@ def sweep_command(
     from rich.console import Console
 
     from saeda_model.options import parse_method_params, view_spec
+    from saeda_model.run import method_class
     from saeda_model.sweep import SweepGrid, run_sweep
 
     grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size),
@@ -229,12 +233,12 @@ def sweep_command(
     with progress_bars() as progress:
         result = run_sweep(grid, out, progress=progress, cache=cache, fit_cells=fit_cells, resume=resume, on_line=on_line)
     print_tables(Console(), result.table, result.columns, result.metric)  # after the bars, which were on stderr
-    if "source-only" in grid.methods:
+    if any(method_class(m).trains_on_source_only for m in grid.methods):
         from saeda_model.diagnostics import source_only_note
 
-        kind = "regression" if result.metric == "R^2" else "classification"
+        problem = "regression" if result.metric == "R^2" else "classification"
         for source, target in grid.directions:
-            typer.echo(f"note: {source_only_note(source, target, kind)}", err=True)
+            typer.echo(f"note: {source_only_note(source, target, problem)}", err=True)
     if "status" in result.cells:
         failed = result.cells[result.cells["status"] == "failed"]
         for row in failed.itertuples():

@@ -51,10 +51,9 @@ def demo(
     if labelled < 3 or unlabelled < 1:
         raise ConfigError(f"--labelled-sessions {labelled} --unlabelled-sessions {unlabelled}: the demo needs 3+ labelled (whole-session splits) and 1+ unlabelled per class")
     names = [m.strip() for m in methods.split(",") if m.strip()]
-    if not names or "fusion" in names:
-        raise ConfigError(f"--methods {methods!r}: name one or more methods that train on one sensor (fusion needs both at inference)")
-    for name in names:
-        method_class(name)  # an unknown one is refused before anything is captured
+    classes = [method_class(name) for name in names]  # an unknown one is refused before anything is captured
+    if not names or any(cls.fuses_sensors for cls in classes):
+        raise ConfigError(f"--methods {methods!r}: name one or more methods that run on one sensor (one that fuses both needs both at inference)")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):  # never mix two demos, never delete anything
         raise ConfigError(f"--out {out}: already holds files (an earlier demo?); remove it or pick a new folder with --out")
     out.mkdir(parents=True, exist_ok=True)
@@ -104,7 +103,8 @@ class RigRuns:
         from saeda_model.transform import ViewSpec, parse_size
 
         view = ViewSpec("meanstd", parse_size(self.size))
-        spec = RunSpec(dataset, "lidar", "radar", method, None, self.seed, self.epochs, view, DEMO_PARAMS.get(method, {}), protocol)
+        spec = RunSpec(dataset=dataset, source="lidar", target="radar", method=method, labelled_per_class=None, seed=self.seed,
+                       epochs=self.epochs, view=view, params=DEMO_PARAMS.get(method, {}), protocol=protocol)  # fmt: skip
         with self.console.status(f"    training {name} ..."):
             result = train_run(spec, self.folder / name, cache=self.cache)
         m = result.metrics

@@ -32,6 +32,7 @@ class Fusion(Model):
     fit / predict / embed on paired windows of both sensors."""
 
     domains = ("a", "b")
+    fuses_sensors = True
 
     def fit(self, X_a: np.ndarray, y: np.ndarray, X_b: np.ndarray) -> Self:
         """Train on paired windows: X_a (N, Ca, Ha, Wa), X_b (N, Cb, Hb, Wb), labels y (N,)."""

@@ -27,6 +27,7 @@ from torch import nn
 from saeda_model.distributed import spread
 from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT, check_device, check_fields, check_weights, read_checkpoint
 from saeda_model.methods.checks import Images, ModelError, as_dict, check_images, finite, image_shape
+from saeda_model.methods.registry import UnknownMethod, class_names, registered_class
 from saeda_model.methods.settings import MethodSettings
 from saeda_model.methods.targets import Targets
 from saeda_model.nets import Encoder, NetConfig, make_head
@@ -104,6 +105,10 @@ class Model:
 
     settings_type: ClassVar[type[MethodSettings]] = MethodSettings
     domains: ClassVar[tuple[str, ...]] = ()  # the domains `Fitted` holds shapes and scalers of
+    # What the model can do, read by runs and sweeps (never its name):
+    fuses_sensors: ClassVar[bool] = False  # fit and predict take both sensors' paired windows: no source -> target
+    trains_on_target_only: ClassVar[bool] = False  # no source window is used, so source and target may be one sensor
+    trains_on_source_only: ClassVar[bool] = False  # no target label is used: a low target score is the expected one
 
     def __init__(self, *, progress: Progress | None = None, **settings: Any) -> None:
         """Keywords are the settings (see `settings_type`); `progress` is told each epoch's losses."""
@@ -237,14 +242,15 @@ class Model:
     def from_checkpoint(cls, source: str | Path | dict[str, Any], *, progress: Progress | None = None) -> Model:
         """Rebuild a fitted model from `state_dict()` or a file written by `save`.
 
-        It picks the subclass of `cls` named in the checkpoint. A damaged or crafted
+        It picks the class named in the checkpoint from the registry (methods/registry.py),
+        which must be `cls` or a subclass. A damaged or crafted
         checkpoint is a ModelError naming its field; every field is checked, and the
         weights against the nets the settings describe, before any net is built."""
         where = "checkpoint" if isinstance(source, dict) else f"checkpoint {source}"
         doc = source if isinstance(source, dict) else read_checkpoint(Path(source))
         try:
             check_fields(doc)
-            model = _unfitted(_find_model(cls, doc["method"]), doc["config"], progress)
+            model = _unfitted(_registered_model(cls, doc["method"]), doc["config"], progress)
             model.fitted_ = _fitted_for(model, doc["fitted"])
             check_weights(doc["weights"], _built_tensors(model))
         except ModelError as e:
@@ -284,19 +290,16 @@ def _built_tensors(model: Model) -> dict[str, torch.Tensor]:
     return dict(probe.nets.state_dict())
 
 
-def _find_model(cls: type[Model], name: str) -> type[Model]:
-    """The subclass of `cls` called `name`; the error says whether it is another kind or unknown."""
-    everything = _subclasses(Model)
-    if name in everything and issubclass(everything[name], cls):
-        return everything[name]
-    if name in everything:
+def _registered_model(cls: type[Model], name: str) -> type[Model]:
+    """The registered class called `name` (a checkpoint's "method"); the error says whether
+    it is another kind of model or unknown."""
+    known = class_names()
+    if name not in known:
+        raise ModelError(f"it is for method {name!r}, which is no saeda method (known: {', '.join(sorted(known))})")
+    try:
+        found = registered_class(known[name])
+    except UnknownMethod as e:
+        raise ModelError(f"it is for method {e}") from e
+    if not issubclass(found, cls):
         raise ModelError(f"it is for method {name!r}, which is no {cls.__name__}: load it with {name}.from_checkpoint or Model.from_checkpoint")
-    raise ModelError(f"it is for method {name!r}: import the module that defines it (known: {sorted(everything)})")
-
-
-def _subclasses(cls: type[Model]) -> dict[str, type[Model]]:
-    """Every class under `cls` (itself included), by name."""
-    found = {cls.__name__: cls}
-    for sub in cls.__subclasses__():
-        found |= _subclasses(sub)
     return found

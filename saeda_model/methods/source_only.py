@@ -17,9 +17,12 @@ from saeda_model.scaling import match_shape
 
 
 class OneDomainMethod(Method):
-    """An encoder + head trained with the labels of one domain (`trained_on`)."""
+    """An encoder + head trained with the labels of one domain (`trained_on`: the target
+    where the class `trains_on_target_only`, else the source)."""
 
-    trained_on = "source"
+    @property
+    def trained_on(self) -> str:
+        return "target" if self.trains_on_target_only else "source"
 
     def _build(self) -> None:
         self.nets["encoder"] = self.new_encoder(self.trained_on)
@@ -46,7 +49,7 @@ class OneDomainMethod(Method):
 class SourceOnly(OneDomainMethod):
     """Trained on source labels only; target windows are resized into the source model."""
 
-    trained_on = "source"
+    trains_on_source_only = True
 
     def _to_model_input(self, x: torch.Tensor) -> torch.Tensor:
         return match_shape(x, self.fitted.shapes["source"])

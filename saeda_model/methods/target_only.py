@@ -13,4 +13,4 @@ from saeda_model.methods.source_only import OneDomainMethod
 class TargetOnly(OneDomainMethod):
     """Supervised on the labelled target windows alone."""
 
-    trained_on = "target"
+    trains_on_target_only = True
