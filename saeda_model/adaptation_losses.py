@@ -112,11 +112,11 @@ def conditional_entropy(logits: torch.Tensor) -> torch.Tensor:
     return row_entropy(logits).mean()
 
 
-def prediction_divergence(clean: torch.Tensor, perturbed: torch.Tensor, *, task: str = "classification") -> torch.Tensor:
+def prediction_divergence(clean: torch.Tensor, perturbed: torch.Tensor, *, problem: str = "classification") -> torch.Tensor:
     """D(clean || perturbed): KL of the softmaxes (mean over rows), or for regression the
     mean squared difference of the outputs. `clean` is treated as fixed (detached)."""
     clean = clean.detach()
-    if task == "regression":
+    if problem == "regression":
         return (clean - perturbed).pow(2).sum(dim=1).mean()
     logp = F.log_softmax(clean, dim=1)
     return (logp.exp() * (logp - F.log_softmax(perturbed, dim=1))).sum(dim=1).mean()
@@ -146,14 +146,14 @@ def adversarial_direction(
 
 
 def vat_loss(
-    fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, eps: float, *, xi: float = 1e-6, task: str = "classification"
+    fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, eps: float, *, xi: float = 1e-6, problem: str = "classification"
 ) -> torch.Tensor:
     """Virtual adversarial loss (VADA's L_v): D(fn(x) || fn(x + eps * r_adv)), r_adv the
     per-sample unit direction that most increases that divergence; eps is the L2
     radius of the perturbation per sample (inputs in [0, 1])."""
     clean = fn(x).detach()
-    r = adversarial_direction(fn, x, lambda out: prediction_divergence(clean, out, task=task), xi)
-    return prediction_divergence(clean, fn(x.detach() + eps * r), task=task)
+    r = adversarial_direction(fn, x, lambda out: prediction_divergence(clean, out, problem=problem), xi)
+    return prediction_divergence(clean, fn(x.detach() + eps * r), problem=problem)
 
 
 # ---- APE -------------------------------------------------------------------------
@@ -203,9 +203,9 @@ def distillation_kl(student_logits: torch.Tensor, teacher_logits: torch.Tensor, 
     return F.kl_div(student, teacher, log_target=True, reduction="batchmean") * t * t
 
 
-def distillation_loss(student_outputs: torch.Tensor, teacher_outputs: torch.Tensor, *, task: str, temperature: float) -> torch.Tensor:
+def distillation_loss(student_outputs: torch.Tensor, teacher_outputs: torch.Tensor, *, problem: str, temperature: float) -> torch.Tensor:
     """The student's term on paired windows: softened KL (classification), or the squared
     error to the teacher's (standardised) predictions (regression)."""
-    if task == "classification":
+    if problem == "classification":
         return distillation_kl(student_outputs, teacher_outputs, temperature)
     return F.mse_loss(student_outputs, teacher_outputs)

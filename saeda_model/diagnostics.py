@@ -14,23 +14,23 @@ from typing import Any
 import numpy as np
 
 
-def collapse_warnings(kind: str, y_pred: np.ndarray) -> list[str]:
+def collapse_warnings(problem: str, y_pred: np.ndarray) -> list[str]:
     """Warnings about the predictions (N,) of test windows: one class (or one value) for all.
     The share of constant bottleneck units is not read: healthy runs keep most of their
     ReLU units at 0 (docs/decisions.md, 2026-12-18)."""
     warnings = []
     y_pred = np.asarray(y_pred)
-    if kind == "classification" and len(y_pred) > 1 and len(set(y_pred.tolist())) == 1:
+    if problem == "classification" and len(y_pred) > 1 and len(set(y_pred.tolist())) == 1:
         warnings.append(f"collapsed: the model predicts {str(y_pred[0])!r} for every one of {len(y_pred)} test windows")
-    if kind == "regression" and len(y_pred) > 1 and np.ptp(y_pred.astype(float)) < 1e-9:
+    if problem == "regression" and len(y_pred) > 1 and np.ptp(y_pred.astype(float)) < 1e-9:
         warnings.append(f"collapsed: the model predicts {float(y_pred[0]):.4g} for every one of {len(y_pred)} test windows")
     return warnings
 
 
-def source_only_note(source: str, target: str, kind: str, n_classes: int | None = None) -> str:
+def source_only_note(source: str, target: str, problem: str, n_classes: int | None = None) -> str:
     """Why a source-only score is low: the model never saw the sensor it is scored on, so
     near or below chance (it predicts few classes on foreign inputs) is what it should get."""
-    if kind == "regression":
+    if problem == "regression":
         expected = "at or below a constant prediction (R^2 <= 0)"
     else:
         expected = f"near or below chance ({f'1/{n_classes} = {1 / n_classes:.3f}' if n_classes else '1 / the number of classes'})"

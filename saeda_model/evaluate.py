@@ -113,7 +113,7 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
         raise ConfigError(f"{version.source}: the test split has no windows to evaluate on")
     truth = test.labels()
     metrics = score(version.task.kind, truth, model.predict(test.arrays(spec.target))) | {"warnings": []}
-    notes = [unseen_class_notes(model.fitted.targets.levels, truth)] if version.task.kind == "classification" else []
+    notes = [unseen_class_notes(model.fitted.encoding.levels, truth)] if version.task.kind == "classification" else []
     if "train_sessions" in config:  # runs made before it was recorded are scored without the check
         notes.append(shared_scene_notes(config["train_sessions"], test.table["session_id"]))
     for note in notes:

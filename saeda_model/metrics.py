@@ -10,20 +10,20 @@ import pandas as pd
 from sklearn import metrics as skm
 
 
-def score(kind: str, y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, Any]:
+def score(problem: str, y_true: np.ndarray, y_pred: np.ndarray) -> dict[str, Any]:
     """Classification: accuracy, macro F1, per-class precision/recall/F1/support and the
     confusion matrix (rows: truth, columns: prediction, in `labels` order).
-    Regression: R^2, MSE, MAE (label units)."""
-    if kind == "regression":
+    Regression: R^2, MSE, MAE (label units). "kind" (the key on disk) is the problem."""
+    if problem == "regression":
         y_true, y_pred = np.asarray(y_true, float), np.asarray(y_pred, float)
-        return {"kind": kind, "n": len(y_true), "r2": float(skm.r2_score(y_true, y_pred)),
+        return {"kind": problem, "n": len(y_true), "r2": float(skm.r2_score(y_true, y_pred)),
                 "mse": float(skm.mean_squared_error(y_true, y_pred)), "mae": float(skm.mean_absolute_error(y_true, y_pred))}  # fmt: skip
     y_true, y_pred = np.asarray(y_true).astype(str), np.asarray(y_pred).astype(str)
     labels = sorted(str(v) for v in set(y_true) | set(y_pred))
     p, r, f, s = skm.precision_recall_fscore_support(y_true, y_pred, labels=labels, zero_division=0)
     per_class = {lab: {"precision": float(p[i]), "recall": float(r[i]), "f1": float(f[i]), "support": int(s[i])} for i, lab in enumerate(labels)}
     return {
-        "kind": kind, "n": len(y_true), "accuracy": float(skm.accuracy_score(y_true, y_pred)),
+        "kind": problem, "n": len(y_true), "accuracy": float(skm.accuracy_score(y_true, y_pred)),
         "macro_f1": float(skm.f1_score(y_true, y_pred, labels=labels, average="macro", zero_division=0)),
         "per_class": per_class, "labels": labels,
         "confusion_matrix": skm.confusion_matrix(y_true, y_pred, labels=labels).tolist(),

@@ -107,10 +107,10 @@ def tsne_picture(
     _save(fig, path)
 
 
-def run_pictures(out: Path, kind: str, name: str, data: Any, y_pred: np.ndarray, features: np.ndarray, metrics: dict[str, Any], context: str = "") -> None:
+def run_pictures(out: Path, problem: str, name: str, data: Any, y_pred: np.ndarray, features: np.ndarray, metrics: dict[str, Any], context: str = "") -> None:
     """The pictures of one run folder (see the module docstring) from its test predictions
     and target features; `context` names the method, direction and dataset version."""
-    if kind == "classification":
+    if problem == "classification":
         confusion_picture(out / CONFUSION, metrics, context)
     else:
         regression_picture(out / REGRESSION, data.y_test, y_pred, metrics, context)

@@ -47,7 +47,7 @@ def _loaded(run_dir: str, checkpoint_mtime_ns: int) -> tuple[Any, str, str, Wind
 def _labels(model: Any, images: np.ndarray, task: str) -> tuple[list[str], list[float | None]]:
     if get_task(task).kind == "classification":
         probabilities = model.predict_proba(images)
-        levels = np.asarray(model.fitted.targets.levels)
+        levels = np.asarray(model.fitted.encoding.levels)
         return [str(c) for c in levels[probabilities.argmax(axis=1)]], [float(p) for p in probabilities.max(axis=1)]
     values = np.asarray(model.predict(images), dtype=np.float64)
     known = get_task(task).targets

@@ -110,7 +110,7 @@ def test_prediction_divergence_is_kl_for_classes_and_squared_error_for_values() 
     assert float(prediction_divergence(t(a), t(b))) == pytest.approx(ref, rel=1e-10)
     assert float(prediction_divergence(t(a), t(a))) == pytest.approx(0.0, abs=1e-12)
     ra, rb = rng.normal(size=(6, 1)), rng.normal(size=(6, 1))
-    got = prediction_divergence(t(ra), t(rb), task="regression")
+    got = prediction_divergence(t(ra), t(rb), problem="regression")
     assert float(got) == pytest.approx(np.mean((ra - rb) ** 2), rel=1e-10)
 
 

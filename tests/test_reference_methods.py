@@ -8,7 +8,7 @@ import torch
 
 from saeda_model import Fusion, Method, Model, ModelError, SourceOnly, TargetOnly
 from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT
-from saeda_model.methods.targets import Targets
+from saeda_model.methods.label_encoding import LabelEncoding
 
 TINY = dict(max_epochs=3, bottleneck=8, seed=0)
 
@@ -61,8 +61,8 @@ def test_regression_targets_are_standardised_and_returned_in_label_units() -> No
     pred = m.predict(X)
     assert pred.dtype == np.float64 and pred.shape == (80,)
     assert np.corrcoef(pred, grit)[0, 1] > 0.8 and abs(pred.mean() - grit.mean()) < 5.0
-    targets = m.fitted.targets
-    assert targets.mean == pytest.approx(grit.mean()) and targets.std == pytest.approx(grit.std())
+    encoding = m.fitted.encoding
+    assert encoding.mean == pytest.approx(grit.mean()) and encoding.std == pytest.approx(grit.std())
 
 
 @pytest.mark.slow
@@ -113,4 +113,4 @@ def test_bad_inputs_name_the_argument() -> None:
     with pytest.raises(ModelError, match="task='ranking'"):
         TargetOnly(task="ranking")
     with pytest.raises(ModelError, match="label 'marble'"):
-        Targets.fit("classification", ys).encode(np.array(["marble"]))
+        LabelEncoding.fit("classification", ys).encode(np.array(["marble"]))

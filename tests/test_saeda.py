@@ -154,18 +154,18 @@ def test_regression_groups_by_unique_values_and_returns_floats() -> None:
 
 
 def test_continuous_regression_targets_are_binned_for_the_class_wise_terms(tmp_path: Path) -> None:
-    from saeda_model.methods.targets import MAX_GROUPS
+    from saeda_model.methods.label_encoding import MAX_GROUPS
 
     Xs, ys, Xt, yt = tiny_problem()
     rng = np.random.default_rng(1)
     roughness = lambda y: 10.0 + 20.0 * y + rng.uniform(0, 5, len(y))  # every window its own value
     m = SAEDA(task="regression", **TINY).fit(Xs, roughness(ys), Xt, roughness(yt))
-    targets = m.fitted.targets
-    assert len(targets.levels) == len(targets.edges) + 1 <= MAX_GROUPS  # bins, not one group per value
+    encoding = m.fitted.encoding
+    assert len(encoding.levels) == len(encoding.edges) + 1 <= MAX_GROUPS  # bins, not one group per value
     assert m.history["autoencoders"]["matching"]["pairs"] > 0  # source and target rows share bins
     m.save(tmp_path / "r.pt")
     back = Method.from_checkpoint(torch.load(tmp_path / "r.pt", weights_only=True))
-    assert back.fitted.targets == targets and np.array_equal(back.predict(Xt), m.predict(Xt))
+    assert back.fitted.encoding == encoding and np.array_equal(back.predict(Xt), m.predict(Xt))
 
 
 def test_match_classes_pairs_every_class_in_both_domains() -> None:

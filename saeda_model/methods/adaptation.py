@@ -114,7 +114,7 @@ class AdaptationMethod(Method):
         return self.nets["head"](z)
 
     def _supervised_loss(self, z: torch.Tensor, y: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-        return self.fitted.targets.loss(self._head_outputs(z), y)
+        return self.fitted.encoding.loss(self._head_outputs(z), y)
 
     def _trained_modules(self) -> list[torch.nn.Module]:
         """What the main optimiser updates (VADA updates its discriminator apart)."""

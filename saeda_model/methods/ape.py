@@ -76,14 +76,14 @@ class APE(AdaptationMethod):
     settings: APESettings
 
     def _new_shared_head(self) -> nn.Module:
-        n = len(self.fitted.targets.levels)  # classes, or the regression groups
+        n = len(self.fitted.encoding.levels)  # classes, or the regression groups
         return PrototypeHead(self.settings.bottleneck, n, self.settings.temperature).to(self.device)
 
     def _head_outputs(self, z: torch.Tensor) -> torch.Tensor:
         logits = self.nets["head"](z)
-        if self.task == "classification":
+        if self.problem == "classification":
             return logits
-        t = self.fitted.targets
+        t = self.fitted.encoding
         values = (np.asarray(t.levels, dtype=np.float64) - t.mean) / t.std
         values = torch.as_tensor(values, dtype=logits.dtype, device=logits.device)
         return (F.softmax(logits, dim=1) @ values).unsqueeze(1)

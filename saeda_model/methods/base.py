@@ -24,7 +24,7 @@ import torch
 
 from saeda_model.methods.checks import Images, ModelError, check_images, check_pair
 from saeda_model.methods.model import Fitted, Model
-from saeda_model.methods.targets import Targets
+from saeda_model.methods.label_encoding import LabelEncoding
 from saeda_model.rows import ScaledRows
 
 
@@ -77,20 +77,20 @@ class Method(Model):
 
     def predict(self, X_target: np.ndarray) -> np.ndarray:
         """Labels (the kind given to fit) or floats for target windows (N, C, H, W)."""
-        return self.fitted.targets.decode(self._infer(self._target_outputs, self.scale("target", X_target)))
+        return self.fitted.encoding.decode(self._infer(self._target_outputs, self.scale("target", X_target)))
 
     def predict_proba(self, X_target: np.ndarray) -> np.ndarray:
         """Class probabilities (N, classes) of target windows, columns in `classes_` order
         (the softmax of the head's logits); classification only."""
-        if self.task != "classification":
-            raise ModelError(f"predict_proba: a {self.task} model predicts values, not class probabilities; use predict")
+        if self.problem != "classification":
+            raise ModelError(f"predict_proba: a {self.problem} model predicts values, not class probabilities; use predict")
         logits = self._infer(self._target_outputs, self.scale("target", X_target))
         return torch.softmax(logits.double(), dim=1).cpu().numpy()
 
     @property
     def classes_(self) -> np.ndarray:
         """The classes seen in fit, in the column order of `predict_proba`."""
-        return np.asarray(self.fitted.targets.levels)
+        return np.asarray(self.fitted.encoding.levels)
 
     def embed_target(self, X_target: np.ndarray) -> np.ndarray:
         """Bottleneck features (N, bottleneck) of target windows."""
@@ -116,16 +116,16 @@ class Method(Model):
         if Xsp is not None and (Xu is None or len(Xu) != len(Xsp)):
             n_u = 0 if Xu is None else len(Xu)
             raise ModelError(f"X_source_paired has {len(Xsp)} windows, X_target_unlabelled {n_u}: give one source view per unlabelled target window")
-        targets = Targets.fit(self.task, ys, yt)
+        encoding = LabelEncoding.fit(self.problem, ys, yt)
         if validation is not None:
             Xv, yv = check_pair(*validation, "validation")
             _same_shape(Xv, Xt, "X_target_labelled")
-            yv_encoded = targets.encode(yv)  # a class never seen in training is refused here, by name
+            yv_encoded = encoding.encode(yv)  # a class never seen in training is refused here, by name
         scalers = self._fit_scalers({"source": _joined(Xs, Xsp), "target": _joined(Xt, Xu)})
-        self.fitted_ = Fitted({"source": tuple(Xs.shape[1:]), "target": tuple(Xt.shape[1:])}, scalers, targets)
+        self.fitted_ = Fitted({"source": tuple(Xs.shape[1:]), "target": tuple(Xt.shape[1:])}, scalers, encoding)
         return FitData(
-            self.scale("source", Xs), targets.encode(ys).to(self.device), targets.groups(ys).to(self.device),
-            self.scale("target", Xt), targets.encode(yt).to(self.device), targets.groups(yt).to(self.device),
+            self.scale("source", Xs), encoding.encode(ys).to(self.device), encoding.groups(ys).to(self.device),
+            self.scale("target", Xt), encoding.encode(yt).to(self.device), encoding.groups(yt).to(self.device),
             None if Xu is None else self.scale("target", Xu), None if Xsp is None else self.scale("source", Xsp),
             None if validation is None else self.scale("target", Xv), None if validation is None else yv_encoded.to(self.device),
         )  # fmt: skip

@@ -76,14 +76,14 @@ class Distill(Method):
         self._fit_student(data, taught, rng)
 
     def _fit_student(self, data: FitData, taught: torch.Tensor, rng: np.random.Generator) -> None:
-        s, targets = self.settings, self.fitted.targets
+        s, encoding = self.settings, self.fitted.encoding
         cfg = self.train_config()
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
             (rows,) = batch
-            paired = distillation_loss(spread(self._target_outputs, data.xu[rows]), taught[rows], task=self.task, temperature=s.temperature)
+            paired = distillation_loss(spread(self._target_outputs, data.xu[rows]), taught[rows], problem=self.problem, temperature=s.temperature)
             ti = torch.from_numpy(rng.integers(0, len(data.xt), size=cfg.batch_size)) if training else torch.arange(len(data.xt))
-            labelled = targets.loss(spread(self._target_outputs, data.xt[ti]), data.yt[ti])
+            labelled = encoding.loss(spread(self._target_outputs, data.xt[ti]), data.yt[ti])
             return labelled + s.distill_weight * paired
 
         modules = [self.nets["encoder"], self.nets["head"]]
@@ -94,7 +94,7 @@ class Distill(Method):
 
     def _agreement(self, student: torch.Tensor, teacher: torch.Tensor) -> float:
         """How often the student's class on the pairs is the teacher's (R^2 to the teacher's predictions)."""
-        if self.task == "classification":
+        if self.problem == "classification":
             return float((student.argmax(dim=1) == teacher.argmax(dim=1)).double().mean())
         return self._score(student, teacher)
 

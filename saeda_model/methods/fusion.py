@@ -22,7 +22,7 @@ import torch
 
 from saeda_model.methods.checks import ModelError, check_images, check_pair
 from saeda_model.methods.model import Fitted, Model
-from saeda_model.methods.targets import Targets
+from saeda_model.methods.label_encoding import LabelEncoding
 
 
 class Fusion(Model):
@@ -39,16 +39,16 @@ class Fusion(Model):
         X_a, y = check_pair(X_a, y, "a")
         X_b = check_images(X_b, "X_b")
         _check_same_windows(X_a, X_b)  # before any state changes
-        targets = Targets.fit(self.task, y)
+        encoding = LabelEncoding.fit(self.problem, y)
         scalers = self._fit_scalers({"a": [X_a], "b": [X_b]})
-        self.fitted_ = Fitted({"a": tuple(X_a.shape[1:]), "b": tuple(X_b.shape[1:])}, scalers, targets)
-        x, y_encoded = self._flat(X_a, X_b), targets.encode(y).to(self.device)
+        self.fitted_ = Fitted({"a": tuple(X_a.shape[1:]), "b": tuple(X_b.shape[1:])}, scalers, encoding)
+        x, y_encoded = self._flat(X_a, X_b), encoding.encode(y).to(self.device)
         self._train_new_nets(lambda rng: self.fit_supervised([self.nets], self._forward_flat, x, y_encoded, rng, stage="supervised"))
         return self
 
     def predict(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
         """Labels (or floats) for paired windows of both sensors."""
-        return self.fitted.targets.decode(self._infer(self._forward_flat, self._flat(X_a, X_b)))
+        return self.fitted.encoding.decode(self._infer(self._forward_flat, self._flat(X_a, X_b)))
 
     def embed(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
         """Concatenated bottleneck features (N, 2 * bottleneck)."""

@@ -29,7 +29,7 @@ from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT, check_device, chec
 from saeda_model.methods.checks import Images, ModelError, as_dict, check_images, finite, image_shape
 from saeda_model.methods.registry import UnknownMethod, class_names, registered_class
 from saeda_model.methods.settings import MethodSettings
-from saeda_model.methods.targets import Targets
+from saeda_model.methods.label_encoding import LabelEncoding
 from saeda_model.nets import Encoder, NetConfig, make_head
 from saeda_model.rows import ScaledRows
 from saeda_model.scaling import Scaler
@@ -42,14 +42,14 @@ class Fitted:
 
     shapes: dict[str, tuple[int, int, int]]  # domain name -> (C, H, W)
     scalers: dict[str, Scaler]
-    targets: Targets
+    encoding: LabelEncoding
     extra: dict[str, Any] = field(default_factory=dict)  # method-specific, JSON-able
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "shapes": {k: list(v) for k, v in self.shapes.items()},
             "scalers": {k: s.to_dict() for k, s in self.scalers.items()},
-            "targets": self.targets.to_dict(),
+            "targets": self.encoding.to_dict(),  # the key on disk
             "extra": self.extra,
         }
 
@@ -64,7 +64,7 @@ class Fitted:
         return cls(
             shapes,
             {k: _scaler(scalers[k], shapes[k][0], f"fitted.scalers.{k}") for k in shapes},
-            Targets.from_dict(d.get("targets")),
+            LabelEncoding.from_dict(d.get("targets")),
             dict(as_dict(d.get("extra", {}), "fitted.extra")),
         )
 
@@ -123,7 +123,8 @@ class Model:
         self.inputs: dict[str, Any] | None = None
 
     @property
-    def task(self) -> str:
+    def problem(self) -> str:
+        """The problem: "classification" or "regression" (the `task` setting)."""
         return self.settings.task
 
     @property
@@ -144,7 +145,7 @@ class Model:
 
     def new_head(self, inputs: int | None = None) -> nn.Module:
         """A head on `inputs` features (default: one bottleneck) with an output per class, or one."""
-        return make_head(inputs or self.settings.bottleneck, self.fitted.targets.n_outputs).to(self.device)
+        return make_head(inputs or self.settings.bottleneck, self.fitted.encoding.n_outputs).to(self.device)
 
     def scale(self, domain: str, X: Images) -> ScaledRows:
         """Images of `domain` scaled with its training statistics when read (float32 tensors
@@ -180,10 +181,10 @@ class Model:
         history[stage]["score"] (accuracy, or R^2 for regression). `lr` and
         `overrides` (TrainConfig fields) replace the settings' loop values;
         `val_tensors` ([x, y]) replace the held-out split for stopping."""
-        targets = self.fitted.targets
+        encoding = self.fitted.encoding
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
-            return targets.loss(spread(forward, batch[0]), batch[1])
+            return encoding.loss(spread(forward, batch[0]), batch[1])
 
         cfg = self.train_config(lr, **overrides)
         hist = train(modules, loss_fn, [x, y], cfg, rng, stage=stage, progress=self.progress, val_tensors=val_tensors)
@@ -192,7 +193,7 @@ class Model:
         return hist
 
     def _score(self, outputs: torch.Tensor, y: torch.Tensor) -> float:
-        if self.task == "classification":
+        if self.problem == "classification":
             return float((outputs.argmax(dim=1) == y).double().mean())
         resid = F.mse_loss(outputs, y, reduction="sum")
         total = ((y - y.mean()) ** 2).sum().clamp_min(1e-12)

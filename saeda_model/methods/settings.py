@@ -20,7 +20,7 @@ from typing import Any, Self
 import torch
 
 from saeda_model.methods.checks import ModelError, is_a
-from saeda_model.methods.targets import TASKS
+from saeda_model.methods.label_encoding import PROBLEMS
 from saeda_model.nets import BOTTLENECK_ACTIVATIONS
 from saeda_model.training import TrainConfig
 
@@ -34,8 +34,10 @@ LOOP_FIELDS = ("batch_size", "max_epochs", "patience", "min_delta", "val_fractio
 
 @dataclass(frozen=True)
 class MethodSettings:
-    """What every method is built with: the task, the nets' bottleneck, the loop, the device."""
+    """What every method is built with: the problem, the nets' bottleneck, the loop, the device."""
 
+    # The problem, "classification" or "regression" (the keyword is the API's, and a
+    # checkpoint's config key; the lab's task, floor or sandpaper, is the dataset's).
     task: str = "classification"
     bottleneck: int = 100
     bottleneck_activation: str = "relu"
@@ -76,8 +78,8 @@ class MethodSettings:
 
     def check(self) -> None:
         """Refuse values out of range; a subclass checks its own fields, then calls this."""
-        if self.task not in TASKS:
-            raise ModelError(f"task={self.task!r}: use one of {', '.join(TASKS)}")
+        if self.task not in PROBLEMS:
+            raise ModelError(f"task={self.task!r}: use one of {', '.join(PROBLEMS)}")
         one_of("bottleneck_activation", self.bottleneck_activation, BOTTLENECK_ACTIVATIONS)
         within("bottleneck", self.bottleneck, 1, MAX_BOTTLENECK)
         within("n_threads", self.n_threads, 1, MAX_THREADS)

@@ -77,14 +77,14 @@ class VADA(AdaptationMethod):
         step.terms.log("confusion", confusion.detach())
         step.terms.log("vat_source", vat_s.detach())
         step.terms.log("vat_target", vat_t.detach())
-        if self.task == "classification":
+        if self.problem == "classification":
             ent = conditional_entropy(self._head_outputs(step.zu))
             step.terms.log("entropy_target", ent.detach())
             loss = loss + s.lambda_t * ent
         return loss
 
     def _vat(self, fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-        return vat_loss(fn, x, rms_radius(self.settings.vat_eps, x), xi=self.settings.vat_xi, task=self.task)
+        return vat_loss(fn, x, rms_radius(self.settings.vat_eps, x), xi=self.settings.vat_xi, problem=self.problem)
 
     def _train_discriminator(self, zs: torch.Tensor, zt: torch.Tensor, terms: TermLog) -> None:
         disc = self.nets["discriminator"]
