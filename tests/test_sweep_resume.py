@@ -37,7 +37,7 @@ def out(tmp_path) -> Path:
     grid, folder = the_grid(), tmp_path / "sweep"
     folder.mkdir()
     (folder / GRID).write_text(json.dumps(sweep._grid_doc(grid)))
-    rows = [dict(zip(("direction", "method", "budget", "seed"), c.key)) | {"score": 0.5 + 0.01 * i, "macro_f1": 0.4, "seconds": 1.0}
+    rows = [dict(zip(("direction", "method", "budget", "seed"), c.key, strict=True)) | {"score": 0.5 + 0.01 * i, "macro_f1": 0.4, "seconds": 1.0}
             for i, c in enumerate(grid_cells(grid))]
     pd.DataFrame(rows).to_csv(folder / "cells.csv", index=False)
     return folder

@@ -22,6 +22,7 @@ terms run on the whole global batch on every rank, alike.
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from dataclasses import dataclass
 
@@ -86,7 +87,7 @@ class Schedule:
 
 def rms_radius(eps: float, x: torch.Tensor) -> float:
     """The per-sample L2 radius of a perturbation whose RMS per element is eps."""
-    return eps * float(x[0].numel()) ** 0.5
+    return eps * math.sqrt(x[0].numel())
 
 
 class AdaptationMethod(Method):
@@ -111,7 +112,8 @@ class AdaptationMethod(Method):
 
     def _head_outputs(self, z: torch.Tensor) -> torch.Tensor:
         """Head outputs on bottleneck features (APE replaces the head's meaning)."""
-        return self.nets["head"](z)
+        outputs: torch.Tensor = self.nets["head"](z)
+        return outputs
 
     def _supervised_loss(self, z: torch.Tensor, y: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
         return self.fitted.encoding.loss(self._head_outputs(z), y)
@@ -126,7 +128,8 @@ class AdaptationMethod(Method):
         return self._head_outputs(self._embed_target(x))
 
     def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["encoder_target"](x)
+        features: torch.Tensor = self.nets["encoder_target"](x)
+        return features
 
     def embed_source(self, X_source: np.ndarray) -> np.ndarray:
         """Bottleneck features of source windows (for pictures of the alignment)."""

@@ -80,12 +80,12 @@ class APE(AdaptationMethod):
         return PrototypeHead(self.settings.bottleneck, n, self.settings.temperature).to(self.device)
 
     def _head_outputs(self, z: torch.Tensor) -> torch.Tensor:
-        logits = self.nets["head"](z)
+        logits: torch.Tensor = self.nets["head"](z)
         if self.problem == "classification":
             return logits
         t = self.fitted.encoding
-        values = (np.asarray(t.levels, dtype=np.float64) - t.mean) / t.std
-        values = torch.as_tensor(values, dtype=logits.dtype, device=logits.device)
+        standardised = (np.asarray(t.levels, dtype=np.float64) - t.mean) / t.std
+        values = torch.as_tensor(standardised, dtype=logits.dtype, device=logits.device)
         return (F.softmax(logits, dim=1) @ values).unsqueeze(1)
 
     def _supervised_loss(self, z: torch.Tensor, y: torch.Tensor, g: torch.Tensor) -> torch.Tensor:

@@ -22,7 +22,7 @@ from typing import ClassVar, Self
 import numpy as np
 import torch
 
-from saeda_model.methods.checks import Images, ModelError, check_images, check_pair
+from saeda_model.methods.checks import Images, ModelError, check_images, check_pair, chw
 from saeda_model.methods.model import Fitted, Model
 from saeda_model.methods.label_encoding import LabelEncoding
 from saeda_model.rows import ScaledRows
@@ -108,7 +108,16 @@ class Method(Model):
     def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
 
-    def _prepare(self, Xs, ys, Xt, yt, Xu, Xsp=None, validation=None) -> FitData:
+    def _prepare(
+        self,
+        Xs: Images,
+        ys: np.ndarray,
+        Xt: Images,
+        yt: np.ndarray,
+        Xu: Images | None,
+        Xsp: Images | None = None,
+        validation: tuple[Images, np.ndarray] | None = None,
+    ) -> FitData:
         Xs, ys = check_pair(Xs, ys, "source")
         Xt, yt = check_pair(Xt, yt, "target_labelled")
         Xu = None if Xu is None else _same_shape(check_images(Xu, "X_target_unlabelled"), Xt, "X_target_labelled")
@@ -118,11 +127,11 @@ class Method(Model):
             raise ModelError(f"X_source_paired has {len(Xsp)} windows, X_target_unlabelled {n_u}: give one source view per unlabelled target window")
         encoding = LabelEncoding.fit(self.problem, ys, yt)
         if validation is not None:
-            Xv, yv = check_pair(*validation, "validation")
+            Xv, yv = check_pair(validation[0], validation[1], "validation")
             _same_shape(Xv, Xt, "X_target_labelled")
             yv_encoded = encoding.encode(yv)  # a class never seen in training is refused here, by name
         scalers = self._fit_scalers({"source": _joined(Xs, Xsp), "target": _joined(Xt, Xu)})
-        self.fitted_ = Fitted({"source": tuple(Xs.shape[1:]), "target": tuple(Xt.shape[1:])}, scalers, encoding)
+        self.fitted_ = Fitted({"source": chw(Xs), "target": chw(Xt)}, scalers, encoding)
         return FitData(
             self.scale("source", Xs), encoding.encode(ys).to(self.device), encoding.groups(ys).to(self.device),
             self.scale("target", Xt), encoding.encode(yt).to(self.device), encoding.groups(yt).to(self.device),
@@ -131,7 +140,7 @@ class Method(Model):
         )  # fmt: skip
 
 
-def _same_shape(X: np.ndarray, like: np.ndarray, like_name: str) -> np.ndarray:
+def _same_shape(X: Images, like: Images, like_name: str) -> Images:
     if X.shape[1:] != like.shape[1:]:
         raise ModelError(f"{like_name} images are {like.shape[1:]} but these are {X.shape[1:]}: same sensor, same shape")
     return X

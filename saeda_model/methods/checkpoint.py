@@ -31,8 +31,8 @@ OPTIONAL_FIELDS: dict[str, Any] = {"history": {}, "inputs": None}  # older check
 MAX_PICKLE_BYTES = 16 << 20
 
 
-def read_checkpoint(path: Path) -> dict[str, Any]:
-    """The document in `path`, loaded with weights_only=True once its zip records pass
+def read_checkpoint(path: Path) -> Any:
+    """The document in `path` (unchecked: see `check_fields`), loaded with weights_only=True once its zip records pass
     (`check_records`); its tensors are memory-mapped from the file, so one the nets do not
     have is never read (`check_weights` refuses it)."""
     if not path.is_file():

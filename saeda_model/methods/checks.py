@@ -32,6 +32,12 @@ def check_images(X: Images, name: str) -> Images:
     return X
 
 
+def chw(X: Images) -> tuple[int, int, int]:
+    """(C, H, W) of checked images (N, C, H, W)."""
+    _, c, h, w = X.shape
+    return c, h, w
+
+
 def check_pair(X: Images, y: np.ndarray, name: str) -> tuple[Images, np.ndarray]:
     """Images and one label per image, named `X_{name}` and `y_{name}` in errors."""
     X, y = check_images(X, f"X_{name}"), np.asarray(y).ravel()
@@ -64,4 +70,4 @@ def finite(values: Any, field: str, n: int) -> tuple[float, ...]:
 def image_shape(value: Any, field: str) -> tuple[int, int, int]:
     if not (isinstance(value, list) and len(value) == 3 and all(is_a(v, int) for v in value) and value[0] >= 1 and min(value[1:]) >= 4):
         raise ModelError(f"{field}: {reprlib.repr(value)}, expected [C, H, W] with C >= 1 and H, W >= 4")
-    return tuple(value)  # type: ignore[return-value]
+    return value[0], value[1], value[2]

@@ -29,6 +29,7 @@ from saeda_model.distributed import spread
 from saeda_model.methods.base import FitData, Method
 from saeda_model.methods.checks import ModelError
 from saeda_model.methods.settings import MethodSettings, above, within
+from saeda_model.rows import ScaledRows
 from saeda_model.training import batched, train
 
 
@@ -63,7 +64,8 @@ class Distill(Method):
         self.nets["head"] = self.new_head()
 
     def _teacher(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["teacher_head"](self.nets["teacher_encoder"](x))
+        outputs: torch.Tensor = self.nets["teacher_head"](self.nets["teacher_encoder"](x))
+        return outputs
 
     def _fit(self, data: FitData, rng: np.random.Generator) -> None:
         if data.xsp is None or data.xu is None or len(data.xu) == 0:
@@ -73,23 +75,24 @@ class Distill(Method):
         for m in teacher_modules:
             m.eval()
         taught = batched(self._teacher, data.xsp)  # fixed: the teacher is frozen from here on
-        self._fit_student(data, taught, rng)
+        self._fit_student(data, data.xu, taught, rng)
 
-    def _fit_student(self, data: FitData, taught: torch.Tensor, rng: np.random.Generator) -> None:
+    def _fit_student(self, data: FitData, xu: ScaledRows, taught: torch.Tensor, rng: np.random.Generator) -> None:
+        """The student on the pairs' target views `xu` (taught: the teacher's outputs on their source views)."""
         s, encoding = self.settings, self.fitted.encoding
         cfg = self.train_config()
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
             (rows,) = batch
-            paired = distillation_loss(spread(self._target_outputs, data.xu[rows]), taught[rows], problem=self.problem, temperature=s.temperature)
+            paired = distillation_loss(spread(self._target_outputs, xu[rows]), taught[rows], problem=self.problem, temperature=s.temperature)
             ti = torch.from_numpy(rng.integers(0, len(data.xt), size=cfg.batch_size)) if training else torch.arange(len(data.xt))
             labelled = encoding.loss(spread(self._target_outputs, data.xt[ti]), data.yt[ti])
             return labelled + s.distill_weight * paired
 
         modules = [self.nets["encoder"], self.nets["head"]]
-        hist = train(modules, loss_fn, [torch.arange(len(data.xu))], cfg, rng, stage="student", progress=self.progress)
+        hist = train(modules, loss_fn, [torch.arange(len(xu))], cfg, rng, stage="student", progress=self.progress)
         hist["score"] = self._score(batched(self._target_outputs, data.xt), data.yt)
-        hist["teacher_agreement"] = self._agreement(batched(self._target_outputs, data.xu), taught)
+        hist["teacher_agreement"] = self._agreement(batched(self._target_outputs, xu), taught)
         self.history["student"] = hist
 
     def _agreement(self, student: torch.Tensor, teacher: torch.Tensor) -> float:
@@ -99,7 +102,9 @@ class Distill(Method):
         return self._score(student, teacher)
 
     def _target_outputs(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["head"](self._embed_target(x))
+        outputs: torch.Tensor = self.nets["head"](self._embed_target(x))
+        return outputs
 
     def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["encoder"](x)
+        features: torch.Tensor = self.nets["encoder"](x)
+        return features

@@ -20,7 +20,7 @@ from typing import Self
 import numpy as np
 import torch
 
-from saeda_model.methods.checks import ModelError, check_images, check_pair
+from saeda_model.methods.checks import Images, ModelError, check_images, check_pair, chw
 from saeda_model.methods.model import Fitted, Model
 from saeda_model.methods.label_encoding import LabelEncoding
 
@@ -34,23 +34,23 @@ class Fusion(Model):
     domains = ("a", "b")
     fuses_sensors = True
 
-    def fit(self, X_a: np.ndarray, y: np.ndarray, X_b: np.ndarray) -> Self:
+    def fit(self, X_a: Images, y: np.ndarray, X_b: Images) -> Self:
         """Train on paired windows: X_a (N, Ca, Ha, Wa), X_b (N, Cb, Hb, Wb), labels y (N,)."""
         X_a, y = check_pair(X_a, y, "a")
         X_b = check_images(X_b, "X_b")
         _check_same_windows(X_a, X_b)  # before any state changes
         encoding = LabelEncoding.fit(self.problem, y)
         scalers = self._fit_scalers({"a": [X_a], "b": [X_b]})
-        self.fitted_ = Fitted({"a": tuple(X_a.shape[1:]), "b": tuple(X_b.shape[1:])}, scalers, encoding)
+        self.fitted_ = Fitted({"a": chw(X_a), "b": chw(X_b)}, scalers, encoding)
         x, y_encoded = self._flat(X_a, X_b), encoding.encode(y).to(self.device)
         self._train_new_nets(lambda rng: self.fit_supervised([self.nets], self._forward_flat, x, y_encoded, rng, stage="supervised"))
         return self
 
-    def predict(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
+    def predict(self, X_a: Images, X_b: Images) -> np.ndarray:
         """Labels (or floats) for paired windows of both sensors."""
         return self.fitted.encoding.decode(self._infer(self._forward_flat, self._flat(X_a, X_b)))
 
-    def embed(self, X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
+    def embed(self, X_a: Images, X_b: Images) -> np.ndarray:
         """Concatenated bottleneck features (N, 2 * bottleneck)."""
         return self._infer(self._features_flat, self._flat(X_a, X_b)).cpu().numpy()
 
@@ -59,7 +59,7 @@ class Fusion(Model):
         self.nets["encoder_b"] = self.new_encoder("b")
         self.nets["head"] = self.new_head(2 * self.settings.bottleneck)
 
-    def _flat(self, X_a: np.ndarray, X_b: np.ndarray) -> torch.Tensor:
+    def _flat(self, X_a: Images, X_b: Images) -> torch.Tensor:
         """Both sensors' scaled windows side by side in one (N, D_a + D_b) tensor, so
         the shared loops (which take row-aligned tensors) can batch them together.
         Fusion (the both-sensors reference) holds its images in memory."""
@@ -73,9 +73,10 @@ class Fusion(Model):
         return torch.cat([self.nets["encoder_a"](xa), self.nets["encoder_b"](xb)], dim=1)
 
     def _forward_flat(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["head"](self._features_flat(x))
+        outputs: torch.Tensor = self.nets["head"](self._features_flat(x))
+        return outputs
 
 
-def _check_same_windows(X_a: np.ndarray, X_b: np.ndarray) -> None:
+def _check_same_windows(X_a: Images, X_b: Images) -> None:
     if len(X_b) != len(X_a):
         raise ModelError(f"X_b has {len(X_b)} windows, X_a {len(X_a)}: fusion needs the same windows from both sensors")

@@ -86,14 +86,15 @@ class LabelEncoding:
         """Head outputs -> labels of the kind given to fit, or floats in label units."""
         out = outputs.detach().cpu()
         if self.problem == "classification":
-            return np.asarray(self.levels)[out.argmax(dim=1).numpy()]
+            labels: np.ndarray = np.asarray(self.levels)[out.argmax(dim=1).numpy()]
+            return labels
         return out[:, 0].double().numpy() * self.std + self.mean
 
     def to_dict(self) -> dict[str, Any]:
         return {"task": self.problem, "levels": list(self.levels), "mean": self.mean, "std": self.std, "edges": list(self.edges)}
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> LabelEncoding:
+    def from_dict(cls, d: Any) -> LabelEncoding:
         """The encoding `to_dict` wrote; ModelError names the field (fitted.targets.*) of a damaged one."""
         d = as_dict(d, "fitted.targets")
         if d.get("task") not in PROBLEMS:

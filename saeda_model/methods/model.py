@@ -203,7 +203,7 @@ class Model:
         """Create the networks in `self.nets` from `self.fitted_` (shapes, outputs)."""
         raise NotImplementedError
 
-    def _train_new_nets(self, fit: Callable[[np.random.Generator], None]) -> None:
+    def _train_new_nets(self, fit: Callable[[np.random.Generator], object]) -> None:
         """Build fresh nets and train them with `fit(rng)`, seeded: same seed, same data,
         same machine -> same weights."""
         self.history = {}

@@ -34,6 +34,7 @@ generalisation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -92,22 +93,29 @@ class SAEDA(Method):
         self.nets["ae_target"] = AutoEncoder(self.net_config("target")).to(self.device)
         self.nets["head"] = nn.Sequential(FeatureNorm(self.settings.bottleneck), self.new_head()).to(self.device)
 
+    def _autoencoder(self, domain: str) -> AutoEncoder:
+        return cast(AutoEncoder, self.nets[f"ae_{domain}"])
+
+    def _feature_norm(self) -> FeatureNorm:
+        """The head's first layer."""
+        return cast(FeatureNorm, cast(nn.Sequential, self.nets["head"])[0])
+
     def _fit(self, data: FitData, rng: np.random.Generator) -> None:
         self._train_autoencoders(data, rng)
         s, head = self.settings, self.nets["head"]
-        enc_s, enc_t = self.nets["ae_source"].encoder.eval(), self.nets["ae_target"].encoder.eval()
+        enc_s, enc_t = self._autoencoder("source").encoder.eval(), self._autoencoder("target").encoder.eval()
         zs, zt = batched(enc_s, data.xs), batched(enc_t, data.xt)  # frozen encoders
         self.history["bottleneck_norm"] = {"source": _mean_norm(zs), "target": _mean_norm(zt)}
-        head[0].fit(zs)
+        self._feature_norm().fit(zs)
         # Stage 3 stops on a held-out split of the source (head_select="source", the
         # paper's), or on the labelled target windows seen through the frozen target
         # encoder ("target", which stopped too early in trials: docs/decisions.md).
-        val = [zt, data.yt] if s.head_select == "target" else None
+        val: list[torch.Tensor | ScaledRows] | None = [zt, data.yt] if s.head_select == "target" else None
         self._fit_head(zs, data.ys, rng, "head_source", s.head_lr, val)
         self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)
         self._fit_head(zt, data.yt, rng, "head_target", s.finetune_lr)
 
-    def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str, lr: float, val: list | None = None) -> None:
+    def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str, lr: float, val: list[torch.Tensor | ScaledRows] | None = None) -> None:
         """Steps 3 and 4: the head alone on frozen features, to convergence (class-wise
         MMD shrinks the bottleneck norms, so a short schedule under-fits)."""
         head = self.nets["head"]
@@ -139,7 +147,7 @@ class SAEDA(Method):
     def _stage1_parts(self, data: FitData, s_idx: np.ndarray, t_idx: np.ndarray) -> dict[str, float]:
         """Final reconstruction and alignment losses on all pairs (for reports), a block at a time."""
         self.nets.eval()
-        ae_s, ae_t = self.nets["ae_source"], self.nets["ae_target"]
+        ae_s, ae_t = self._autoencoder("source"), self._autoencoder("target")
         xs, xt = data.xs.take(s_idx), data.xt.take(t_idx)
         zs, zt = batched(ae_s.encoder, xs), batched(ae_t.encoder, xt)
         return {
@@ -149,14 +157,16 @@ class SAEDA(Method):
         }
 
     def _target_outputs(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["head"](self._embed_target(x))
+        outputs: torch.Tensor = self.nets["head"](self._embed_target(x))
+        return outputs
 
     def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["ae_target"].encoder(x)
+        features: torch.Tensor = self._autoencoder("target").encoder(x)
+        return features
 
     def embed_source(self, X_source: np.ndarray) -> np.ndarray:
         """Bottleneck features of source windows (for t-SNE pictures of the alignment)."""
-        return self._infer(self.nets["ae_source"].encoder, self.scale("source", X_source)).cpu().numpy()
+        return self._infer(self._autoencoder("source").encoder, self.scale("source", X_source)).cpu().numpy()
 
 
 class FeatureNorm(nn.Module):
@@ -164,6 +174,9 @@ class FeatureNorm(nn.Module):
     applied alike to both domains (so the alignment is kept). Class-wise MMD shrinks
     the bottleneck norms; unscaled, a softmax head on them under-fits (design note),
     and a head that sits on collapsed features predicts one class."""
+
+    mean: torch.Tensor  # buffers, saved with the weights
+    scale: torch.Tensor
 
     def __init__(self, dim: int) -> None:
         super().__init__()
@@ -180,7 +193,7 @@ class FeatureNorm(nn.Module):
         return (z - self.mean) / self.scale
 
 
-def match_classes(gs: np.ndarray, gt: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict]:
+def match_classes(gs: np.ndarray, gt: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Algorithm 1, step 1: per class, resample the smaller domain (with replacement)
     up to the larger one's count; return row-aligned (source, target) indices sorted
     by class. Classes missing from either domain cannot be paired and are left out

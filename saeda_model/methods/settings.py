@@ -12,8 +12,8 @@ fields with defaults and extends `check` for their ranges.
 """
 
 import dataclasses
-import functools
 import typing
+from collections.abc import Collection
 from dataclasses import dataclass
 from typing import Any, Self
 
@@ -101,13 +101,17 @@ class MethodSettings:
         return dataclasses.asdict(self)
 
 
-@functools.cache
+_KINDS: dict[type[MethodSettings], dict[str, type]] = {}  # resolved once per class (functools.cache's Hashable type refuses a frozen dataclass's class)
+
+
 def kinds(cls: type[MethodSettings]) -> dict[str, type]:
     """Setting name -> its type, resolved (a method's module may use string annotations)."""
-    return typing.get_type_hints(cls)
+    if cls not in _KINDS:
+        _KINDS[cls] = typing.get_type_hints(cls)
+    return _KINDS[cls]
 
 
-def one_of(name: str, value: str, allowed: tuple[str, ...]) -> None:
+def one_of(name: str, value: str, allowed: Collection[str]) -> None:
     if value not in allowed:
         raise ModelError(f"{name}={value!r}: use one of {', '.join(allowed)}")
 

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from saeda_model.methods.base import FitData, Method
+from saeda_model.rows import ScaledRows
 from saeda_model.scaling import match_shape
 
 
@@ -32,7 +33,9 @@ class OneDomainMethod(Method):
         x, y = (data.xs, data.ys) if self.trained_on == "source" else (data.xt, data.yt)
         enc, head = self.nets["encoder"], self.nets["head"]
         # Held-out sessions of the trained domain decide when to stop, where given.
-        val = [data.xv, data.yv] if self.trained_on == "target" and data.xv is not None else None
+        val: list[torch.Tensor | ScaledRows] | None = None
+        if self.trained_on == "target" and data.xv is not None and data.yv is not None:
+            val = [data.xv, data.yv]
         hist = self.fit_supervised([enc, head], lambda b: head(enc(b)), x, y, rng, stage="supervised", val_tensors=val)
         hist["held_out"] = "validation windows" if val else "a share of the training rows"
 
@@ -40,10 +43,12 @@ class OneDomainMethod(Method):
         return x
 
     def _target_outputs(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["head"](self._embed_target(x))
+        outputs: torch.Tensor = self.nets["head"](self._embed_target(x))
+        return outputs
 
     def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
-        return self.nets["encoder"](self._to_model_input(x))
+        features: torch.Tensor = self.nets["encoder"](self._to_model_input(x))
+        return features
 
 
 class SourceOnly(OneDomainMethod):

@@ -91,7 +91,7 @@ class VADA(AdaptationMethod):
         self._disc_opt.zero_grad(set_to_none=True)
         d_source, d_target = disc(zs), disc(zt)
         loss = domain_bce(d_source, d_target)
-        loss.backward()
+        torch.autograd.backward(loss)
         average_gradients(disc.parameters())  # under torchrun: alike on every rank, also where float round-off differs
         self._disc_opt.step()
         # the main step's backward also reaches the discriminator; zeroed above next time
