@@ -23,9 +23,10 @@ from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import shared_scene_notes
+from saeda_model.methods.registry import METHODS
 from saeda_model.metrics import score
 from saeda_model.preflight import open_release
-from saeda_model.run import CHECKPOINT, CONFIG, METHODS, RunSpec, read_config
+from saeda_model.run import CHECKPOINT, CONFIG, RunSpec, read_config
 from saeda_model.transform import ViewSpec, WindowTransform
 
 
@@ -112,7 +113,7 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
         raise ConfigError(f"{version.address}: the test split has no windows to evaluate on")
     truth = test.labels()
     metrics = score(version.task.kind, truth, model.predict(test.arrays(spec.target))) | {"warnings": []}
-    notes = [unseen_class_notes(model.fitted.targets.levels, truth)] if version.task.kind == "classification" else []
+    notes = [unseen_class_notes(model.fitted.encoding.levels, truth)] if version.task.kind == "classification" else []
     if "train_sessions" in config:  # runs made before it was recorded are scored without the check
         notes.append(shared_scene_notes(config["train_sessions"], test.table["session_id"]))
     for note in notes:

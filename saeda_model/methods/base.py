@@ -22,9 +22,9 @@ from typing import ClassVar, Self
 import numpy as np
 import torch
 
-from saeda_model.methods.checks import Images, ModelError, check_images, check_pair
+from saeda_model.methods.checks import Images, ModelError, check_images, check_pair, chw
 from saeda_model.methods.model import Fitted, Model
-from saeda_model.methods.targets import Targets
+from saeda_model.methods.label_encoding import LabelEncoding
 from saeda_model.rows import ScaledRows
 
 
@@ -77,20 +77,20 @@ class Method(Model):
 
     def predict(self, X_target: np.ndarray) -> np.ndarray:
         """Labels (the kind given to fit) or floats for target windows (N, C, H, W)."""
-        return self.fitted.targets.decode(self._infer(self._target_outputs, self.scale("target", X_target)))
+        return self.fitted.encoding.decode(self._infer(self._target_outputs, self.scale("target", X_target)))
 
     def predict_proba(self, X_target: np.ndarray) -> np.ndarray:
         """Class probabilities (N, classes) of target windows, columns in `classes_` order
         (the softmax of the head's logits); classification only."""
-        if self.task != "classification":
-            raise ModelError(f"predict_proba: a {self.task} model predicts values, not class probabilities; use predict")
+        if self.problem != "classification":
+            raise ModelError(f"predict_proba: a {self.problem} model predicts values, not class probabilities; use predict")
         logits = self._infer(self._target_outputs, self.scale("target", X_target))
         return torch.softmax(logits.double(), dim=1).cpu().numpy()
 
     @property
     def classes_(self) -> np.ndarray:
         """The classes seen in fit, in the column order of `predict_proba`."""
-        return np.asarray(self.fitted.targets.levels)
+        return np.asarray(self.fitted.encoding.levels)
 
     def embed_target(self, X_target: np.ndarray) -> np.ndarray:
         """Bottleneck features (N, bottleneck) of target windows."""
@@ -108,7 +108,16 @@ class Method(Model):
     def _embed_target(self, x: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
 
-    def _prepare(self, Xs, ys, Xt, yt, Xu, Xsp=None, validation=None) -> FitData:
+    def _prepare(
+        self,
+        Xs: Images,
+        ys: np.ndarray,
+        Xt: Images,
+        yt: np.ndarray,
+        Xu: Images | None,
+        Xsp: Images | None = None,
+        validation: tuple[Images, np.ndarray] | None = None,
+    ) -> FitData:
         Xs, ys = check_pair(Xs, ys, "source")
         Xt, yt = check_pair(Xt, yt, "target_labelled")
         Xu = None if Xu is None else _same_shape(check_images(Xu, "X_target_unlabelled"), Xt, "X_target_labelled")
@@ -116,22 +125,22 @@ class Method(Model):
         if Xsp is not None and (Xu is None or len(Xu) != len(Xsp)):
             n_u = 0 if Xu is None else len(Xu)
             raise ModelError(f"X_source_paired has {len(Xsp)} windows, X_target_unlabelled {n_u}: give one source view per unlabelled target window")
-        targets = Targets.fit(self.task, ys, yt)
+        encoding = LabelEncoding.fit(self.problem, ys, yt)
         if validation is not None:
-            Xv, yv = check_pair(*validation, "validation")
+            Xv, yv = check_pair(validation[0], validation[1], "validation")
             _same_shape(Xv, Xt, "X_target_labelled")
-            yv_encoded = targets.encode(yv)  # a class never seen in training is refused here, by name
+            yv_encoded = encoding.encode(yv)  # a class never seen in training is refused here, by name
         scalers = self._fit_scalers({"source": _joined(Xs, Xsp), "target": _joined(Xt, Xu)})
-        self.fitted_ = Fitted({"source": tuple(Xs.shape[1:]), "target": tuple(Xt.shape[1:])}, scalers, targets)
+        self.fitted_ = Fitted({"source": chw(Xs), "target": chw(Xt)}, scalers, encoding)
         return FitData(
-            self.scale("source", Xs), targets.encode(ys).to(self.device), targets.groups(ys).to(self.device),
-            self.scale("target", Xt), targets.encode(yt).to(self.device), targets.groups(yt).to(self.device),
+            self.scale("source", Xs), encoding.encode(ys).to(self.device), encoding.groups(ys).to(self.device),
+            self.scale("target", Xt), encoding.encode(yt).to(self.device), encoding.groups(yt).to(self.device),
             None if Xu is None else self.scale("target", Xu), None if Xsp is None else self.scale("source", Xsp),
             None if validation is None else self.scale("target", Xv), None if validation is None else yv_encoded.to(self.device),
         )  # fmt: skip
 
 
-def _same_shape(X: np.ndarray, like: np.ndarray, like_name: str) -> np.ndarray:
+def _same_shape(X: Images, like: Images, like_name: str) -> Images:
     if X.shape[1:] != like.shape[1:]:
         raise ModelError(f"{like_name} images are {like.shape[1:]} but these are {X.shape[1:]}: same sensor, same shape")
     return X

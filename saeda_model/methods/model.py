@@ -27,8 +27,9 @@ from torch import nn
 from saeda_model.distributed import spread
 from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT, check_device, check_fields, check_weights, read_checkpoint
 from saeda_model.methods.checks import Images, ModelError, as_dict, check_images, finite, image_shape
+from saeda_model.methods.registry import UnknownMethod, class_names, registered_class
 from saeda_model.methods.settings import MethodSettings
-from saeda_model.methods.targets import Targets
+from saeda_model.methods.label_encoding import LabelEncoding
 from saeda_model.nets import Encoder, NetConfig, make_head
 from saeda_model.rows import ScaledRows
 from saeda_model.scaling import Scaler
@@ -41,14 +42,14 @@ class Fitted:
 
     shapes: dict[str, tuple[int, int, int]]  # domain name -> (C, H, W)
     scalers: dict[str, Scaler]
-    targets: Targets
+    encoding: LabelEncoding
     extra: dict[str, Any] = field(default_factory=dict)  # method-specific, JSON-able
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "shapes": {k: list(v) for k, v in self.shapes.items()},
             "scalers": {k: s.to_dict() for k, s in self.scalers.items()},
-            "targets": self.targets.to_dict(),
+            "targets": self.encoding.to_dict(),  # the key on disk
             "extra": self.extra,
         }
 
@@ -63,7 +64,7 @@ class Fitted:
         return cls(
             shapes,
             {k: _scaler(scalers[k], shapes[k][0], f"fitted.scalers.{k}") for k in shapes},
-            Targets.from_dict(d.get("targets")),
+            LabelEncoding.from_dict(d.get("targets")),
             dict(as_dict(d.get("extra", {}), "fitted.extra")),
         )
 
@@ -104,6 +105,10 @@ class Model:
 
     settings_type: ClassVar[type[MethodSettings]] = MethodSettings
     domains: ClassVar[tuple[str, ...]] = ()  # the domains `Fitted` holds shapes and scalers of
+    # What the model can do, read by runs and sweeps (never its name):
+    fuses_sensors: ClassVar[bool] = False  # fit and predict take both sensors' paired windows: no source -> target
+    trains_on_target_only: ClassVar[bool] = False  # no source window is used, so source and target may be one sensor
+    trains_on_source_only: ClassVar[bool] = False  # no target label is used: a low target score is the expected one
 
     def __init__(self, *, progress: Progress | None = None, **settings: Any) -> None:
         """Keywords are the settings (see `settings_type`); `progress` is told each epoch's losses."""
@@ -118,7 +123,8 @@ class Model:
         self.inputs: dict[str, Any] | None = None
 
     @property
-    def task(self) -> str:
+    def problem(self) -> str:
+        """The problem: "classification" or "regression" (the `task` setting)."""
         return self.settings.task
 
     @property
@@ -139,7 +145,7 @@ class Model:
 
     def new_head(self, inputs: int | None = None) -> nn.Module:
         """A head on `inputs` features (default: one bottleneck) with an output per class, or one."""
-        return make_head(inputs or self.settings.bottleneck, self.fitted.targets.n_outputs).to(self.device)
+        return make_head(inputs or self.settings.bottleneck, self.fitted.encoding.n_outputs).to(self.device)
 
     def scale(self, domain: str, X: Images) -> ScaledRows:
         """Images of `domain` scaled with its training statistics when read (float32 tensors
@@ -175,10 +181,10 @@ class Model:
         history[stage]["score"] (accuracy, or R^2 for regression). `lr` and
         `overrides` (TrainConfig fields) replace the settings' loop values;
         `val_tensors` ([x, y]) replace the held-out split for stopping."""
-        targets = self.fitted.targets
+        encoding = self.fitted.encoding
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
-            return targets.loss(spread(forward, batch[0]), batch[1])
+            return encoding.loss(spread(forward, batch[0]), batch[1])
 
         cfg = self.train_config(lr, **overrides)
         hist = train(modules, loss_fn, [x, y], cfg, rng, stage=stage, progress=self.progress, val_tensors=val_tensors)
@@ -187,7 +193,7 @@ class Model:
         return hist
 
     def _score(self, outputs: torch.Tensor, y: torch.Tensor) -> float:
-        if self.task == "classification":
+        if self.problem == "classification":
             return float((outputs.argmax(dim=1) == y).double().mean())
         resid = F.mse_loss(outputs, y, reduction="sum")
         total = ((y - y.mean()) ** 2).sum().clamp_min(1e-12)
@@ -197,7 +203,7 @@ class Model:
         """Create the networks in `self.nets` from `self.fitted_` (shapes, outputs)."""
         raise NotImplementedError
 
-    def _train_new_nets(self, fit: Callable[[np.random.Generator], None]) -> None:
+    def _train_new_nets(self, fit: Callable[[np.random.Generator], object]) -> None:
         """Build fresh nets and train them with `fit(rng)`, seeded: same seed, same data,
         same machine -> same weights."""
         self.history = {}
@@ -237,14 +243,15 @@ class Model:
     def from_checkpoint(cls, source: str | Path | dict[str, Any], *, progress: Progress | None = None) -> Model:
         """Rebuild a fitted model from `state_dict()` or a file written by `save`.
 
-        It picks the subclass of `cls` named in the checkpoint. A damaged or crafted
+        It picks the class named in the checkpoint from the registry (methods/registry.py),
+        which must be `cls` or a subclass. A damaged or crafted
         checkpoint is a ModelError naming its field; every field is checked, and the
         weights against the nets the settings describe, before any net is built."""
         where = "checkpoint" if isinstance(source, dict) else f"checkpoint {source}"
         doc = source if isinstance(source, dict) else read_checkpoint(Path(source))
         try:
             check_fields(doc)
-            model = _unfitted(_find_model(cls, doc["method"]), doc["config"], progress)
+            model = _unfitted(_registered_model(cls, doc["method"]), doc["config"], progress)
             model.fitted_ = _fitted_for(model, doc["fitted"])
             check_weights(doc["weights"], _built_tensors(model))
         except ModelError as e:
@@ -284,19 +291,16 @@ def _built_tensors(model: Model) -> dict[str, torch.Tensor]:
     return dict(probe.nets.state_dict())
 
 
-def _find_model(cls: type[Model], name: str) -> type[Model]:
-    """The subclass of `cls` called `name`; the error says whether it is another kind or unknown."""
-    everything = _subclasses(Model)
-    if name in everything and issubclass(everything[name], cls):
-        return everything[name]
-    if name in everything:
+def _registered_model(cls: type[Model], name: str) -> type[Model]:
+    """The registered class called `name` (a checkpoint's "method"); the error says whether
+    it is another kind of model or unknown."""
+    known = class_names()
+    if name not in known:
+        raise ModelError(f"it is for method {name!r}, which is no saeda method (known: {', '.join(sorted(known))})")
+    try:
+        found = registered_class(known[name])
+    except UnknownMethod as e:
+        raise ModelError(f"it is for method {e}") from e
+    if not issubclass(found, cls):
         raise ModelError(f"it is for method {name!r}, which is no {cls.__name__}: load it with {name}.from_checkpoint or Model.from_checkpoint")
-    raise ModelError(f"it is for method {name!r}: import the module that defines it (known: {sorted(everything)})")
-
-
-def _subclasses(cls: type[Model]) -> dict[str, type[Model]]:
-    """Every class under `cls` (itself included), by name."""
-    found = {cls.__name__: cls}
-    for sub in cls.__subclasses__():
-        found |= _subclasses(sub)
     return found

@@ -12,15 +12,15 @@ fields with defaults and extends `check` for their ranges.
 """
 
 import dataclasses
-import functools
 import typing
+from collections.abc import Collection
 from dataclasses import dataclass
 from typing import Any, Self
 
 import torch
 
 from saeda_model.methods.checks import ModelError, is_a
-from saeda_model.methods.targets import TASKS
+from saeda_model.methods.label_encoding import PROBLEMS
 from saeda_model.nets import BOTTLENECK_ACTIVATIONS
 from saeda_model.training import TrainConfig
 
@@ -34,8 +34,10 @@ LOOP_FIELDS = ("batch_size", "max_epochs", "patience", "min_delta", "val_fractio
 
 @dataclass(frozen=True)
 class MethodSettings:
-    """What every method is built with: the task, the nets' bottleneck, the loop, the device."""
+    """What every method is built with: the problem, the nets' bottleneck, the loop, the device."""
 
+    # The problem, "classification" or "regression" (the keyword is the API's, and a
+    # checkpoint's config key; the lab's task, floor or sandpaper, is the dataset's).
     task: str = "classification"
     bottleneck: int = 100
     bottleneck_activation: str = "relu"
@@ -76,8 +78,8 @@ class MethodSettings:
 
     def check(self) -> None:
         """Refuse values out of range; a subclass checks its own fields, then calls this."""
-        if self.task not in TASKS:
-            raise ModelError(f"task={self.task!r}: use one of {', '.join(TASKS)}")
+        if self.task not in PROBLEMS:
+            raise ModelError(f"task={self.task!r}: use one of {', '.join(PROBLEMS)}")
         one_of("bottleneck_activation", self.bottleneck_activation, BOTTLENECK_ACTIVATIONS)
         within("bottleneck", self.bottleneck, 1, MAX_BOTTLENECK)
         within("n_threads", self.n_threads, 1, MAX_THREADS)
@@ -99,13 +101,17 @@ class MethodSettings:
         return dataclasses.asdict(self)
 
 
-@functools.cache
+_KINDS: dict[type[MethodSettings], dict[str, type]] = {}  # resolved once per class (functools.cache's Hashable type refuses a frozen dataclass's class)
+
+
 def kinds(cls: type[MethodSettings]) -> dict[str, type]:
     """Setting name -> its type, resolved (a method's module may use string annotations)."""
-    return typing.get_type_hints(cls)
+    if cls not in _KINDS:
+        _KINDS[cls] = typing.get_type_hints(cls)
+    return _KINDS[cls]
 
 
-def one_of(name: str, value: str, allowed: tuple[str, ...]) -> None:
+def one_of(name: str, value: str, allowed: Collection[str]) -> None:
     if value not in allowed:
         raise ModelError(f"{name}={value!r}: use one of {', '.join(allowed)}")
 

@@ -77,21 +77,21 @@ class VADA(AdaptationMethod):
         step.terms.log("confusion", confusion.detach())
         step.terms.log("vat_source", vat_s.detach())
         step.terms.log("vat_target", vat_t.detach())
-        if self.task == "classification":
+        if self.problem == "classification":
             ent = conditional_entropy(self._head_outputs(step.zu))
             step.terms.log("entropy_target", ent.detach())
             loss = loss + s.lambda_t * ent
         return loss
 
     def _vat(self, fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-        return vat_loss(fn, x, rms_radius(self.settings.vat_eps, x), xi=self.settings.vat_xi, task=self.task)
+        return vat_loss(fn, x, rms_radius(self.settings.vat_eps, x), xi=self.settings.vat_xi, problem=self.problem)
 
     def _train_discriminator(self, zs: torch.Tensor, zt: torch.Tensor, terms: TermLog) -> None:
         disc = self.nets["discriminator"]
         self._disc_opt.zero_grad(set_to_none=True)
         d_source, d_target = disc(zs), disc(zt)
         loss = domain_bce(d_source, d_target)
-        loss.backward()
+        torch.autograd.backward(loss)
         average_gradients(disc.parameters())  # under torchrun: alike on every rank, also where float round-off differs
         self._disc_opt.step()
         # the main step's backward also reaches the discriminator; zeroed above next time
