@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -155,7 +156,7 @@ def load_rig(path: str | Path) -> RigConfig:
     return rig_from_dict(data, str(path))
 
 
-def simulation_settings(rig: dict[str, Any]) -> dict[str, Any] | None:
+def simulation_settings(rig: Mapping[str, Any]) -> dict[str, Any] | None:
     """What the simulated sensors of a stored rig config (session attrs "rig") rendered.
 
     {"seed": the seed `saeda capture --simulate --seed` took (every sensor's scene_seed),

@@ -32,11 +32,13 @@ HIDDEN_CATEGORIES = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs", "Co"})
 def load_schema(name: str) -> dict[str, Any]:
     """The schema `schemas/<name>.schema.json` as a dict."""
     text = resources.files("saeda_collect").joinpath("schemas", f"{name}.schema.json").read_text()
-    return json.loads(text)
+    schema: dict[str, Any] = json.loads(text)  # our own schema files: each one JSON object
+    return schema
 
 
 def schema_version(name: str) -> str:
-    return load_schema(name)["x-schema-version"]
+    version: str = load_schema(name)["x-schema-version"]
+    return version
 
 
 def check_schema_version(name: str, found: str, source: str) -> None:

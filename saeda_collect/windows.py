@@ -17,6 +17,12 @@ import pandas as pd
 from saeda_collect.records.dataset import DEFAULT_LENGTH_S, DEFAULT_MIN_COVERAGE, DEFAULT_STRIDE_S, SensorSpan, Window, WindowParams
 from saeda_collect.session.view import SessionView
 
+# The window records live in records/dataset.py; this module is where the rest of the code takes them from.
+__all__ = [
+    "DEFAULT_LENGTH_S", "DEFAULT_MIN_COVERAGE", "DEFAULT_STRIDE_S", "SensorSpan", "Span", "Window", "WindowParams",
+    "common_span", "compute_windows", "frame_span", "training_windows", "window_at", "window_at_changes", "window_starts", "windows_frame",
+]
+
 def common_span(session: SessionView) -> tuple[float, float]:
     """[start, end] seconds that every sensor covers; (0, 0) if a sensor has no frames."""
     starts, ends = [], []
@@ -89,8 +95,11 @@ def training_windows(windows: list[Window], *, include_low_quality: bool = False
 
 
 class Span(Protocol):
-    start_s: float
-    end_s: float
+    @property
+    def start_s(self) -> float: ...
+
+    @property
+    def end_s(self) -> float: ...
 
 
 SpanT = TypeVar("SpanT", bound=Span)

@@ -29,6 +29,7 @@ from saeda_collect.labels import load_session_labels
 from saeda_collect.progress import SILENT, Advance, Progress
 from saeda_collect.records.dataset import DatasetRecord, SessionEntry, SessionGroup
 from saeda_collect.session import layout as session_layout
+from saeda_collect.session.nodes import array_at
 from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import verify
 from saeda_collect.windows import Window, WindowParams, compute_windows
@@ -57,7 +58,7 @@ def _check(session: Session, record: DatasetRecord) -> bool:
     hashes = {}
     for key in integrity.session_arrays(session.sensors):
         with _refused_if_damaged(session, key):
-            hashes[key] = integrity.array_hashes(session.root[key])
+            hashes[key] = integrity.array_hashes(array_at(session.root, key))
     if integrity.content_hash(hashes) != known.content_hash:
         raise DatasetError(f"{session.path}: a different session with id {session.session_id} is already in the dataset; it cannot be replaced")
     return False
@@ -75,7 +76,7 @@ def _upload(repo: icechunk.Repository, session: Session, advance: Advance) -> tu
             on_rows = advance if name == session_layout.FRAMES else None
             key = layout.array_key(sensor, name)
             with _refused_if_damaged(session, key):
-                hashes[key] = copy_array(session.root[key], sub, name, on_rows)
+                hashes[key] = copy_array(array_at(session.root, key), sub, name, on_rows)
     return fork, hashes
 
 

@@ -9,21 +9,25 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
+from typing import Any
 
 import zarr
 
 from saeda_collect.dataset.integrity import batches, chunk_hashes
+from saeda_collect.errors import DatasetError
 from saeda_collect.zarr_private import buffer_prototype, sync
 
 
-def _same_codecs(source: zarr.Array, group: zarr.Group, name: str) -> zarr.Array:
+def _same_codecs(source: zarr.Array[Any], group: zarr.Group, name: str) -> zarr.Array[Any]:
+    if source.serializer is None:  # zarr v2: a session folder is zarr v3, and so is a dataset
+        raise DatasetError(f"{source.path}: a zarr v2 array; only zarr v3 arrays are copied")
     return group.create_array(
         name, shape=source.shape, chunks=source.chunks, dtype=source.dtype, fill_value=source.fill_value,
         serializer=source.serializer, compressors=source.compressors, filters=source.filters,
     )
 
 
-async def _copy_chunks(source: zarr.Array, target: zarr.Array, first: int, count: int) -> None:
+async def _copy_chunks(source: zarr.Array[Any], target: zarr.Array[Any], first: int, count: int) -> None:
     """Copy the stored objects of chunks first..first+count-1 along axis 0 (others are 0)."""
     prototype = buffer_prototype()
     rest = (0,) * (len(source.shape) - 1)
@@ -37,7 +41,7 @@ async def _copy_chunks(source: zarr.Array, target: zarr.Array, first: int, count
     await asyncio.gather(*(one(i) for i in range(first, first + count)))
 
 
-def copy_array(source: zarr.Array, group: zarr.Group, name: str, on_rows: Callable[[int], None] | None = None) -> list[str]:
+def copy_array(source: zarr.Array[Any], group: zarr.Group, name: str, on_rows: Callable[[int], None] | None = None) -> list[str]:
     """Copy `source` into `group[name]` (same shape, chunks, codecs); returns its chunk hashes."""
     target = _same_codecs(source, group, name)
     length = source.chunks[0]

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import asyncio
 import threading
-from collections.abc import AsyncIterator, Callable, Iterator
-from typing import Any, TypeVar
+from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
+from typing import Any, TypeVar, cast
 
 import icechunk
 from zarr.storage import WrapperStore
@@ -51,7 +51,7 @@ def answered(call: Callable[[], T], where: str, endpoint: str) -> T:
         raise _timeout(where, endpoint)
     if "error" in outcome:
         raise outcome["error"]
-    return outcome["value"]
+    return cast(T, outcome["value"])  # call()'s value, bar an iterator read out into a list (iterated alike)
 
 
 def _timeout(where: str, endpoint: str) -> StorageTimeoutError:
@@ -84,21 +84,21 @@ def unwrapped(value: Any) -> Any:
     return value._target if isinstance(value, Answered) else value
 
 
-class AnsweredStore(WrapperStore):
+class AnsweredStore(WrapperStore[icechunk.IcechunkStore]):
     """A session's zarr store whose every read, write and listing step must be answered in time."""
 
-    def __init__(self, store: Any, where: str, endpoint: str) -> None:
+    def __init__(self, store: icechunk.IcechunkStore, where: str, endpoint: str) -> None:
         super().__init__(store)
         self._where, self._endpoint = where, endpoint
 
-    def _with_store(self, store: Any) -> AnsweredStore:
+    def _with_store(self, store: icechunk.IcechunkStore) -> AnsweredStore:
         return type(self)(store, self._where, self._endpoint)
 
     @property
     def supports_consolidated_metadata(self) -> bool:
         return self._store.supports_consolidated_metadata
 
-    async def _within(self, awaitable: Any) -> Any:
+    async def _within(self, awaitable: Awaitable[T]) -> T:
         try:
             return await asyncio.wait_for(awaitable, REQUEST_TIMEOUT_S)
         except TimeoutError as err:

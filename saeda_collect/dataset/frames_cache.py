@@ -12,6 +12,7 @@ entry and an entry never goes stale.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import zarr
@@ -20,23 +21,24 @@ from saeda_collect.dataset.integrity import batches
 from saeda_collect.outputs import written_whole
 
 
-def mapped_frames(folder: Path, content_key: str, session_id: str, sensor: str, array: zarr.Array) -> np.ndarray:
+def mapped_frames(folder: Path, content_key: str, session_id: str, sensor: str, array: zarr.Array[Any]) -> np.ndarray:
     """`array` (one sensor's frames of one session) as a read-only memory map under `folder`."""
     path = folder / content_key / session_id / f"{sensor}.npy"
     if not _matches(path, array):
         _write(path, array)
-    return np.load(path, mmap_mode="r", allow_pickle=False)
+    frames: np.ndarray = np.load(path, mmap_mode="r", allow_pickle=False)  # a .npy file loads as one array
+    return frames
 
 
-def _matches(path: Path, array: zarr.Array) -> bool:
+def _matches(path: Path, array: zarr.Array[Any]) -> bool:
     try:
-        mapped = np.load(path, mmap_mode="r", allow_pickle=False)
+        mapped: np.ndarray = np.load(path, mmap_mode="r", allow_pickle=False)
     except (OSError, ValueError):
         return False
     return mapped.shape == array.shape and mapped.dtype == array.dtype
 
 
-def _write(path: Path, array: zarr.Array) -> None:
+def _write(path: Path, array: zarr.Array[Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with written_whole(path) as tmp:
         out = np.lib.format.open_memmap(tmp, mode="w+", dtype=array.dtype, shape=array.shape)

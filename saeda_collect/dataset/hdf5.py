@@ -38,6 +38,7 @@ from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import check_free_space, written_whole
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session import layout as session_layout
+from saeda_collect.session.nodes import group_at
 from saeda_collect.records.dataset import DatasetRecord, SessionGroup
 
 ROOT_ATTR = "saeda_dataset"
@@ -93,7 +94,7 @@ def export_hdf5(target: str, out: str | Path, *, progress: Progress = SILENT) ->
     return out
 
 
-def _object(f: h5py.File, name: str, kind: type) -> Any:
+def _object(f: h5py.File, name: str, kind: type[Any]) -> Any:
     """The group or dataset `name`, reached through hard links only, with its data inside the file."""
     node: Any = f
     for part in name.split("/"):
@@ -139,7 +140,7 @@ def _dataset(f: h5py.File, name: str, stored: SessionGroup, key: str, where: str
     return data, chunk_len
 
 
-def _copy_rows(data: h5py.Dataset, target: zarr.Array, chunk_len: int, where: str) -> list[str]:
+def _copy_rows(data: h5py.Dataset, target: zarr.Array[Any], chunk_len: int, where: str) -> list[str]:
     """Copy `data` into `target` one chunk at a time; returns the hashes of its chunks."""
     found: list[str] = []
     for start in range(0, data.shape[0], chunk_len):
@@ -217,8 +218,8 @@ def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
         if sensor not in group:  # the sensor group's attributes, as a session folder has them
             group.create_group(sensor, attributes={"info": stored.session.sensors[sensor].to_json()})
         # Every chunk stored, even one equal to the fill value: a pack of this dataset must hold them all.
-        target = group[sensor].create_array(array_name, shape=data.shape, chunks=(chunk_len, *data.shape[1:]), dtype=data.dtype,
-                                            config={"write_empty_chunks": True})
+        target = group_at(group, sensor).create_array(array_name, shape=data.shape, chunks=(chunk_len, *data.shape[1:]), dtype=data.dtype,
+                                                      config={"write_empty_chunks": True})
         found, expected = _copy_rows(data, target, chunk_len, where), list(stored.chunk_hashes[key])
         if found != expected:
             bad = next((i for i, (a, b) in enumerate(zip(found, expected, strict=False)) if a != b), min(len(found), len(expected)))  # either may be shorter

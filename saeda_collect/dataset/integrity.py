@@ -27,6 +27,7 @@ import zarr
 from saeda_collect.dataset import layout
 from saeda_collect.errors import DatasetError
 from saeda_collect.session import layout as session_layout
+from saeda_collect.session.nodes import array_at, group_at, read_rows
 from saeda_collect.records.dataset import DatasetRecord, SessionGroup
 
 BATCH_CHUNKS = 64  # chunks read or written per zarr call (zarr parallelises inside a call)
@@ -42,7 +43,7 @@ MAX_METADATA_BYTES = 32 << 20
 def chunk_hashes(data: np.ndarray, chunk_len: int) -> list[str]:
     """sha256 of each run of `chunk_len` rows of `data` (the last may be shorter)."""
     data = np.ascontiguousarray(data)
-    return [hashlib.sha256(memoryview(data[i : i + chunk_len]).cast("B")).hexdigest() for i in range(0, len(data), chunk_len)]
+    return [hashlib.sha256(data[i : i + chunk_len].data.cast("B")).hexdigest() for i in range(0, len(data), chunk_len)]
 
 
 def batch_rows(chunks: tuple[int, ...], itemsize: int) -> int:
@@ -51,14 +52,14 @@ def batch_rows(chunks: tuple[int, ...], itemsize: int) -> int:
     return chunks[0] * max(1, min(BATCH_CHUNKS, BATCH_BYTES // per_chunk))
 
 
-def batches(array: zarr.Array) -> Iterator[tuple[int, np.ndarray]]:
+def batches(array: zarr.Array[Any]) -> Iterator[tuple[int, np.ndarray]]:
     """(first row, rows) of `array` in whole-chunk batches along axis 0."""
     step = batch_rows(array.chunks, array.dtype.itemsize)
     for start in range(0, array.shape[0], step):
-        yield start, array[start : start + step]
+        yield start, read_rows(array, start, start + step)
 
 
-def array_hashes(array: zarr.Array) -> list[str]:
+def array_hashes(array: zarr.Array[Any]) -> list[str]:
     hashes: list[str] = []
     for _, rows in batches(array):
         hashes += chunk_hashes(rows, array.chunks[0])
@@ -120,7 +121,7 @@ def verify_session(group: zarr.Group, session_id: str, stored: dict[str, list[st
     problems = []
     for key, expected in sorted(stored.items()):
         try:
-            array = group[key]
+            array = array_at(group, key)
         except KeyError:
             problems.append(Problem(session_id, f"{layout.session_group(session_id)}/{key}", None, "missing"))
             continue
@@ -128,7 +129,7 @@ def verify_session(group: zarr.Group, session_id: str, stored: dict[str, list[st
     return problems
 
 
-def verify_array(array: zarr.Array, session_id: str, key: str, expected: list[str]) -> list[Problem]:
+def verify_array(array: zarr.Array[Any], session_id: str, key: str, expected: list[str]) -> list[Problem]:
     """Recompute every chunk hash of one array (`key`: "sensor/name") and compare with `expected`."""
     name = f"{layout.session_group(session_id)}/{key}"
     problems = []
@@ -142,17 +143,17 @@ def verify_array(array: zarr.Array, session_id: str, key: str, expected: list[st
     return problems
 
 
-def _chunk_hashes_or_errors(array: zarr.Array) -> Iterator[str]:
+def _chunk_hashes_or_errors(array: zarr.Array[Any]) -> Iterator[str]:
     """Each chunk's hash, or "!unreadable ..." for a chunk that fails to decode."""
     length = array.chunks[0]
     step = batch_rows(array.chunks, array.dtype.itemsize)
     for start in range(0, array.shape[0], step):
         try:
-            yield from chunk_hashes(array[start : start + step], length)
+            yield from chunk_hashes(read_rows(array, start, start + step), length)
         except Exception:  # a corrupted chunk may fail to decode: find it chunk by chunk
             for i in range(start, min(start + step, array.shape[0]), length):
                 try:
-                    yield from chunk_hashes(array[i : i + length], length)
+                    yield from chunk_hashes(read_rows(array, i, i + length), length)
                 except Exception as err:
                     yield f"!unreadable ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})"
 
@@ -161,7 +162,7 @@ def verify_root(root: zarr.Group, source: str) -> list[Problem]:
     """Every chunk of every session of one version (root group) against its stored hashes."""
     problems = []
     for session_id in sorted(DatasetRecord.from_json(dict(root.attrs), source).sessions):
-        group = root[layout.session_group(session_id)]
+        group = group_at(root, layout.session_group(session_id))
         hashes = SessionGroup.from_json(dict(group.attrs), f"{source} session {session_id}").chunk_hashes
         problems += verify_session(group, session_id, {key: list(v) for key, v in hashes.items()})
     return problems

@@ -21,9 +21,10 @@ import re
 import stat
 import zipfile
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 import zarr
+from zarr.abc.store import Store
 
 from saeda_collect.bounded_codecs import use_bounded_codecs
 from saeda_collect.dataset import layout
@@ -33,6 +34,7 @@ from saeda_collect.dataset.sessions import read_session_group
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import written_whole
 from saeda_collect.progress import SILENT, Progress
+from saeda_collect.session.nodes import listed_value
 from saeda_collect.zarr_private import buffer_prototype
 from saeda_collect.targets import PACK_SUFFIX
 
@@ -42,14 +44,16 @@ _NAME_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 # What codecs may add to a chunk's bytes, beyond 1/64 of them: zstd's bound is 1/256
 # more plus a header, blosc's 16 bytes, crc32c's 4.
 CODEC_SLACK = 4096
+# What `_node` opens: the kind asked for is the kind returned.
+NodeT = TypeVar("NodeT", zarr.Group, zarr.Array[Any])
 
 
-async def _copy_keys(source: zarr.abc.store.Store, target: zarr.abc.store.Store, progress: Progress) -> int:
+async def _copy_keys(source: Store, target: Store, progress: Progress) -> int:
     keys = [k async for k in source.list()]
     advance = progress.task("packing", len(keys))
     prototype = buffer_prototype()
     for key in keys:
-        value = await source.get(key, prototype)
+        value = await listed_value(source, key, prototype)
         await target.set(key, value)
         advance(1)
     return len(keys)
@@ -133,7 +137,7 @@ def _entry_sizes(path: Path, infos: list[zipfile.ZipInfo]) -> dict[str, int]:
     return sizes
 
 
-def _node(path: Path, root: zarr.Group | None, name: str, kind: type) -> zarr.Group | zarr.Array:
+def _node(path: Path, root: zarr.Group | None, name: str, kind: type[NodeT]) -> NodeT:
     """Group or array `name` ("" for the root), or the one-line reason it cannot be opened."""
     what = "group" if kind is zarr.Group else "array"
     entry = f"{name}/{METADATA}" if name else METADATA
@@ -150,14 +154,15 @@ def _node(path: Path, root: zarr.Group | None, name: str, kind: type) -> zarr.Gr
 
 class _Chunk(NamedTuple):
     array: str  # its array's path in the pack
-    index: int  # along axis 0, the only chunked axis (check_array_layout)
+    number: int  # along axis 0, the only chunked axis (check_array_layout)
     nbytes: int  # decoded
 
 
 def _layout(path: Path, root: zarr.Group) -> tuple[set[str], dict[str, _Chunk]]:
     """The metadata entries of the version's hierarchy, and its chunk entries."""
     record = read_dataset(root, str(path))
-    metadata, chunks = {METADATA, f"{layout.SESSIONS}/{METADATA}"}, {}
+    metadata = {METADATA, f"{layout.SESSIONS}/{METADATA}"}
+    chunks: dict[str, _Chunk] = {}
     _node(path, root, layout.SESSIONS, zarr.Group)
     for sid in sorted(record.sessions):
         name = layout.session_group(sid)
@@ -173,7 +178,7 @@ def _layout(path: Path, root: zarr.Group) -> tuple[set[str], dict[str, _Chunk]]:
     return metadata, chunks
 
 
-def _chunk_entries(array: zarr.Array) -> dict[str, _Chunk]:
+def _chunk_entries(array: zarr.Array[Any]) -> dict[str, _Chunk]:
     """Entry name -> the chunk it holds, for every chunk of `array`."""
     nbytes = math.prod(array.chunks) * array.dtype.itemsize
     rest = (0,) * (array.ndim - 1)
@@ -185,7 +190,7 @@ def _check_chunk_entries(path: Path, sizes: dict[str, int], chunks: dict[str, _C
     """Every chunk of the version is an entry of the pack, none larger than its chunk can hold encoded."""
     for name, chunk in chunks.items():
         if name not in sizes:
-            raise DatasetError(f"{path}: {chunk.array} chunk {chunk.index} is missing (no entry {name!r}); "
+            raise DatasetError(f"{path}: {chunk.array} chunk {chunk.number} is missing (no entry {name!r}); "
                                "a reader would see zeros there, so the pack is refused")
         limit = chunk.nbytes + chunk.nbytes // 64 + CODEC_SLACK
         if sizes[name] > limit:

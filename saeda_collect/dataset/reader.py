@@ -32,6 +32,7 @@ from saeda_collect.labels import LabelState
 from saeda_collect.labels.mixed import LABEL_POLICY, mixed_windows
 from saeda_collect.records.dataset import ModalityStats, SessionGroup, WindowParams
 from saeda_collect.session import layout as session_layout
+from saeda_collect.session.nodes import array_at
 from saeda_collect.session.view import SessionView
 from saeda_collect.targets import PACK, PACK_SUFFIX, SESSION, Target, resolve
 from saeda_collect.tasks import Task, get_task
@@ -85,7 +86,7 @@ class DatasetVersion:
         release = self.record.release
         self.version: str | None = version or (release.version if release and source.endswith(PACK_SUFFIX) else None)
         self._groups: dict[str, SessionGroup] = {}
-        self._arrays: dict[tuple[str, str], zarr.Array] = {}
+        self._arrays: dict[tuple[str, str], zarr.Array[Any]] = {}
         self._mapped: dict[tuple[str, str], np.ndarray] = {}  # (session, sensor) -> frames cache map
 
     @property
@@ -125,16 +126,16 @@ class DatasetVersion:
     def splits(self, session_id: str) -> list[str]:
         return list(self.session_group(session_id).splits)
 
-    def array(self, session_id: str, sensor: str, name: str = session_layout.FRAMES) -> zarr.Array:
+    def array(self, session_id: str, sensor: str, name: str = session_layout.FRAMES) -> zarr.Array[Any]:
         key = (session_id, layout.array_key(sensor, name))
         if key not in self._arrays:
-            array = self.root[f"{layout.session_group(session_id)}/{key[1]}"]
+            array = array_at(self.root, f"{layout.session_group(session_id)}/{key[1]}")
             if self.source.endswith(PACK_SUFFIX):
                 self._check_hashes(session_id, key[1], array)
             self._arrays[key] = array
         return self._arrays[key]
 
-    def _check_hashes(self, session_id: str, key: str, array: zarr.Array) -> None:
+    def _check_hashes(self, session_id: str, key: str, array: zarr.Array[Any]) -> None:
         """Refuse a pack's array whose data differ from the version's hashes: its .sha256 can be
         rewritten with it, and its chunks decode without complaint."""
         problems = verify_array(array, session_id, key, list(self.session_group(session_id).chunk_hashes[key]))
@@ -145,9 +146,9 @@ class DatasetVersion:
         """The frames of one window per sensor: a slice read (never the whole array), or a
         read-only view of the memory-mapped frames cache."""
         spans = self.session_group(session_id).windows[window].spans
-        return {s: self._frames(session_id, s)[span.start : span.stop] for s, span in spans.items()}
+        return {s: np.asarray(self._frames(session_id, s)[span.start : span.stop]) for s, span in spans.items()}
 
-    def _frames(self, session_id: str, sensor: str) -> zarr.Array | np.ndarray:
+    def _frames(self, session_id: str, sensor: str) -> zarr.Array[Any] | np.ndarray:
         if self.frames_cache is None:
             return self.array(session_id, sensor)
         if (session_id, sensor) not in self._mapped:  # mapped once per version object
@@ -208,5 +209,5 @@ class DatasetSession(SessionView):
         self.record = version.session_group(session_id).session
         self.path = f"{version.source}#{session_id}"
 
-    def array(self, sensor: str, name: str) -> zarr.Array:
+    def array(self, sensor: str, name: str) -> zarr.Array[Any]:
         return self._version.array(self.session_id, sensor, name)

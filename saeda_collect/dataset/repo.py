@@ -16,7 +16,6 @@ attributes are recomputed.
 from __future__ import annotations
 
 import copy
-import itertools
 import random
 import re
 import time
@@ -24,7 +23,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 import icechunk
 import zarr
@@ -99,9 +98,8 @@ def _s3_repository(where: Location) -> icechunk.Repository:
     a clean prefix, conditionally: where another init is creating one at the same moment
     ("repositories can only be created in clean prefixes", "config was updated by other
     session"), its repository is used once it is there, so the commit race decides."""
-    for attempt in itertools.count(1):
-        if where.holds_repository():
-            return _empty_repository(where)
+    attempt = 1
+    while not where.holds_repository():
         try:
             with storage_errors(str(where)):
                 storage = where.storage
@@ -110,6 +108,8 @@ def _s3_repository(where: Location) -> icechunk.Repository:
             if attempt >= CREATE_TRIES:
                 raise
         time.sleep(random.uniform(0, _BACKOFF_S[0] * 2**attempt))
+        attempt += 1
+    return _empty_repository(where)
 
 def _empty_repository(where: Location) -> icechunk.Repository:
     """The repository at `where` if a killed init or import left it empty (Icechunk's first
@@ -162,7 +162,7 @@ def new_fork(repo: icechunk.Repository) -> icechunk.ForkSession:
     return repo.writable_session(layout.BRANCH).fork()
 
 
-def commit_change(path: str | Path, message: str, change: Callable[[Draft], T]) -> tuple[T, str | None]:
+def commit_change(path: str | Path | Location, message: str, change: Callable[[Draft], T]) -> tuple[T, str | None]:
     """Apply `change` to main's head and commit it as ONE commit; returns its result and the
     new snapshot id (None: the change changed nothing, so nothing was committed).
 
@@ -200,7 +200,7 @@ def open_snapshot(path: str | Path | Location, version: str | None = None) -> tu
     return _root_group(session.store, "r", path), str(session.snapshot_id)
 
 
-def _root_group(store: Any, mode: str, where: Any) -> zarr.Group:
+def _root_group(store: Any, mode: Literal["r", "r+"], where: Any) -> zarr.Group:
     """The dataset's root group; an Icechunk repository without one (an init killed before
     its commit, or a repository of other data) is one line, not zarr's repr of the store."""
     try:

@@ -17,15 +17,16 @@ from saeda_collect.dataset.repo import SplitParams, write_document
 from saeda_collect.dataset.splits import SplitInput, assign_splits
 from saeda_collect.labels import LabelState
 from saeda_collect.records.dataset import DatasetRecord, SessionGroup, SplitSummary
+from saeda_collect.session.nodes import group_at
 
 
 def read_session_group(root: zarr.Group, session_id: str, source: str = "dataset") -> SessionGroup:
-    group = root[layout.session_group(session_id)]
+    group = group_at(root, layout.session_group(session_id))
     return SessionGroup.from_json(copy.deepcopy(dict(group.attrs)), f"{source} session {session_id}")
 
 
 def write_session_group(root: zarr.Group, session_id: str, group: SessionGroup) -> None:
-    write_document(root[layout.session_group(session_id)], group.to_json(), f"dataset session {session_id}")
+    write_document(group_at(root, layout.session_group(session_id)), group.to_json(), f"dataset session {session_id}")
 
 
 def resplit(root: zarr.Group, record: DatasetRecord, groups: dict[str, SessionGroup]) -> DatasetRecord:

@@ -108,7 +108,8 @@ def _edge_rows(n: int, weights: list[float], per_edge: int) -> np.ndarray:
     kept = np.maximum(np.diff(np.round(np.cumsum([0.0, *weights]) / sum(weights) * free).astype(int)), 1)
     kept[np.argmax(kept)] -= kept.sum() - free  # what the floor of one added comes off the largest
     sizes = kept + np.r_[np.full(len(weights) - 1, per_edge), 0]
-    return np.r_[0, np.cumsum(sizes)]
+    rows: np.ndarray = np.r_[0, np.cumsum(sizes)]
+    return rows
 
 
 def assign_splits(items: list[SplitInput], params: SplitParams) -> tuple[dict[str, list[str]], dict[str, Any]]:

@@ -17,6 +17,7 @@ import zarr
 from saeda_collect.dataset import layout
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session import layout as session_layout
+from saeda_collect.session.nodes import array_at, read_rows
 from saeda_collect.records.dataset import ModalityStats
 from saeda_collect.records.session import SessionRecord
 from saeda_collect.windows import Window
@@ -90,10 +91,10 @@ def train_stats(
     advance = progress.task("statistics of the train split", sum(hi - lo for *_, ranges in work for lo, hi in ranges))
     hists: dict[str, _Histogram] = {}
     for group, semantics, sensor, ranges in work:
-        frames = group[layout.array_key(sensor, session_layout.FRAMES)]
+        frames = array_at(group, layout.array_key(sensor, session_layout.FRAMES))
         for lo, hi in ranges:
             for start in range(lo, hi, 512):
-                block = frames[start : min(start + 512, hi)]
+                block = read_rows(frames, start, min(start + 512, hi))
                 hists.setdefault(semantics.modality, _Histogram()).add(block, semantics.invalid_min)
                 advance(len(block))
     return {kind: ModalityStats.from_json(h.summary()) for kind, h in sorted(hists.items())}

@@ -24,7 +24,7 @@ import ssl
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ContextManager, TypeVar
+from typing import ClassVar, ContextManager, Literal, TypedDict, TypeVar
 from urllib.parse import urlsplit
 
 import icechunk
@@ -48,7 +48,7 @@ _CREDENTIAL_CODES = {"InvalidAccessKeyId", "SignatureDoesNotMatch", "ExpiredToke
 class LocalFolder:
     """A dataset in a folder on this machine."""
 
-    is_s3 = False
+    is_s3: ClassVar[Literal[False]] = False  # a Literal: `if where.is_s3` tells the two apart
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -79,13 +79,13 @@ class S3Prefix:
 
     bucket: str
     prefix: str
-    is_s3 = True
+    is_s3: ClassVar[Literal[True]] = True
 
     def __str__(self) -> str:
         return f"{S3_SCHEME}{self.bucket}/{self.prefix}"
 
     @functools.cached_property
-    def settings(self) -> dict[str, object]:
+    def settings(self) -> S3Settings:
         return s3_settings(str(self))
 
     @property
@@ -132,7 +132,19 @@ def location(text: str | Path | Location) -> Location:
     return S3Prefix(bucket, prefix)
 
 
-def s3_settings(where: str) -> dict[str, object]:
+class S3Settings(TypedDict):
+    """The keyword arguments of icechunk.s3_storage that the environment gives."""
+
+    region: str
+    endpoint_url: str | None
+    allow_http: bool
+    force_path_style: bool
+    access_key_id: str
+    secret_access_key: str
+    session_token: str | None
+
+
+def s3_settings(where: str) -> S3Settings:
     """Icechunk's S3 settings from the AWS environment variables; a one-line error naming
     the missing ones (never their values)."""
     env = os.environ

@@ -25,6 +25,7 @@ from saeda_collect.dataset.stats import train_stats
 from saeda_collect.errors import DatasetError
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.records.dataset import DatasetRecord, Release, SessionGroup
+from saeda_collect.session.nodes import group_at
 from saeda_collect.validation import check_text
 
 MAX_TAG_CHARS = 128
@@ -52,7 +53,7 @@ def refresh_stats(root: zarr.Group, record: DatasetRecord, *, progress: Progress
     key = _stats_key(groups)
     if key == record.stats_key:
         return record
-    inputs = {sid: (root[layout.session_group(sid)], g.session, list(g.windows), list(g.splits)) for sid, g in groups.items()}
+    inputs = {sid: (group_at(root, layout.session_group(sid)), g.session, list(g.windows), list(g.splits)) for sid, g in groups.items()}
     return replace(record, stats=train_stats(inputs, progress), stats_key=key)
 
 
@@ -72,6 +73,8 @@ def tag_version(path: str | Path, version: str, message: str, *, progress: Progr
 
     with where.writers():  # on a folder, tagging is one turn; on S3, Icechunk refuses a second tag
         _, snapshot = commit_change(where, f"release {version}: {message}", release)
+        if snapshot is None:  # a release writes its record, so a commit always follows
+            raise DatasetError(f"{path}: releasing {version} changed nothing, so there is no snapshot to tag")
         try:
             repo.create_tag(version, snapshot)
         except icechunk.IcechunkError:

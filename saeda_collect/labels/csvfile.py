@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import re
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +44,7 @@ def read_label_csv(path: str | Path) -> list[LabelRequest]:
     return requests
 
 
-def _check_header(path: Path, fieldnames: list[str] | None) -> None:
+def _check_header(path: Path, fieldnames: Sequence[str] | None) -> None:
     if not fieldnames:
         raise LabelError(f"{path}: empty file; expected a header row with columns {', '.join(columns())}")
     unknown = [name for name in fieldnames if name not in columns()]
@@ -65,7 +66,7 @@ def _request(path: Path, line: int, raw: dict[str | None, Any]) -> LabelRequest:
     source = f"{path.name} row {line}"
     if None in raw:
         raise LabelError(f"{source}: more cells than the header has columns")
-    row = {k: _cell(k, v.strip()) for k, v in raw.items() if v is not None and v.strip()}
+    row = {k: _cell(k, v.strip()) for k, v in raw.items() if k is not None and v is not None and v.strip()}
     validate(row, SCHEMA_NAME, source)
     return LabelRequest(
         label=row["label"],

@@ -291,7 +291,8 @@ class _Lazy(Mapping[str, Any]):
     """session id -> value, computed on first access."""
 
     def __init__(self, ids: list[str], load: Callable[[str], Any]) -> None:
-        self._ids, self._load, self._cache = list(ids), load, {}
+        self._ids, self._load = list(ids), load
+        self._cache: dict[str, Any] = {}
 
     def __getitem__(self, key: str) -> Any:
         if key not in self._ids:

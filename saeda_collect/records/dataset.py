@@ -45,7 +45,7 @@ class WindowParams:
         for name, (low, high) in PARAM_RANGES.items():
             value = getattr(self, name)
             # `not low <= value <= high` also refuses NaN.
-            if isinstance(value, bool) or not isinstance(value, Real) or not low <= value <= high:
+            if isinstance(value, bool) or not isinstance(value, Real) or not low <= float(value) <= high:
                 raise ConfigError(f"window {name} {value!r} must be a number within [{low:g}, {high:g}]")
             object.__setattr__(self, name, float(value))  # frozen; floats, as the JSON documents hold
 
@@ -194,7 +194,8 @@ class ModalityStats:
 
     @classmethod
     def from_json(cls, doc: Mapping[str, Any]) -> ModalityStats:
-        return cls(**{k: doc[k] for k in ("n_frames", "n_pixels", "n_invalid")}, **{k: doc.get(k) for k in _MOMENTS})
+        moments: dict[str, float | None] = {k: doc.get(k) for k in _MOMENTS}
+        return cls(n_frames=doc["n_frames"], n_pixels=doc["n_pixels"], n_invalid=doc["n_invalid"], **moments)
 
     def to_json(self) -> dict[str, Any]:
         doc = {"n_frames": self.n_frames, "n_pixels": self.n_pixels, "n_invalid": self.n_invalid}

@@ -33,6 +33,9 @@ from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, TransposeCodec, Zst
 
 from saeda_collect.zarr_private import compressor_encoder
 
+# What an encoder takes: an array of rows, or a list of frames (each one row).
+Rows = Sequence[np.ndarray] | np.ndarray
+
 # Frames, by bytes per sample (the measurements behind each choice: docs/decisions.md, D-07).
 # uint8 radar power: zstd-1 (levels up to 9 compress these frames no better).
 # Wider samples (uint16 lidar depth): the chunk transposed so that each pixel's second of
@@ -67,7 +70,7 @@ def _reversed_axes(ndim: int) -> tuple[int, ...]:
 class ChunkEncoder:
     """Encodes whole first-axis chunks of one array exactly as its codecs would."""
 
-    def __init__(self, array: zarr.Array) -> None:
+    def __init__(self, array: zarr.Array[Any]) -> None:
         if not isinstance(array.serializer, BytesCodec):
             raise ValueError(f"{array.path}: the writer encodes only bytes-serialised arrays")
         self.array = array
@@ -78,7 +81,7 @@ class ChunkEncoder:
         self.prefix = array.async_array.store_path.path
         self.tail = (0,) * (array.ndim - 1)
 
-    def items(self, rows: Sequence[Any], first_chunk: int) -> list[tuple[str, bytes]]:
+    def items(self, rows: Rows, first_chunk: int) -> list[tuple[str, bytes]]:
         """(store key, encoded bytes) of each chunk of `rows` (an array, or a list of frames),
         which starts at chunk `first_chunk`.
 
@@ -90,7 +93,7 @@ class ChunkEncoder:
             out.append((f"{self.prefix}/{key}", self.encode(rows[lo : lo + self.chunk_len])))
         return out
 
-    def encode(self, rows: Sequence[Any]) -> bytes:
+    def encode(self, rows: Rows) -> bytes:
         """The stored bytes of one chunk's rows (fewer than a chunk only at close)."""
         # zarr hands its compressors the bytes codec's output as flat uint8: so do we.
         raw: Any = np.ascontiguousarray(self._block(rows), dtype=self.dtype).reshape(-1).view(np.uint8)
@@ -98,7 +101,7 @@ class ChunkEncoder:
             raw = step(raw)
         return raw.tobytes() if isinstance(raw, np.ndarray) else raw  # no compressor: the bytes codec's output
 
-    def _block(self, rows: Sequence[Any]) -> np.ndarray:
+    def _block(self, rows: Rows) -> np.ndarray:
         """One whole chunk of `rows` in the axis order stored, zero rows padding a short one."""
         short = self.chunk_len - len(rows)
         pad = [np.zeros(self.array.shape[1:], self.array.dtype)] * short if short else []
@@ -108,7 +111,7 @@ class ChunkEncoder:
         return np.concatenate([np.asarray(rows), pad]) if pad else np.asarray(rows)
 
 
-def _stored_time_last(array: zarr.Array) -> bool:
+def _stored_time_last(array: zarr.Array[Any]) -> bool:
     """Whether the array stores its axes reversed (its one filter a transpose to time last, as
     `frame_filters` makes it); False without filters. Any other filter is refused."""
     filters = array.filters
@@ -119,7 +122,7 @@ def _stored_time_last(array: zarr.Array) -> bool:
     raise ValueError(f"{array.path}: the writer encodes no filter but a transpose to time last, not {filters!r}")
 
 
-def _encoder(codec: Any, array: zarr.Array) -> Any:
+def _encoder(codec: Any, array: zarr.Array[Any]) -> Any:
     """The encode function of one zarr bytes-to-bytes codec."""
     if isinstance(codec, Crc32cCodec):
         return _append_crc32c

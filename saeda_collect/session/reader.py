@@ -9,12 +9,15 @@ timeline shows and `saeda label` takes.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
 import zarr
 
 from saeda_collect.bounded_codecs import UnboundedCodecError, use_bounded_codecs
 from saeda_collect.errors import SessionError
 from saeda_collect.records.session import SessionRecord
 from saeda_collect.session.confined import refuse_links
+from saeda_collect.session.nodes import array_at
 from saeda_collect.session.view import SessionView
 
 
@@ -50,9 +53,9 @@ class Session(SessionView):
         if span is not None and span > MAX_SESSION_S:
             raise SessionError(f"{self.path}: clock spans {span:.3g} s, more than a session can ({MAX_SESSION_S} s); the attributes are damaged")
 
-    def array(self, sensor: str, name: str) -> zarr.Array:
+    def array(self, sensor: str, name: str) -> zarr.Array[Any]:
         try:
-            return self.root[f"{sensor}/{name}"]
+            return array_at(self.root, f"{sensor}/{name}")
         except KeyError as err:
             raise SessionError(f"{self.path}: sensor {sensor!r} has no array {name!r}") from err
         except UnboundedCodecError as err:

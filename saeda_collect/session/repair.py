@@ -15,12 +15,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import zarr
 
 from saeda_collect.errors import SessionError
 from saeda_collect.records.session import SessionEvent, SessionRecord
 from saeda_collect.session import layout
+from saeda_collect.session.nodes import array_at, read_rows
 from saeda_collect.session.reader import open_session_group
 from saeda_collect.validation import validate
 
@@ -49,13 +51,13 @@ class RepairReport:
         return self.status_before == layout.STATUS_RECORDING
 
 
-def chunk_file(array: zarr.Array, array_dir: Path, index: int) -> Path:
+def chunk_file(array: zarr.Array[Any], array_dir: Path, index: int) -> Path:
     """The file that holds chunk `index` (along time) of `array`."""
     coords = (index,) + (0,) * (array.ndim - 1)
     return array_dir / array.metadata.encode_chunk_key(coords)
 
 
-def chunks_on_disk(array: zarr.Array, array_dir: Path) -> int:
+def chunks_on_disk(array: zarr.Array[Any], array_dir: Path) -> int:
     """How many chunks, from the first, are present without a hole."""
     n = 0
     while chunk_file(array, array_dir, n).is_file():
@@ -63,7 +65,7 @@ def chunks_on_disk(array: zarr.Array, array_dir: Path) -> int:
     return n
 
 
-def frames_on_disk(array: zarr.Array, array_dir: Path) -> int:
+def frames_on_disk(array: zarr.Array[Any], array_dir: Path) -> int:
     """Frames of `array` its chunks hold, from the first without a hole; a last chunk
     shorter than the chunk length (written by close()) counts up to the array's shape,
     which close() set exactly. A killed capture's shape claims more (grown ahead)."""
@@ -72,7 +74,7 @@ def frames_on_disk(array: zarr.Array, array_dir: Path) -> int:
 
 def sensor_frames_on_disk(root: zarr.Group, path: Path, sensor: str) -> int:
     """The frames of `sensor` on disk in all of frames, stamps and counter: what repair keeps."""
-    return min(frames_on_disk(root[f"{sensor}/{name}"], path / sensor / name) for name in layout.ARRAYS)
+    return min(frames_on_disk(array_at(root, f"{sensor}/{name}"), path / sensor / name) for name in layout.ARRAYS)
 
 
 def _remove_partial_files(path: Path) -> int:
@@ -85,7 +87,7 @@ def _remove_partial_files(path: Path) -> int:
 
 def _repair_sensor(root: zarr.Group, path: Path, sensor: str) -> SensorRepair:
     try:
-        arrays = {name: root[f"{sensor}/{name}"] for name in layout.ARRAYS}
+        arrays = {name: array_at(root, f"{sensor}/{name}") for name in layout.ARRAYS}
     except KeyError as missing:
         raise SessionError(f"{path}: sensor {sensor!r} has no array {missing.args[0]!r}; the session cannot be repaired") from missing
     present = [frames_on_disk(a, path / sensor / name) for name, a in arrays.items()]
@@ -97,7 +99,8 @@ def _repair_sensor(root: zarr.Group, path: Path, sensor: str) -> SensorRepair:
 
 
 def _last_stamp(root: zarr.Group, sensors: list[str]) -> int | None:
-    last = [int(root[f"{s}/{layout.STAMPS}"][-1]) for s in sensors if root[f"{s}/{layout.STAMPS}"].shape[0]]
+    stamps = [array_at(root, f"{s}/{layout.STAMPS}") for s in sensors]
+    last = [int(read_rows(a, -1)[0]) for a in stamps if a.shape[0]]
     return max(last) if last else None
 
 

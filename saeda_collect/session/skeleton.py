@@ -19,6 +19,7 @@ from zarr.api.asynchronous import open_group
 from zarr.storage import LocalStore, MemoryStore, StorePath
 
 from saeda_collect.session.chunks import write_file
+from saeda_collect.session.nodes import listed_value
 from saeda_collect.zarr_private import buffer_prototype, sync
 
 ROOT_DOCUMENT = "zarr.json"
@@ -26,7 +27,7 @@ ROOT_DOCUMENT = "zarr.json"
 GroupSpecs = dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]]
 
 
-def create_hierarchy(path: Path, attributes: dict[str, Any], groups: GroupSpecs) -> tuple[zarr.Group, dict[str, dict[str, zarr.Array]]]:
+def create_hierarchy(path: Path, attributes: dict[str, Any], groups: GroupSpecs) -> tuple[zarr.Group, dict[str, dict[str, zarr.Array[Any]]]]:
     """Create the root group at `path` (which must hold no zarr hierarchy yet) with `attributes`,
     and its groups and arrays; returns the root and the arrays by group and name."""
     if (path / ROOT_DOCUMENT).exists():
@@ -52,10 +53,10 @@ async def _made_in_memory(attributes: dict[str, Any], groups: GroupSpecs) -> tup
     for (name, key, _, _), array in zip(specs, created):
         arrays[name][key] = array
     prototype = buffer_prototype()
-    documents = {key: (await store.get(key, prototype)).to_bytes() async for key in store.list()}
+    documents = {key: (await listed_value(store, key, prototype)).to_bytes() async for key in store.list()}
     return root, arrays, documents
 
 
-def _array_in(store: LocalStore, array: Any) -> zarr.Array:
+def _array_in(store: LocalStore, array: Any) -> zarr.Array[Any]:
     """The same array (metadata and config) on `store`."""
-    return zarr.Array(zarr.AsyncArray(metadata=array.metadata, store_path=StorePath(store, array.store_path.path), config=array.config))
+    return zarr.Array[Any](zarr.AsyncArray(metadata=array.metadata, store_path=StorePath(store, array.store_path.path), config=array.config))

@@ -10,7 +10,9 @@ have none to check), and stamps strictly increase.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import zarr
@@ -68,7 +70,7 @@ def _damaged_chunks(session: Session, sensor: str) -> list[str]:
     return problems
 
 
-def _check_chunks(array: zarr.Array, name: str, n_chunks: int) -> list[str]:
+def _check_chunks(array: zarr.Array[Any], name: str, n_chunks: int) -> list[str]:
     """The first chunk of `array` that does not decode (a checksum mismatch, a damaged
     compressed block), read one chunk at a time."""
     length = array.chunks[0]
@@ -157,7 +159,7 @@ def open_checked(path: str | Path, *, recording_ok: bool = False) -> Session:
     return session
 
 
-def _guarded(session: Session, sensor: str, check) -> list[str]:
+def _guarded(session: Session, sensor: str, check: Callable[[Session, str], list[str]]) -> list[str]:
     """The problems `check` finds in `sensor`, or the error that stopped it as one."""
     try:
         return check(session, sensor)

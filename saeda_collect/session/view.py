@@ -17,6 +17,7 @@ import zarr
 from saeda_collect.errors import SessionError
 from saeda_collect.records.session import SensorRecord, SensorStats, SessionEvent, SessionRecord
 from saeda_collect.session import layout
+from saeda_collect.session.nodes import read_rows
 
 
 class SessionView:
@@ -25,7 +26,7 @@ class SessionView:
     record: SessionRecord
     path: Any  # the folder, or "DATASET@VERSION#SESSION" for a session in a dataset
 
-    def array(self, sensor: str, name: str) -> zarr.Array:
+    def array(self, sensor: str, name: str) -> zarr.Array[Any]:
         """One of the sensor's arrays by layout name (frames, stamps_ns, counter)."""
         raise NotImplementedError
 
@@ -68,13 +69,13 @@ class SessionView:
     def fps(self, sensor: str) -> float:
         return self.info(sensor).fps
 
-    def frames(self, sensor: str) -> zarr.Array:
+    def frames(self, sensor: str) -> zarr.Array[Any]:
         """The (N, *shape) frame array, read lazily (slice it to load)."""
         return self.array(sensor, layout.FRAMES)
 
     @cached_property
     def _stamps(self) -> dict[str, np.ndarray]:
-        return {s: self.array(s, layout.STAMPS)[:] for s in self.sensors}
+        return {s: read_rows(self.array(s, layout.STAMPS)) for s in self.sensors}
 
     def stamps_ns(self, sensor: str) -> np.ndarray:
         return self._stamps[sensor]
@@ -82,11 +83,11 @@ class SessionView:
     def seconds(self, sensor: str, frames: int | None = None) -> np.ndarray:
         """Frame arrival times in seconds from the session's start: of every frame, or of the
         first `frames` only, read alone (a killed capture's arrays claim more than its disk holds)."""
-        stamps = self._stamps[sensor] if frames is None else self.array(sensor, layout.STAMPS)[:frames]
+        stamps = self._stamps[sensor] if frames is None else read_rows(self.array(sensor, layout.STAMPS), stop=frames)
         return (stamps - self.start_ns) / 1e9
 
     def counter(self, sensor: str) -> np.ndarray:
-        return self.array(sensor, layout.COUNTER)[:]
+        return read_rows(self.array(sensor, layout.COUNTER))
 
     def n_frames(self, sensor: str) -> int:
         return self.array(sensor, layout.STAMPS).shape[0]

@@ -42,7 +42,7 @@ from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.errors import ConfigError, DiskError
 from saeda_collect.records.session import Clock, Gap, SensorRecord, SensorStats, SessionEvent, SessionRecord
 from saeda_collect.session import layout
-from saeda_collect.session.chunks import COLUMN_COMPRESSORS, COUNTER_COMPRESSORS, ChunkEncoder, frame_compressors, frame_filters, write_files
+from saeda_collect.session.chunks import COLUMN_COMPRESSORS, COUNTER_COMPRESSORS, ChunkEncoder, Rows, frame_compressors, frame_filters, write_files
 from saeda_collect.session.skeleton import create_hierarchy
 from saeda_collect.tasks import label_text
 from saeda_collect.validation import check_text, schema_version, validate
@@ -147,11 +147,10 @@ class SessionWriter:
         arrays = self._arrays[sensor]
         start = self._stored[sensor]
         stop = start + count
-        columns = {
-            layout.FRAMES: buf.frames[:count],  # stacked by the encoder, in the order it stores them
-            layout.STAMPS: np.asarray(buf.stamps[:count], dtype=np.int64),
-            layout.COUNTER: np.asarray(buf.counters[:count], dtype=np.int64),
-        }
+        frames = buf.frames[:count]  # stacked by the encoder, in the order it stores them
+        stamps = np.asarray(buf.stamps[:count], dtype=np.int64)
+        counters = np.asarray(buf.counters[:count], dtype=np.int64)
+        columns: dict[str, Rows] = {layout.FRAMES: frames, layout.STAMPS: stamps, layout.COUNTER: counters}
         grow_to = None
         if stop > arrays[layout.STAMPS].shape[0]:
             # GROW_CHUNKS flushes ahead: flushes of many chunks (far above real time) grow as rarely as single ones.
@@ -168,7 +167,7 @@ class SessionWriter:
             del buf.frames[:count], buf.stamps[:count], buf.counters[:count]
         self._stored[sensor] = stop
         self.record = self.record.with_stats(sensor, frames=stop)
-        self.bytes_written += sum(frame.nbytes for frame in columns[layout.FRAMES]) + columns[layout.STAMPS].nbytes + columns[layout.COUNTER].nbytes
+        self.bytes_written += sum(frame.nbytes for frame in frames) + stamps.nbytes + counters.nbytes
 
     def _store_length(self, sensor: str, length: int) -> None:
         """Store `length` rows as the shape of every array of `sensor`, chunks untouched."""
