@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import zarr
 from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, GzipCodec, TransposeCodec, ZstdCodec
+
 from saeda_collect.zarr_private import CodecPipeline, as_numpy_array_wrapper
 
 _ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
@@ -89,9 +90,13 @@ def chunk_bytes_limit(chunk_spec: Any) -> int:
 def _check(declared: int | None, chunk_spec: Any, codec: str) -> None:
     limit = chunk_bytes_limit(chunk_spec)
     if declared is None:
-        raise ValueError(f"a {codec} chunk declares no decoded size, so what it inflates to cannot be bounded; the data is damaged or crafted")
+        raise ValueError(
+            f"a {codec} chunk declares no decoded size, so what it inflates to cannot be bounded; the data is damaged or crafted"
+        )
     if declared > limit:
-        raise ValueError(f"a {codec} chunk declares {declared} decoded bytes, more than its array's chunks hold ({limit}); the data is damaged or crafted")
+        raise ValueError(
+            f"a {codec} chunk declares {declared} decoded bytes, more than its array's chunks hold ({limit}); the data is damaged or crafted"
+        )
 
 
 class BoundedZstdCodec(ZstdCodec):
@@ -126,8 +131,10 @@ def bounded_codec(codec: Any) -> Any:
     if type(codec) in _BOUNDED:
         return _same_settings(_BOUNDED[type(codec)], codec)
     name = codec.to_dict().get("name", type(codec).__name__) if hasattr(codec, "to_dict") else type(codec).__name__
-    raise UnboundedCodecError(f"codec {name!r} is not one saeda reads (it reads {', '.join(READABLE)}): "
-                              "what it decodes to cannot be bounded before it is inflated; refused")
+    raise UnboundedCodecError(
+        f"codec {name!r} is not one saeda reads (it reads {', '.join(READABLE)}): "
+        "what it decodes to cannot be bounded before it is inflated; refused"
+    )
 
 
 def _same_settings(kind: type, codec: Any) -> Any:

@@ -56,8 +56,10 @@ class SensorConfig:
             arena = check_arena(self.get("arena", walabot.DEFAULT_ARENA), profile, f"sensors.{self.name}")
             shape = arena_shape(arena, profile, self.get("image", "slice"))
         if math.prod(shape) > MAX_FRAME_VALUES:
-            raise ConfigError(f"sensors.{self.name}: a frame of shape {list(shape)} holds {math.prod(shape)} values, "
-                              f"more than a frame may ({MAX_FRAME_VALUES}); fix shape or the arena (bins = (max - min) / res + 1)")
+            raise ConfigError(
+                f"sensors.{self.name}: a frame of shape {list(shape)} holds {math.prod(shape)} values, "
+                f"more than a frame may ({MAX_FRAME_VALUES}); fix shape or the arena (bins = (max - min) / res + 1)"
+            )
         return shape
 
 
@@ -120,7 +122,9 @@ def check_port(port: str, field: str) -> None:
     """
     scheme = port.split("://", 1)[0].lower() if "://" in port else None  # as serial_for_url reads it
     if scheme not in (None, "loop") or not port.isprintable():
-        raise ConfigError(f"{field}: {port!r} is not a serial device path; give one such as /dev/ttyACM0 or COM3 (URL schemes other than loop:// are refused)")
+        raise ConfigError(
+            f"{field}: {port!r} is not a serial device path; give one such as /dev/ttyACM0 or COM3 (URL schemes other than loop:// are refused)"
+        )
 
 
 def rig_from_dict(data: dict[str, Any], source: str) -> RigConfig:
@@ -178,7 +182,14 @@ def simulated_rig(seed: int = 0) -> RigConfig:
         {
             "name": "simulated-rig",
             "sensors": {
-                "radar": {"driver": "simulated", "fps": walabot.NOMINAL_FPS, "profile": "sensor", "arena": walabot.DEFAULT_ARENA, "seed": seed, "scene_seed": seed},
+                "radar": {
+                    "driver": "simulated",
+                    "fps": walabot.NOMINAL_FPS,
+                    "profile": "sensor",
+                    "arena": walabot.DEFAULT_ARENA,
+                    "seed": seed,
+                    "scene_seed": seed,
+                },
                 # One scene_seed for both: the simulated sensors observe the same scene.
                 "lidar": {"driver": "simulated", "fps": hps3d.NOMINAL_FPS, "seed": seed + 1, "scene_seed": seed},
             },

@@ -40,7 +40,11 @@ def capture_sessions(console: Any, folder: Path, seconds: float, labelled: int, 
     from saeda_collect.tasks import get_task
 
     labels = get_task(DEMO_TASK).labels
-    plan = [(label, k < labelled, seed * SEEDS_PER_DEMO + i + len(labels) * k) for k in range(labelled + unlabelled) for i, label in enumerate(labels)]
+    plan = [
+        (label, k < labelled, seed * SEEDS_PER_DEMO + i + len(labels) * k)
+        for k in range(labelled + unlabelled)
+        for i, label in enumerate(labels)
+    ]
     console.print(f"1/5 capturing {len(plan)} simulated {DEMO_TASK} sessions of {seconds:g} s, {labelled} labelled and {unlabelled} unlabelled per class, "
                   "at simulated time (saeda capture --simulate --fast: rendered as fast as the simulator can, not paced in real time) ...")  # fmt: skip
     captured = DemoSessions([], {})
@@ -71,8 +75,13 @@ def print_splits(console: Any, target: str) -> None:
     from saeda_collect.dataset import open_version
 
     table = open_version(target).window_table(include_unlabelled=True)
-    per_split = table.groupby("split").agg(windows=("window", "size"), sessions=("session_id", "nunique"), unlabelled=("labelled", lambda s: int((~s).sum())))
-    parts = [f"{name} {r.windows} windows of {r.sessions} sessions" + (f" ({r.unlabelled} unlabelled)" if r.unlabelled else "") for name, r in per_split.iterrows()]
+    per_split = table.groupby("split").agg(
+        windows=("window", "size"), sessions=("session_id", "nunique"), unlabelled=("labelled", lambda s: int((~s).sum()))
+    )
+    parts = [
+        f"{name} {r.windows} windows of {r.sessions} sessions" + (f" ({r.unlabelled} unlabelled)" if r.unlabelled else "")
+        for name, r in per_split.iterrows()
+    ]
     console.print("    " + "; ".join(parts))
 
 
@@ -86,7 +95,9 @@ def label_afterwards(path: Path, surfaces: dict[Path, str], version: str) -> str
     from saeda_collect.session.reader import Session
 
     requests = [LabelRequest(label, Session(p).session_id, start_s=0.0, end_s=float("inf")) for p, label in surfaces.items()]
-    set_labels(open_label_target(str(path)), requests, "saeda demo", "the unlabelled sessions labelled afterwards, for the every-label ceiling")
+    set_labels(
+        open_label_target(str(path)), requests, "saeda demo", "the unlabelled sessions labelled afterwards, for the every-label ceiling"
+    )
     tag_version(path, version, "saeda demo: every session labelled")
     return f"{path}@{version}"
 

@@ -57,6 +57,8 @@ def _acquire(fd: int, folder: Path, wait_s: float) -> None:
             return
         except BlockingIOError as err:
             if time.monotonic() > deadline:
-                raise SaedaError(f"{folder}: another process has been writing for over {wait_s:.0f} s; try again when it has finished") from err
+                raise SaedaError(
+                    f"{folder}: another process has been writing for over {wait_s:.0f} s; try again when it has finished"
+                ) from err
             time.sleep(pause)
             pause = min(pause * 2, _POLL_S[1])

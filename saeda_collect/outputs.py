@@ -121,7 +121,9 @@ def whole_folder(path: str | Path, *, option: str = "") -> Iterator[Path]:
         path.parent.mkdir(parents=True, exist_ok=True)
         os.mkdir(tmp)
     except OSError as err:
-        raise DiskError(f"{_named(path, option)}: cannot create a folder in {path.parent} ({err.strerror or err}); pick a writable place") from err
+        raise DiskError(
+            f"{_named(path, option)}: cannot create a folder in {path.parent} ({err.strerror or err}); pick a writable place"
+        ) from err
     with _replaced_when_done(tmp, os.fspath(path)):
         yield Path(tmp)
 

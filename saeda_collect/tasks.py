@@ -29,9 +29,7 @@ class Task:
 
     def check_label(self, label: str) -> str:
         if label not in self.labels:
-            raise LabelError(
-                f"label {label!r} is not in task {self.name!r}; expected one of: {', '.join(self.labels)}"
-            )
+            raise LabelError(f"label {label!r} is not in task {self.name!r}; expected one of: {', '.join(self.labels)}")
         return label
 
     def target(self, label: str) -> float:

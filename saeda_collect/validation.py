@@ -84,15 +84,19 @@ def check_text(value: str, field: str, source: str, *, error: type[SaedaError] =
     for position, char in enumerate(value):
         category = unicodedata.category(char)
         if category in HIDDEN_CATEGORIES:
-            raise error(f"{source}: {field} {reprlib.repr(value)} holds control character {char!r} (U+{ord(char):04X}, "
-                        f"Unicode category {category}) at position {position}; use plain text, with no newlines, "
-                        "escape codes or invisible characters")
+            raise error(
+                f"{source}: {field} {reprlib.repr(value)} holds control character {char!r} (U+{ord(char):04X}, "
+                f"Unicode category {category}) at position {position}; use plain text, with no newlines, "
+                "escape codes or invisible characters"
+            )
     return value
 
 
 def check_session_id(session_id: str) -> str:
     """Refuse a session id that is not a plain name of the form the writer makes (no `.`, `..`, `/`, `\\`)."""
     if not re.search(load_schema("session")["properties"]["session_id"]["pattern"], session_id):
-        raise SchemaError(f"session id {reprlib.repr(session_id)} is not a plain name: letters, digits, "
-                          "'_', '.' and '-', starting with a letter or digit, at most 128 characters")
+        raise SchemaError(
+            f"session id {reprlib.repr(session_id)} is not a plain name: letters, digits, "
+            "'_', '.' and '-', starting with a letter or digit, at most 128 characters"
+        )
     return session_id

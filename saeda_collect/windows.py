@@ -8,8 +8,9 @@ that overlaps a recorded gap, is kept but marked low quality.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import Any, Protocol, TypeVar
+from collections.abc import Sequence
+from itertools import pairwise
+from typing import Protocol, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -19,9 +20,23 @@ from saeda_collect.session.view import SessionView
 
 # The window records live in records/dataset.py; this module is where the rest of the code takes them from.
 __all__ = [
-    "DEFAULT_LENGTH_S", "DEFAULT_MIN_COVERAGE", "DEFAULT_STRIDE_S", "SensorSpan", "Span", "Window", "WindowParams",
-    "common_span", "compute_windows", "frame_span", "training_windows", "window_at", "window_at_changes", "window_starts", "windows_frame",
+    "DEFAULT_LENGTH_S",
+    "DEFAULT_MIN_COVERAGE",
+    "DEFAULT_STRIDE_S",
+    "SensorSpan",
+    "Span",
+    "Window",
+    "WindowParams",
+    "common_span",
+    "compute_windows",
+    "frame_span",
+    "training_windows",
+    "window_at",
+    "window_at_changes",
+    "window_starts",
+    "windows_frame",
 ]
+
 
 def common_span(session: SessionView) -> tuple[float, float]:
     """[start, end] seconds that every sensor covers; (0, 0) if a sensor has no frames."""
@@ -79,9 +94,7 @@ def frame_span(t: np.ndarray, start: float, end: float, expected: float) -> Sens
     return SensorSpan(int(lo), int(hi), round(min(1.0, float((hi - lo) / expected)), 4))
 
 
-def _problems(
-    sensor: str, span: SensorSpan, gaps: list[tuple[float, float]], start: float, end: float, min_coverage: float
-) -> list[str]:
+def _problems(sensor: str, span: SensorSpan, gaps: list[tuple[float, float]], start: float, end: float, min_coverage: float) -> list[str]:
     problems = []
     if span.coverage < min_coverage:
         problems.append(f"{sensor} coverage {span.coverage:.2f} < {min_coverage}")
@@ -119,7 +132,7 @@ def window_at_changes(windows: Sequence[Span]) -> list[float]:
     change: window bounds and the points half way between two overlapping windows' middles."""
     times = {w.start_s for w in windows} | {w.end_s for w in windows}
     ordered = sorted(windows, key=lambda w: w.start_s)
-    for a, b in zip(ordered, ordered[1:]):
+    for a, b in pairwise(ordered):
         if b.start_s < a.end_s:
             times.add((a.start_s + a.end_s + b.start_s + b.end_s) / 4)
     return sorted(times)

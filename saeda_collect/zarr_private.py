@@ -19,13 +19,23 @@ from typing import Any
 
 import zarr
 from zarr.codecs import BloscCodec, ZstdCodec
-from zarr.core.buffer import default_buffer_prototype as buffer_prototype
 from zarr.core import sync as zarr_sync
+from zarr.core.buffer import default_buffer_prototype as buffer_prototype
 from zarr.core.buffer.cpu import as_numpy_array_wrapper
 from zarr.core.codec_pipeline import BatchedCodecPipeline as CodecPipeline
 from zarr.core.sync import sync
 
-__all__ = ["DECODE_HOOK", "CodecPipeline", "adopt_shape", "as_numpy_array_wrapper", "buffer_prototype", "cancel_pending_tasks", "compressor_encoder", "shape_documents", "sync"]
+__all__ = [
+    "DECODE_HOOK",
+    "CodecPipeline",
+    "adopt_shape",
+    "as_numpy_array_wrapper",
+    "buffer_prototype",
+    "cancel_pending_tasks",
+    "compressor_encoder",
+    "shape_documents",
+    "sync",
+]
 
 # The method zarr calls to decode one chunk with a bytes-to-bytes codec (bounded_codecs overrides it).
 # CodecPipeline: zarr's default pipeline, whose `from_codecs` builds every array's (bounded_codecs

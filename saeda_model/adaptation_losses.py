@@ -86,8 +86,7 @@ def domain_bce(logits_source: torch.Tensor, logits_target: torch.Tensor, *, conf
     ones, zeros = torch.ones_like(logits_source), torch.zeros_like(logits_target)
     src_label, trg_label = (torch.zeros_like(logits_source), torch.ones_like(logits_target)) if confuse else (ones, zeros)
     return 0.5 * (
-        F.binary_cross_entropy_with_logits(logits_source, src_label)
-        + F.binary_cross_entropy_with_logits(logits_target, trg_label)
+        F.binary_cross_entropy_with_logits(logits_source, src_label) + F.binary_cross_entropy_with_logits(logits_target, trg_label)
     )
 
 

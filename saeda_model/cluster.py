@@ -22,9 +22,9 @@ import dask
 from distributed import Client, Future, KilledWorker, LocalCluster, wait
 from distributed.comm import CommClosedError, connect
 
+from saeda_collect.addresses import VERSION, resolve
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.errors import ConfigError, first_line
-from saeda_collect.addresses import VERSION, resolve
 from saeda_model.sweep import Cell, FitCells, Splits, SweepGrid, decode_sweep, failed_row, fit_cell
 from saeda_model.transform import ViewSpec
 
@@ -84,7 +84,9 @@ def check_scheduler_answers(scheduler: str) -> None:
     try:
         reply = asyncio.run(asyncio.wait_for(_identity(scheduler), CONNECT_S))
     except TimeoutError as e:
-        raise ConfigError(f"--scheduler {scheduler}: took the connection but did not answer as a dask scheduler within {CONNECT_S} s; check the address") from e
+        raise ConfigError(
+            f"--scheduler {scheduler}: took the connection but did not answer as a dask scheduler within {CONNECT_S} s; check the address"
+        ) from e
     except (OSError, ValueError, CommClosedError) as e:
         raise ConfigError(f"--scheduler {scheduler}: cannot connect ({first_line(e)})") from e
     if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
@@ -100,7 +102,9 @@ async def _identity(address: str) -> Any:
         comm.abort()
 
 
-def fit_on_cluster(client: Client, grid: SweepGrid, cells: list[Cell], on_row: Callable[[dict[str, Any]], None], *, cache: Path | None = None) -> None:
+def fit_on_cluster(
+    client: Client, grid: SweepGrid, cells: list[Cell], on_row: Callable[[dict[str, Any]], None], *, cache: Path | None = None
+) -> None:
     """Fit `cells` on the cluster; `on_row(row)` as each finishes (a failed row for one that
     failed). A cluster left without a worker for NO_WORKERS_S ends it with one line."""
     target, folder = worker_target(grid.dataset), None if cache is None else str(Path(cache).resolve())

@@ -172,7 +172,10 @@ class WindowDataset(Dataset):
         self.cache_folder.mkdir(parents=True, exist_ok=True)  # type: ignore[union-attr]
         with contextlib.ExitStack() as files:
             tmp = {s: files.enter_context(written_whole(self._cache_file(s))) for s in self.sensors}
-            out = {s: np.lib.format.open_memmap(tmp[s], mode="w+", dtype=np.float32, shape=(len(self), *self.transform.input_shape(s))) for s in self.sensors}
+            out = {
+                s: np.lib.format.open_memmap(tmp[s], mode="w+", dtype=np.float32, shape=(len(self), *self.transform.input_shape(s)))
+                for s in self.sensors
+            }
             done = 0
             for images, _ in paired_loader(self, batch_size=DECODE_BATCH, shuffle=False):
                 for s in self.sensors:
@@ -189,7 +192,9 @@ def _collate(batch: list[tuple[dict[str, torch.Tensor], Any]]) -> tuple[dict[str
     return {s: torch.stack([item[0][s] for item in batch]) for s in sensors}, [item[1] for item in batch]
 
 
-def paired_loader(dataset: WindowDataset, *, batch_size: int = 32, shuffle: bool = True, seed: int = 0, sampler: Sampler | None = None) -> DataLoader:
+def paired_loader(
+    dataset: WindowDataset, *, batch_size: int = 32, shuffle: bool = True, seed: int = 0, sampler: Sampler | None = None
+) -> DataLoader:
     """Minibatches ({sensor: (B, C, H, W)}, [labels]) holding the same windows in every sensor
     (of `sampler`'s items, e.g. one rank's share, where given)."""
     generator = torch.Generator().manual_seed(seed)

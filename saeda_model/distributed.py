@@ -96,8 +96,10 @@ def process_group(device: str = "cpu") -> Iterator[None]:
     except RuntimeError as err:
         if isinstance(err, SaedaError) or not _from_a_peer(err):
             raise
-        raise DistributedError(f"rank {rank()} of {world_size()}: another rank stopped ({first_line(err)[:MESSAGE_CHARS]}); "
-                               "nothing of this run was written, run the job again") from err
+        raise DistributedError(
+            f"rank {rank()} of {world_size()}: another rank stopped ({first_line(err)[:MESSAGE_CHARS]}); "
+            "nothing of this run was written, run the job again"
+        ) from err
     finally:
         dist.destroy_process_group()
 
@@ -106,8 +108,10 @@ def _launch_variables() -> tuple[int, int]:
     """RANK and WORLD_SIZE of a job launched by hand (torchrun sets them and MASTER_ADDR/PORT)."""
     missing = [name for name in LAUNCH_VARIABLES if not os.environ.get(name)]
     if missing:
-        raise DistributedError(f"WORLD_SIZE={os.environ.get('WORLD_SIZE')} asks for a job of several processes, but {', '.join(missing)} "
-                               "are not set; launch it with torchrun (`torchrun --nproc_per_node=N \"$(command -v saeda)\" train ...`), which sets them")
+        raise DistributedError(
+            f"WORLD_SIZE={os.environ.get('WORLD_SIZE')} asks for a job of several processes, but {', '.join(missing)} "
+            'are not set; launch it with torchrun (`torchrun --nproc_per_node=N "$(command -v saeda)" train ...`), which sets them'
+        )
     try:
         rank_, size = int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"])
     except ValueError as err:
@@ -124,17 +128,27 @@ def _meet_peers(rank_: int, size: int) -> dist.TCPStore:
     where, timeout_s = f"{os.environ['MASTER_ADDR']}:{os.environ['MASTER_PORT']}", join_timeout_s()
     try:
         with _native_logs_kept_out():
-            store = dist.TCPStore(os.environ["MASTER_ADDR"], int(os.environ["MASTER_PORT"]), None, rank_ == 0,
-                                  timeout=timedelta(seconds=timeout_s), wait_for_workers=False)
+            store = dist.TCPStore(
+                os.environ["MASTER_ADDR"],
+                int(os.environ["MASTER_PORT"]),
+                None,
+                rank_ == 0,
+                timeout=timedelta(seconds=timeout_s),
+                wait_for_workers=False,
+            )
             store.set(f"saeda/world_size/{rank_}", str(size))
             store.wait([f"saeda/world_size/{r}" for r in range(size)])
     except RuntimeError as err:  # torch's DistStoreError / DistNetworkError: a timeout or a refused connection
-        raise DistributedError(f"rank {rank_} of WORLD_SIZE={size}: not every rank came to {where} within {timeout_s:g} s "
-                               f"({first_line(err)[:MESSAGE_CHARS]}); start every rank, each with the same WORLD_SIZE, MASTER_ADDR and MASTER_PORT") from err
+        raise DistributedError(
+            f"rank {rank_} of WORLD_SIZE={size}: not every rank came to {where} within {timeout_s:g} s "
+            f"({first_line(err)[:MESSAGE_CHARS]}); start every rank, each with the same WORLD_SIZE, MASTER_ADDR and MASTER_PORT"
+        ) from err
     sizes = {r: store.get(f"saeda/world_size/{r}").decode() for r in range(size)}
     other = next((r for r, s in sizes.items() if s != str(size)), None)
     if other is not None:
-        raise DistributedError(f"rank {rank_} has WORLD_SIZE={size} but rank {other} has {sizes[other]}; give every rank the same WORLD_SIZE")
+        raise DistributedError(
+            f"rank {rank_} has WORLD_SIZE={size} but rank {other} has {sizes[other]}; give every rank the same WORLD_SIZE"
+        )
     return store
 
 

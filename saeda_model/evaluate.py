@@ -1,7 +1,7 @@
 """A trained run applied to new data: its test split again, or a session (scores: metrics.py).
 
-    metrics = evaluate_run("runs/saeda-5")                  # re-scores the run's test split
-    table = predict_session("runs/saeda-5", "sessions/20261212T...")   # one row per window
+metrics = evaluate_run("runs/saeda-5")                  # re-scores the run's test split
+table = predict_session("runs/saeda-5", "sessions/20261212T...")   # one row per window
 """
 
 from __future__ import annotations
@@ -45,10 +45,14 @@ def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any], WindowTransfor
     except DatasetError as e:
         raise ConfigError(f"checkpoint {checkpoint}: {e}") from e
     if spec.target not in transform.sensors:
-        raise ConfigError(f"checkpoint {checkpoint}: inputs.sensors has no {spec.target!r}, the sensor that {Path(run_dir) / CONFIG} spec.target names")
+        raise ConfigError(
+            f"checkpoint {checkpoint}: inputs.sensors has no {spec.target!r}, the sensor that {Path(run_dir) / CONFIG} spec.target names"
+        )
     images, trained = transform.input_shape(spec.target), model.fitted.shapes.get("target")
     if images != trained:
-        raise ConfigError(f"checkpoint {checkpoint}: fitted.shapes.target is {trained}, but its inputs make {spec.target} images of {images}")
+        raise ConfigError(
+            f"checkpoint {checkpoint}: fitted.shapes.target is {trained}, but its inputs make {spec.target} images of {images}"
+        )
     return model, config, transform
 
 

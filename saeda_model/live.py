@@ -32,7 +32,6 @@ from saeda_model.evaluate import load_model
 from saeda_model.run import RunSpec
 from saeda_model.transform import WindowTransform
 
-
 GRACE_S = 5.0  # wall time beyond --duration for a late first frame; a stalled device must not hang the robot
 QUEUE_SLOTS = 64  # frames the reader may hold ahead of the model (more are dropped and counted, as in capture)
 
@@ -112,14 +111,17 @@ def run_live(
     buffer = WindowBuffer(robot.window, robot.sensors[spec.target].fps)
     with sensor:
         sensor.start()
-        predicted = 0
-        for predicted, p in enumerate(_predict(_frames_for(sensor, spec.target, duration_s), spec.target, buffer, model, robot, duration_s, log), 1):
+        predicted = False
+        for p in _predict(_frames_for(sensor, spec.target, duration_s), spec.target, buffer, model, robot, duration_s, log):
+            predicted = True
             yield p
     if log is not None:
         log.close()
     if not predicted:
-        raise DeviceTimeoutError(f"sensors.{spec.target}: no window of {buffer.params.length_s:g} s completed in {duration_s:g} s "
-                                 f"({buffer.received} frame(s) at nominal {sensor_config.fps:g} fps); check the sensor or give a longer --duration")
+        raise DeviceTimeoutError(
+            f"sensors.{spec.target}: no window of {buffer.params.length_s:g} s completed in {duration_s:g} s "
+            f"({buffer.received} frame(s) at nominal {sensor_config.fps:g} fps); check the sensor or give a longer --duration"
+        )
 
 
 def _frames_for(sensor: Any, name: str, duration_s: float) -> Iterator[Frame]:
@@ -149,7 +151,9 @@ def _frames_for(sensor: Any, name: str, duration_s: float) -> Iterator[Frame]:
         reader.join(timeout=GRACE_S)
 
 
-def _predict(frames: Iterator[Frame], name: str, buffer: WindowBuffer, model: Any, transform: WindowTransform, duration_s: float, log: Any) -> Iterator[LivePrediction]:
+def _predict(
+    frames: Iterator[Frame], name: str, buffer: WindowBuffer, model: Any, transform: WindowTransform, duration_s: float, log: Any
+) -> Iterator[LivePrediction]:
     t0_ns = None
     for frame in frames:
         t0_ns = frame.stamp_ns if t0_ns is None else t0_ns

@@ -107,7 +107,9 @@ def tsne_picture(
     _save(fig, path)
 
 
-def run_pictures(out: Path, problem: str, name: str, data: Any, y_pred: np.ndarray, features: np.ndarray, metrics: dict[str, Any], context: str = "") -> None:
+def run_pictures(
+    out: Path, problem: str, name: str, data: Any, y_pred: np.ndarray, features: np.ndarray, metrics: dict[str, Any], context: str = ""
+) -> None:
     """The pictures of one run folder (see the module docstring) from its test predictions
     and target features; `context` names the method, direction and dataset version."""
     if problem == "classification":

@@ -48,6 +48,7 @@ CONFIG, METRICS, PREDICTIONS, CHECKPOINT = "config.json", "metrics.json", "predi
 RUN_FORMAT = "saeda-run/1"
 EPOCH_CAPS = ("max_epochs", "head_max_epochs")  # constructor arguments that --epochs caps
 
+
 def method_class(name: str) -> type[Model]:
     """The class behind a CLI method name (methods/registry.py), e.g. 'saeda' -> SAEDA."""
     try:
@@ -157,7 +158,9 @@ def hidden_session_rows(train: WindowDataset, rows: np.ndarray, per_class: int, 
     for label, group in sorted(table.groupby("label")["session_id"], key=lambda kv: str(kv[0])):
         sessions = sorted(set(group))
         if len(sessions) <= per_class:
-            raise ConfigError(f"--hide-sessions {per_class}: class {label!r} has {len(sessions)} labelled train session(s); keep at least one labelled")
+            raise ConfigError(
+                f"--hide-sessions {per_class}: class {label!r} has {len(sessions)} labelled train session(s); keep at least one labelled"
+            )
         hidden += rng.choice(sessions, size=per_class, replace=False).tolist()
     return rows[table["session_id"].isin(hidden).to_numpy()]
 
@@ -179,7 +182,10 @@ def protocol_rows(train: WindowDataset, spec: RunSpec) -> tuple[np.ndarray, np.n
 def budget_notes(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> dict[str, Any]:
     """What was asked for and what the train split had: fewer labels than asked is said, not hidden."""
     counts = pd.Series(train.labels(drawn)).astype(str).value_counts()
-    notes: dict[str, Any] = {"labelled_per_class_requested": spec.labelled_per_class, "labelled_per_class_drawn": {k: int(v) for k, v in sorted(counts.items())}}
+    notes: dict[str, Any] = {
+        "labelled_per_class_requested": spec.labelled_per_class,
+        "labelled_per_class_drawn": {k: int(v) for k, v in sorted(counts.items())},
+    }
     short = {k: int(v) for k, v in counts.items() if spec.labelled_per_class is not None and v < spec.labelled_per_class}
     if short:
         available = ", ".join(f"{n} available for {label}" for label, n in sorted(short.items()))
@@ -203,7 +209,9 @@ def decode_splits(
         ds = WindowDataset(version, transform, split=name, include_unlabelled=name == "train", cache=cache)
         if not ds.labelled.any():
             if name != "val":
-                raise DatasetError(f"{version.address}: the {name} split has no labelled windows; add sessions or check the splits (saeda dataset info)")
+                raise DatasetError(
+                    f"{version.address}: the {name} split has no labelled windows; add sessions or check the splits (saeda dataset info)"
+                )
             decoded[name] = None
             continue
         ds.decode(None if on_window is None else lambda done, n=name, d=ds: on_window(n, done, len(d)))
@@ -366,5 +374,3 @@ def check_out(out: Path) -> None:
         raise ConfigError(f"--out {out}: already holds a run; pick a new folder")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ConfigError(f"--out {out}: exists and is not empty (not a folder, or holds other files); pick a new folder")
-
-

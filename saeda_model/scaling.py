@@ -34,7 +34,9 @@ class Scaler:
     high: tuple[float, ...]
 
     @classmethod
-    def fit(cls, images: np.ndarray | Rows | Sequence[np.ndarray | Rows], method: str = "minmax", quantiles: tuple[float, float] = (0.01, 0.99)) -> Scaler:
+    def fit(
+        cls, images: np.ndarray | Rows | Sequence[np.ndarray | Rows], method: str = "minmax", quantiles: tuple[float, float] = (0.01, 0.99)
+    ) -> Scaler:
         """Statistics per channel over every image of `images` (an array, `Rows`, or a list
         of them of one shape), read a block at a time: min/max, or the given quantiles
         ("quantile"; over evenly spaced rows beyond QUANTILE_VALUES values per channel)."""

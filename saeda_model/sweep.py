@@ -123,7 +123,13 @@ class Cell:
 def grid_cells(grid: SweepGrid) -> list[Cell]:
     """Every cell of `grid`, in table order: the budget cells, then the five columns' cells."""
     g = grid
-    cells = [Cell(f"{d[0]} -> {d[1]}", g.spec(d, m, b, seed)) for d in g.directions for m in g.methods for b in g.budgets for seed in range(g.seeds)]
+    cells = [
+        Cell(f"{d[0]} -> {d[1]}", g.spec(d, m, b, seed))
+        for d in g.directions
+        for m in g.methods
+        for b in g.budgets
+        for seed in range(g.seeds)
+    ]
     if not g.columns:
         return cells
     cells += [Cell(f"{s} alone", g.spec((s, s), ALONE, None, seed, protocol="paper")) for s in g.sensors for seed in range(g.seeds)]
@@ -253,7 +259,7 @@ def _cell(table: pd.DataFrame, direction: str, method: str, budget: int) -> str:
 
 
 def mean_std(row: Any) -> str:
-    """"0.812 ± 0.031", marked where seeds failed: "0.812 ± 0.031 (1 failed)"."""
+    """ "0.812 ± 0.031", marked where seeds failed: "0.812 ± 0.031 (1 failed)"."""
     failed = int(row.get("failed", 0))
     return f"{row['mean']:.3f} ± {row['std']:.3f}" + (f" ({failed} failed)" if failed else "")
 
@@ -352,5 +358,3 @@ def write_outputs(out: Path, table: pd.DataFrame, columns: pd.DataFrame | None, 
         write_json(out / "columns.json", meta | {"rows": columns.to_dict("records")})
         files += [out / "columns.csv", out / "columns.json"]
     return files
-
-

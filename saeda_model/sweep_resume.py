@@ -35,8 +35,9 @@ def resumed_rows(path: Path, cells: Collection[CellKey]) -> list[dict[str, Any]]
         row = _parse(record, header, where)
         key = (row["direction"], row["method"], row["budget"], row["seed"])
         if key not in cells:
-            raise ConfigError(f"{where}: cell {_text(key)} is not one of this sweep's grid; "
-                              "fix or remove the row (a removed row is fitted again)")
+            raise ConfigError(
+                f"{where}: cell {_text(key)} is not one of this sweep's grid; fix or remove the row (a removed row is fitted again)"
+            )
         if key in seen:
             raise ConfigError(f"{where}: repeats the cell {_text(key)} of row {seen[key]}; remove one of them")
         seen[key] = number
@@ -51,13 +52,15 @@ def _records(path: Path) -> tuple[list[str], list[list[str]]]:
         text = path.read_text(encoding="utf-8")
         table = list(csv.reader(io.StringIO(text, newline="")))
     except UnicodeDecodeError as err:
-        raise ConfigError(f"--resume: {path} is not the text a sweep writes ({err.reason} at byte {err.start}); "
-                          "remove it to fit every cell again") from err
+        raise ConfigError(
+            f"--resume: {path} is not the text a sweep writes ({err.reason} at byte {err.start}); remove it to fit every cell again"
+        ) from err
     except csv.Error as err:
         raise ConfigError(f"--resume: {path} is not a CSV file ({err}); remove it to fit every cell again") from err
     if not table or not table[0]:
-        raise ConfigError(f"--resume: {path} has no header row (a sweep writes it with its first finished fit); "
-                          "remove it to fit every cell again")
+        raise ConfigError(
+            f"--resume: {path} has no header row (a sweep writes it with its first finished fit); remove it to fit every cell again"
+        )
     header = table[0]
     missing = [c for c in REQUIRED if c not in header]
     unknown = sorted(set(header) - set(REQUIRED) - set(OPTIONAL))

@@ -175,4 +175,3 @@ def batched(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor | Scaled
     if len(x) == 0:
         return fn(x[:])
     return torch.cat([fn(x[i : i + batch_size]) for i in range(0, len(x), batch_size)])
-

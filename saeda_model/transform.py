@@ -202,7 +202,9 @@ class WindowTransform:
             # Frames of another shape are refused even where images are resized: another radar
             # arena (or lidar) samples other places, so a pixel would not mean what it meant.
             if (got.dtype, got.invalid_min, got.frame_shape) != (spec.dtype, spec.invalid_min, spec.frame_shape):
-                raise DatasetError(f"sensor {name!r}: {other.origin} holds {_frames(got)}, the run was trained on {self.origin} with {_frames(spec)}")
+                raise DatasetError(
+                    f"sensor {name!r}: {other.origin} holds {_frames(got)}, the run was trained on {self.origin} with {_frames(spec)}"
+                )
 
     def restricted(self, sensors: Sequence[str]) -> WindowTransform:
         """The same transform for a subset of its sensors (e.g. the robot's one)."""
@@ -220,8 +222,16 @@ class WindowTransform:
         d = _mapping(d, field)
         if d.get("format") != TRANSFORM_FORMAT:
             raise DatasetError(f"{field}.format: {reprlib.repr(d.get('format'))}, expected {TRANSFORM_FORMAT!r}")
-        sensors = {str(s): SensorInput.from_dict(v, field=f"{field}.sensors.{s}") for s, v in _mapping(d.get("sensors"), f"{field}.sensors").items()}
-        transform = cls(_window(d.get("window"), f"{field}.window"), ViewSpec.from_dict(d.get("view"), field=f"{field}.view"), sensors, str(d.get("origin", "")))
+        sensors = {
+            str(s): SensorInput.from_dict(v, field=f"{field}.sensors.{s}")
+            for s, v in _mapping(d.get("sensors"), f"{field}.sensors").items()
+        }
+        transform = cls(
+            _window(d.get("window"), f"{field}.window"),
+            ViewSpec.from_dict(d.get("view"), field=f"{field}.view"),
+            sensors,
+            str(d.get("origin", "")),
+        )
         transform._check_sizes(field)
         return transform
 
@@ -234,7 +244,9 @@ class WindowTransform:
                                    f"is {frames:.3g} frames a window, above the limit of {MAX_WINDOW_FRAMES}")  # fmt: skip
             shape = self.input_shape(name)
             if math.prod(shape) > MAX_IMAGE_VALUES:
-                raise DatasetError(f"{field}: {name} window images of {shape} hold {math.prod(shape)} values, above the limit of {MAX_IMAGE_VALUES}")
+                raise DatasetError(
+                    f"{field}: {name} window images of {shape} hold {math.prod(shape)} values, above the limit of {MAX_IMAGE_VALUES}"
+                )
 
 
 def _window(d: Any, field: str) -> WindowParams:
@@ -257,13 +269,19 @@ def _number(d: Mapping[str, Any], key: str, field: str, *, positive: bool = Fals
     number = isinstance(v, int if integer else (int, float)) and not isinstance(v, bool)
     # abs(v) <= max float refuses NaN, inf and ints too large for a float alike
     if not number or not abs(v) <= sys.float_info.max or (positive and v <= 0):
-        raise DatasetError(f"{field}.{key}: {reprlib.repr(v)}, expected a finite {'integer' if integer else 'number'}{' > 0' if positive else ''}")
+        raise DatasetError(
+            f"{field}.{key}: {reprlib.repr(v)}, expected a finite {'integer' if integer else 'number'}{' > 0' if positive else ''}"
+        )
     return v if integer else float(v)
 
 
 def _sides(value: Any, n: int, field: str, *, low: int = 1) -> tuple[int, ...]:
     """`n` integer sides from `low` to MAX_IMAGE_SIDE (a frame shape or an image size)."""
-    if not (isinstance(value, list | tuple) and len(value) == n and all(isinstance(v, int) and not isinstance(v, bool) and low <= v <= MAX_IMAGE_SIDE for v in value)):
+    if not (
+        isinstance(value, list | tuple)
+        and len(value) == n
+        and all(isinstance(v, int) and not isinstance(v, bool) and low <= v <= MAX_IMAGE_SIDE for v in value)
+    ):
         raise DatasetError(f"{field}: {reprlib.repr(value)}, expected {n} integers from {low} to {MAX_IMAGE_SIDE}")
     return tuple(value)
 
@@ -292,10 +310,14 @@ def _sensor_input(version: Any, sensor: str) -> SensorInput:
         raise DatasetError(f"{version.address}: no sessions; add sessions and tag a version")
     if len(seen) > 1:
         (a, sa), (b, sb) = list(seen.items())[:2]
-        raise DatasetError(f"{version.address}: sensor {sensor!r} differs between sessions {sa[0]} ({a}) and {sb[0]} ({b}); one version must hold one kind of frames per sensor")
+        raise DatasetError(
+            f"{version.address}: sensor {sensor!r} differs between sessions {sa[0]} ({a}) and {sb[0]} ({b}); one version must hold one kind of frames per sensor"
+        )
     (modality, shape, dtype, invalid_min), _ = next(iter(seen.items()))
     stats = version.stats.get(modality)
     if stats is None or stats.mean is None or stats.std is None:
-        raise DatasetError(f"{version.address}: no statistics for modality {modality!r} (train split empty?); add train sessions and tag a new version")
+        raise DatasetError(
+            f"{version.address}: no statistics for modality {modality!r} (train split empty?); add train sessions and tag a new version"
+        )
     # Sessions of one sensor may differ slightly in nominal rate (firmware); the median is the grid.
     return SensorInput(modality, float(np.median(rates)), shape, dtype, invalid_min, stats.mean, stats.std or 1.0)

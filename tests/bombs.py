@@ -57,5 +57,7 @@ def saeda_peak_rss(args: list[Any], timeout: float = 300) -> tuple[subprocess.Co
     """Run `saeda ARGS` in a child process: its result and its peak resident memory in bytes."""
     with tempfile.TemporaryDirectory() as folder:
         peak = Path(folder) / "peak_kb"
-        result = subprocess.run([sys.executable, "-c", _MEASURED_CLI, str(peak), *map(str, args)], capture_output=True, text=True, timeout=timeout)
+        result = subprocess.run(
+            [sys.executable, "-c", _MEASURED_CLI, str(peak), *map(str, args)], capture_output=True, text=True, timeout=timeout
+        )
         return result, int(peak.read_text()) * 1024

@@ -30,8 +30,20 @@ class FakeSensor(ReplaySensor):
     every `drops_every`-th frame is lost on the device (a device drop).
     """
 
-    def __init__(self, name: str, fps: float, shape=(4, 6), dtype="uint16", *, n_frames=None,
-                 unplug_at_s=None, unplug_for_s=0.0, reconnect_s=10.0, drops_every=0, throttle=True) -> None:
+    def __init__(
+        self,
+        name: str,
+        fps: float,
+        shape=(4, 6),
+        dtype="uint16",
+        *,
+        n_frames=None,
+        unplug_at_s=None,
+        unplug_for_s=0.0,
+        reconnect_s=10.0,
+        drops_every=0,
+        throttle=True,
+    ) -> None:
         info = SensorInfo("fake", name, "1", tuple(shape), dtype, fps, "arrival")
         frames = [np.full(shape, k, dtype) for k in range(VARIANTS)]
         config = SensorConfig(name, "fake", fps, {"reconnect_s": reconnect_s})
@@ -63,7 +75,6 @@ class FakeSensor(ReplaySensor):
         return StreamStats(device_drops=self._drops, discarded_bytes=NOISE_PER_DROP * self._drops)
 
 
-
 class StubbornSensor(FakeSensor):
     """A FakeSensor whose stop() and close() do their work, then raise: a driver whose device
     answers the stop with an error (over two lines, as some SDK errors are)."""
@@ -75,6 +86,7 @@ class StubbornSensor(FakeSensor):
     def close(self) -> None:
         super().close()
         raise DeviceError(f"{self.config.name}: port already closed")
+
 
 def fake_rig(sensors: dict[str, FakeSensor]) -> RigConfig:
     return RigConfig("fake-rig", {n: SensorConfig(n, "simulated", s.config.fps) for n, s in sensors.items()})

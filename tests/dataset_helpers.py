@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from session_clock import backdated_start
 
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
-from session_clock import backdated_start
 
 LIDAR = SensorInfo("sim", "0", "0", (6, 16), "uint16", 17.0, "header")
 RADAR = SensorInfo("sim", "0", "0", (6, 9), "uint8", 8.0, "after_trigger")

@@ -33,7 +33,9 @@ def spawn_headless() -> ViewerClient:
         viewer.get_state()
     except (OSError, RuntimeError) as err:
         viewer.quit()
-        pytest.fail(f"the headless Rerun viewer did not start ({err}); it needs `apt-get install -y mesa-vulkan-drivers` and WGPU_BACKEND=vulkan")
+        pytest.fail(
+            f"the headless Rerun viewer did not start ({err}); it needs `apt-get install -y mesa-vulkan-drivers` and WGPU_BACKEND=vulkan"
+        )
     return viewer
 
 

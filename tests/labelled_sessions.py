@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from session_clock import backdated_start
 
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
-from saeda_collect.session.writer import SessionWriter
 from saeda_collect.records.session import Gap
-from session_clock import backdated_start
+from saeda_collect.session.writer import SessionWriter
 
 FPS = {"radar": 8.0, "lidar": 17.0}
 

@@ -9,12 +9,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from session_clock import backdated_start
 
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.writer import SessionWriter
 from saeda_collect.windows import WindowParams
-from session_clock import backdated_start
 
 LIDAR = SensorInfo("sim", "0", "0", (8, 12), "uint16", 17.0, "header")
 RADAR = SensorInfo("sim", "0", "0", (6, 10), "uint8", 8.0, "after_trigger")
@@ -35,7 +35,9 @@ def radar_frame(rng: np.random.Generator, k: int) -> np.ndarray:
 
 def make_session(out: Path, label: str, seconds: float, seed: int, task: str = "floor", *, unlabelled: bool = False) -> Path:
     """Frames of class `label`; `unlabelled` stores no label (a session captured --unlabelled)."""
-    writer = SessionWriter(out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task=task, label=None if unlabelled else label)
+    writer = SessionWriter(
+        out, rig=simulated_rig(), sensors={"lidar": LIDAR, "radar": RADAR}, task=task, label=None if unlabelled else label
+    )
     t0 = backdated_start(writer, seconds)
     rng, k = np.random.default_rng(seed), (LABELS if task == "floor" else GRITS).index(label)
     for i in range(int(LIDAR.fps * seconds)):
@@ -46,7 +48,12 @@ def make_session(out: Path, label: str, seconds: float, seed: int, task: str = "
 
 
 def build_dataset(
-    root: Path, *, sessions_per_class: int = 3, seconds: float = 20.0, task: str = "floor", unlabelled_per_class: int = 0,
+    root: Path,
+    *,
+    sessions_per_class: int = 3,
+    seconds: float = 20.0,
+    task: str = "floor",
+    unlabelled_per_class: int = 0,
     window_params: WindowParams = WindowParams(),
 ) -> Path:
     """root/ds tagged 1.0.0: `sessions_per_class` sessions per label, split by session

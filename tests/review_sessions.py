@@ -13,12 +13,12 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import rerun as rr
+from session_clock import backdated_start
 
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
-from saeda_collect.session.writer import SessionWriter
 from saeda_collect.records.session import Gap
-from session_clock import backdated_start
+from saeda_collect.session.writer import SessionWriter
 
 LIDAR = SensorInfo("sim", "0", "0", (6, 16), "uint16", 17.0, "header")
 RADAR = SensorInfo("sim", "0", "0", (5, 8), "uint8", 8.0, "after_trigger")
@@ -132,5 +132,9 @@ def blueprint_views(path: Path) -> dict[str, tuple[str, str, list[str]]]:
     for key, comps in bp.items():
         if key.startswith("view/") and "ViewBlueprint:display_name" in comps:
             query = bp.get(f"{key}/ViewContents", {}).get("ViewContents:query", [])
-            views[comps["ViewBlueprint:display_name"][0]] = (comps["ViewBlueprint:class_identifier"][0], comps["ViewBlueprint:space_origin"][0], query)
+            views[comps["ViewBlueprint:display_name"][0]] = (
+                comps["ViewBlueprint:class_identifier"][0],
+                comps["ViewBlueprint:space_origin"][0],
+                query,
+            )
     return views

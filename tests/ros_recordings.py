@@ -84,13 +84,22 @@ def pointcloud2(store, ns: int, mm: np.ndarray):
     field = store.types["sensor_msgs/msg/PointField"]
     fields = [field(name=name, offset=4 * i, datatype=7, count=1) for i, name in enumerate(("x", "y", "z", "intensity"))]
     return store.types["sensor_msgs/msg/PointCloud2"](
-        header=_header(store, ns, "lidar"), height=height, width=width, fields=fields, is_bigendian=False,
-        point_step=16, row_step=16 * width, data=points.reshape(-1).view(np.uint8), is_dense=False)
+        header=_header(store, ns, "lidar"),
+        height=height,
+        width=width,
+        fields=fields,
+        is_bigendian=False,
+        point_step=16,
+        row_step=16 * width,
+        data=points.reshape(-1).view(np.uint8),
+        is_dense=False,
+    )
 
 
 def radar_image(store, ns: int, frame: np.ndarray):
-    return store.types[RADAR_TYPE](header=_header(store, ns, "radar"), bins_phi=frame.shape[0], bins_r=frame.shape[-1],
-                                   energy=frame.reshape(-1).astype(np.float32))
+    return store.types[RADAR_TYPE](
+        header=_header(store, ns, "radar"), bins_phi=frame.shape[0], bins_r=frame.shape[-1], energy=frame.reshape(-1).astype(np.float32)
+    )
 
 
 def write_ros2_bag(path: Path, storage: str, lidar: np.ndarray, radar: np.ndarray) -> Path:
@@ -105,7 +114,9 @@ def write_ros2_bag(path: Path, storage: str, lidar: np.ndarray, radar: np.ndarra
         radar_c = writer.add_connection("/radar/image", RADAR_TYPE, typestore=store)
         for ns, sensor, k in sorted(rows):
             if sensor == "lidar":
-                writer.write(lidar_c, ns + LOG_DELAY_NS, store.serialize_cdr(pointcloud2(store, ns, lidar[k]), "sensor_msgs/msg/PointCloud2"))
+                writer.write(
+                    lidar_c, ns + LOG_DELAY_NS, store.serialize_cdr(pointcloud2(store, ns, lidar[k]), "sensor_msgs/msg/PointCloud2")
+                )
             else:
                 writer.write(radar_c, ns + LOG_DELAY_NS, store.serialize_cdr(radar_image(store, ns, radar[k]), RADAR_TYPE))
     return path
@@ -118,9 +129,15 @@ def storage_file(bag: Path) -> Path:
 
 
 def raw_image(ns: int, frame: np.ndarray, encoding: str) -> RawImage:
-    return RawImage(timestamp=Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000), frame_id="cam",
-                    width=frame.shape[1], height=frame.shape[0], encoding=encoding, step=frame.shape[1] * frame.itemsize,
-                    data=frame.tobytes())
+    return RawImage(
+        timestamp=Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000),
+        frame_id="cam",
+        width=frame.shape[1],
+        height=frame.shape[0],
+        encoding=encoding,
+        step=frame.shape[1] * frame.itemsize,
+        data=frame.tobytes(),
+    )
 
 
 def write_protobuf_mcap(path: Path, depth_mm: np.ndarray, radar: np.ndarray) -> Path:
@@ -155,7 +172,7 @@ def write_odd_bag(path: Path, lidar_stamps: list[int], lidar_widths: list[int], 
     with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
         lidar_c = writer.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
         radar_c = writer.add_connection("/radar/image", RADAR_TYPE, typestore=store)
-        for k, (ns, width) in enumerate(zip(lidar_stamps, lidar_widths)):
+        for k, (ns, width) in enumerate(zip(lidar_stamps, lidar_widths, strict=True)):
             mm = np.full((1, width), k + 1, np.uint16)
             writer.write(lidar_c, T0 + k, store.serialize_cdr(pointcloud2(store, ns, mm), "sensor_msgs/msg/PointCloud2"))
         for k, ns in enumerate(radar_stamps):
@@ -193,5 +210,9 @@ def write_ros1_bag(path: Path, lidar: np.ndarray) -> Path:
     with Ros1Writer(path) as writer:
         connection = writer.add_connection("/lidar/points", "sensor_msgs/msg/PointCloud2", typestore=store)
         for k, ns in enumerate(stamps(len(lidar), LIDAR_FPS)):
-            writer.write(connection, int(ns) + LOG_DELAY_NS, store.serialize_ros1(pointcloud2(store, int(ns), lidar[k]), "sensor_msgs/msg/PointCloud2"))
+            writer.write(
+                connection,
+                int(ns) + LOG_DELAY_NS,
+                store.serialize_ros1(pointcloud2(store, int(ns), lidar[k]), "sensor_msgs/msg/PointCloud2"),
+            )
     return path

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
 import os
 import socket
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-
-import logging
 
 import boto3
 from moto import settings as moto_settings
@@ -43,7 +42,9 @@ class S3Server:
         return {"AWS_ACCESS_KEY_ID": self.key_id, "AWS_SECRET_ACCESS_KEY": self.secret, "AWS_REGION": REGION, "AWS_ENDPOINT_URL": self.url}
 
     def client(self):
-        return boto3.client("s3", endpoint_url=self.url, region_name=REGION, aws_access_key_id=self.key_id, aws_secret_access_key=self.secret)
+        return boto3.client(
+            "s3", endpoint_url=self.url, region_name=REGION, aws_access_key_id=self.key_id, aws_secret_access_key=self.secret
+        )
 
     def new_bucket(self) -> str:
         name = f"lab-{next(_buckets)}-{os.getpid()}"

@@ -29,4 +29,6 @@ except ImportError:
 
 def run_without_saeda(script: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
     """`script` (which reads its arguments from sys.argv[1:]) run where saeda cannot be imported."""
-    return subprocess.run([sys.executable, "-I", "-c", WITHOUT_SAEDA + script, *args, str(PROJECT)], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-I", "-c", WITHOUT_SAEDA + script, *args, str(PROJECT)], capture_output=True, text=True, cwd=cwd
+    )

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import pytest
-
 from dataset_helpers import build_dataset
-from saeda_collect.dataset import open_version
-from saeda_collect.errors import DatasetError, LabelError
-from saeda_collect.dataset.labels import open_label_target
+
 from saeda_collect.addresses import DATASET, PACK, SESSION, VERSION, resolve
+from saeda_collect.dataset import open_version
+from saeda_collect.dataset.labels import open_label_target
+from saeda_collect.errors import DatasetError, LabelError
 
 
 def test_every_kind_of_target_is_named_once(tmp_path):

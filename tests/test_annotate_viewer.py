@@ -139,7 +139,10 @@ def test_drag_a_range_press_a_key_and_the_viewer_shows_the_new_label(session: Pa
         pad.close()
         viewer.quit()
     shown = json.loads(CliRunner().invoke(app, ["label", "show", str(session), "--json"]).output)["sessions"][0]
-    assert [(c["window"], c["old"], c["new"], c["annotator"]) for c in shown["history"][:2]] == [(0, None, "tiles", "ana"), (1, None, "tiles", "ana")]
+    assert [(c["window"], c["old"], c["new"], c["annotator"]) for c in shown["history"][:2]] == [
+        (0, None, "tiles", "ana"),
+        (1, None, "tiles", "ana"),
+    ]
     assert len(shown["history"]) == 10 and all(w["label"] is None for w in shown["windows"])
 
 

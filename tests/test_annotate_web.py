@@ -24,6 +24,7 @@ from io import StringIO
 from pathlib import Path
 
 import pytest
+from cli_checks import refused
 from rich.console import Console
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
@@ -33,6 +34,7 @@ from typer.testing import CliRunner
 
 from saeda_collect.annotate.annotation import RECENT, Annotation
 from saeda_collect.annotate.pad import run_pad
+from saeda_collect.annotate.scripted import ScriptedViewer
 from saeda_collect.annotate.viewer_link import TimeRange
 from saeda_collect.annotate.web import MAX_BODY, PadServer, serve_pad
 from saeda_collect.capture.run import simulated_capture_rig
@@ -41,8 +43,6 @@ from saeda_collect.cli.main import app
 from saeda_collect.errors import DiskError
 from saeda_collect.labels import SessionLabels
 from saeda_collect.simulation.route import Leg
-from cli_checks import refused
-from saeda_collect.annotate.scripted import ScriptedViewer
 
 pytestmark = pytest.mark.slow
 
@@ -167,7 +167,9 @@ def test_the_page_labels_the_selection_undoes_and_shows_a_bad_state(browser, ses
         assert line.endswith(f"; {total - 4} left") and text_of(browser, "progress") == f"{total - 4} of {total} windows left to label"
         after = shown(session)
         assert [w["label"] for w in after["windows"][:5]] == ["tiles"] * 4 + [None]
-        assert [(c["window"], c["old"], c["new"], c["annotator"]) for c in after["history"]] == [(i, None, "tiles", "ana") for i in range(4)]
+        assert [(c["window"], c["old"], c["new"], c["annotator"]) for c in after["history"]] == [
+            (i, None, "tiles", "ana") for i in range(4)
+        ]
 
         type_key(browser, "u")  # the keyboard presses the same keys as the buttons
         undone = wait_for(browser, "status", lambda t: t.startswith("undo"))
@@ -258,7 +260,12 @@ def test_a_body_without_a_length_is_refused(session):
 
 def test_the_page_and_its_answers_carry_the_security_headers(session):
     with serving(pad_of(session, ScriptedViewer())) as server:
-        for path, media_type in (("/", "text/html"), ("/pad.js", "text/javascript"), ("/pad.css", "text/css"), ("/state", "application/json")):
+        for path, media_type in (
+            ("/", "text/html"),
+            ("/pad.js", "text/javascript"),
+            ("/pad.css", "text/css"),
+            ("/state", "application/json"),
+        ):
             status, headers, body = request(server.port, "GET", path)
             assert (status, headers["Content-Type"].split(";")[0]) == (200, media_type) and body
             assert headers["X-Content-Type-Options"] == "nosniff" and headers["X-Frame-Options"] == "DENY"

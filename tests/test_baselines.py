@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from saeda_model.baselines import APE, CORAL, DANN, VADA, SourceOnly, TargetOnly
 from saeda_model import Method, ModelError
+from saeda_model.baselines import APE, CORAL, DANN, VADA, SourceOnly, TargetOnly
 
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
 

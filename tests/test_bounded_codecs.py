@@ -14,16 +14,16 @@ import numcodecs
 import numpy as np
 import pytest
 import zarr
-
 from bombs import traced_peak, zstd_frame_without_size
 from cli_checks import refused, runner
 from dataset_helpers import make_session
+from session_codecs import write_with_previous_codecs
+
 from saeda_collect.bounded_codecs import UnboundedCodecError, blosc_declared_size, use_bounded_codecs, zstd_declared_size
 from saeda_collect.cli.main import app
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import chunk_file
 from saeda_collect.session.verify import verify
-from session_codecs import write_with_previous_codecs
 
 BOMB = 3 << 30  # 3 GiB of zeros, as the crafted chunk declared
 

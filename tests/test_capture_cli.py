@@ -9,9 +9,9 @@ import json
 
 import numpy as np
 import pytest
+from capture_fakes import FakeSensor
 from typer.testing import CliRunner
 
-from capture_fakes import FakeSensor
 from saeda_collect import outputs
 from saeda_collect.capture import run
 from saeda_collect.cli.main import app
@@ -37,7 +37,9 @@ def fake_drivers(monkeypatch):
 
 
 def _capture(out, *extra, duration="1.2"):
-    return runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "wet_tiles", "--duration", duration, "--out", str(out), *extra])
+    return runner.invoke(
+        app, ["capture", "--simulate", "--task", "floor", "--label", "wet_tiles", "--duration", duration, "--out", str(out), *extra]
+    )
 
 
 @pytest.mark.slow
@@ -47,7 +49,13 @@ def test_capture_writes_one_session_that_list_info_verify_show(tmp_path, fake_dr
     (folder,) = list(tmp_path.iterdir())
     assert str(folder) in result.output
     session = Session(folder)
-    assert (session.status, session.task, session.label, session.record.operator, session.record.note) == ("complete", "floor", "wet_tiles", "ana", "hall B")
+    assert (session.status, session.task, session.label, session.record.operator, session.record.note) == (
+        "complete",
+        "floor",
+        "wet_tiles",
+        "ana",
+        "hall B",
+    )
     assert {s.config.get("surface") for s in fake_drivers} == {"wet_tiles"}
     assert {s.config.get("task") for s in fake_drivers} == {"floor"}
     assert session.record.rig["sensors"]["lidar"]["surface"] == "wet_tiles"
@@ -93,7 +101,9 @@ def test_bad_options_fail_in_one_line_without_a_session(tmp_path, fake_drivers, 
 
 def _simulated_capture(out, *extra):
     """A real simulated capture (no fakes) of half a second."""
-    result = runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "tiles", "--duration", "0.5", "--out", str(out), "--quiet", *extra])
+    result = runner.invoke(
+        app, ["capture", "--simulate", "--task", "floor", "--label", "tiles", "--duration", "0.5", "--out", str(out), "--quiet", *extra]
+    )
     assert result.exit_code == 0, result.output
     return Session(result.output.strip())
 
@@ -119,10 +129,15 @@ def test_each_simulated_capture_draws_its_own_seed_and_records_it(tmp_path):
 def test_bad_rig_toml_names_the_file_and_field(tmp_path):
     rig = tmp_path / "rig.toml"
     rig.write_text('name = "r"\n[sensors.lidar]\ndriver = "hps3d"\nport = "/dev/ttyACM0"\nfps = "fast"\n')
-    result = runner.invoke(app, ["capture", "--rig", str(rig), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path / "o")])
+    result = runner.invoke(
+        app, ["capture", "--rig", str(rig), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path / "o")]
+    )
     assert result.exit_code == 2
     assert str(rig) in result.output and "sensors/lidar/fps" in result.output
-    missing = runner.invoke(app, ["capture", "--rig", str(tmp_path / "nope.toml"), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path)])
+    missing = runner.invoke(
+        app,
+        ["capture", "--rig", str(tmp_path / "nope.toml"), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path)],
+    )
     assert missing.exit_code == 2 and "nope.toml: rig file not found" in missing.output
 
 
@@ -152,10 +167,15 @@ def test_live_table_shows_rates_drops_and_link_state():
     from saeda_collect.capture.display import live_table
     from saeda_collect.capture.recorder import LiveStatus, SensorStatus
 
-    status = LiveStatus(12.5, 300.0, 42_000_000, {
-        "radar": SensorStatus(100, 8.0, 0, 0, 0, True),
-        "lidar": SensorStatus(210, 16.5, 3, 7, 2, False),
-    })
+    status = LiveStatus(
+        12.5,
+        300.0,
+        42_000_000,
+        {
+            "radar": SensorStatus(100, 8.0, 0, 0, 0, True),
+            "lidar": SensorStatus(210, 16.5, 3, 7, 2, False),
+        },
+    )
     console = Console(record=True, width=140)
     console.print(live_table(status))
     text = console.export_text()

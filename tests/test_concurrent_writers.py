@@ -7,13 +7,13 @@ the loser of a race re-applies its change to the new head).
 
 from __future__ import annotations
 
-import pytest
-
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from dataset_helpers import build_dataset, make_session
+
 from saeda_collect.dataset import open_version
 from saeda_collect.labels.session_store import load_session_labels
 from saeda_collect.session.reader import Session
@@ -25,7 +25,7 @@ WRITERS = 8
 def run_all(commands: list[list[str]]) -> list[subprocess.CompletedProcess]:
     procs = [subprocess.Popen([SAEDA, *map(str, c)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in commands]
     out = []
-    for proc, command in zip(procs, commands):
+    for proc, command in zip(procs, commands, strict=True):
         stdout, stderr = proc.communicate(timeout=300)
         out.append(subprocess.CompletedProcess(command, proc.returncode, stdout, stderr))
     return out
@@ -53,7 +53,10 @@ def test_concurrent_label_sets_on_one_dataset_all_land_and_a_real_conflict_names
     ds, _ = build_dataset(tmp_path, ["tiles"], 40.0, tag=None, at=dataset_at("ds"))
     sid = open_version(ds).sessions()[0]
     disjoint = [["label", "set", ds, "--session", sid, "--window", w, "--label", "leather", "--annotator", f"a{w}"] for w in range(WRITERS)]
-    clash = [["label", "set", ds, "--session", sid, "--window", 10, "--label", label, "--annotator", label] for label in ("wet_tiles", "thin_carpet")]
+    clash = [
+        ["label", "set", ds, "--session", sid, "--window", 10, "--label", label, "--annotator", label]
+        for label in ("wet_tiles", "thin_carpet")
+    ]
     results = run_all(disjoint + clash)
     assert all(r.returncode == 0 for r in results[:WRITERS]), [r.stderr[-500:] for r in results[:WRITERS] if r.returncode]
     state = open_version(ds).labels(sid)
@@ -81,7 +84,9 @@ def test_concurrent_label_sets_on_one_session_folder_all_land(tmp_path):
 @pytest.mark.slow
 def test_a_real_conflict_fails_the_later_writer_naming_the_window_and_keeps_the_rest(tmp_path):
     session = make_session(tmp_path, "tiles", 40.0)
-    results = run_all([["label", "set", session, "--window", 3, "--label", label, "--annotator", label] for label in ("leather", "wet_tiles")])
+    results = run_all(
+        [["label", "set", session, "--window", 3, "--label", label, "--annotator", label] for label in ("leather", "wet_tiles")]
+    )
     codes = sorted(r.returncode for r in results)
     state = load_session_labels(Session(session))
     if codes == [0, 2]:  # the two overlapped: the later one saw the other's label
@@ -101,7 +106,7 @@ def test_concurrent_inits_of_one_s3_prefix_one_wins_and_the_others_say_so(s3_env
     for _ in range(3):
         target = f"s3://{s3_env.new_bucket()}/floor"
         results = run_all([["dataset", "init", target, "--task", "floor", "--length", n] for n in lengths])
-        winners = [n for n, r in zip(lengths, results) if r.returncode == 0]
+        winners = [n for n, r in zip(lengths, results, strict=True) if r.returncode == 0]
         assert len(winners) == 1, [(r.returncode, r.stdout, r.stderr) for r in results]
         for r in results:
             if r.returncode != 0:

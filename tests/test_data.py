@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from model_datasets import LABELS, LIDAR, RADAR, build_dataset
-from saeda_collect.windows import WindowParams
+
 from saeda_collect.dataset import open_version
 from saeda_collect.errors import DatasetError
+from saeda_collect.windows import WindowParams
 from saeda_model.data import WindowDataset, paired_loader
 from saeda_model.transform import SensorInput, ViewSpec, WindowTransform, frames_to_image, grid_indices, parse_size
 

@@ -1,15 +1,15 @@
 """verify finds a flipped byte (array and chunk); a process killed mid-add leaves the last commit intact."""
 
-import pytest
 import os
 import signal
 import subprocess
 import sys
 import time
 
+import pytest
+from dataset_helpers import build_dataset, make_session
 from typer.testing import CliRunner
 
-from dataset_helpers import build_dataset, make_session
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import open_version
 from saeda_collect.dataset.integrity import verify_root

@@ -1,14 +1,14 @@
 """Labelling a dataset's main branch: one commit per call, history kept, released by a new tag; in a folder and on S3."""
 
 import pytest
+from dataset_helpers import build_dataset
 from typer.testing import CliRunner
 
-from dataset_helpers import build_dataset
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import open_version, tag_version
+from saeda_collect.dataset.labels import open_label_target
 from saeda_collect.dataset.repo import open_repository
 from saeda_collect.errors import LabelError
-from saeda_collect.dataset.labels import open_label_target
 from saeda_collect.labels import LabelRequest, set_labels
 
 runner = CliRunner()
@@ -24,13 +24,20 @@ def test_label_changes_commit_once_and_release_as_new_version(tmp_path, dataset_
     target = open_label_target(str(path))
     tiles = next(s for s in target.session_ids() if "tiles" in s)
     commits = _commits(path)
-    requests = [LabelRequest("wet_tiles", session_id=tiles, window=2), LabelRequest("wet_tiles", session_id=tiles, start_s=15.0, end_s=23.0)]
+    requests = [
+        LabelRequest("wet_tiles", session_id=tiles, window=2),
+        LabelRequest("wet_tiles", session_id=tiles, start_s=15.0, end_s=23.0),
+    ]
     changes = set_labels(target, requests, annotator="ana")
     assert [c.window for c in changes[tiles]] == [2, 5, 6]  # 15..20 s and 18..23 s
     assert _commits(path) == commits + 1  # one commit for the whole call
 
     with pytest.raises(LabelError):  # a bad row: nothing is committed
-        set_labels(open_label_target(str(path)), [LabelRequest("wet_tiles", session_id=tiles, window=0), LabelRequest("lava", session_id=tiles, window=1)], "ana")
+        set_labels(
+            open_label_target(str(path)),
+            [LabelRequest("wet_tiles", session_id=tiles, window=0), LabelRequest("lava", session_id=tiles, window=1)],
+            "ana",
+        )
     assert _commits(path) == commits + 1
 
     head = open_version(str(path))
@@ -54,7 +61,9 @@ def test_label_changes_commit_once_and_release_as_new_version(tmp_path, dataset_
 def test_label_cli_on_dataset_then_tag(tmp_path, dataset_at):
     path, _ = build_dataset(tmp_path, ["leather"], seconds=15, at=dataset_at("ds"))
     sid = open_version(str(path)).sessions()[0]
-    result = runner.invoke(app, ["label", "set", str(path), "--session", sid, "--window", "1", "--label", "wet_leather", "--annotator", "bob"])
+    result = runner.invoke(
+        app, ["label", "set", str(path), "--session", sid, "--window", "1", "--label", "wet_leather", "--annotator", "bob"]
+    )
     assert result.exit_code == 0, result.output
     assert runner.invoke(app, ["dataset", "tag", str(path), "1.1.0", "-m", "relabel"]).exit_code == 0
     state = open_version(f"{path}@1.1.0").labels(sid)

@@ -1,14 +1,14 @@
 """A pack is plain Zarr v3 read without saeda; an HDF5 export imports back to the same dataset."""
 
-import pytest
 import hashlib
 import json
 
 import numpy as np
-from typer.testing import CliRunner
-
+import pytest
 from dataset_helpers import build_dataset
 from stock_zarr import run_without_saeda
+from typer.testing import CliRunner
+
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import open_version
 

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
 from dataset_helpers import build_dataset
+
 from saeda_collect.dataset import open_version
 from saeda_collect.session.reader import Session
 
@@ -40,7 +40,7 @@ def test_window_table_frames_and_sessions(tmp_path, dataset_at):
 def test_regression_targets(tmp_path):
     path, _ = build_dataset(tmp_path, ["240", "1000"], seconds=12, task="sandpaper")
     table = open_version(f"{path}@1.0.0").window_table()
-    assert set(zip(table.label, table.target)) <= {("240", 30.0), ("1000", 9.2)}
+    assert set(zip(table.label, table.target, strict=True)) <= {("240", 30.0), ("1000", 9.2)}
     assert not any(math.isnan(t) for t in table.target)
 
 

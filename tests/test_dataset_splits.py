@@ -1,11 +1,11 @@
 """Splits: by session where classes have enough sessions, else by time block; never leaking frames."""
 
-import pytest
 import itertools
 
 import numpy as np
-
+import pytest
 from dataset_helpers import build_dataset
+
 from saeda_collect.dataset import SplitParams, open_version
 from saeda_collect.dataset.splits import SplitInput, assign_splits
 from saeda_collect.windows import SensorSpan, Window
@@ -27,7 +27,7 @@ def _frames(window: Window) -> set[int]:
 
 def _assert_no_leak(items, splits):
     for item in items:
-        for (wa, sa), (wb, sb) in itertools.combinations(zip(item.windows, splits[item.session_id]), 2):
+        for (wa, sa), (wb, sb) in itertools.combinations(zip(item.windows, splits[item.session_id], strict=True), 2):
             if "dropped" not in (sa, sb) and sa != sb:
                 assert not _frames(wa) & _frames(wb), f"windows {wa.id} ({sa}) and {wb.id} ({sb}) share frames"
 
@@ -80,8 +80,9 @@ def test_stored_splits_and_train_stats(tmp_path):
     pixels = pixels[pixels < 65300].astype(float)
     stats = v.stats["lidar"]
     assert stats.n_pixels == pixels.size
-    np.testing.assert_allclose([stats.mean, stats.std, stats.min, stats.max],
-                               [pixels.mean(), pixels.std(), pixels.min(), pixels.max()], rtol=1e-9)
+    np.testing.assert_allclose(
+        [stats.mean, stats.std, stats.min, stats.max], [pixels.mean(), pixels.std(), pixels.min(), pixels.max()], rtol=1e-9
+    )
     assert abs(stats.q50 - np.quantile(pixels, 0.5)) <= 1
     assert abs(stats.q99 - np.quantile(pixels, 0.99)) <= 1
 

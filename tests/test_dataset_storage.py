@@ -17,16 +17,16 @@ from pathlib import Path
 
 import pytest
 import zarr
-
 from cli_checks import refused
 from dataset_helpers import build_dataset, make_session
 from s3_server import free_port
+from stalling_proxy import StallingProxy
+
 from saeda_collect.dataset import deadlines, open_version
 from saeda_collect.dataset.deadlines import REQUEST_TIMEOUT_S
 from saeda_collect.dataset.repo import Draft, commit_change, open_repository, read_dataset, write_dataset
 from saeda_collect.dataset.storage import location
 from saeda_collect.errors import DatasetError, StorageTimeoutError
-from stalling_proxy import StallingProxy
 
 SAEDA = str(Path(sys.executable).with_name("saeda"))
 BOUND_S = 30  # a hang, not a slow answer: the errors below come back in about a second
@@ -170,8 +170,12 @@ def test_an_endpoint_that_takes_the_connection_but_never_answers_is_one_line_wit
         with listener:
             for endpoint in (silent, stalled.url):
                 started = time.monotonic()
-                one_line_error(saeda("dataset", "info", f"s3://{s3_env.new_bucket()}/ds", env=env | {"AWS_ENDPOINT_URL": endpoint}),
-                               endpoint, "no answer within 3 s", "AWS_ENDPOINT_URL")
+                one_line_error(
+                    saeda("dataset", "info", f"s3://{s3_env.new_bucket()}/ds", env=env | {"AWS_ENDPOINT_URL": endpoint}),
+                    endpoint,
+                    "no answer within 3 s",
+                    "AWS_ENDPOINT_URL",
+                )
                 assert time.monotonic() - started < BOUND_S
 
 
@@ -179,14 +183,25 @@ def test_an_endpoint_that_takes_the_connection_but_never_answers_is_one_line_wit
 def test_https_to_an_http_server_and_an_http_server_that_is_not_s3_say_what_they_are(tmp_path, s3_env):
     env = dict(os.environ)
     https = s3_env.url.replace("http://", "https://")
-    one_line_error(saeda("dataset", "info", f"s3://{s3_env.new_bucket()}/ds", env=env | {"AWS_ENDPOINT_URL": https}),
-                   https, "does not speak https", "http://")  # it took 30 s, then "dispatch failure"
-    files = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(tmp_path)))
+    one_line_error(
+        saeda("dataset", "info", f"s3://{s3_env.new_bucket()}/ds", env=env | {"AWS_ENDPOINT_URL": https}),
+        https,
+        "does not speak https",
+        "http://",
+    )  # it took 30 s, then "dispatch failure"
+    files = http.server.ThreadingHTTPServer(
+        ("127.0.0.1", 0), functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(tmp_path))
+    )
     threading.Thread(target=files.serve_forever, daemon=True).start()
     try:
         plain = f"http://127.0.0.1:{files.server_port}"
-        one_line_error(saeda("dataset", "info", "s3://lab/ds", env=env | {"AWS_ENDPOINT_URL": plain}),
-                       plain, "is not an S3 server", "SimpleHTTP", "AWS_ENDPOINT_URL")  # it said "service error"
+        one_line_error(
+            saeda("dataset", "info", "s3://lab/ds", env=env | {"AWS_ENDPOINT_URL": plain}),
+            plain,
+            "is not an S3 server",
+            "SimpleHTTP",
+            "AWS_ENDPOINT_URL",
+        )  # it said "service error"
     finally:
         files.shutdown()
 

@@ -1,12 +1,12 @@
 """Datasets through the CLI: init, add (idempotent, task checked), tag (never rewritten), list, info; in a folder and on S3."""
 
-import pytest
 import json
 
+import pytest
 import zarr
+from dataset_helpers import make_session
 from typer.testing import CliRunner
 
-from dataset_helpers import make_session
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import open_version
 from saeda_collect.dataset.repo import open_repository

@@ -19,9 +19,9 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from model_datasets import build_dataset
 from typer.testing import CliRunner
 
-from model_datasets import build_dataset
 from saeda_collect.cli.main import app
 
 pytestmark = pytest.mark.slow  # module fixtures train or start processes: not in the fast lane
@@ -50,10 +50,14 @@ COMMON = ["--size", "8x8"]
 #   loss of 1e-4 can only agree to ~1%). ATOL = 1e-5 is 10x that.
 RTOL = 1e-2
 ATOL = 1e-5
+
+
 def torchrun(args: list[str], out: Path) -> subprocess.Popen:
     launcher = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2"]
     env = os.environ | {"OMP_NUM_THREADS": "1"}
-    return subprocess.Popen([*launcher, str(SAEDA), "train", *args, "--out", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [*launcher, str(SAEDA), "train", *args, "--out", str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
 
 
 def stages(run: Path) -> dict[str, dict]:

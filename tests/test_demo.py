@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from typer.testing import CliRunner
 
 from saeda_collect.cli.main import app
@@ -21,7 +20,21 @@ RUNS = ("distill", "target-only", "ceiling")
 @pytest.mark.slow
 def test_demo_runs_the_whole_loop_on_held_out_sessions(tmp_path):
     out = tmp_path / "demo"
-    args = ["demo", "--out", str(out), "--seconds", "20", "--unlabelled-sessions", "1", "--methods", "distill,target-only", "--epochs", "2", "--size", "8x8"]
+    args = [
+        "demo",
+        "--out",
+        str(out),
+        "--seconds",
+        "20",
+        "--unlabelled-sessions",
+        "1",
+        "--methods",
+        "distill,target-only",
+        "--epochs",
+        "2",
+        "--size",
+        "8x8",
+    ]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     assert len(list((out / "sessions").iterdir())) == 4 * len(FLOOR.labels)  # 3 labelled + 1 unlabelled per class
@@ -31,7 +44,9 @@ def test_demo_runs_the_whole_loop_on_held_out_sessions(tmp_path):
     assert not by_split["test"] & (by_split["train"] | by_split["val"]) and not by_split["train"] & by_split["val"]  # whole sessions
     assert set(first.loc[~first["labelled"], "split"]) == {"train"}
     labelled_later = open_version(f"{out / 'floor-ds'}@1.1.0").window_table(include_unlabelled=True)
-    assert labelled_later["labelled"].all() and labelled_later.set_index(["session_id", "window"])["split"].equals(first.set_index(["session_id", "window"])["split"])
+    assert labelled_later["labelled"].all() and labelled_later.set_index(["session_id", "window"])["split"].equals(
+        first.set_index(["session_id", "window"])["split"]
+    )
     assert (out / "review.rrd").stat().st_size > 0
     text = " ".join(result.output.split())
     for name in RUNS:

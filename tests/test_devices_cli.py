@@ -58,8 +58,16 @@ def test_json_is_stable_and_complete(backend):
     assert doc["usb"] == {
         "available": True,
         "error": None,
-        "devices": [{"id": "2c9c:1000", "bus": 1, "address": 7, "name": "Vayyar Walabot", "driver": "walabot",
-                     "note": "opened by the Walabot SDK (libusb)"}],
+        "devices": [
+            {
+                "id": "2c9c:1000",
+                "bus": 1,
+                "address": 7,
+                "name": "Vayyar Walabot",
+                "driver": "walabot",
+                "note": "opened by the Walabot SDK (libusb)",
+            }
+        ],
     }
     assert [p["device"] for p in doc["serial"]] == ["/dev/ttyACM0", "/dev/ttyS0"]  # sorted
     assert doc["serial"][0]["usb_id"] == "0483:5740" and doc["serial"][0]["hint"]["driver"] == "hps3d"

@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from test_saeda import K, render
 
 from saeda_model import Distill, Method, ModelError, TargetOnly
 from saeda_model.adaptation_losses import distillation_kl
-from test_saeda import K, render
 
 SEEDS = (0,)  # the seed of the fits whose scores are asserted (tools/calibrate_tests.py reads it)
 FAST = dict(max_epochs=40, patience=8, bottleneck=16)

@@ -36,12 +36,16 @@ def test_decisions_are_numbered_in_date_order_without_gaps():
 
 def test_every_cited_decision_exists():
     known = {d for d, _ in ENTRY.findall(DECISIONS.read_text())}
-    cited = {(p.relative_to(ROOT).as_posix(), d) for p in [*code_files(), ROOT / "README.md", ROOT / "docs" / "ARCHITECTURE.md"] for d in CITATION.findall(p.read_text())}
+    cited = {
+        (p.relative_to(ROOT).as_posix(), d)
+        for p in [*code_files(), ROOT / "README.md", ROOT / "docs" / "ARCHITECTURE.md"]
+        for d in CITATION.findall(p.read_text())
+    }
     assert sorted((path, d) for path, d in cited if d not in known) == []
 
 
 def test_code_that_points_at_the_decisions_names_one():
-    """"decisions.md" in a comment or docstring is followed by the entry's id ("docs/decisions.md, D-07")."""
+    """ "decisions.md" in a comment or docstring is followed by the entry's id ("docs/decisions.md, D-07")."""
     loose = [
         f"{p.relative_to(ROOT)}:{p.read_text()[: m.start()].count(chr(10)) + 1}"
         for p in code_files()
@@ -118,7 +122,11 @@ def test_readme_flag_rewrites_the_file_from_out_results_json(tmp_path):
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == f"{tmp_path / 'README.md'}: rewrote accuracy from {tmp_path / 'results.json'}"
     assert "| Distill | 0.700 ± 0.010 | 0.900 ± 0.020 |" in (tmp_path / "README.md").read_text()
-    missing = subprocess.run([sys.executable, str(ROOT / "tools" / "make_results.py"), "--out", str(tmp_path / "none"), "--readme"], capture_output=True, text=True)
+    missing = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "make_results.py"), "--out", str(tmp_path / "none"), "--readme"],
+        capture_output=True,
+        text=True,
+    )
     assert missing.returncode == 1 and missing.stderr.strip().splitlines() == [
         f"error: {tmp_path / 'none' / 'results.json'}: no results to write into the README; run tools/make_results.py --out {tmp_path / 'none'} first"
     ]

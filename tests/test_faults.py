@@ -8,11 +8,11 @@ read-only instead.
 from __future__ import annotations
 
 import pytest
-from typer.testing import CliRunner
-
 from cli_checks import refused
 from dataset_helpers import build_dataset, make_session
 from fault_fixtures import FILLER, full_disk, readonly, small_disk  # noqa: F401 - fixtures
+from typer.testing import CliRunner
+
 from saeda_collect.cli.main import app
 from saeda_collect.dataset.reader import open_version
 from saeda_collect.labels.session_store import SessionLabels

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 import zarr
-
 from cli_checks import refused
 from model_datasets import make_session
+
 from saeda_collect.dataset import add_sessions, init_dataset
 from saeda_collect.session.repair import chunk_file
 
@@ -99,7 +99,10 @@ def test_a_key_the_sensors_driver_does_not_read_is_refused_naming_the_file_and_f
     rig.write_text(WALABOT + extra + "\n")
     with pytest.raises(ConfigError) as refusal:
         load_rig(rig)
-    assert str(refusal.value) == f"{rig}: field {field}: not an option of driver walabot; use one of arena, driver, filter, fps, image, modality, profile, reconnect_s, shape, threshold, timeout_s"
+    assert (
+        str(refusal.value)
+        == f"{rig}: field {field}: not an option of driver walabot; use one of arena, driver, filter, fps, image, modality, profile, reconnect_s, shape, threshold, timeout_s"
+    )
 
 
 def test_every_schema_error_of_a_rig_is_a_line_of_its_own(tmp_path):
@@ -109,10 +112,14 @@ def test_every_schema_error_of_a_rig_is_a_line_of_its_own(tmp_path):
 
     rig = tmp_path / "rig.toml"
     rig.write_text(WALABOT.replace("fps = 8", 'fps = "fast"') + 'colour = "red"\n[sensors.lidar]\ndriver = "hps3d"\nfps = 17\n')
-    result = CliRunner().invoke(app, ["capture", "--rig", str(rig), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path / "o")])
+    result = CliRunner().invoke(
+        app, ["capture", "--rig", str(rig), "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path / "o")]
+    )
     lines = result.output.strip().splitlines()
     assert result.exit_code == 2 and "Traceback" not in result.output
-    assert [line.split(": field ")[1].split(":")[0] for line in lines] == ["sensors/lidar", "sensors/radar/colour", "sensors/radar/fps"], lines
+    assert [line.split(": field ")[1].split(":")[0] for line in lines] == ["sensors/lidar", "sensors/radar/colour", "sensors/radar/fps"], (
+        lines
+    )
     assert all(line.startswith(f"error: {rig}: field ") for line in lines)
     assert "'port' is a required property" in lines[0]
 
@@ -135,8 +142,12 @@ class _ReadKeys(dict):
 
 @pytest.mark.parametrize(
     ("driver", "options"),
-    [("hps3d", {"port": "loop://"}), ("walabot", {"profile": "sensor", "arena": {"r": [10, 200, 2], "theta": [-15, 15, 5], "phi": [-45, 45, 1.5]}}),
-     ("simulated", {"modality": "radar"}), ("simulated", {"modality": "lidar"})],  # fmt: skip
+    [
+        ("hps3d", {"port": "loop://"}),
+        ("walabot", {"profile": "sensor", "arena": {"r": [10, 200, 2], "theta": [-15, 15, 5], "phi": [-45, 45, 1.5]}}),
+        ("simulated", {"modality": "radar"}),
+        ("simulated", {"modality": "lidar"}),
+    ],  # fmt: skip
 )
 def test_every_option_a_driver_reads_is_one_the_schema_allows_it(driver, options):
     """The schema's per-driver option lists are the one source of truth: a driver reading a
@@ -151,7 +162,9 @@ def test_every_option_a_driver_reads_is_one_the_schema_allows_it(driver, options
         sensor.open()  # the simulator reads its arena when it opens
         sensor.close()
     sensor_schema = load_schema("rig")["$defs"]["sensor"]
-    (allowed,) = [rule["then"]["propertyNames"]["enum"] for rule in sensor_schema["allOf"] if rule["if"]["properties"]["driver"]["const"] == driver]
+    (allowed,) = [
+        rule["then"]["propertyNames"]["enum"] for rule in sensor_schema["allOf"] if rule["if"]["properties"]["driver"]["const"] == driver
+    ]
     assert config.options.asked - {"modality"} and config.options.asked <= set(allowed), config.options.asked - set(allowed)
     assert "reconnect_s" in allowed  # the capture reader asks every driver's sensor for it
 
@@ -168,7 +181,9 @@ def test_repair_names_the_damage_it_cannot_mend_and_fails(pristine, tmp_path):
     result = runner.invoke(app, ["session", "repair", str(copy)])
     assert result.exit_code == 2 and "nothing to repair" not in result.output and "Traceback" not in result.output
     (line,) = result.output.strip().splitlines()
-    assert line.startswith(f"error: {copy}: repair cannot mend: lidar/frames: chunk 1 (frames 17-33) is damaged: ValueError: Stored and computed checksum"), line
+    assert line.startswith(
+        f"error: {copy}: repair cannot mend: lidar/frames: chunk 1 (frames 17-33) is damaged: ValueError: Stored and computed checksum"
+    ), line
 
 
 def test_list_and_info_count_the_frames_a_killed_capture_holds_as_repair_keeps_them(tmp_path):
@@ -176,9 +191,9 @@ def test_list_and_info_count_the_frames_a_killed_capture_holds_as_repair_keeps_t
     disk, radar 64 for 24): list showed the claim."""
     import json
 
+    from capture_fakes import killed_session
     from typer.testing import CliRunner
 
-    from capture_fakes import killed_session
     from saeda_collect.cli.main import app
     from saeda_collect.session.repair import repair
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
-
 from cli_checks import refused
 from model_datasets import make_session
+from typer.testing import CliRunner
+
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import add_sessions, init_dataset, tag_version
 from saeda_collect.dataset.reader import open_version
@@ -22,7 +22,11 @@ FAST = ["--epochs", "2", "--size", "4x4"]
 
 def tagged_dataset(root: Path, labels: list[str], *, sessions_per_class: int = 3, seconds: float = 14.0) -> Path:
     """root/ds, tagged 1.0.0: `sessions_per_class` sessions of each of `labels` (whole-session splits)."""
-    paths = [make_session(root / "sessions", label, seconds, seed=10 * k + j) for k, label in enumerate(labels) for j in range(sessions_per_class)]
+    paths = [
+        make_session(root / "sessions", label, seconds, seed=10 * k + j)
+        for k, label in enumerate(labels)
+        for j in range(sessions_per_class)
+    ]
     init_dataset(root / "ds", "floor")
     add_sessions(root / "ds", paths)
     tag_version(root / "ds", "1.0.0", "test release")
@@ -166,7 +170,9 @@ def test_a_sweep_whose_output_is_not_a_terminal_logs_a_line_per_finished_fit(two
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     lines = [line for line in result.stderr.splitlines() if line.startswith("fit ")]
-    assert [line.split(": accuracy ")[0] for line in lines] == [f"fit {i} of 2: lidar -> radar target-only k=1 seed {i - 1}" for i in (1, 2)], result.stderr
+    assert [line.split(": accuracy ")[0] for line in lines] == [
+        f"fit {i} of 2: lidar -> radar target-only k=1 seed {i - 1}" for i in (1, 2)
+    ], result.stderr
 
 
 def test_source_only_says_why_it_scores_near_or_below_chance():

@@ -7,9 +7,9 @@ import json
 from pathlib import Path
 
 import pytest
+from model_datasets import build_dataset
 from typer.testing import CliRunner
 
-from model_datasets import build_dataset
 from saeda_collect.cli.main import app
 
 pytestmark = [pytest.mark.slow, pytest.mark.train]

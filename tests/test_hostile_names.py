@@ -15,10 +15,10 @@ from typing import Any
 
 import h5py
 import pytest
-from typer.testing import CliRunner
-
 from cli_checks import refused
 from dataset_helpers import build_dataset, make_session
+from typer.testing import CliRunner
+
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import init_dataset, layout, list_versions
 from saeda_collect.dataset.hdf5 import ROOT_ATTR
@@ -97,19 +97,22 @@ def test_a_label_csv_header_naming_a_column_twice_is_refused(session, tmp_path):
     assert load_session_labels(Session(session)).history == []
 
 
-@pytest.mark.parametrize(("option", "value", "field", "char"), [
-    ("--note", "\x1b[31mred", "note", "'\\x1b'"),
-    ("--annotator", "eve\nmallory", "annotator", "'\\n'"),
-    ("--label", "tiles\x07", "label", "'\\x07'"),
-    ("--note", "csi \x9b2J", "note", "'\\x9b'"),
-    # Invisible and reordering characters (issue 20 part 5): Unicode categories Zl, Cf, Co.
-    ("--note", "puddle\u2028forged line", "note", "'\\u2028'"),
-    ("--annotator", "ann\u202egpj.exe", "annotator", "'\\u202e'"),
-    ("--annotator", "a\u200bnn", "annotator", "'\\u200b'"),
-    ("--label", "tiles\u200b", "label", "'\\u200b'"),
-    ("--annotator", "\ufeffann", "annotator", "'\\ufeff'"),
-    ("--note", "private \ue000 use", "note", "'\\ue000'"),
-])
+@pytest.mark.parametrize(
+    ("option", "value", "field", "char"),
+    [
+        ("--note", "\x1b[31mred", "note", "'\\x1b'"),
+        ("--annotator", "eve\nmallory", "annotator", "'\\n'"),
+        ("--label", "tiles\x07", "label", "'\\x07'"),
+        ("--note", "csi \x9b2J", "note", "'\\x9b'"),
+        # Invisible and reordering characters (issue 20 part 5): Unicode categories Zl, Cf, Co.
+        ("--note", "puddle\u2028forged line", "note", "'\\u2028'"),
+        ("--annotator", "ann\u202egpj.exe", "annotator", "'\\u202e'"),
+        ("--annotator", "a\u200bnn", "annotator", "'\\u200b'"),
+        ("--label", "tiles\u200b", "label", "'\\u200b'"),
+        ("--annotator", "\ufeffann", "annotator", "'\\ufeff'"),
+        ("--note", "private \ue000 use", "note", "'\\ue000'"),
+    ],
+)
 def test_control_characters_given_on_the_command_line_are_refused(session, option, value, field, char):
     args = {"--label": "leather", "--annotator": "ann", "--note": "", option: value}
     refused(["label", "set", session, "--window", 0, *[x for kv in args.items() for x in kv]], ["command line", field, char])
@@ -122,8 +125,18 @@ def test_a_tag_message_with_an_escape_code_is_refused(empty_dataset):
 
 def test_stored_history_with_a_forged_line_is_refused(session):
     doc = load_session_labels(Session(session)).to_dict()
-    doc["history"] = [{"session_id": Session(session).session_id, "window": 0, "old": "tiles", "new": "leather",
-                       "annotator": "eve\nforged", "at": "2026-01-01T00:00:00+00:00", "note": "", "source": "command line"}]
+    doc["history"] = [
+        {
+            "session_id": Session(session).session_id,
+            "window": 0,
+            "old": "tiles",
+            "new": "leather",
+            "annotator": "eve\nforged",
+            "at": "2026-01-01T00:00:00+00:00",
+            "note": "",
+            "source": "command line",
+        }
+    ]
     with pytest.raises(SchemaError, match="annotator"):
         LabelState.from_dict(doc)
 
@@ -131,27 +144,33 @@ def test_stored_history_with_a_forged_line_is_refused(session):
 # 3. Bounded window parameters.
 
 
-@pytest.mark.parametrize(("kwargs", "field"), [
-    ({"length_s": 1e-9, "stride_s": 1e-9}, "length_s"),
-    ({"stride_s": 1e-9}, "stride_s"),
-    ({"length_s": 86400.0}, "length_s"),
-    ({"stride_s": 7200.0}, "stride_s"),
-    ({"length_s": math.nan}, "length_s"),
-    ({"stride_s": math.inf}, "stride_s"),
-    ({"min_coverage": math.nan}, "min_coverage"),
-    ({"length_s": "5"}, "length_s"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"length_s": 1e-9, "stride_s": 1e-9}, "length_s"),
+        ({"stride_s": 1e-9}, "stride_s"),
+        ({"length_s": 86400.0}, "length_s"),
+        ({"stride_s": 7200.0}, "stride_s"),
+        ({"length_s": math.nan}, "length_s"),
+        ({"stride_s": math.inf}, "stride_s"),
+        ({"min_coverage": math.nan}, "min_coverage"),
+        ({"length_s": "5"}, "length_s"),
+    ],
+)
 def test_window_parameters_out_of_bounds_are_refused(kwargs, field):
     with pytest.raises(ConfigError, match=field):
         WindowParams(**kwargs)
 
 
-@pytest.mark.parametrize(("d", "field"), [
-    ({"length_s": "abc", "stride_s": 3.0, "min_coverage": 0.9}, "length_s"),
-    ({"length_s": 5.0, "min_coverage": 0.9}, "stride_s"),
-    ({"length_s": 5.0, "stride_s": [3.0], "min_coverage": 0.9}, "stride_s"),
-    ({"length_s": 5.0, "stride_s": 1e-6, "min_coverage": 0.9}, "stride_s"),
-])
+@pytest.mark.parametrize(
+    ("d", "field"),
+    [
+        ({"length_s": "abc", "stride_s": 3.0, "min_coverage": 0.9}, "length_s"),
+        ({"length_s": 5.0, "min_coverage": 0.9}, "stride_s"),
+        ({"length_s": 5.0, "stride_s": [3.0], "min_coverage": 0.9}, "stride_s"),
+        ({"length_s": 5.0, "stride_s": 1e-6, "min_coverage": 0.9}, "stride_s"),
+    ],
+)
 def test_window_parameters_read_from_a_file_are_checked(d, field):
     with pytest.raises(ConfigError, match=field):
         WindowParams.from_dict(d)

@@ -21,11 +21,11 @@ import google_crc32c
 import h5py
 import numpy as np
 import pytest
-from typer.testing import CliRunner
-
 from bombs import saeda_peak_rss, traced_peak, zstd_frame_without_size
 from cli_checks import refused
 from dataset_helpers import build_dataset
+from typer.testing import CliRunner
+
 from saeda_collect.cli.main import app
 from saeda_collect.dataset.hdf5 import ROOT_ATTR, SESSION_ATTR
 
@@ -219,16 +219,25 @@ BROKEN_PACKS: dict[str, tuple[Callable[[Items, str], None], list[str]]] = {
     "root zarr.json not JSON": (lambda items, s: items.update({"zarr.json": b"{not json"}), ["'zarr.json'"]),
     "root zarr.json not a group": (lambda items, s: edit_json(items, "zarr.json", lambda d: d.update(node_type="array")), ["'zarr.json'"]),
     "no root zarr.json": (lambda items, s: items.pop("zarr.json"), ["zarr.json"]),
-    "root attributes missing a field": (lambda items, s: edit_json(items, "zarr.json", lambda d: d["attributes"].pop("sessions")), ["sessions"]),
+    "root attributes missing a field": (
+        lambda items, s: edit_json(items, "zarr.json", lambda d: d["attributes"].pop("sessions")),
+        ["sessions"],
+    ),
     "session group missing": (lambda items, s: drop(items, s + "/"), ["no group", "sessions/"]),
     "array missing": (lambda items, s: drop(items, f"{s}/radar/counter/"), ["radar/counter", "no array"]),
     "unknown dtype": (edit_meta("lidar/frames", lambda d: d.update(data_type="uint1024")), ["lidar/frames/zarr.json"]),
     "unknown codec": (edit_meta("lidar/frames", lambda d: d["codecs"].append({"name": "lzma9"})), ["lidar/frames/zarr.json"]),
-    "dtype not the sensor's": (edit_meta("lidar/frames", lambda d: d.update(data_type="float64")), ["lidar/frames", "dtype float64", "uint16"]),
+    "dtype not the sensor's": (
+        edit_meta("lidar/frames", lambda d: d.update(data_type="float64")),
+        ["lidar/frames", "dtype float64", "uint16"],
+    ),
     "frame shape not the sensor's": (edit_meta("lidar/frames", set_dim("shape", 2, 15)), ["lidar/frames", "frame shape [6, 15]"]),
     "1e12 rows": (edit_meta("radar/stamps_ns", set_dim("shape", 0, 10**12)), ["radar/stamps_ns", "125000000000 chunks"]),
     "chunks of 1e9 frames": (edit_meta("radar/frames", set_dim("chunks", 0, 10**9)), ["radar/frames", "MiB"]),
-    "hash list out of step": (edit_meta("", lambda d: d["attributes"]["chunk_hashes"]["lidar/frames"].pop()), ["lidar/frames", "7 chunk hashes"]),
+    "hash list out of step": (
+        edit_meta("", lambda d: d["attributes"]["chunk_hashes"]["lidar/frames"].pop()),
+        ["lidar/frames", "7 chunk hashes"],
+    ),
 }
 
 
@@ -304,8 +313,12 @@ def virtual(f: h5py.File, g: h5py.Group, tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("change", "names"),
-    [(external_link, ["lidar/frames", "external link"]), (soft_link, ["lidar/frames", "soft link"]),
-     (external_storage, ["radar/counter", "external"]), (virtual, ["radar/counter", "virtual"])],
+    [
+        (external_link, ["lidar/frames", "external link"]),
+        (soft_link, ["lidar/frames", "soft link"]),
+        (external_storage, ["radar/counter", "external"]),
+        (virtual, ["radar/counter", "virtual"]),
+    ],
     ids=["external-link", "soft-link", "external-storage", "virtual"],
 )
 def test_hdf5_import_refuses_links_and_storage_outside_the_file(made, tmp_path, change, names):
@@ -317,6 +330,7 @@ def test_hdf5_import_refuses_links_and_storage_outside_the_file(made, tmp_path, 
 def set_attr(node: str, value: Any) -> Callable[[h5py.File, h5py.Group, Path], None]:
     def change(f: h5py.File, g: h5py.Group, tmp_path: Path) -> None:
         (f if node == "/" else g).attrs[ROOT_ATTR if node == "/" else SESSION_ATTR] = value
+
     return change
 
 
@@ -325,6 +339,7 @@ def edit_session_doc(edit: Callable[[dict[str, Any]], None]) -> Callable[[h5py.F
         doc = json.loads(g.attrs[SESSION_ATTR])
         edit(doc)
         g.attrs[SESSION_ATTR] = json.dumps(doc)
+
     return change
 
 
@@ -333,12 +348,14 @@ def replace(key: str, make: Callable[[np.ndarray], dict[str, Any]]) -> Callable[
         data = g[key][:]
         del g[key]
         g.create_dataset(key, **make(data))
+
     return change
 
 
 def remove(key: str) -> Callable[[h5py.File, h5py.Group, Path], None]:
     def change(f: h5py.File, g: h5py.Group, tmp_path: Path) -> None:
         del g[key]
+
     return change
 
 
@@ -356,10 +373,22 @@ BROKEN_H5: dict[str, tuple[Callable[[h5py.File, h5py.Group, Path], None], list[s
     "dataset missing": (remove("radar/counter"), ["radar/counter", "no object"]),
     "hash keys not the arrays": (edit_session_doc(lambda d: d["chunk_hashes"].update(frames=[])), ["chunk_hashes"]),
     "sensor info not an object": (edit_session_doc(lambda d: d["session"]["sensors"].update(lidar=5)), ["sensors"]),
-    "frame shape not the sensor's": (replace("lidar/frames", lambda a: {"data": a[:, :, :15], "chunks": (17, 6, 15)}), ["lidar/frames", "frame shape [6, 15]"]),
-    "dtype not the sensor's": (replace("lidar/frames", lambda a: {"data": a.astype("float32"), "chunks": (17, 6, 16)}), ["lidar/frames", "dtype float32"]),
-    "1e12 rows": (replace("radar/stamps_ns", lambda a: {"shape": (10**12,), "dtype": a.dtype, "chunks": (8,)}), ["radar/stamps_ns", "125000000000 chunks"]),
-    "one chunk of 1e9 rows": (replace("radar/stamps_ns", lambda a: {"shape": (10**9,), "dtype": a.dtype, "chunks": (10**9 // 64,)}), ["radar/stamps_ns", "MiB"]),
+    "frame shape not the sensor's": (
+        replace("lidar/frames", lambda a: {"data": a[:, :, :15], "chunks": (17, 6, 15)}),
+        ["lidar/frames", "frame shape [6, 15]"],
+    ),
+    "dtype not the sensor's": (
+        replace("lidar/frames", lambda a: {"data": a.astype("float32"), "chunks": (17, 6, 16)}),
+        ["lidar/frames", "dtype float32"],
+    ),
+    "1e12 rows": (
+        replace("radar/stamps_ns", lambda a: {"shape": (10**12,), "dtype": a.dtype, "chunks": (8,)}),
+        ["radar/stamps_ns", "125000000000 chunks"],
+    ),
+    "one chunk of 1e9 rows": (
+        replace("radar/stamps_ns", lambda a: {"shape": (10**9,), "dtype": a.dtype, "chunks": (10**9 // 64,)}),
+        ["radar/stamps_ns", "MiB"],
+    ),
     "a value changed": (flip_a_value, ["lidar/frames", "chunk 2", "sha256"]),
 }
 
@@ -374,6 +403,7 @@ def test_a_broken_hdf5_file_is_refused_in_one_line_leaving_no_dataset(made, tmp_
 
 def test_an_imported_chunk_of_zeros_is_stored_so_its_pack_reads(made, tmp_path):
     """zarr skips writing a chunk equal to the fill value; a pack of the import must still hold it."""
+
     def zero_chunk(f: h5py.File, g: h5py.Group, tmp_path: Path) -> None:
         frames = g["radar/frames"]
         frames[8:16] = 0
@@ -412,7 +442,11 @@ def test_hdf5_import_inflates_no_chunk_past_its_size(made, tmp_path):
     assert peak < baseline + BOMB // 4, (peak >> 20, baseline >> 20)  # before: + 128 MiB (2 MB of deflated zeros: 2.27 GB)
 
 
-@pytest.mark.parametrize("filters", [{"compression": "lzf"}, {"compression": "gzip", "shuffle": True}, {"fletcher32": True}], ids=["lzf", "shuffle", "fletcher32"])
+@pytest.mark.parametrize(
+    "filters",
+    [{"compression": "lzf"}, {"compression": "gzip", "shuffle": True}, {"fletcher32": True}],
+    ids=["lzf", "shuffle", "fletcher32"],
+)
 def test_hdf5_import_refuses_filters_an_export_never_writes(made, tmp_path, filters):
     h5 = craft_h5(made, tmp_path, replace("radar/frames", lambda a: {"data": a, "chunks": (8, *a.shape[1:]), **filters}))
     refused(import_args(h5, tmp_path), [str(h5), "radar/frames", "filter"])
@@ -421,9 +455,18 @@ def test_hdf5_import_refuses_filters_an_export_never_writes(made, tmp_path, filt
 
 def test_a_pack_of_zstd_frames_declaring_no_size_is_refused_without_inflating_them(made, tmp_path):
     """The lidar's zarr.json changed from blosc to zstd, every chunk a frame declaring nothing."""
+
     def zstd_bombs(items: Items, s: str) -> None:
         key = f"{s}/lidar/frames"
-        edit_json(items, f"{key}/zarr.json", lambda d: d.update(codecs=[c if c["name"] != "blosc" else {"name": "zstd", "configuration": {"level": 3, "checksum": False}} for c in d["codecs"]]))
+        edit_json(
+            items,
+            f"{key}/zarr.json",
+            lambda d: d.update(
+                codecs=[
+                    c if c["name"] != "blosc" else {"name": "zstd", "configuration": {"level": 3, "checksum": False}} for c in d["codecs"]
+                ]
+            ),
+        )
         payload = zstd_frame_without_size(BOMB)
         for name in [n for n in items if n.startswith(f"{key}/c/")]:
             items[name] = payload + struct.pack("<I", google_crc32c.value(payload))

@@ -19,11 +19,11 @@ from typing import Any
 
 import pytest
 import torch
-from typer.testing import CliRunner
-
 from bombs import saeda_peak_rss, traced_peak
 from fault_fixtures import readonly  # noqa: F401 - a fixture
 from model_datasets import build_dataset
+from typer.testing import CliRunner
+
 from saeda_collect.cli.main import app
 from saeda_model.live import GRACE_S
 from saeda_model.methods.checkpoint import MAX_PICKLE_BYTES
@@ -121,7 +121,11 @@ VARIANTS = [
     ("config-no-dataset", edit_config(setitem("dataset", DELETE)), ["config.json", "dataset"]),
     ("checkpoint-garbage", write_checkpoint(b"not a checkpoint at all"), ["model.pt", "not a saeda checkpoint"]),
     ("checkpoint-empty", write_checkpoint(b""), ["model.pt", "not a saeda checkpoint"]),
-    ("checkpoint-pickle", write_checkpoint(pickle.dumps({"format": "saeda-model-checkpoint/1", "x": Evil()})), ["model.pt", "not a saeda checkpoint"]),
+    (
+        "checkpoint-pickle",
+        write_checkpoint(pickle.dumps({"format": "saeda-model-checkpoint/1", "x": Evil()})),
+        ["model.pt", "not a saeda checkpoint"],
+    ),
     ("checkpoint-pickle-torch", edit_checkpoint(lambda doc: doc | {"history": Fraction(1, 3)}), ["model.pt", "not a saeda checkpoint"]),
     ("checkpoint-not-a-dict", edit_checkpoint(lambda doc: [doc["format"], doc["config"]]), ["model.pt", "dict"]),
     ("checkpoint-method-type", edit_checkpoint(setitem("method", 3)), ["model.pt", "method"]),
@@ -132,39 +136,91 @@ VARIANTS = [
     ("checkpoint-device", edit_checkpoint(setitem("config.device", "toaster")), ["model.pt", "config.device"]),
     ("checkpoint-device-meta", edit_checkpoint(setitem("config.device", "meta")), ["model.pt", "config.device"]),
     ("checkpoint-threads", edit_checkpoint(setitem("config.n_threads", 10**6)), ["model.pt", "config.n_threads", str(MAX_THREADS)]),
-    ("checkpoint-bottleneck-huge", edit_checkpoint(setitem("config.bottleneck", 200_000_000)), ["model.pt", "config.bottleneck", str(MAX_BOTTLENECK)]),
+    (
+        "checkpoint-bottleneck-huge",
+        edit_checkpoint(setitem("config.bottleneck", 200_000_000)),
+        ["model.pt", "config.bottleneck", str(MAX_BOTTLENECK)],
+    ),
     ("checkpoint-no-fitted", edit_checkpoint(setitem("fitted", DELETE)), ["model.pt", "fitted"]),
     ("checkpoint-shape-type", edit_checkpoint(setitem("fitted.shapes.target", "2x8x8")), ["model.pt", "fitted.shapes.target"]),
     ("checkpoint-shape-domain", edit_checkpoint(setitem("fitted.shapes.source", DELETE)), ["model.pt", "fitted.shapes", "source"]),
     ("checkpoint-no-scaler", edit_checkpoint(setitem("fitted.scalers.target", DELETE)), ["model.pt", "fitted.scalers", "target"]),
     ("checkpoint-scaler-low", edit_checkpoint(setitem("fitted.scalers.target.low", DELETE)), ["model.pt", "fitted.scalers.target.low"]),
-    ("checkpoint-scaler-channels", edit_checkpoint(setitem("fitted.scalers.target.high", [1.0])), ["model.pt", "fitted.scalers.target.high"]),
-    ("checkpoint-scaler-nan", edit_checkpoint(setitem("fitted.scalers.target.high", [float("nan"), 1.0])), ["model.pt", "fitted.scalers.target.high"]),
+    (
+        "checkpoint-scaler-channels",
+        edit_checkpoint(setitem("fitted.scalers.target.high", [1.0])),
+        ["model.pt", "fitted.scalers.target.high"],
+    ),
+    (
+        "checkpoint-scaler-nan",
+        edit_checkpoint(setitem("fitted.scalers.target.high", [float("nan"), 1.0])),
+        ["model.pt", "fitted.scalers.target.high"],
+    ),
     ("checkpoint-levels-type", edit_checkpoint(setitem("fitted.targets.levels", "tiles")), ["model.pt", "fitted.targets.levels"]),
     ("checkpoint-task", edit_checkpoint(setitem("fitted.targets.task", "ranking")), ["model.pt", "fitted.targets.task"]),
     ("checkpoint-std-zero", edit_checkpoint(setitem("fitted.targets.std", 0.0)), ["model.pt", "fitted.targets.std"]),
     ("checkpoint-weights-type", edit_checkpoint(setitem("weights", [1, 2])), ["model.pt", "weights"]),
-    ("checkpoint-weight-not-a-tensor", edit_checkpoint(setitem(("weights", "head.1.bias"), [0.0, 0.0, 0.0])), ["model.pt", "weights", "head.1.bias"]),
-    ("checkpoint-weight-dtype", edit_checkpoint(setitem(("weights", "head.1.bias"), torch.zeros(3, dtype=torch.int64))), ["model.pt", "weights", "head.1.bias", "int64"]),
-    ("checkpoint-weight-meta", edit_checkpoint(setitem(("weights", "head.1.bias"), torch.empty(3, device="meta"))), ["model.pt", "weights", "head.1.bias", "dense"]),
-    ("checkpoint-weight-shape", edit_checkpoint(setitem(("weights", "head.1.weight"), torch.zeros(3, 50))), ["model.pt", "weights", "head.1.weight"]),
+    (
+        "checkpoint-weight-not-a-tensor",
+        edit_checkpoint(setitem(("weights", "head.1.bias"), [0.0, 0.0, 0.0])),
+        ["model.pt", "weights", "head.1.bias"],
+    ),
+    (
+        "checkpoint-weight-dtype",
+        edit_checkpoint(setitem(("weights", "head.1.bias"), torch.zeros(3, dtype=torch.int64))),
+        ["model.pt", "weights", "head.1.bias", "int64"],
+    ),
+    (
+        "checkpoint-weight-meta",
+        edit_checkpoint(setitem(("weights", "head.1.bias"), torch.empty(3, device="meta"))),
+        ["model.pt", "weights", "head.1.bias", "dense"],
+    ),
+    (
+        "checkpoint-weight-shape",
+        edit_checkpoint(setitem(("weights", "head.1.weight"), torch.zeros(3, 50))),
+        ["model.pt", "weights", "head.1.weight"],
+    ),
     ("checkpoint-weight-missing", edit_checkpoint(setitem(("weights", "head.1.bias"), DELETE)), ["model.pt", "weights", "head.1.bias"]),
-    ("checkpoint-weight-unknown", edit_checkpoint(setitem(("weights", "extra.weight"), torch.zeros(2))), ["model.pt", "weights", "extra.weight"]),
+    (
+        "checkpoint-weight-unknown",
+        edit_checkpoint(setitem(("weights", "extra.weight"), torch.zeros(2))),
+        ["model.pt", "weights", "extra.weight"],
+    ),
     ("checkpoint-no-inputs", edit_checkpoint(setitem("inputs", None)), ["model.pt", "window transform"]),
     ("checkpoint-inputs-type", edit_checkpoint(setitem("inputs", "meanstd")), ["model.pt", "inputs"]),
     ("checkpoint-window-huge", edit_checkpoint(setitem("inputs.window.length_s", 1e9)), ["model.pt", "inputs.window", "length_s"]),
     # within the window parameters' range, but 51,000 lidar frames a window
-    ("checkpoint-window-frames", edit_checkpoint(setitem("inputs.window.length_s", 3000.0)), ["model.pt", "inputs.window.length_s", str(MAX_WINDOW_FRAMES)]),
+    (
+        "checkpoint-window-frames",
+        edit_checkpoint(setitem("inputs.window.length_s", 3000.0)),
+        ["model.pt", "inputs.window.length_s", str(MAX_WINDOW_FRAMES)],
+    ),
     ("checkpoint-window-type", edit_checkpoint(setitem("inputs.window.length_s", "5")), ["model.pt", "inputs.window", "length_s"]),
     ("checkpoint-window-missing", edit_checkpoint(setitem("inputs.window", {})), ["model.pt", "inputs.window", "length_s"]),
     ("checkpoint-stride-tiny", edit_checkpoint(setitem("inputs.window.stride_s", 1e-9)), ["model.pt", "inputs.window", "stride_s"]),
-    ("checkpoint-image-values", edit_checkpoint(setitem("inputs.view", {"view": "stack", "size": [1024, 1024]})), ["model.pt", "inputs", str(MAX_IMAGE_VALUES)]),
-    ("checkpoint-view-size-huge", edit_checkpoint(setitem("inputs.view.size", [100_000, 100_000])), ["model.pt", "inputs.view.size", str(MAX_IMAGE_SIDE)]),
-    ("checkpoint-inputs-other-size", edit_checkpoint(setitem("inputs.view.size", [12, 12])), ["model.pt", "fitted.shapes.target", "(2, 12, 12)"]),
+    (
+        "checkpoint-image-values",
+        edit_checkpoint(setitem("inputs.view", {"view": "stack", "size": [1024, 1024]})),
+        ["model.pt", "inputs", str(MAX_IMAGE_VALUES)],
+    ),
+    (
+        "checkpoint-view-size-huge",
+        edit_checkpoint(setitem("inputs.view.size", [100_000, 100_000])),
+        ["model.pt", "inputs.view.size", str(MAX_IMAGE_SIDE)],
+    ),
+    (
+        "checkpoint-inputs-other-size",
+        edit_checkpoint(setitem("inputs.view.size", [12, 12])),
+        ["model.pt", "fitted.shapes.target", "(2, 12, 12)"],
+    ),
     ("checkpoint-view-unknown", edit_checkpoint(setitem("inputs.view.view", "xray")), ["model.pt", "inputs.view.view"]),
     ("checkpoint-fps-nan", edit_checkpoint(setitem("inputs.sensors.radar.fps", float("nan"))), ["model.pt", "inputs.sensors.radar.fps"]),
     ("checkpoint-norm-missing", edit_checkpoint(setitem("inputs.sensors.radar.std", DELETE)), ["model.pt", "inputs.sensors.radar.std"]),
-    ("checkpoint-frame-shape", edit_checkpoint(setitem("inputs.sensors.radar.frame_shape", [6])), ["model.pt", "inputs.sensors.radar.frame_shape"]),
+    (
+        "checkpoint-frame-shape",
+        edit_checkpoint(setitem("inputs.sensors.radar.frame_shape", [6])),
+        ["model.pt", "inputs.sensors.radar.frame_shape"],
+    ),
     ("checkpoint-no-target-sensor", edit_checkpoint(setitem("inputs.sensors.radar", DELETE)), ["model.pt", "inputs.sensors", "radar"]),
 ]
 
@@ -366,8 +422,12 @@ def test_predict_live_keeps_its_deadline_when_the_sensor_sends_nothing(trained, 
     ends at --duration plus the grace for a late first frame, with one line saying why."""
     _, run, _ = trained
     began = time.monotonic()
-    result = subprocess.run([SAEDA, "predict", str(run), "--live", "--rig", str(radar_rig(tmp_path, 0.001)), "--duration", "2"],
-                            capture_output=True, text=True, timeout=120)  # before: no end until the next frame, 1000 s later
+    result = subprocess.run(
+        [SAEDA, "predict", str(run), "--live", "--rig", str(radar_rig(tmp_path, 0.001)), "--duration", "2"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )  # before: no end until the next frame, 1000 s later
     elapsed = time.monotonic() - began
     assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
     assert "sensors.radar" in result.stderr and "no window" in result.stderr and "1 frame(s)" in result.stderr, result.stderr
@@ -377,7 +437,9 @@ def test_predict_live_keeps_its_deadline_when_the_sensor_sends_nothing(trained, 
 def test_predict_live_refuses_a_rig_frame_it_cannot_hold_before_allocating_it(trained, tmp_path):
     _, run, _ = trained
     rig = radar_rig(tmp_path, 8, "shape = [100000, 100000]\n")  # 38.8 GiB of renderer banks before
-    _, peak = traced_peak(lambda: refused(["predict", str(run), "--live", "--rig", str(rig), "--duration", "2"], ["sensors.radar", "[100000, 100000]"]))
+    _, peak = traced_peak(
+        lambda: refused(["predict", str(run), "--live", "--rig", str(rig), "--duration", "2"], ["sensors.radar", "[100000, 100000]"])
+    )
     assert peak < 64 << 20, peak
 
 

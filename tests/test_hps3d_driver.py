@@ -6,14 +6,14 @@ import json
 import os
 import threading
 import time
-from itertools import islice
 from collections.abc import Callable, Iterator
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 from capture_fakes import frames_after_stop_from_another_thread
+
 from saeda_collect.config import SensorConfig, load_rig
 from saeda_collect.devices.base import Frame
 from saeda_collect.devices.hps3d import protocol as p
@@ -72,7 +72,17 @@ def rig_file(tmp_path: Path, port: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("url", ["spy://loop://?file={log}", "SPY://loop://?file={log}", "socket://127.0.0.1:9", "rfc2217://127.0.0.1:9", "hwgrep://.*", "/dev/tty\x00{log}"])
+@pytest.mark.parametrize(
+    "url",
+    [
+        "spy://loop://?file={log}",
+        "SPY://loop://?file={log}",
+        "socket://127.0.0.1:9",
+        "rfc2217://127.0.0.1:9",
+        "hwgrep://.*",
+        "/dev/tty\x00{log}",
+    ],
+)
 def test_port_urls_other_than_loop_are_refused(tmp_path: Path, url: str) -> None:
     """pyserial's spy:// handler writes to the file it names: such a port never reaches pyserial."""
     log = tmp_path / "victim.log"

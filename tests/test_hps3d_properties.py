@@ -9,7 +9,6 @@ fake header claims has arrived and nothing may stay pending.
 from __future__ import annotations
 
 import pytest
-
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -155,4 +154,3 @@ def test_decode_depth_frame_refuses_anything_else_with_value_error(raw: bytes) -
         p.decode_depth_frame(raw)
     except ValueError as err:
         assert "not a full depth packet" in str(err)
-

@@ -45,7 +45,11 @@ def test_crc16_ccitt_false(data: bytes, crc: int) -> None:
 
 def test_command_frames_decode_back() -> None:
     framer = p.CommandFramer()
-    stream = p.encode_command(p.CMD_VERSION, 0, p.READ) + b"\x00junk" + p.encode_command(p.CMD_INTEGRATION_TIME, 3, p.WRITE, (2000).to_bytes(4, "little"))
+    stream = (
+        p.encode_command(p.CMD_VERSION, 0, p.READ)
+        + b"\x00junk"
+        + p.encode_command(p.CMD_INTEGRATION_TIME, 3, p.WRITE, (2000).to_bytes(4, "little"))
+    )
     cmds = [p.decode_command(pkt.raw) for pkt in feed_all(framer, stream, 3)]
     assert cmds == [p.Command(p.CMD_VERSION, 0, p.READ, b""), p.Command(p.CMD_INTEGRATION_TIME, 3, p.WRITE, (2000).to_bytes(4, "little"))]
     assert framer.discarded_bytes == 5
@@ -164,7 +168,7 @@ def fastest_of(runs: int, *jobs: Callable[[], object]) -> list[float]:
     """Each job's least CPU time over `runs` rounds, the jobs interleaved so that each round
     sees the same cache and frequency state."""
     times = [[cpu_seconds(job) for job in jobs] for _ in range(runs)]
-    return [min(column) for column in zip(*times)]
+    return [min(column) for column in zip(*times, strict=True)]
 
 
 @pytest.mark.timing

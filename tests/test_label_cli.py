@@ -4,9 +4,9 @@ import hashlib
 import json
 
 import pytest
+from labelled_sessions import make_session
 from typer.testing import CliRunner
 
-from labelled_sessions import make_session
 from saeda_collect.cli import label, windows
 from saeda_collect.cli.common import make_app
 
@@ -42,8 +42,9 @@ def _labels_digest(session):
 
 
 def test_set_by_window_then_range_keeps_history(app, session):
-    first = _run(app, "label", "set", session, "--window", 1, "--window", 4, "--label", "leather",
-                 "--annotator", "ann", "--note", "wet patch")
+    first = _run(
+        app, "label", "set", session, "--window", 1, "--window", 4, "--label", "leather", "--annotator", "ann", "--note", "wet patch"
+    )
     assert first.exit_code == 0, first.output
     assert "window 1: tiles -> leather" in first.stdout and "2 window(s) relabelled" in first.stdout
     second = _run(app, "label", "set", session, "--from", 2.5, "--to", 11.0, "--label", "wet_tiles", "--annotator", "bob")
@@ -51,8 +52,12 @@ def test_set_by_window_then_range_keeps_history(app, session):
     doc = _show(app, session)
     assert [w["label"] for w in doc["windows"]] == ["tiles", "wet_tiles", "wet_tiles", "tiles", "leather"]
     history = [(c["annotator"], c["window"], c["old"], c["new"], c["note"]) for c in doc["history"]]
-    assert history == [("ann", 1, "tiles", "leather", "wet patch"), ("ann", 4, "tiles", "leather", "wet patch"),
-                       ("bob", 1, "leather", "wet_tiles", ""), ("bob", 2, "tiles", "wet_tiles", "")]
+    assert history == [
+        ("ann", 1, "tiles", "leather", "wet patch"),
+        ("ann", 4, "tiles", "leather", "wet patch"),
+        ("bob", 1, "leather", "wet_tiles", ""),
+        ("bob", 2, "tiles", "wet_tiles", ""),
+    ]
     text = _run(app, "label", "show", session, "--history").stdout
     assert "bob  window 1: leather -> wet_tiles" in text and "(wet patch)" in text
 
@@ -144,7 +149,6 @@ def test_label_a_dataset_branch_by_session_id(app, tmp_path):
     shown = json.loads(_run(app, "label", "show", tmp_path / "ds", "--json").stdout)
     labels = {s["session_id"]: [w["label"] for w in s["windows"]] for s in shown["sessions"]}
     assert labels[sid] == ["tiles", "wet_tiles", "tiles"] and set(labels[sessions[1].name]) == {"leather"}
-
 
 
 def test_label_import_help_lists_the_optional_columns(app):

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 import rerun as rr
-from rerun.experimental import Recording, Timeline, ViewerClient, ViewerState
 from headless_viewer import free_port, rerun_executable, spawn_headless, wait_for_timeline
+from rerun.experimental import Recording, Timeline, ViewerClient, ViewerState
 from review_sessions import make_session
 from typer.testing import CliRunner
 
@@ -29,10 +29,14 @@ runner = CliRunner()
 URL = "rerun+http://127.0.0.1:9876/proxy"
 
 
-def _recording(session_id: str = "s1", timeline: str | None = "session_time", t_ns: int | None = 8_500_000_000, app_id: str = "saeda_review") -> Recording:
+def _recording(
+    session_id: str = "s1", timeline: str | None = "session_time", t_ns: int | None = 8_500_000_000, app_id: str = "saeda_review"
+) -> Recording:
     """One recording as `ViewerClient.get_state()` reports it (store id and location as a real viewer writes them)."""
     timelines = [Timeline("session_time", "duration", 0, 12_000_000_000), Timeline("lidar_frame", "sequence", 0, 203)]
-    return Recording(f"Recording:{app_id}:{session_id}", f"about:recording?app_id={app_id}&recording_id={session_id}", timelines, timeline, t_ns)
+    return Recording(
+        f"Recording:{app_id}:{session_id}", f"about:recording?app_id={app_id}&recording_id={session_id}", timelines, timeline, t_ns
+    )
 
 
 def _state(*recordings: Recording, active: int | None = 0) -> ViewerState:
@@ -137,7 +141,13 @@ def test_label_here_labels_the_window_under_the_cursor_with_history(tmp_path, mo
     shown = _shown(session, sid)
     assert [w["label"] for w in shown["windows"]] == ["tiles", "tiles", "wet_tiles"]
     (change,) = shown["history"]
-    assert (change["window"], change["old"], change["new"], change["annotator"], change["note"]) == (2, "tiles", "wet_tiles", "ana", "puddle")
+    assert (change["window"], change["old"], change["new"], change["annotator"], change["note"]) == (
+        2,
+        "tiles",
+        "wet_tiles",
+        "ana",
+        "puddle",
+    )
     assert change["source"] == "viewer cursor at 8.500 s"
     again = _run("label", "here", session, "--label", "wet_tiles", "--viewer", "rerun+http://127.0.0.1:1234/proxy")
     assert again.exit_code == 0 and again.output.endswith("already wet_tiles, nothing changed\n")
@@ -147,7 +157,11 @@ def test_label_here_labels_the_window_under_the_cursor_with_history(tmp_path, mo
 @pytest.mark.parametrize(
     ("recording", "args", "message"),
     [
-        (_recording("s1", timeline="radar_frame", t_ns=3), (), "error: the viewer's time cursor is on timeline 'radar_frame', not 'session_time'"),
+        (
+            _recording("s1", timeline="radar_frame", t_ns=3),
+            (),
+            "error: the viewer's time cursor is on timeline 'radar_frame', not 'session_time'",
+        ),
         (_recording("not-this-one"), (), "error: the viewer shows session not-this-one, which"),
         (_recording("x", app_id="other_app", t_ns=11_500_000_000), (), "error: no window of session"),
         (_recording("x", app_id="other_app"), ("--label", "lava"), "error: viewer cursor at 8.500 s: label 'lava' is not in task 'floor'"),

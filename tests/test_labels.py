@@ -6,10 +6,10 @@ import json
 
 import pytest
 import zarr
-
 from labelled_sessions import make_session
-from saeda_collect.errors import LabelError, SchemaError
+
 from saeda_collect.dataset.labels import open_label_target
+from saeda_collect.errors import LabelError, SchemaError
 from saeda_collect.labels import (
     LabelChange,
     LabelRequest,
@@ -101,8 +101,10 @@ def test_apply_is_pure_and_history_accumulates():
 
 
 def test_state_round_trips_and_is_validated():
-    state = apply_changes(LabelState("tiles", window_params=WindowParams(4.0, 2.0, 0.8)), [
-        LabelChange("s1", 3, "tiles", "leather", "ann", "2026-01-01T00:00:00+00:00", "n", "labels.csv row 2")])
+    state = apply_changes(
+        LabelState("tiles", window_params=WindowParams(4.0, 2.0, 0.8)),
+        [LabelChange("s1", 3, "tiles", "leather", "ann", "2026-01-01T00:00:00+00:00", "n", "labels.csv row 2")],
+    )
     doc = json.loads(json.dumps(state.to_dict()))
     assert doc["schema"] == "saeda.labels" and doc["overrides"] == {"3": "leather"}
     assert LabelState.from_dict(doc) == state
@@ -122,9 +124,7 @@ def _csv(tmp_path, text, name="labels.csv"):
 
 
 def test_csv_rows_become_requests(tmp_path):
-    path = _csv(tmp_path, "session_id,window,start_s,end_s,label,note,annotator\n"
-                          "s1,3,,,leather,looked again,\n"
-                          ",,6,11.5,wet_tiles,,eve\n")
+    path = _csv(tmp_path, "session_id,window,start_s,end_s,label,note,annotator\ns1,3,,,leather,looked again,\n,,6,11.5,wet_tiles,,eve\n")
     first, second = read_label_csv(path)
     assert first == LabelRequest("leather", "s1", 3, None, None, "looked again", "labels.csv row 2", None)
     assert second == LabelRequest("wet_tiles", None, None, 6.0, 11.5, "", "labels.csv row 3", "eve")

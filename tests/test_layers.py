@@ -38,7 +38,9 @@ MISSING_TORCH = "import sys; sys.modules['torch'] = None; from saeda_collect.cli
 def test_every_command_is_listed_without_the_trainer_and_a_trainer_command_names_its_extra(tmp_path):
     listed = subprocess.run([sys.executable, "-c", MISSING_TORCH, "--help"], capture_output=True, text=True)
     assert listed.returncode == 0 and all(f" {c} " in listed.stdout for c in ("capture", "dataset", "train", "sweep", "demo"))
-    ran = subprocess.run([sys.executable, "-c", MISSING_TORCH, "train", "ds@1.0.0", "--out", str(tmp_path / "run")], capture_output=True, text=True)
+    ran = subprocess.run(
+        [sys.executable, "-c", MISSING_TORCH, "train", "ds@1.0.0", "--out", str(tmp_path / "run")], capture_output=True, text=True
+    )
     assert ran.returncode == 2 and ran.stderr.strip().splitlines() == [
         "error: saeda train needs the trainer's packages (torch is not installed): pip install 'saeda[train]'"
     ]

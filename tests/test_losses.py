@@ -46,7 +46,9 @@ def test_classwise_mmd_is_zero_for_aligned_classes_but_not_for_swapped_ones() ->
     centres = rng.normal(0, 5, (3, 4))
     ys = np.repeat(np.arange(3), 10)
     zs = centres[ys]
-    assert float(classwise_mmd(t(zs), torch.from_numpy(ys), t(zs[::-1].copy()), torch.from_numpy(ys[::-1].copy()))) == pytest.approx(0, abs=1e-12)
+    assert float(classwise_mmd(t(zs), torch.from_numpy(ys), t(zs[::-1].copy()), torch.from_numpy(ys[::-1].copy()))) == pytest.approx(
+        0, abs=1e-12
+    )
     swapped = (ys + 1) % 3  # same global centroid, wrong classes
     assert float(linear_mmd(t(zs), t(zs))) == pytest.approx(0, abs=1e-12)
     assert float(classwise_mmd(t(zs), torch.from_numpy(ys), t(zs), torch.from_numpy(swapped))) > 1.0

@@ -9,9 +9,9 @@ import pytest
 
 from saeda_collect.errors import ConfigError
 from saeda_model import Method, MethodSettings, Model, ModelError
-from saeda_model.methods.settings import kinds
 from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT
 from saeda_model.methods.registry import METHODS
+from saeda_model.methods.settings import kinds
 from saeda_model.run import RunSpec, method_class, new_method
 
 pytestmark = pytest.mark.train
@@ -97,5 +97,8 @@ def test_one_sensor_on_both_sides_is_for_a_method_that_trains_on_the_target_only
 
 def test_the_checkpoint_loader_knows_the_registered_classes() -> None:
     doc = {"format": CHECKPOINT_FORMAT, "method": "Magic", "config": {}, "fitted": {}, "weights": {}}
-    with pytest.raises(ModelError, match=r"'Magic', which is no saeda method \(known: APE, CORAL, DANN, Distill, Fusion, SAEDA, SourceOnly, TargetOnly, VADA\)"):
+    with pytest.raises(
+        ModelError,
+        match=r"'Magic', which is no saeda method \(known: APE, CORAL, DANN, Distill, Fusion, SAEDA, SourceOnly, TargetOnly, VADA\)",
+    ):
         Model.from_checkpoint(doc)

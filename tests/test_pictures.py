@@ -25,7 +25,9 @@ def test_constant_features_are_drawn_as_a_note_and_never_reach_tsne(tmp_path: Pa
 def test_collapse_warnings_name_one_predicted_class_and_read_no_features():
     """Most bottleneck units constant is no collapse: healthy runs keep 60-76% of their
     ReLU units at 0 over the test windows (docs/decisions.md, D-16)."""
-    assert collapse_warnings("classification", np.array(["tiles"] * 6)) == ["collapsed: the model predicts 'tiles' for every one of 6 test windows"]
+    assert collapse_warnings("classification", np.array(["tiles"] * 6)) == [
+        "collapsed: the model predicts 'tiles' for every one of 6 test windows"
+    ]
     assert collapse_warnings("regression", np.full(4, 23.1))[0].startswith("collapsed: the model predicts 23.1")
     assert collapse_warnings("classification", np.array(["tiles", "leather"] * 3)) == []
 

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import pytest
-
 from collections import defaultdict
 
+import pytest
 from dataset_helpers import make_session
+
 from saeda_collect.dataset import add_sessions, init_dataset, tag_version
 from saeda_collect.dataset.hdf5 import export_hdf5, import_hdf5
 from saeda_collect.dataset.pack import pack_version
@@ -47,4 +47,3 @@ def test_add_tag_pack_export_import_and_review_report_every_unit_and_print_nothi
     assert set(calls["review"].totals) == {"lidar frames", "radar frames"}
     out = capsys.readouterr()
     assert out.out == "" and out.err == ""
-

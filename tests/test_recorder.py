@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 import pytest
-
 from capture_fakes import HANG_S, NOISE_PER_DROP, FakeSensor, StubbornSensor, fake_pair, fake_rig
+
 from saeda_collect import outputs
 from saeda_collect.capture.recorder import Recorder
 from saeda_collect.errors import DiskError
@@ -148,7 +148,6 @@ def test_unwritable_out_folder_fails_before_any_sensor_opens(tmp_path):
     assert sensors["radar"].opens == 0
 
 
-
 def test_a_sensor_whose_stop_and_close_fail_leaves_events_and_does_not_keep_the_other_running(tmp_path):
     sensors = {"radar": StubbornSensor("radar", 8, (5, 7), "uint8"), "lidar": FakeSensor("lidar", 17, (6, 16), "uint16")}
     result = _record(tmp_path, sensors, 0.5)
@@ -156,8 +155,10 @@ def test_a_sensor_whose_stop_and_close_fail_leaves_events_and_does_not_keep_the_
     session = Session(result.path)
     assert session.status == "complete" and session.n_frames("lidar") > 0
     failed = {e["kind"]: e["detail"] for e in session.events if e["sensor"] == "radar"}
-    assert failed == {"stop_failed": "DeviceError: radar: stop not acknowledged (device busy)",
-                      "close_failed": "DeviceError: radar: port already closed"}
+    assert failed == {
+        "stop_failed": "DeviceError: radar: stop not acknowledged (device busy)",
+        "close_failed": "DeviceError: radar: port already closed",
+    }
 
 
 def test_a_stop_that_fails_before_the_session_exists_is_logged(tmp_path, monkeypatch, caplog):
@@ -165,14 +166,24 @@ def test_a_stop_that_fails_before_the_session_exists_is_logged(tmp_path, monkeyp
     sensors = {"radar": StubbornSensor("radar", 8, (5, 7), "uint8")}
     with caplog.at_level(logging.WARNING), pytest.raises(DiskError, match="MB free"):
         _record(tmp_path / "out", sensors, 60.0)
-    assert [r.getMessage() for r in caplog.records] == ["radar: stop_failed (DeviceError: radar: stop not acknowledged (device busy))",
-                                                        "radar: close_failed (DeviceError: radar: port already closed)"]
+    assert [r.getMessage() for r in caplog.records] == [
+        "radar: stop_failed (DeviceError: radar: stop not acknowledged (device busy))",
+        "radar: close_failed (DeviceError: radar: port already closed)",
+    ]
+
 
 @pytest.mark.slow
 def test_request_stop_finishes_a_complete_session(tmp_path):
     sensors = fake_pair()
-    recorder = Recorder(sensors, tmp_path, rig=fake_rig(sensors), task="floor", label="tiles", duration_s=None,
-                        on_update=lambda s: (s.sensors["lidar"].frames >= 10 or s.elapsed_s > HANG_S) and recorder.request_stop("SIGINT"))
+    recorder = Recorder(
+        sensors,
+        tmp_path,
+        rig=fake_rig(sensors),
+        task="floor",
+        label="tiles",
+        duration_s=None,
+        on_update=lambda s: (s.sensors["lidar"].frames >= 10 or s.elapsed_s > HANG_S) and recorder.request_stop("SIGINT"),
+    )
     result = recorder.run()
     assert result.stop_reason == "SIGINT"
     session = Session(result.path)
@@ -190,8 +201,13 @@ def test_simulated_radar_unplug_leaves_a_gap_and_a_jump_in_its_counter(tmp_path)
 
     rig = simulated_capture_rig("floor", "tiles")
     radar = rig.sensors["radar"]
-    rig = dataclasses.replace(rig, sensors={**rig.sensors, "radar": dataclasses.replace(
-        radar, options={**radar.options, "unplug_at_s": 0.5, "unplug_for_s": 0.6, "reconnect_s": 3.0})})
+    rig = dataclasses.replace(
+        rig,
+        sensors={
+            **rig.sensors,
+            "radar": dataclasses.replace(radar, options={**radar.options, "unplug_at_s": 0.5, "unplug_for_s": 0.6, "reconnect_s": 3.0}),
+        },
+    )
     sensors = {name: make_sensor(config) for name, config in rig.sensors.items()}
     result = Recorder(sensors, tmp_path, rig=rig, task="floor", label="tiles", duration_s=2.2).run()
     session = Session(result.path)

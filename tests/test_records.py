@@ -64,7 +64,9 @@ def _unparsed_attribute_reads(path: Path) -> list[str]:
     for function in [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)]:
         if (str(path.relative_to(ROOT)), function.name) in UNPARSED_READS:
             continue
-        for statement in [n for n in ast.walk(function) if isinstance(n, ast.stmt) and not isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)]:
+        for statement in [
+            n for n in ast.walk(function) if isinstance(n, ast.stmt) and not isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)
+        ]:
             nodes = list(ast.walk(statement)) if not isinstance(statement, ast.If | ast.For | ast.With | ast.Try) else []
             reads = [n for n in nodes if isinstance(n, ast.Attribute) and n.attr == "attrs" and isinstance(n.ctx, ast.Load)]
             puts = {id(n.value) for n in nodes if isinstance(n, ast.Attribute) and n.attr == "put"}

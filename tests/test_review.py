@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from review_sessions import (
@@ -114,7 +116,7 @@ def test_lanes_never_hold_overlapping_windows(clean):
     path, _ = clean
     windows = open_review(path).windows
     for lane in assign_lanes(windows):
-        assert all(a.end_s <= b.start_s for a, b in zip(lane, lane[1:]))
+        assert all(a.end_s <= b.start_s for a, b in pairwise(lane))
 
 
 def test_gap_unplug_drops_and_low_quality_are_visible(troubled):
@@ -126,7 +128,7 @@ def test_gap_unplug_drops_and_low_quality_are_visible(troubled):
     assert events.values("TextLog:text") == ["unplug: USB device gone", "reconnect: back on /dev/ttyACM0"]
     assert events.values("TextLog:level") == ["WARN", "INFO"]
     np.testing.assert_allclose(events.times_s(), [4.0, 5.5])
-    fps = dict(zip(np.round(rec["stats/lidar/fps"].times_s()), rec["stats/lidar/fps"].values("Scalars:scalars")))
+    fps = dict(zip(np.round(rec["stats/lidar/fps"].times_s()), rec["stats/lidar/fps"].values("Scalars:scalars"), strict=True))
     assert fps[4.0] == 17 and fps[5.0] == 0  # the bin 4..5 s is empty
     drops = rec["stats/radar/device_drops"].values("Scalars:scalars")
     assert drops[9] == 0 and drops[10] == 2 and drops[-1] == 2
@@ -159,8 +161,12 @@ def test_label_change_shows_in_rereview_with_history(tmp_path):
     assert rec["windows/lane0"].values("StateChange:state")[0] == "w0 tiles"
     table = rec["windows/table"].static["TextDocument:text"][0]
     assert "| 1 | 3.000 | 8.000 | wet_tiles | ok | tiles -> wet_tiles by ana at " in table and "(puddle)" in table
-    colors = dict(zip(rec["windows/lane1"].static["StateConfiguration:values"], rec["windows/lane1"].static["StateConfiguration:colors"]))
-    lane0 = dict(zip(rec["windows/lane0"].static["StateConfiguration:values"], rec["windows/lane0"].static["StateConfiguration:colors"]))
+    colors = dict(
+        zip(rec["windows/lane1"].static["StateConfiguration:values"], rec["windows/lane1"].static["StateConfiguration:colors"], strict=True)
+    )
+    lane0 = dict(
+        zip(rec["windows/lane0"].static["StateConfiguration:values"], rec["windows/lane0"].static["StateConfiguration:colors"], strict=True)
+    )
     assert colors["w1 wet_tiles"] != lane0["w0 tiles"]  # one colour per label
 
 

@@ -74,7 +74,10 @@ def test_spawn_whose_viewer_never_listens_is_one_line_error(tmp_path, monkeypatc
         port = s.getsockname()[1]  # free once closed: nothing listens there
     result = _run("review", make_session(tmp_path, seconds=6), "--spawn", "--port", port)
     assert result.exit_code == 2
-    assert result.output == f"error: the Rerun viewer did not start listening on port {port}; write a file instead with `--out review.rrd` and open it where there is a screen: `rerun review.rrd`\n"
+    assert (
+        result.output
+        == f"error: the Rerun viewer did not start listening on port {port}; write a file instead with `--out review.rrd` and open it where there is a screen: `rerun review.rrd`\n"
+    )
 
 
 @pytest.mark.parametrize(

@@ -8,12 +8,12 @@ import json
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory
-
 from cli_checks import refused, runner
 from dataset_helpers import make_session
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 from ros_recordings import MAP_TOML, lidar_mm, radar_power, write_ros2_bag
+
 from saeda_collect.cli.main import app
 from saeda_collect.labels import LabelRequest, SessionLabels, load_session_labels, set_labels
 from saeda_collect.session.reader import Session
@@ -67,7 +67,9 @@ def test_export_then_import_gives_the_same_frames_stamps_and_labels(tmp_path, ma
         assert b.frames(sensor)[:].tobytes() == a.frames(sensor)[:].tobytes()
         assert np.array_equal(b.stamps_ns(sensor) - b.start_ns, a.stamps_ns(sensor) - a.start_ns)
         stored_a, stored_b = a.info(sensor).to_json(), b.info(sensor).to_json()
-        assert {k: stored_b[k] for k in ("units", "invalid_min", "shape")} == {k: stored_a.get(k, stored_b[k]) for k in ("units", "invalid_min", "shape")}
+        assert {k: stored_b[k] for k in ("units", "invalid_min", "shape")} == {
+            k: stored_a.get(k, stored_b[k]) for k in ("units", "invalid_min", "shape")
+        }
     assert b.label == a.label and labels_by_window(copy) == labels_by_window(original)
     assert b.record.clock.stop_monotonic_ns - b.start_ns == a.record.clock.stop_monotonic_ns - a.start_ns
 
@@ -79,10 +81,15 @@ def test_the_export_holds_foxglove_images_label_events_and_the_capture_stats(tmp
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         schemas = {c.topic: summary.schemas[c.schema_id].name if c.schema_id else None for c in summary.channels.values()}
-        assert schemas == {"/lidar": "foxglove.RawImage", "/radar": "foxglove.RawImage", "/saeda/labels": "foxglove.Event",
-                           "/saeda/session": None, "/saeda/capture_stats": None}
+        assert schemas == {
+            "/lidar": "foxglove.RawImage",
+            "/radar": "foxglove.RawImage",
+            "/saeda/labels": "foxglove.Event",
+            "/saeda/session": None,
+            "/saeda/capture_stats": None,
+        }
         decoded = {}
-        for schema, channel, message, value in reader.iter_decoded_messages(topics=["/lidar", "/saeda/labels"]):
+        for _schema, channel, _message, value in reader.iter_decoded_messages(topics=["/lidar", "/saeda/labels"]):
             decoded.setdefault(channel.topic, []).append(value)
         stats = [json.loads(m.data) for _, c, m in reader.iter_messages(topics=["/saeda/capture_stats"])]
     session = Session(original)

@@ -10,11 +10,26 @@ import sys
 
 import numpy as np
 import pytest
-
 from cli_checks import refused, runner
-from ros_recordings import (LIDAR_FPS, LOG_DELAY_NS, MAP_TOML, RADAR_FPS, T0, lidar_mm, radar_power, stamps, storage_file,
-                            first_chunk_offset, write_json_mcap, write_ros1_bag, write_lying_cloud_bag, write_odd_bag, write_protobuf_mcap,
-                            write_ros2_bag)
+from ros_recordings import (
+    LIDAR_FPS,
+    LOG_DELAY_NS,
+    MAP_TOML,
+    RADAR_FPS,
+    T0,
+    first_chunk_offset,
+    lidar_mm,
+    radar_power,
+    stamps,
+    storage_file,
+    write_json_mcap,
+    write_lying_cloud_bag,
+    write_odd_bag,
+    write_protobuf_mcap,
+    write_ros1_bag,
+    write_ros2_bag,
+)
+
 from saeda_collect.cli.main import app
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
 from saeda_collect.errors import ConfigError
@@ -86,8 +101,10 @@ def test_a_protobuf_mcap_reads_rep118_depth_and_keeps_what_the_map_says(tmp_path
     radar = radar_power(3 * RADAR_FPS, shape=(5, 7))
     recording = write_protobuf_mcap(tmp_path / "rig.mcap", depth, radar)
     path = tmp_path / "map.toml"
-    path.write_text('task = "floor"\nunlabelled = true\nclock = "header"\n[sensors.lidar]\ntopic = "/depth"\nfps = 17\n'
-                    '[sensors.radar]\ntopic = "/radar"\nfps = 8\nunits = "power"\n')
+    path.write_text(
+        'task = "floor"\nunlabelled = true\nclock = "header"\n[sensors.lidar]\ntopic = "/depth"\nfps = 17\n'
+        '[sensors.radar]\ntopic = "/radar"\nfps = 8\nunits = "power"\n'
+    )
     report = import_recording(recording, load_map(path), tmp_path / "out")
     session = Session(report.session)
     assert verify(report.session) == [] and session.label is None
@@ -102,8 +119,10 @@ def test_a_json_mcap_array_takes_the_maps_shape_and_dtype(tmp_path):
     radar = (radar_power(12, shape=(2, 3)) * 200).astype(np.uint8)
     recording = write_json_mcap(tmp_path / "rig.mcap", radar)
     path = tmp_path / "map.toml"
-    path.write_text('task = "floor"\nlabel = "tiles"\nclock = "log_time"\n[sensors.radar]\ntopic = "/radar"\nfield = "power"\n'
-                    'shape = [2, 3]\ndtype = "uint8"\nfps = 8\n')
+    path.write_text(
+        'task = "floor"\nlabel = "tiles"\nclock = "log_time"\n[sensors.radar]\ntopic = "/radar"\nfield = "power"\n'
+        'shape = [2, 3]\ndtype = "uint8"\nfps = 8\n'
+    )
     report = import_recording(recording, load_map(path), tmp_path / "out")
     session = Session(report.session)
     assert verify(report.session) == [] and np.array_equal(session.frames("radar")[:], radar)
@@ -133,7 +152,9 @@ def test_a_cut_sqlite_bag_is_refused_in_one_line(bags, tmp_path):
     data = storage_file(bags["sqlite3"]).read_bytes()
     cut = tmp_path / "cut.db3"
     cut.write_bytes(data[: len(data) // 2])
-    refused(["session", "import", cut, "--map", write_map(tmp_path), "--out", tmp_path / "s", "--partial"], ["cut.db3", "nothing was imported"])
+    refused(
+        ["session", "import", cut, "--map", write_map(tmp_path), "--out", tmp_path / "s", "--partial"], ["cut.db3", "nothing was imported"]
+    )
     assert not (tmp_path / "s").exists()
 
 
@@ -148,15 +169,21 @@ def test_a_frame_of_the_wrong_size_is_refused_or_skipped(bags, tmp_path):
     refused(["session", "import", bags["sqlite3"], "--map", map_file, "--out", tmp_path / "s"], ["/radar/image", "message 0", "61, 95"])
 
 
-@pytest.mark.parametrize("text, names", [
-    ('task = "floor"\nlabel = "tiles"\nclock = "wall"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\n', ["clock"]),
-    ('task = "floor"\nlabel = "grass"\nclock = "header"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\n', ["grass", "floor"]),
-    ('task = "floor"\nclock = "header"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\n', ["label"]),
-    ('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\n[sensors.radar]\ntopic = "/l"\nfps = 8\n', ["one topic"]),
-    ('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors."../x"]\ntopic = "/l"\nfps = 17\n', ["sensors"]),
-    ('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\nfile = "/etc/passwd"\n', ["file"]),
-    ('task = "floor"\nlabel = "tiles"\n[labels]\n', ["clock"]),
-])
+@pytest.mark.parametrize(
+    "text, names",
+    [
+        ('task = "floor"\nlabel = "tiles"\nclock = "wall"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\n', ["clock"]),
+        ('task = "floor"\nlabel = "grass"\nclock = "header"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\n', ["grass", "floor"]),
+        ('task = "floor"\nclock = "header"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\n', ["label"]),
+        (
+            'task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\n[sensors.radar]\ntopic = "/l"\nfps = 8\n',
+            ["one topic"],
+        ),
+        ('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors."../x"]\ntopic = "/l"\nfps = 17\n', ["sensors"]),
+        ('task = "floor"\nlabel = "tiles"\nclock = "header"\n[sensors.lidar]\ntopic = "/l"\nfps = 17\nfile = "/etc/passwd"\n', ["file"]),
+        ('task = "floor"\nlabel = "tiles"\n[labels]\n', ["clock"]),
+    ],
+)
 def test_a_bad_map_is_one_line_naming_the_field(tmp_path, text, names):
     path = tmp_path / "map.toml"
     path.write_text(text)
@@ -166,7 +193,9 @@ def test_a_bad_map_is_one_line_naming_the_field(tmp_path, text, names):
 
 
 def test_the_map_round_trips_through_its_toml(tmp_path):
-    original = load_map(write_map(tmp_path, extra='[labels]\ntopic = "/saeda/labels"\nkey = "label"\nlength_s = 5\nstride_s = 3\nmin_coverage = 0.9\n'))
+    original = load_map(
+        write_map(tmp_path, extra='[labels]\ntopic = "/saeda/labels"\nkey = "label"\nlength_s = 5\nstride_s = 3\nmin_coverage = 0.9\n')
+    )
     from saeda_collect.interop.importmap import to_toml
 
     (tmp_path / "again.toml").write_text(to_toml(original))
@@ -174,15 +203,32 @@ def test_the_map_round_trips_through_its_toml(tmp_path):
     assert again.to_dict() == original.to_dict() == map_from_dict(original.to_dict(), "x").to_dict()
 
 
-MISSING_ROSBAGS = "import sys; sys.modules['rosbags'] = None; from saeda_collect.cli.main import main; main()"  # a lab install without [ros]
+MISSING_ROSBAGS = (
+    "import sys; sys.modules['rosbags'] = None; from saeda_collect.cli.main import main; main()"  # a lab install without [ros]
+)
 
 
 @pytest.mark.slow
 def test_without_the_ros_extra_import_names_it_in_one_line(tmp_path):
-    ran = subprocess.run([sys.executable, "-c", MISSING_ROSBAGS, "session", "import", str(tmp_path / "x.mcap"), "--map",
-                          str(tmp_path / "m.toml"), "--out", str(tmp_path / "s")], capture_output=True, text=True)
+    ran = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            MISSING_ROSBAGS,
+            "session",
+            "import",
+            str(tmp_path / "x.mcap"),
+            "--map",
+            str(tmp_path / "m.toml"),
+            "--out",
+            str(tmp_path / "s"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert ran.returncode == 2 and ran.stderr.strip().splitlines() == [
-        "error: saeda session import needs the ros extra (rosbags is not installed): pip install 'saeda[ros]'"]
+        "error: saeda session import needs the ros extra (rosbags is not installed): pip install 'saeda[ros]'"
+    ]
 
 
 def test_backward_repeated_and_reshaped_frames_are_skipped_and_an_odd_rate_is_kept_as_warnings(tmp_path):

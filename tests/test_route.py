@@ -28,7 +28,14 @@ LEGS = (Leg("tiles", 10.0), Leg("thick_carpet", 8.0), Leg("wet_tiles", 6.0))
 def test_a_route_reads_as_legs_and_changes():
     legs = parse_route(" tiles:10, thick_carpet:8 ,wet_tiles:6", "floor")
     assert legs == LEGS and change_times(legs) == [10.0, 18.0]
-    assert [surface_at(legs, t) for t in (0.0, 9.9, 10.0, 17.9, 18.0, 99.0)] == ["tiles", "tiles", "thick_carpet", "thick_carpet", "wet_tiles", "wet_tiles"]
+    assert [surface_at(legs, t) for t in (0.0, 9.9, 10.0, 17.9, 18.0, 99.0)] == [
+        "tiles",
+        "tiles",
+        "thick_carpet",
+        "thick_carpet",
+        "wet_tiles",
+        "wet_tiles",
+    ]
     assert parse_route("120:5,1000:5", "sandpaper") == (Leg("120", 5.0), Leg("1000", 5.0))
 
 

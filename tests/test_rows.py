@@ -110,7 +110,9 @@ def test_a_fit_on_memory_mapped_windows_never_holds_them(tmp_path):
     once held a float32 copy of each domain's images and float64 temporaries: over 2x;
     measured here 12-31 MB, most of it the allocator's, not growing with n)."""
     n = 6_000
-    run = subprocess.run([sys.executable, "-c", textwrap.dedent(OUT_OF_CORE), str(tmp_path), str(n)], capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(OUT_OF_CORE), str(tmp_path), str(n)], capture_output=True, text=True, timeout=300
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     grown, image_bytes, predicted = map(int, run.stdout.split())
     assert predicted == n

@@ -34,8 +34,8 @@ def paired_problem(n_source: int, n_target: int, seed: int, noise: float = 0.6):
 
     def scenes(n: int):
         y = rng.integers(0, K, n)
-        cy = (0.19 + 0.375 * (y // 2) + rng.normal(0, 0.09, n))
-        cx = (0.19 + 0.375 * (y % 2) + rng.normal(0, 0.09, n))
+        cy = 0.19 + 0.375 * (y // 2) + rng.normal(0, 0.09, n)
+        cx = 0.19 + 0.375 * (y % 2) + rng.normal(0, 0.09, n)
         return y, cy, cx, rng.uniform(0.6, 1.4, n)
 
     ys, cy, cx, amp = scenes(n_source)
@@ -158,7 +158,10 @@ def test_continuous_regression_targets_are_binned_for_the_class_wise_terms(tmp_p
 
     Xs, ys, Xt, yt = tiny_problem()
     rng = np.random.default_rng(1)
-    roughness = lambda y: 10.0 + 20.0 * y + rng.uniform(0, 5, len(y))  # every window its own value
+
+    def roughness(y: np.ndarray) -> np.ndarray:  # every window its own value
+        return 10.0 + 20.0 * y + rng.uniform(0, 5, len(y))
+
     m = SAEDA(task="regression", **TINY).fit(Xs, roughness(ys), Xt, roughness(yt))
     encoding = m.fitted.encoding
     assert len(encoding.levels) == len(encoding.edges) + 1 <= MAX_GROUPS  # bins, not one group per value

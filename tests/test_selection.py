@@ -18,7 +18,9 @@ def blobs(sizes=(30, 20, 10), seed=0):
     and whether it is in a core."""
     rng = np.random.default_rng(seed)
     centres = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
-    points = np.concatenate([c + rng.normal(0, 1.0, (n, 2)) * np.where(np.arange(n) < 5, 0.05, 1.0)[:, None] for c, n in zip(centres, sizes)])
+    points = np.concatenate(
+        [c + rng.normal(0, 1.0, (n, 2)) * np.where(np.arange(n) < 5, 0.05, 1.0)[:, None] for c, n in zip(centres, sizes, strict=True)]
+    )
     core = np.concatenate([np.arange(n) < 5 for n in sizes])
     return points, np.repeat(np.arange(3), sizes), core
 
@@ -131,8 +133,9 @@ FAST = dict(max_epochs=30, bottleneck=8)
 
 
 def tiny_pool(n: int = 60):
-    from saeda_model.selection.rounds import Pool
     from test_distill import moments
+
+    from saeda_model.selection.rounds import Pool
 
     lidar, radar, y = moments(n, seed=5)
     overlaps = s.Overlaps(np.arange(n), np.zeros(n), 5.0)  # every window its own moment
@@ -189,7 +192,7 @@ def unlabelled_windows(target: str) -> set[tuple[str, int]]:
 
     table = open_version(target).window_table(include_unlabelled=True)
     table = table[(table.split == "train") & ~table.labelled]
-    return set(zip(table.session_id, table.window.astype(int)))
+    return set(zip(table.session_id, table.window.astype(int), strict=True))
 
 
 @pytest.mark.slow

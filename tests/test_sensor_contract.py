@@ -14,12 +14,13 @@ import importlib
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 from capture_fakes import frames_after_stop_from_another_thread, take_then_stop
+
 from saeda_collect.config import SensorConfig, rig_from_dict, simulated_rig
 from saeda_collect.devices.base import Sensor
 from saeda_collect.devices.hps3d.driver import HPS3DSensor
@@ -94,7 +95,7 @@ def test_frames_match_info_with_ordered_stamps_and_counters(new_sensor):
     for frame in frames:
         assert frame.data.shape == tuple(info.shape) and frame.data.dtype == np.dtype(info.dtype)
     stamps, counters = [f.stamp_ns for f in frames], [f.counter for f in frames]
-    assert stamps == sorted(stamps) and all(b > a for a, b in zip(counters, counters[1:]))
+    assert stamps == sorted(stamps) and all(b > a for a, b in pairwise(counters))
     assert info.fps > 0 and info.stamp_point and info.modality in ("lidar", "radar") and info.units
     assert sensor.stats().crc_errors == 0
 
@@ -111,4 +112,3 @@ def test_stop_from_another_thread_ends_frames_and_close_twice_then_open_again(ne
     sensor.start()
     assert len(take_then_stop(sensor, 2)) == 2
     sensor.close()
-

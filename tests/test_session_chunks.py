@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 import zarr
-
 from stock_zarr import run_without_saeda
+
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.chunks import COLUMN_COMPRESSORS, COUNTER_COMPRESSORS, ChunkEncoder, frame_compressors, frame_filters, write_file
@@ -15,11 +15,15 @@ from saeda_collect.session.reader import Session
 from saeda_collect.session.writer import SessionWriter
 
 
-
 @pytest.mark.parametrize(
     ("dtype", "shape", "columns"),
-    [("uint8", (3, 61, 96), None), ("uint16", (3, 60, 160), None), ("uint16", (3, 7), None),
-     ("int64", (), COLUMN_COMPRESSORS), ("int64", (), COUNTER_COMPRESSORS)],
+    [
+        ("uint8", (3, 61, 96), None),
+        ("uint16", (3, 60, 160), None),
+        ("uint16", (3, 7), None),
+        ("int64", (), COLUMN_COMPRESSORS),
+        ("int64", (), COUNTER_COMPRESSORS),
+    ],
 )
 def test_encoded_chunks_equal_zarrs_own_and_read_back(tmp_path, dtype, shape, columns):
     rng = np.random.default_rng(0)
@@ -65,7 +69,14 @@ def test_a_session_decodes_in_a_zarr_without_saeda(tmp_path):
     rng = np.random.default_rng(1)
     for sensor, info in sensors.items():
         for i in range(int(info.fps * 4) + 2):  # whole chunks, then a short last one
-            writer.add(sensor, Frame(rng.integers(0, 255, info.shape).astype(info.dtype) * (1 + 200 * (info.dtype == "uint16")), t0 + int(i * 1e9 / info.fps), i))
+            writer.add(
+                sensor,
+                Frame(
+                    rng.integers(0, 255, info.shape).astype(info.dtype) * (1 + 200 * (info.dtype == "uint16")),
+                    t0 + int(i * 1e9 / info.fps),
+                    i,
+                ),
+            )
     session = Session(writer.close())
     proc = run_without_saeda(STOCK_ZARR_READER, str(session.path), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr

@@ -10,11 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zarr
-from typer.testing import CliRunner
-
 from bombs import traced_peak
 from cli_checks import refused
 from model_datasets import make_session
+from session_codecs import write_with_previous_codecs
+from typer.testing import CliRunner
+
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import add_sessions, init_dataset
 from saeda_collect.dataset.reader import open_version
@@ -24,7 +25,6 @@ from saeda_collect.session import writer as session_writer
 from saeda_collect.session.reader import Session
 from saeda_collect.session.repair import chunk_file
 from saeda_collect.session.verify import verify
-from session_codecs import write_with_previous_codecs
 
 runner = CliRunner()
 
@@ -290,7 +290,14 @@ def test_every_session_reader_refuses_a_claimed_shape_in_one_line_without_readin
 
 @pytest.mark.parametrize(
     "metadata",
-    [b"{not json", b"{}", b"[]", b'{"zarr_format": 3, "node_type": "array"}', b'{"zarr_format": 3, "node_type": "group", "attributes": 5}', b"\xff\xfe\x00"],
+    [
+        b"{not json",
+        b"{}",
+        b"[]",
+        b'{"zarr_format": 3, "node_type": "array"}',
+        b'{"zarr_format": 3, "node_type": "group", "attributes": 5}',
+        b"\xff\xfe\x00",
+    ],
 )
 @pytest.mark.slow
 def test_a_broken_zarr_json_is_one_line_everywhere_and_list_shows_the_good_sessions(session, pristine, tmp_path, metadata):

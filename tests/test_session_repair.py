@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zarr
+from capture_fakes import killed_session
 from typer.testing import CliRunner
 
-from capture_fakes import killed_session
 from saeda_collect.cli.main import app
 from saeda_collect.session.layout import chunk_length
 from saeda_collect.session.reader import Session

@@ -5,13 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 import zarr
+from session_clock import backdated_start
 
 from saeda_collect.config import SensorConfig, simulated_rig
 from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.devices.hps3d.driver import HPS3DSensor
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
-from saeda_collect.simulation.sensor import SimulatedSensor
 from saeda_collect.devices.walabot.driver import WalabotSensor
 from saeda_collect.devices.walabot.facts import DEFAULT_ARENA
 from saeda_collect.errors import SessionError
@@ -19,8 +19,8 @@ from saeda_collect.records.session import SensorRecord
 from saeda_collect.session.catalog import describe
 from saeda_collect.session.reader import Session
 from saeda_collect.session.writer import SessionWriter
+from saeda_collect.simulation.sensor import SimulatedSensor
 from saeda_collect.validation import schema_version
-from session_clock import backdated_start
 
 LIDAR = SensorInfo("sim", "0", "0", (4, 6), "uint16", 17.0, "header", modality="lidar", units="mm", invalid_min=INVALID_MIN)
 RADAR = SensorInfo("sim", "0", "0", (3, 5), "uint8", 8.0, "after_trigger", modality="radar", units="power", invalid_min=None)

@@ -15,9 +15,9 @@ import time
 from pathlib import Path
 
 import pytest
-
 from model_datasets import build_dataset
 from s3_server import free_port
+
 from saeda_model.cluster import CONNECT_S
 
 pytestmark = pytest.mark.slow  # real processes, and waits of up to JOIN_TIMEOUT_S
@@ -77,7 +77,9 @@ def test_a_scheduler_that_takes_the_connection_and_never_speaks_is_one_line(data
 def test_world_size_without_the_other_launch_variables_is_one_line(dataset, tmp_path):
     """WORLD_SIZE=2 alone gave a 60-line traceback."""
     env = {k: v for k, v in os.environ.items() if k not in ("RANK", "MASTER_ADDR", "MASTER_PORT")} | {"WORLD_SIZE": "2"}
-    result = subprocess.run([SAEDA, "train", dataset, *TRAIN, "--out", str(tmp_path / "run")], capture_output=True, text=True, env=env, timeout=STARTUP_S)
+    result = subprocess.run(
+        [SAEDA, "train", dataset, *TRAIN, "--out", str(tmp_path / "run")], capture_output=True, text=True, env=env, timeout=STARTUP_S
+    )
     one_line(result, "WORLD_SIZE=2", "RANK", "MASTER_ADDR", "torchrun")
 
 

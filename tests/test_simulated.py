@@ -1,6 +1,7 @@
 """The simulated rig: shapes, determinism, pacing, faults, physics and separability."""
 
 import time
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -8,10 +9,10 @@ import pytest
 
 from saeda_collect.config import SensorConfig, simulated_rig
 from saeda_collect.devices.registry import make_sensor
-from saeda_collect.simulation.sensor import SimulatedSensor
 from saeda_collect.errors import ConfigError, DeviceNotFoundError, LabelError
 from saeda_collect.simulation import features as F
 from saeda_collect.simulation import make_renderer, render_frames
+from saeda_collect.simulation.sensor import SimulatedSensor
 from saeda_collect.simulation.surfaces import LIDAR_LOW_AMPLITUDE, LIDAR_SATURATED
 
 RIG = simulated_rig(seed=3)
@@ -47,7 +48,7 @@ def test_frames_have_the_configured_shape_dtype_and_info(name, dtype):
     frames = stream(s, 5)
     assert all(f.data.shape == RIG.sensors[name].frame_shape() and f.data.dtype == dtype for f in frames)
     assert [f.counter for f in frames] == list(range(5))
-    assert all(a.stamp_ns <= b.stamp_ns for a, b in zip(frames, frames[1:]))
+    assert all(a.stamp_ns <= b.stamp_ns for a, b in pairwise(frames))
     info = s.info()
     assert (info.model, info.firmware, info.stamp_point) == (f"simulated-{name}", "sim-1", "arrival")
     assert info.shape == RIG.sensors[name].frame_shape() and info.dtype == np.dtype(dtype).name
@@ -64,7 +65,7 @@ def test_lidar_sees_the_floor_at_360_mm_and_sandpaper_at_250_mm():
 def test_same_seeds_give_identical_frames_and_render_frames_agrees(name):
     a = [f.data for f in stream(sensor(name, surface="wet_tiles", realtime=False), 20)]
     b = [f.data for f in stream(sensor(name, surface="wet_tiles", realtime=False), 20)]
-    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
     cfg = RIG.sensors[name]
     t = np.arange(20) / cfg.fps
     pure = render_frames(name, "wet_tiles", "floor", t, cfg.frame_shape(), cfg.get("seed"), cfg.get("scene_seed"))
@@ -195,10 +196,19 @@ def test_lidar_beats_radar_on_floors_and_radar_beats_lidar_on_sandpaper():
 # frame is allocated, from the check the walabot driver makes (config.check_arena).
 
 BAD_RIG_VALUES = {
-    "zero resolution": ({"arena": {"r": [10.0, 200.0, 0.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}}, ["sensors.radar.arena.r", "resolution > 0"]),
-    "max below min": ({"arena": {"r": [200.0, 10.0, 2.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}}, ["sensors.radar.arena.r", "min < max"]),
+    "zero resolution": (
+        {"arena": {"r": [10.0, 200.0, 0.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}},
+        ["sensors.radar.arena.r", "resolution > 0"],
+    ),
+    "max below min": (
+        {"arena": {"r": [200.0, 10.0, 2.0], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1.5]}},
+        ["sensors.radar.arena.r", "min < max"],
+    ),
     "huge shape": ({"shape": [60000, 60000]}, ["sensors.radar", "[60000, 60000]", "3600000000 values"]),
-    "huge arena": ({"arena": {"r": [10.0, 200.0, 1e-4], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1e-3]}}, ["sensors.radar", "values"]),
+    "huge arena": (
+        {"arena": {"r": [10.0, 200.0, 1e-4], "theta": [-15.0, 15.0, 5.0], "phi": [-45.0, 45.0, 1e-3]}},
+        ["sensors.radar", "values"],
+    ),
 }
 
 
@@ -212,7 +222,9 @@ def rig_file(folder: Path, radar: dict) -> Path:
     """A rig TOML of simulated sensors whose radar has `radar` options."""
     options = "".join(f"{k} = {toml_value(v)}\n" for k, v in radar.items())
     path = folder / "rig.toml"
-    path.write_text(f'name = "probe"\n[sensors.radar]\ndriver = "simulated"\nfps = 8\n{options}[sensors.lidar]\ndriver = "simulated"\nfps = 17\n')
+    path.write_text(
+        f'name = "probe"\n[sensors.radar]\ndriver = "simulated"\nfps = 8\n{options}[sensors.lidar]\ndriver = "simulated"\nfps = 17\n'
+    )
     return path
 
 
@@ -225,6 +237,8 @@ def test_the_simulated_driver_refuses_bad_rig_values_before_allocating(tmp_path,
     with pytest.raises(ConfigError):
         sensor("radar", **options)
     rig = rig_file(tmp_path, options)
-    _, peak = traced_peak(lambda: refused(["capture", "--rig", rig, "--task", "floor", "--label", "tiles", "--duration", "1", "--out", tmp_path / "o"], names))
+    _, peak = traced_peak(
+        lambda: refused(["capture", "--rig", rig, "--task", "floor", "--label", "tiles", "--duration", "1", "--out", tmp_path / "o"], names)
+    )
     assert peak < 16 << 20, peak
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())  # no session started

@@ -10,9 +10,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from cli_checks import refused
+from model_datasets import LABELS, LIDAR, RADAR, build_dataset, lidar_frame, make_session, radar_frame, train_run
+from session_clock import backdated_start
 from typer.testing import CliRunner
 
-from model_datasets import LABELS, LIDAR, RADAR, build_dataset, lidar_frame, make_session, radar_frame, train_run
 from saeda_collect.cli.main import app
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame
@@ -20,7 +21,6 @@ from saeda_collect.session.reader import Session
 from saeda_collect.session.writer import SessionWriter
 from saeda_collect.suggestions.plugins import predict_windows
 from saeda_collect.windows import DEFAULT_STRIDE_S, compute_windows
-from session_clock import backdated_start
 
 pytestmark = [pytest.mark.slow, pytest.mark.train]  # trains a run
 
@@ -55,7 +55,10 @@ def test_a_run_labels_the_segments_of_a_route_with_its_confidence(trained, tmp_p
     assert result.exit_code == 0, result.output
     doc = json.loads(result.output)["sessions"][0]
     assert doc["run"] == str(run) and len(doc["change_points_s"]) == 1 and abs(doc["change_points_s"][0] - CHANGE_S) <= DEFAULT_STRIDE_S
-    assert [s["label"] for s in doc["segments"]] == ["tiles", "wet_tiles"]  # a supervised radar model separates these levels (accuracy >= 0.8)
+    assert [s["label"] for s in doc["segments"]] == [
+        "tiles",
+        "wet_tiles",
+    ]  # a supervised radar model separates these levels (accuracy >= 0.8)
     assert all(1 / len(LABELS) < s["confidence"] <= 1.0 for s in doc["segments"])
     assert doc["check"][0]["why"] == "edge" and {c["why"] for c in doc["check"][1:]} <= {"disagrees with its segment", "low confidence"}
     text = runner.invoke(app, ["label", "suggest", str(session), "--run", str(run)]).output.splitlines()

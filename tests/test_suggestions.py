@@ -22,9 +22,8 @@ from saeda_collect.errors import ConfigError
 from saeda_collect.labels import SessionLabels
 from saeda_collect.session.reader import Session
 from saeda_collect.simulation.route import Leg, change_times
-from saeda_collect.suggestions import WindowPrediction, suggest
+from saeda_collect.suggestions import WindowPrediction, plugins, suggest
 from saeda_collect.suggestions import changes as changes_module
-from saeda_collect.suggestions import plugins
 from saeda_collect.suggestions.changes import change_points
 from saeda_collect.suggestions.features import FeatureSeries
 from saeda_collect.windows import DEFAULT_STRIDE_S, compute_windows
@@ -94,8 +93,10 @@ def test_a_run_labels_each_segment_by_majority_and_lists_the_windows_it_doubts(s
     assert first.confidence == pytest.approx((0.9 * (len(inside) - 1) + 0.4) / len(inside))
     assert found.check_order[: len(plain.check_order)] == plain.check_order  # edges first
     assert found.check_order[len(plain.check_order)] == 2 and found.check_why[len(plain.check_order)] == "disagrees with its segment"
-    listed = [windows[i] for i in found.check_order[len(plain.check_order):]]
-    assert all(a.end_s <= b.start_s or b.end_s <= a.start_s for k, a in enumerate(listed) for b in listed[k + 1:])  # overlapping windows once
+    listed = [windows[i] for i in found.check_order[len(plain.check_order) :]]
+    assert all(
+        a.end_s <= b.start_s or b.end_s <= a.start_s for k, a in enumerate(listed) for b in listed[k + 1 :]
+    )  # overlapping windows once
     with pytest.raises(ConfigError, match="window 0 .* has no prediction"):
         suggest(session, windows, predictions=[WindowPrediction(w.start_s + 1, w.end_s + 1, "tiles") for w in windows])
 
@@ -133,7 +134,10 @@ def test_bad_requests_are_one_line_errors(sessions, tmp_path, monkeypatch):
     refused(["label", "suggest", sessions[0], "--budget", "3", "--session", "x"], ["drop --session"])
     refused(["review", sessions[0], "--run", tmp_path / "no-run", "--out", tmp_path / "r.rrd"], ["give --suggest too"])
     monkeypatch.setattr(plugins, "entry_points", lambda group: [])  # a lab install where nothing lends the selection
-    refused(["label", "suggest", sessions[0], "--budget", "3"], ["no 'saeda.label_budget' entry point is installed", "pip install 'saeda[train]'"])
+    refused(
+        ["label", "suggest", sessions[0], "--budget", "3"],
+        ["no 'saeda.label_budget' entry point is installed", "pip install 'saeda[train]'"],
+    )
 
 
 def test_budget_prints_the_windows_the_installed_selection_chose(sessions, monkeypatch):
@@ -180,7 +184,9 @@ def test_the_pad_walks_and_spreads_over_the_real_suggestions(sessions, tmp_path)
     first, second = found.segments[:2]
     assert pad.press("n").ok and (viewer.span.start_s, viewer.span.end_s) == (first.start_s, first.end_s)
     inside = [w.id for w in windows if w.end_s <= first.end_s]
-    assert pad.press("2").line.startswith(f"tiles on selection {first.start_s:.2f}-{first.end_s:.2f} s: {len(inside)} window(s) w0-w{inside[-1]}")
+    assert pad.press("2").line.startswith(
+        f"tiles on selection {first.start_s:.2f}-{first.end_s:.2f} s: {len(inside)} window(s) w0-w{inside[-1]}"
+    )
     across = [w.id for w in windows if w.start_s < first.end_s < w.end_s]
     nxt = pad.press("n")  # the windows across the first change wait: the next segment's labels make them mixed
     ahead = next(w for w in windows if w.start_s >= first.end_s and not any(w.start_s < c < w.end_s for c in found.change_points_s))
@@ -201,7 +207,9 @@ def test_run_on_a_lab_install_names_the_extra_to_install(sessions, tmp_path):
     import sys
 
     lab = "import sys; sys.modules['torch'] = None; from saeda_collect.cli.main import main; main()"  # as without [train]
-    result = subprocess.run([sys.executable, "-c", lab, "label", "suggest", str(sessions[0]), "--run", str(tmp_path / "run")], capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-c", lab, "label", "suggest", str(sessions[0]), "--run", str(tmp_path / "run")], capture_output=True, text=True
+    )
     assert result.returncode == 2 and result.stderr.strip().splitlines() == [
         "error: saeda label suggest --run (segment labels from a trained run) needs the trainer's packages (torch is not installed): pip install 'saeda[train]'"
     ]

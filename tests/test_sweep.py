@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from model_datasets import build_dataset
 from typer.testing import CliRunner
 
-from model_datasets import build_dataset
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import open_version
 from saeda_collect.errors import ConfigError
@@ -102,5 +102,7 @@ def test_rig_sweep_trains_distill_on_the_unlabelled_sessions(with_pairs, tmp_pat
 
 
 def test_sweep_refuses_settings_of_a_method_it_does_not_run(with_pairs, tmp_path):
-    result = runner.invoke(app, ["sweep", with_pairs.address, "--methods", "target-only", "--param", "saeda.beta=1", "--out", str(tmp_path / "s")])
+    result = runner.invoke(
+        app, ["sweep", with_pairs.address, "--methods", "target-only", "--param", "saeda.beta=1", "--out", str(tmp_path / "s")]
+    )
     assert result.exit_code == 2 and "method 'saeda' is not in this sweep" in result.output

@@ -11,11 +11,11 @@ from pathlib import Path
 import dask
 import pandas as pd
 import pytest
+import sweep_worker_hooks
 from distributed import Client, LocalCluster
+from model_datasets import build_dataset
 from typer.testing import CliRunner
 
-import sweep_worker_hooks
-from model_datasets import build_dataset
 from saeda_collect.cli.main import app
 from saeda_model import sweep
 
@@ -25,7 +25,20 @@ runner = CliRunner()
 HOOKS = str(Path(sweep_worker_hooks.__file__).resolve())
 # 4 budget cells, 2 x 2 "alone" and 2 fusion cells: 10 fits, more than 2 x the workers'
 # threads (dask queues such a group on the scheduler, handing each worker one at a time)
-GRID = ["--methods", "target-only,coral", "--budgets", "1", "--seeds", "2", "--directions", "lidar->radar", "--epochs", "2", "--size", "4x4"]
+GRID = [
+    "--methods",
+    "target-only,coral",
+    "--budgets",
+    "1",
+    "--seeds",
+    "2",
+    "--directions",
+    "lidar->radar",
+    "--epochs",
+    "2",
+    "--size",
+    "4x4",
+]
 SCORES = ["direction", "method", "budget", "seed", "score", "macro_f1"]
 
 
@@ -54,12 +67,19 @@ def test_local_workers_give_the_in_process_table(in_process, tmp_path):
     result = runner.invoke(app, sweep_args(dataset, tmp_path / "w2", "--workers", "2"))
     assert result.exit_code == 0, result.output
     assert_same_tables(reference, tmp_path / "w2")
-    assert list(pd.read_csv(tmp_path / "w2" / "cells.csv").columns) == list(pd.read_csv(reference / "cells.csv").columns)  # no status column
+    assert list(pd.read_csv(tmp_path / "w2" / "cells.csv").columns) == list(
+        pd.read_csv(reference / "cells.csv").columns
+    )  # no status column
 
 
 def test_each_worker_decodes_the_splits_once(in_process, tmp_path):
     dataset, reference = in_process
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1", preload=[HOOKS]) as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1", preload=[HOOKS]
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         result = runner.invoke(app, sweep_args(dataset, tmp_path / "s", "--scheduler", cluster.scheduler_address))
         assert result.exit_code == 0, result.output
         counts = list(client.run(sweep_worker_hooks.counts).values())  # counted in each worker process
@@ -119,7 +139,9 @@ def test_resume_fits_only_the_missing_cells(in_process, tmp_path, monkeypatch):
 
 
 def test_scheduler_and_workers_together_is_refused(tmp_path):
-    result = runner.invoke(app, ["sweep", "unused@1.0.0", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2", "--out", str(tmp_path / "s")])
+    result = runner.invoke(
+        app, ["sweep", "unused@1.0.0", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2", "--out", str(tmp_path / "s")]
+    )
     assert result.exit_code == 2 and "--scheduler and --workers" in result.output and len(result.output.strip().splitlines()) == 1
 
 

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
 from cli_checks import refused
+
 from saeda_collect.errors import ConfigError
 from saeda_model import sweep
 from saeda_model.options import view_spec
@@ -37,8 +37,11 @@ def out(tmp_path) -> Path:
     grid, folder = the_grid(), tmp_path / "sweep"
     folder.mkdir()
     (folder / GRID).write_text(json.dumps(sweep._grid_doc(grid)))
-    rows = [dict(zip(("direction", "method", "budget", "seed"), c.key, strict=True)) | {"score": 0.5 + 0.01 * i, "macro_f1": 0.4, "seconds": 1.0}
-            for i, c in enumerate(grid_cells(grid))]
+    rows = [
+        dict(zip(("direction", "method", "budget", "seed"), c.key, strict=True))
+        | {"score": 0.5 + 0.01 * i, "macro_f1": 0.4, "seconds": 1.0}
+        for i, c in enumerate(grid_cells(grid))
+    ]
     pd.DataFrame(rows).to_csv(folder / "cells.csv", index=False)
     return folder
 
@@ -50,7 +53,10 @@ def edit_lines(out: Path, change) -> None:
 
 JUNK = {
     "duplicated and deleted rows": (lambda lines: lines[:2] + lines[1:2] + lines[3:], ["row 2", "repeats", "row 1"]),
-    "a method not in the grid": (lambda lines: [lines[0], lines[1].replace("target-only", "dann"), *lines[2:]], ["row 1", "dann", "not one of this sweep"]),
+    "a method not in the grid": (
+        lambda lines: [lines[0], lines[1].replace("target-only", "dann"), *lines[2:]],
+        ["row 1", "dann", "not one of this sweep"],
+    ),
     "a seed not in the grid": (lambda lines: [lines[0], lines[1].replace(",1,0,", ",1,7,"), *lines[2:]], ["row 1", "seed 7"]),
     "a missing column": (lambda lines: [",".join(line.split(",")[:4] + line.split(",")[5:]) for line in lines], ["lacks column 'score'"]),
     "a budget x": (lambda lines: [lines[0], lines[1].replace(",1,0,", ",x,0,"), *lines[2:]], ["row 1", "budget 'x'", "whole number"]),
@@ -79,7 +85,15 @@ def test_a_deleted_row_is_the_one_cell_fitted_again(out):
     kept = finished_rows(out, the_grid(), resume=True)
     keys = [c.key for c in grid_cells(the_grid())]
     assert [(r["direction"], r["method"], r["budget"], r["seed"]) for r in kept] == keys[:2] + keys[3:]
-    assert kept[0] == {"direction": "lidar -> radar", "method": "target-only", "budget": 1, "seed": 0, "score": 0.5, "macro_f1": 0.4, "seconds": 1.0}
+    assert kept[0] == {
+        "direction": "lidar -> radar",
+        "method": "target-only",
+        "budget": 1,
+        "seed": 0,
+        "score": 0.5,
+        "macro_f1": 0.4,
+        "seconds": 1.0,
+    }
 
 
 def test_failed_rows_are_fitted_again_and_ok_rows_kept(out):

@@ -7,9 +7,9 @@ import json
 import pandas as pd
 import pytest
 import torch
+from model_datasets import LABELS, build_dataset, make_session, train_run
 from typer.testing import CliRunner
 
-from model_datasets import LABELS, build_dataset, make_session, train_run
 from saeda_collect.cli.main import app
 from saeda_collect.session.reader import Session
 from saeda_collect.windows import WindowParams, compute_windows
@@ -37,7 +37,9 @@ def test_train_writes_the_run_folder(trained):
     config = json.loads((run / "config.json").read_text())
     assert config["dataset"]["version"] == "1.0.0" and config["spec"]["method"] == "saeda"
     assert config["spec"]["seed"] == 0 and config["hyper_parameters"]["beta"] == 0.25
-    assert config["counts"]["target_labelled"] == 2 * len(LABELS) and config["counts"]["target_unlabelled"] == 15  # every train window is a pair
+    assert (
+        config["counts"]["target_labelled"] == 2 * len(LABELS) and config["counts"]["target_unlabelled"] == 15
+    )  # every train window is a pair
     assert config["saeda_version"]
     metrics = json.loads((run / "metrics.json").read_text())
     assert set(metrics["per_class"]) == set(LABELS) and 0.0 <= metrics["macro_f1"] <= 1.0
@@ -133,7 +135,9 @@ def test_settings_are_checked_before_any_window_is_decoded(trained, monkeypatch)
 def test_fewer_labels_than_asked_is_said_and_recorded(trained):
     root, ds, _, _ = trained
     run = root / "runs" / "short"
-    result = runner.invoke(app, ["train", f"{ds}@1.0.0", "--method", "target-only", "--labelled-per-class", "50", "--epochs", "2", "--out", str(run)])
+    result = runner.invoke(
+        app, ["train", f"{ds}@1.0.0", "--method", "target-only", "--labelled-per-class", "50", "--epochs", "2", "--out", str(run)]
+    )
     assert result.exit_code == 0, result.output
     assert "warning: --labelled-per-class 50: only 5 available" in result.output
     config = json.loads((run / "config.json").read_text())
@@ -144,7 +148,9 @@ def test_fewer_labels_than_asked_is_said_and_recorded(trained):
 def test_distill_trains_from_pairs_and_its_checkpoint_predicts(trained):
     root, ds, _, _ = trained
     run = root / "runs" / "distill"
-    result = runner.invoke(app, ["train", f"{ds}@1.0.0", "--method", "distill", "--labelled-per-class", "1", "--epochs", "5", "--out", str(run)])
+    result = runner.invoke(
+        app, ["train", f"{ds}@1.0.0", "--method", "distill", "--labelled-per-class", "1", "--epochs", "5", "--out", str(run)]
+    )
     assert result.exit_code == 0, result.output
     doc = torch.load(run / "model.pt", weights_only=True)
     assert doc["method"] == "Distill" and doc["history"]["student"]["epochs"] >= 1
@@ -158,7 +164,9 @@ def test_predict_live_on_the_simulated_radar(trained, tmp_path):
     train = ["train", f"{ds}@1.0.0", "--method", "target-only", "--epochs", "5", "--size", "8x8", "--out", str(run)]
     assert runner.invoke(app, train).exit_code == 0
     rrd = tmp_path / "live.rrd"
-    result = runner.invoke(app, ["predict", str(run), "--live", "--simulate", "--label", "wet_tiles", "--duration", "8.5", "--rrd", str(rrd)])
+    result = runner.invoke(
+        app, ["predict", str(run), "--live", "--simulate", "--label", "wet_tiles", "--duration", "8.5", "--rrd", str(rrd)]
+    )
     assert result.exit_code == 0, result.output
     lines = result.output.strip().splitlines()
     assert len(lines) == 2  # windows 0-5 s and 3-8 s are complete within 8.5 s

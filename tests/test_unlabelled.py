@@ -4,11 +4,11 @@ import json
 import math
 
 import pytest
-from typer.testing import CliRunner
-
 from capture_fakes import FakeSensor
 from labelled_sessions import make_session as small_session
 from model_datasets import build_dataset, make_session
+from typer.testing import CliRunner
+
 from saeda_collect.capture import run
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import SplitParams, add_sessions, init_dataset, open_version
@@ -65,7 +65,20 @@ def test_capture_unlabelled_from_a_rig_stores_a_null_label(tmp_path, fake_driver
 
 @pytest.mark.slow
 def test_simulated_unlabelled_capture_renders_the_surface_but_stores_no_label(tmp_path, fake_drivers):
-    result = _run("capture", "--simulate", "--task", "floor", "--label", "wet_tiles", "--unlabelled", "--duration", "0.6", "--out", tmp_path, "--quiet")
+    result = _run(
+        "capture",
+        "--simulate",
+        "--task",
+        "floor",
+        "--label",
+        "wet_tiles",
+        "--unlabelled",
+        "--duration",
+        "0.6",
+        "--out",
+        tmp_path,
+        "--quiet",
+    )
     assert result.exit_code == 0, result.output
     (folder,) = list(tmp_path.iterdir())
     session = Session(folder)
@@ -109,7 +122,11 @@ def test_windows_of_an_unlabelled_session_are_labelled_with_history(tmp_path):
     assert doc["default"] is None
     assert [w["label"] for w in doc["windows"]] == ["wet_tiles", "leather", "tiles", "tiles", None]
     assert [(c["window"], c["old"], c["new"], c["annotator"]) for c in doc["history"]] == [
-        (1, None, "leather", "ann"), (2, None, "tiles", "bob"), (3, None, "tiles", "bob"), (0, None, "wet_tiles", "cy")]
+        (1, None, "leather", "ann"),
+        (2, None, "tiles", "bob"),
+        (3, None, "tiles", "bob"),
+        (0, None, "wet_tiles", "cy"),
+    ]
     text = _run("label", "show", folder, "--history").output
     assert "captured as unlabelled" in text and "unlabelled -> leather" in text
     table = _run("session", "windows", folder)

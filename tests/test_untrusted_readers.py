@@ -13,10 +13,10 @@ import string
 from pathlib import Path
 
 import pytest
+from dataset_helpers import make_session
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dataset_helpers import make_session
 from saeda_collect.config import load_rig
 from saeda_collect.errors import SaedaError
 from saeda_collect.labels.csvfile import columns, read_label_csv
@@ -32,7 +32,9 @@ json_values = st.recursive(
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=12), inner, max_size=5),
     max_leaves=20,
 )
-cells = st.one_of(st.text(max_size=12), st.integers().map(str), st.floats().map(str), st.sampled_from(["", "tiles", "1", "-3", "nan", "1e400"]))
+cells = st.one_of(
+    st.text(max_size=12), st.integers().map(str), st.floats().map(str), st.sampled_from(["", "tiles", "1", "-3", "nan", "1e400"])
+)
 
 
 def refuses_or_reads(read, *args):
@@ -51,7 +53,9 @@ def test_label_csv_of_any_bytes(tmp_path, data):
 
 
 @SETTINGS
-@given(st.lists(st.sampled_from(columns()), min_size=1, max_size=6, unique=True), st.lists(st.lists(cells, min_size=0, max_size=7), max_size=5))
+@given(
+    st.lists(st.sampled_from(columns()), min_size=1, max_size=6, unique=True), st.lists(st.lists(cells, min_size=0, max_size=7), max_size=5)
+)
 def test_label_csv_of_known_columns_and_any_cells(tmp_path, header, rows):
     path = tmp_path / "labels.csv"
     quote = lambda v: '"' + v.replace('"', '""') + '"'  # noqa: E731

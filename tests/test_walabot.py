@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from capture_fakes import frames_after_stop_from_another_thread, stream_until_stopped, take_then_stop
+
 from saeda_collect.config import rig_from_dict
 from saeda_collect.devices.base import Frame
 from saeda_collect.devices.registry import make_sensor
-from saeda_collect.devices.walabot.driver import QUEUE_SIZE, WalabotSensor
 from saeda_collect.devices.walabot import sdk as walabot_sdk
+from saeda_collect.devices.walabot.driver import QUEUE_SIZE, WalabotSensor
 from saeda_collect.errors import ConfigError, DeviceError, DeviceNotFoundError, DeviceTimeoutError
 
 FAKE_DIR = Path(__file__).parent / "fake_walabot"
@@ -52,8 +52,21 @@ def test_call_order_and_one_device_thread(fake):
     frames = take_then_stop(sensor, 3)
     sensor.close()
     calls = names(fake)
-    setup = ["Init", "Initialize", "GetInstrumentsList", "ConnectAny", "GetVersion", "SetProfile",
-             "SetArenaR", "SetArenaTheta", "SetArenaPhi", "SetThreshold", "SetDynamicImageFilter", "Start", "StartCalibration"]
+    setup = [
+        "Init",
+        "Initialize",
+        "GetInstrumentsList",
+        "ConnectAny",
+        "GetVersion",
+        "SetProfile",
+        "SetArenaR",
+        "SetArenaTheta",
+        "SetArenaPhi",
+        "SetThreshold",
+        "SetDynamicImageFilter",
+        "Start",
+        "StartCalibration",
+    ]
     assert calls[: len(setup)] == setup
     calibration = ["GetStatus", "Trigger"] * fake.CALIBRATION_TRIGGERS + ["GetStatus"]
     assert calls[len(setup) : len(setup) + len(calibration)] == calibration

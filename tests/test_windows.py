@@ -1,8 +1,8 @@
 """Windows over real session folders: span, coverage, gaps and parameters."""
 
 import pytest
-
 from labelled_sessions import make_session
+
 from saeda_collect.errors import ConfigError
 from saeda_collect.session.reader import Session
 from saeda_collect.windows import (

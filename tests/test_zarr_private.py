@@ -76,8 +76,16 @@ def test_zarr_builds_every_arrays_pipeline_from_its_codecs_with_the_configured_c
 @pytest.mark.parametrize("shape", [(6, 3), (0, 3), (4, 3)])
 def test_the_documents_of_another_shape_are_what_resize_stores(tmp_path, shape):
     def create(name: str) -> zarr.Array:
-        return zarr.create_array(tmp_path / name, shape=(2, 3), chunks=(2, 3), dtype="uint16", filters=(zarr.codecs.TransposeCodec(order=(1, 0)),),
-                                 compressors=(ZstdCodec(level=2), zarr.codecs.Crc32cCodec()), attributes={"note": "x"})
+        return zarr.create_array(
+            tmp_path / name,
+            shape=(2, 3),
+            chunks=(2, 3),
+            dtype="uint16",
+            filters=(zarr.codecs.TransposeCodec(order=(1, 0)),),
+            compressors=(ZstdCodec(level=2), zarr.codecs.Crc32cCodec()),
+            attributes={"note": "x"},
+        )
+
     ours, theirs = create("ours"), create("theirs")
     documents = shape_documents(ours)
     for _ in range(2):  # the function can be called again: one document per call

@@ -205,14 +205,20 @@ def effort(sessions: list[tuple[Path, tuple[Leg, ...], int]], work: Path) -> Non
     legs_n = np.array([r[0] for r in rows])
     with_a, base_a = np.array([r[2].actions for r in rows]), np.array([r[3].actions for r in rows])
     agree = np.array([r[2].agreement for r in rows])
-    print(f"mean actions per session: {with_a.mean():.2f} with suggestions (legs {np.mean(with_a - legs_n):+.2f}; within legs + 2 in "
-          f"{int(np.sum(with_a <= legs_n + 2))} of {len(rows)}) vs {base_a.mean():.1f} window by window ({with_a.mean() / base_a.mean():.3f}x)")
-    print(f"agreement: mean {agree.mean():.2%}, lowest {agree.min():.2%} (window by window: lowest {min(r[3].agreement for r in rows):.2%}); "
-          f"navigation {np.mean([r[2].navigation for r in rows]):.1f} vs {np.mean([r[3].navigation for r in rows]):.1f}, "
-          f"drags {np.mean([r[2].drags for r in rows]):.2f} per session; trusting the suggestions (no drag, no check): "
-          f"{np.mean([r[5].actions for r in rows]):.2f} actions, agreement mean {np.mean([r[5].agreement for r in rows]):.2%}, lowest {min(r[5].agreement for r in rows):.2%}")
-    print(f"wall time per session: {np.mean([r[2].wall_s for r in rows]):.2f} s with suggestions (+ {np.mean([r[4] for r in rows]):.2f} s to compute them) "
-          f"vs {np.mean([r[3].wall_s for r in rows]):.2f} s window by window")
+    print(
+        f"mean actions per session: {with_a.mean():.2f} with suggestions (legs {np.mean(with_a - legs_n):+.2f}; within legs + 2 in "
+        f"{int(np.sum(with_a <= legs_n + 2))} of {len(rows)}) vs {base_a.mean():.1f} window by window ({with_a.mean() / base_a.mean():.3f}x)"
+    )
+    print(
+        f"agreement: mean {agree.mean():.2%}, lowest {agree.min():.2%} (window by window: lowest {min(r[3].agreement for r in rows):.2%}); "
+        f"navigation {np.mean([r[2].navigation for r in rows]):.1f} vs {np.mean([r[3].navigation for r in rows]):.1f}, "
+        f"drags {np.mean([r[2].drags for r in rows]):.2f} per session; trusting the suggestions (no drag, no check): "
+        f"{np.mean([r[5].actions for r in rows]):.2f} actions, agreement mean {np.mean([r[5].agreement for r in rows]):.2%}, lowest {min(r[5].agreement for r in rows):.2%}"
+    )
+    print(
+        f"wall time per session: {np.mean([r[2].wall_s for r in rows]):.2f} s with suggestions (+ {np.mean([r[4] for r in rows]):.2f} s to compute them) "
+        f"vs {np.mean([r[3].wall_s for r in rows]):.2f} s window by window"
+    )
 
 
 def _copy(path: Path, where: Path) -> Path:
@@ -232,10 +238,14 @@ def change_point_bench(sessions: list[tuple[Path, tuple[Leg, ...], int]]) -> Non
         duration += sum(leg.seconds for leg in legs)
         distances += matched(found, change_times(legs))
         found_n, true_n = found_n + len(found), true_n + len(legs) - 1
-    print(f"recall {len(distances) / true_n:.3f} (target >= 0.9), precision {len(distances) / max(found_n, 1):.3f} (target >= 0.8): "
-          f"{len(distances)} of {true_n} true changes found, {found_n} suggested")
-    print(f"location error of the matches: mean {np.mean(distances):.2f} s, largest {np.max(distances):.2f} s; "
-          f"features + search {seconds / len(sessions):.2f} s per session ({seconds / duration:.2%} of its duration)")
+    print(
+        f"recall {len(distances) / true_n:.3f} (target >= 0.9), precision {len(distances) / max(found_n, 1):.3f} (target >= 0.8): "
+        f"{len(distances)} of {true_n} true changes found, {found_n} suggested"
+    )
+    print(
+        f"location error of the matches: mean {np.mean(distances):.2f} s, largest {np.max(distances):.2f} s; "
+        f"features + search {seconds / len(sessions):.2f} s per session ({seconds / duration:.2%} of its duration)"
+    )
 
 
 def calibrate(work: Path, scenes: list[int]) -> None:
@@ -256,7 +266,9 @@ def calibrate(work: Path, scenes: list[int]) -> None:
             recall, precision = tp / n_true, tp / max(n_found, 1)
             spurious = sum(len(change_points(s, search)) for s in alone)
             f1 = 2 * recall * precision / max(recall + precision, 1e-9)
-            print(f"{penalty:>8g} {passes:>6} {recall:>7.3f} {precision:>9.3f} {f1:>6.3f} {np.mean([d for h in hits for d in h]):>10.2f} {spurious:>24}")
+            print(
+                f"{penalty:>8g} {passes:>6} {recall:>7.3f} {precision:>9.3f} {f1:>6.3f} {np.mean([d for h in hits for d in h]):>10.2f} {spurious:>24}"
+            )
 
 
 def _made(folder: Path) -> Path:
@@ -279,7 +291,9 @@ def main() -> None:
         routes = [random_route(TASK, rng) for _ in range(args.sessions)]
         began = time.perf_counter()
         sessions = build(work / "sessions", routes, list(range(args.scenes)))
-        print(f"{len(sessions)} SIMULATED route sessions of 180 s captured at simulated time in {time.perf_counter() - began:.1f} s; routes:")
+        print(
+            f"{len(sessions)} SIMULATED route sessions of 180 s captured at simulated time in {time.perf_counter() - began:.1f} s; routes:"
+        )
         for k, legs in enumerate(routes):
             print(f"  {k}: {route_text(legs)}")
         effort([s for s in sessions if s[2] == 0], work / "labelled")

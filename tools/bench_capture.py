@@ -96,7 +96,9 @@ def throughput_table(runs: Mapping[str, CaptureResult], nominal: Mapping[str, fl
         for name, s in result.stats.items():
             rate = s.frames / result.elapsed_s
             mb_s = f"{result.bytes_written / 1e6 / result.elapsed_s:.1f}"
-            table.add_row(run, name, str(s.frames), f"{rate:.0f}", f"{rate / nominal[name]:.0f}x", str(s.queue_drops), str(s.device_drops), mb_s)
+            table.add_row(
+                run, name, str(s.frames), f"{rate:.0f}", f"{rate / nominal[name]:.0f}x", str(s.queue_drops), str(s.device_drops), mb_s
+            )
     return table
 
 

@@ -40,8 +40,8 @@ from rich.table import Table
 from saeda_collect.config import simulated_rig
 from saeda_collect.dataset import add_sessions, init_dataset, open_version, tag_version
 from saeda_collect.dataset.integrity import batches
-from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.dataset.labels import open_label_target
+from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.labels import LabelRequest, set_labels
 from saeda_collect.session import layout
 from saeda_collect.session.reader import Session
@@ -136,8 +136,10 @@ def main() -> None:
     args = parser.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="saeda-bench-dataset-", dir=os.environ.get("TMPDIR")))
     work.mkdir(parents=True, exist_ok=True)
-    sessions = [write_session(work / "sessions", label, args.minutes, seed) for seed, label in
-                enumerate(track(FLOOR.labels, description="writing sessions"))]
+    sessions = [
+        write_session(work / "sessions", label, args.minutes, seed)
+        for seed, label in enumerate(track(FLOOR.labels, description="writing sessions"))
+    ]
     raw = du(work / "sessions")
     copy_s = plain_copy(sessions, work / "plain")
     ds = str(work / "dataset")
@@ -180,8 +182,11 @@ def s3_rows(args, sessions: list[Path], work: Path, folder: tuple) -> None:
         os.environ.update(server.env())
         bucket = server.new_bucket()
         ds = f"s3://{bucket}/dataset"
-        objects = lambda: sum(o["Size"] for page in server.client().get_paginator("list_objects_v2").paginate(Bucket=bucket)
-                              for o in page.get("Contents", []))  # fmt: skip
+
+        def objects() -> int:
+            pages = server.client().get_paginator("list_objects_v2").paginate(Bucket=bucket)
+            return sum(o["Size"] for page in pages for o in page.get("Contents", []))
+
         add_s, tag_s, _, size_2 = build(ds, sessions, objects)
         counter, log = RequestCount(), logging.getLogger("werkzeug")
         log.handlers, log.propagate = [counter], False  # counted, not printed
@@ -208,12 +213,27 @@ def s3_rows(args, sessions: list[Path], work: Path, folder: tuple) -> None:
 def report(minutes, raw, copy_s, add_s, tag_s, size_1, size_2, dataset_rate, cached_rate, build_s, memory_rate) -> None:
     table = Table("figure", "dataset", "reference", "ratio", "target", title=f"8 floor sessions x {minutes:g} min")
     table.add_row("build: init + add (s)", f"{add_s:.2f}", f"{copy_s:.2f} plain zarr copy", f"{add_s / copy_s:.2f}x", "<= 1.5x")
-    table.add_row("build + tag 1.0.0 with stats (s)", f"{add_s + tag_s:.2f}", f"{copy_s:.2f} plain zarr copy", f"{(add_s + tag_s) / copy_s:.2f}x", "")
+    table.add_row(
+        "build + tag 1.0.0 with stats (s)", f"{add_s + tag_s:.2f}", f"{copy_s:.2f} plain zarr copy", f"{(add_s + tag_s) / copy_s:.2f}x", ""
+    )
     table.add_row("size (MB)", f"{size_1 / 1e6:.1f}", f"{raw / 1e6:.1f} raw sessions", f"{size_1 / raw:.3f}x", "<= 1.1x")
-    table.add_row("version 1.1.0, one label (kB added)", f"{(size_2 - size_1) / 1e3:.1f}", f"{size_1 / 1e6:.1f} MB repository",
-                  f"{100 * (size_2 - size_1) / size_1:.4f}%", "< 1%")
-    table.add_row("random window reads/s", f"{dataset_rate:.0f}", f"{memory_rate:.0f} in-memory numpy", f"{dataset_rate / memory_rate:.3f}x", "")
-    table.add_row("random window reads/s, frames cache", f"{cached_rate:.0f}", f"{memory_rate:.0f} in-memory numpy", f"{cached_rate / memory_rate:.3f}x", ">= 0.5x")
+    table.add_row(
+        "version 1.1.0, one label (kB added)",
+        f"{(size_2 - size_1) / 1e3:.1f}",
+        f"{size_1 / 1e6:.1f} MB repository",
+        f"{100 * (size_2 - size_1) / size_1:.4f}%",
+        "< 1%",
+    )
+    table.add_row(
+        "random window reads/s", f"{dataset_rate:.0f}", f"{memory_rate:.0f} in-memory numpy", f"{dataset_rate / memory_rate:.3f}x", ""
+    )
+    table.add_row(
+        "random window reads/s, frames cache",
+        f"{cached_rate:.0f}",
+        f"{memory_rate:.0f} in-memory numpy",
+        f"{cached_rate / memory_rate:.3f}x",
+        ">= 0.5x",
+    )
     table.add_row("frames cache build (s)", f"{build_s:.2f}", f"{add_s:.2f} dataset build", f"{build_s / add_s:.2f}x", "")
     Console(width=160).print(table)
 

@@ -72,7 +72,10 @@ def cell(fits: list[Fit]) -> str:
 
 def print_constant_units(fits: list[Fit]) -> None:
     """What the share of constant bottleneck units says about a collapse (one predicted class)."""
-    for name, group in (("predicting one class", [f for f in fits if f.classes == 1]), ("predicting more", [f for f in fits if f.classes > 1])):
+    for name, group in (
+        ("predicting one class", [f for f in fits if f.classes == 1]),
+        ("predicting more", [f for f in fits if f.classes > 1]),
+    ):
         shares = np.array([f.constant_units for f in group])
         accuracy = np.array([f.accuracy for f in group])
         if len(group):
@@ -102,7 +105,10 @@ def main() -> None:
         run = replace(spec, method=method, params={"lr": 1e-3} if method == "saeda" else {})  # as the demo and the README's runs
         first = None
         for size in sizes:
-            fits = [fit_once(replace(run, seed=seed), draw(full, None if size == "all" else int(size), args.labelled_per_class, seed)) for seed in seeds]
+            fits = [
+                fit_once(replace(run, seed=seed), draw(full, None if size == "all" else int(size), args.labelled_per_class, seed))
+                for seed in seeds
+            ]
             seconds = float(np.mean([f.seconds for f in fits]))
             first = first or seconds
             print(f"{method:11s} {size:>4}: {cell(fits)}   time x{seconds / first:.1f} of {sizes[0]}'s", flush=True)

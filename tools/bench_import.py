@@ -121,9 +121,12 @@ def fresh(parent: Path) -> Path:
 def show(best: dict[str, float], seconds: float, repeat: int) -> None:
     table = Table("run", "wall s", "x real time", "ratio", title=f"{seconds:g} s of simulated lidar + radar; fastest of {repeat} rounds")
     mcap_base = min(best["rosbags alone, MCAP bag"], best["mcap alone, MCAP bag"])
-    baseline = {"saeda import, MCAP bag": mcap_base, "saeda import, sqlite3 bag": best["rosbags alone, sqlite3 bag"],
-                "saeda export (zstd), from the session": best["MCAP's writer (zstd), frames in memory"],
-                "saeda export (lz4), from the session": best["MCAP's writer (zstd), frames in memory"]}
+    baseline = {
+        "saeda import, MCAP bag": mcap_base,
+        "saeda import, sqlite3 bag": best["rosbags alone, sqlite3 bag"],
+        "saeda export (zstd), from the session": best["MCAP's writer (zstd), frames in memory"],
+        "saeda export (lz4), from the session": best["MCAP's writer (zstd), frames in memory"],
+    }
     for name, wall in best.items():
         ratio = f"{baseline[name] / wall:.2f}x" if name in baseline else ""
         table.add_row(name, f"{wall:.3f}", f"{seconds / wall:.0f}x", ratio)

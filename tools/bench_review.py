@@ -23,9 +23,9 @@ from rich.progress import track
 
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
+from saeda_collect.records.session import Gap
 from saeda_collect.review import open_review, write_review
 from saeda_collect.session.writer import SessionWriter
-from saeda_collect.records.session import Gap
 
 BUDGET = 0.05  # review write time / session duration
 SENSORS = {

@@ -49,7 +49,9 @@ def distill_task(name: str, seed: int, k: int, rows: list[int]) -> tuple[str, in
     pool, y, x_test, y_test = DATA["pool"], DATA["y"], DATA["x_test"], DATA["y_test"]
     began, rows_ = time.perf_counter(), np.asarray(rows)
     # The teacher trains on the K labels as the selection's models do (no held-out share of them); the student keeps its own stopping.
-    m = Distill(seed=seed, val_fraction=FIT_SETTINGS["val_fraction"]).fit(pool.teacher[rows_], y[rows_], pool.student[rows_], y[rows_], pool.student, X_source_paired=pool.teacher)
+    m = Distill(seed=seed, val_fraction=FIT_SETTINGS["val_fraction"]).fit(
+        pool.teacher[rows_], y[rows_], pool.student[rows_], y[rows_], pool.student, X_source_paired=pool.teacher
+    )
     return name, seed, k, float(np.mean(m.predict(x_test) == y_test)), time.perf_counter() - began
 
 
@@ -75,11 +77,13 @@ def main() -> None:
     args = ap.parse_args()
     one_thread()
     version = open_version(args.dataset)
-    train, _, test = decode_splits(version, run_transform(version, RunSpec(dataset=version.address, view=VIEW)), with_val=False, cache=args.cache)
+    train, _, test = decode_splits(
+        version, run_transform(version, RunSpec(dataset=version.address, view=VIEW)), with_val=False, cache=args.cache
+    )
     DATA.update(pool=split_pool(version, train), y=train.labels(), x_test=np.asarray(test.arrays("radar")), y_test=test.labels())
     budgets = [int(k) for k in args.per_class.split(",")]
     per_round, strategies, seeds = DATA["pool"].n_classes, args.strategies.split(","), range(args.seeds)
-    sizes = [per_round * (b - a) for a, b in zip([0, *budgets[:-1]], budgets)]
+    sizes = [per_round * (b - a) for a, b in zip([0, *budgets[:-1]], budgets, strict=True)]
     print(f"{version.address}: {len(DATA['pool'])} candidate windows ({train.table.session_id.nunique()} train sessions), "
           f"{len(DATA['y_test'])} radar test windows, K = {per_round} x k for k = {budgets}, {args.seeds} seeds, "
           f"TargetOnly {FIT_SETTINGS} (SIMULATED)", flush=True)  # fmt: skip
@@ -87,13 +91,18 @@ def main() -> None:
     chosen: dict[str, list[Any]] = {n: [None] * args.seeds for n in strategies}
     distilled: dict[str, dict[int, list[float]]] = {}
     with multiprocessing.get_context("fork").Pool(args.jobs, initializer=one_thread) as workers:
-        for name, seed, after, accs, seconds in workers.imap_unordered(call, [(rounds_task, (n, s, sizes)) for s in seeds for n in strategies]):
+        for name, seed, after, accs, seconds in workers.imap_unordered(
+            call, [(rounds_task, (n, s, sizes)) for s in seeds for n in strategies]
+        ):
             chosen[name][seed] = after
-            for k, a in zip(budgets, accs):
+            for k, a in zip(budgets, accs, strict=True):
                 scores[name][k][seed] = a
             print(f"seed {seed} {name:12s} " + " ".join(f"{a:.3f}" for a in accs) + f"   ({seconds:.0f} s)", flush=True)
         report(scores, budgets, per_round)
-        print("classes among the first round's picks, per seed: " + "; ".join(f"{n} {[len(set(DATA['y'][c[0]])) for c in chosen[n]]}" for n in strategies))
+        print(
+            "classes among the first round's picks, per seed: "
+            + "; ".join(f"{n} {[len(set(DATA['y'][c[0]])) for c in chosen[n]]}" for n in strategies)
+        )
         save(args.json, {"dataset": version.address, "budgets": budgets, "target_only": scores, "chosen": chosen})
         at = [int(k) for k in args.distill_at.split(",") if k]
         tasks = [(n, s, k, chosen[n][s][budgets.index(k)]) for n in unique_picks(chosen, budgets, at) for s in seeds for k in at]
@@ -101,7 +110,10 @@ def main() -> None:
             distilled.setdefault(name, {}).setdefault(k, []).append(acc)
             print(f"distill seed {seed} {name:12s} k={k} {acc:.3f}   ({seconds:.0f} s)", flush=True)
     for name, by_k in distilled.items():
-        print(f"Distill {name:12s} " + " ".join(f"k={k}: {np.mean(v):.3f} ± {np.std(v):.3f} (TargetOnly {np.mean(scores[name][k]):.3f})" for k, v in by_k.items()))
+        print(
+            f"Distill {name:12s} "
+            + " ".join(f"k={k}: {np.mean(v):.3f} ± {np.std(v):.3f} (TargetOnly {np.mean(scores[name][k]):.3f})" for k, v in by_k.items())
+        )
     save(args.json, {"dataset": version.address, "budgets": budgets, "target_only": scores, "distill": distilled, "chosen": chosen})
 
 
@@ -130,7 +142,12 @@ def report(scores: dict[str, dict[int, list[float]]], budgets: list[int], per_ro
         if name != "random":
             gains = [np.subtract(by_k[k], base[k]) for k in budgets]
             need = [needed(by_k, float(np.mean(base[k])), budgets, per_round) for k in budgets]
-            print(f"{name:12s} " + " ".join(f"{g.mean():+7.3f} ± {g.std():.3f}" for g in gains) + "   labels: " + ", ".join(f"{k * per_round}->{n}" for k, n in zip(budgets, need)))
+            print(
+                f"{name:12s} "
+                + " ".join(f"{g.mean():+7.3f} ± {g.std():.3f}" for g in gains)
+                + "   labels: "
+                + ", ".join(f"{k * per_round}->{n}" for k, n in zip(budgets, need, strict=True))
+            )
 
 
 def needed(by_k: dict[int, list[float]], level: float, budgets: list[int], per_round: int) -> str:

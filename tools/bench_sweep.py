@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
 from saeda_model.cluster import cluster_fits, fit_on_cluster, sweep_client, worker_splits, worker_target
 from saeda_model.sweep import SweepGrid, grid_cells, run_sweep
 
@@ -64,15 +65,22 @@ def main() -> None:
     args = ap.parse_args()
     grid = SweepGrid.parse(args.dataset, args.methods, args.budgets, args.seeds, args.directions, columns=False, epochs=args.epochs)
     n = len(grid_cells(grid))
-    print(f"{args.dataset}: {n} fits ({args.methods}, budgets {args.budgets}, {args.seeds} seeds, {args.directions}); load average {os.getloadavg()[0]:.1f}, {os.cpu_count()} cores")
+    print(
+        f"{args.dataset}: {n} fits ({args.methods}, budgets {args.budgets}, {args.seeds} seeds, {args.directions}); load average {os.getloadavg()[0]:.1f}, {os.cpu_count()} cores"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         alone, table = timed_sweep(grid, Path(tmp) / "in-process")
         print(f"in-process       {alone:7.1f} s   (load average {os.getloadavg()[0]:.1f})", flush=True)
         local, table2 = timed_sweep(grid, Path(tmp) / "workers", workers=2)
         same = table.equals(table2)
-        print(f"--workers 2      {local:7.1f} s   {alone / local:.2f}x faster (target >= 1.7x); same table: {'yes' if same else 'NO'} (load average {os.getloadavg()[0]:.1f})", flush=True)
+        print(
+            f"--workers 2      {local:7.1f} s   {alone / local:.2f}x faster (target >= 1.7x); same table: {'yes' if same else 'NO'} (load average {os.getloadavg()[0]:.1f})",
+            flush=True,
+        )
     extra, fit, count = overhead(grid)
-    print(f"scheduler        {extra * 1000:7.1f} ms per fit over {count} fits, one at a time on warm workers: {100 * extra / fit:.2f}% of the mean fit ({fit:.2f} s; target < 2%)")
+    print(
+        f"scheduler        {extra * 1000:7.1f} ms per fit over {count} fits, one at a time on warm workers: {100 * extra / fit:.2f}% of the mean fit ({fit:.2f} s; target < 2%)"
+    )
     print(f"(load average {os.getloadavg()[0]:.1f}: other jobs share these cores, so a ratio below 2x measures them too)")
 
 

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import torch
 
-from saeda_model.options import view_spec
 from saeda_collect.dataset import open_version
+from saeda_model.options import view_spec
 from saeda_model.run import RunSpec, decode_splits, run_transform
 
 SAEDA = Path(sys.executable).with_name("saeda")
@@ -40,7 +40,9 @@ def warm_cache(dataset: str, labelled_per_class: int, cache: Path) -> None:
 
 def run(args: argparse.Namespace, out: Path, cache: Path, nproc: int) -> dict[str, float]:
     """One `saeda train`; its steps, training rows/s, wall seconds and score."""
-    launcher = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}"] if nproc > 1 else [sys.executable]
+    launcher = (
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}"] if nproc > 1 else [sys.executable]
+    )
     train = [str(SAEDA), "train", args.dataset, "--method", args.method, "--labelled-per-class", str(args.labelled_per_class),
              "--cache", str(cache), "--out", str(out)] + (["--epochs", str(args.epochs)] if args.epochs else [])  # fmt: skip
     began = time.perf_counter()

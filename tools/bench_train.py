@@ -68,7 +68,7 @@ def raw_bytes(ds: WindowDataset, sensor: str) -> int:
     for sid, rows in ds.table.groupby("session_id"):
         frames = ds.version.session(sid).frames(sensor)
         covered = set()
-        for start, stop in zip(rows[f"{sensor}_start"], rows[f"{sensor}_stop"]):
+        for start, stop in zip(rows[f"{sensor}_start"], rows[f"{sensor}_stop"], strict=True):
             covered.update(range(int(start), int(stop)))
         total += len(covered) * int(np.prod(frames.shape[1:])) * frames.dtype.itemsize
     return total
@@ -118,8 +118,10 @@ def main() -> None:
     print(f"one decode costs {in_memory / decode:.1f} training epochs")
     raw = raw_bytes(ds, args.sensor)
     decoded = ds.arrays(args.sensor).nbytes
-    print(f"memory: raw frames of these windows {raw / 1e6:.1f} MB, decoded images {decoded / 1e6:.2f} MB ({raw / decoded:.0f}x smaller); "
-          f"peak traced while decoding into the cache {decode_peak / 1e6:.2f} MB, during an epoch read from it {epoch_peak / 1e6:.2f} MB")
+    print(
+        f"memory: raw frames of these windows {raw / 1e6:.1f} MB, decoded images {decoded / 1e6:.2f} MB ({raw / decoded:.0f}x smaller); "
+        f"peak traced while decoding into the cache {decode_peak / 1e6:.2f} MB, during an epoch read from it {epoch_peak / 1e6:.2f} MB"
+    )
 
 
 if __name__ == "__main__":

@@ -56,7 +56,11 @@ def frames(seconds: float) -> dict[str, np.ndarray]:
 def by_second(data: dict[str, np.ndarray], seconds: float):
     """(sensor, frame index, stamp ns) in arrival order, a second at a time."""
     for second in range(int(seconds)):
-        yield [(s, k, int(k / SENSORS[s].fps * 1e9)) for s in SENSORS for k in range(int(second * SENSORS[s].fps), int((second + 1) * SENSORS[s].fps))]
+        yield [
+            (s, k, int(k / SENSORS[s].fps * 1e9))
+            for s in SENSORS
+            for k in range(int(second * SENSORS[s].fps), int((second + 1) * SENSORS[s].fps))
+        ]
 
 
 def saeda_writer(data: dict[str, np.ndarray], seconds: float, out: Path) -> Path:
@@ -88,9 +92,13 @@ def zarr_writer(data: dict[str, np.ndarray], seconds: float, out: Path) -> Path:
     arrays = {}
     for s, info in SENSORS.items():
         fps = int(info.fps)
-        arrays[s] = (root.create_array(f"{s}/frames", shape=(0, *info.shape), chunks=(fps, *info.shape), dtype=info.dtype, compressors=ZstdCodec(level=3)),
-                     root.create_array(f"{s}/stamps_ns", shape=(0,), chunks=(fps,), dtype="int64"),
-                     root.create_array(f"{s}/counter", shape=(0,), chunks=(fps,), dtype="int64"))
+        arrays[s] = (
+            root.create_array(
+                f"{s}/frames", shape=(0, *info.shape), chunks=(fps, *info.shape), dtype=info.dtype, compressors=ZstdCodec(level=3)
+            ),
+            root.create_array(f"{s}/stamps_ns", shape=(0,), chunks=(fps,), dtype="int64"),
+            root.create_array(f"{s}/counter", shape=(0,), chunks=(fps,), dtype="int64"),
+        )
     for batch in by_second(data, seconds):
         for s, (frames_a, stamps_a, counter_a) in arrays.items():
             rows = [(k, stamp) for sensor, k, stamp in batch if sensor == s]

@@ -51,7 +51,9 @@ def main() -> None:
     args = parser.parse_args()
     plan = F.SessionPlan(sessions_per_class=args.sessions, duration_s=args.duration, seed=args.seed)
     console = Console()
-    table = Table(title=f"Simulated rig (simulated data): {args.sessions} sessions/class x {args.duration:.0f} s, session-level {args.folds}-fold")
+    table = Table(
+        title=f"Simulated rig (simulated data): {args.sessions} sessions/class x {args.duration:.0f} s, session-level {args.folds}-fold"
+    )
     for column in ("task", "sensor", "windows", "metric", "score", "target"):
         table.add_column(column)
     jobs = [(task, modality) for task in ("floor", "sandpaper") for modality in ("lidar", "radar")]

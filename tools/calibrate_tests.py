@@ -33,8 +33,18 @@ CLAIMS = {  # name -> (test module, scores function, the test's own seeds)
 }
 CPUS = {
     "native": {},
-    "avx2": {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2", "MKL_ENABLE_INSTRUCTIONS": "AVX2", "OPENBLAS_CORETYPE": "Haswell"},
-    "generic": {"ATEN_CPU_CAPABILITY": "default", "ONEDNN_MAX_CPU_ISA": "SSE41", "MKL_ENABLE_INSTRUCTIONS": "SSE4_2", "OPENBLAS_CORETYPE": "Prescott"},
+    "avx2": {
+        "ATEN_CPU_CAPABILITY": "avx2",
+        "ONEDNN_MAX_CPU_ISA": "AVX2",
+        "MKL_ENABLE_INSTRUCTIONS": "AVX2",
+        "OPENBLAS_CORETYPE": "Haswell",
+    },
+    "generic": {
+        "ATEN_CPU_CAPABILITY": "default",
+        "ONEDNN_MAX_CPU_ISA": "SSE41",
+        "MKL_ENABLE_INSTRUCTIONS": "SSE4_2",
+        "OPENBLAS_CORETYPE": "Prescott",
+    },
 }
 
 
@@ -46,7 +56,7 @@ def claim_function(name: str):
 
 
 def seed_list(text: str) -> list[int]:
-    """"0-9" or "0,3,5" -> the seeds."""
+    """ "0-9" or "0,3,5" -> the seeds."""
     if "-" in text:
         low, high = (int(v) for v in text.split("-"))
         return list(range(low, high + 1))

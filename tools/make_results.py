@@ -57,7 +57,9 @@ def table_doc(df: pd.DataFrame) -> dict[str, Any]:
 
 def budget_table(table: pd.DataFrame, budget: int) -> pd.DataFrame:
     at = table[(table["budget"] == budget) & table["direction"].str.contains("->")]
-    wide = at.assign(cell=[f"{m:.3f} ± {s:.3f}" for m, s in zip(at["mean"], at["std"], strict=True)]).pivot(index="method", columns="direction", values="cell")
+    wide = at.assign(cell=[f"{m:.3f} ± {s:.3f}" for m, s in zip(at["mean"], at["std"], strict=True)]).pivot(
+        index="method", columns="direction", values="cell"
+    )
     return wide.reset_index()
 
 
@@ -100,7 +102,9 @@ def read_results(path: Path) -> dict[str, Any]:
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:
-        raise SystemExit(f"error: {path}: no results to write into the README; run tools/make_results.py --out {path.parent} first") from None
+        raise SystemExit(
+            f"error: {path}: no results to write into the README; run tools/make_results.py --out {path.parent} first"
+        ) from None
 
 
 def display_names(df: pd.DataFrame) -> pd.DataFrame:
@@ -118,7 +122,9 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     from saeda_model.transform import ViewSpec, parse_size
 
     console, began = Console(), time.perf_counter()
-    dataset = args.dataset or build_version(console, args.out / "floor-ds", capture_sessions(console, args.out / "sessions", args.seconds, args.sessions_per_class).labelled)
+    dataset = args.dataset or build_version(
+        console, args.out / "floor-ds", capture_sessions(console, args.out / "sessions", args.seconds, args.sessions_per_class).labelled
+    )
     grid = SweepGrid.parse(dataset, args.methods, str(args.budget), args.seeds, "lidar->radar,radar->lidar",
                            columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)),
                            params=parse_method_params(args.param))  # fmt: skip
@@ -146,7 +152,13 @@ def main() -> None:
     ap.add_argument("--size", default="32x32")
     ap.add_argument("--epochs", type=int, default=None, help="cap on epochs per stage (default: to convergence)")
     ap.add_argument("--param", action="append", default=[], help="METHOD.KEY=VALUE (JSON value), e.g. saeda.lr=1e-3; repeatable")
-    ap.add_argument("--readme", type=Path, nargs="?", const=ROOT / "README.md", help="rewrite this README's results blocks from OUT/results.json; run nothing")
+    ap.add_argument(
+        "--readme",
+        type=Path,
+        nargs="?",
+        const=ROOT / "README.md",
+        help="rewrite this README's results blocks from OUT/results.json; run nothing",
+    )
     args = ap.parse_args()
     if args.readme:
         text, names = rewrite_readme(args.readme.read_text(), read_results(args.out / RESULTS))

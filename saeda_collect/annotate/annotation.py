@@ -98,7 +98,9 @@ class Annotation:
             try:
                 self.viewer.send(lambda rec: log_labels(rec, self))
             except ViewerError as err:  # what was written stays written: say it is not shown
-                outcome = Outcome(outcome.line if not outcome.ok else f"{outcome.line}; not shown: {err}", ok=False, changes=outcome.changes)
+                outcome = Outcome(
+                    outcome.line if not outcome.ok else f"{outcome.line}; not shown: {err}", ok=False, changes=outcome.changes
+                )
         return outcome
 
     def _dispatch(self, key: str) -> Outcome:
@@ -116,7 +118,9 @@ class Annotation:
         span = self.viewer.selection()
         if span is not None:
             where = f"selection {span.start_s:.2f}-{span.end_s:.2f} s"
-            request = LabelRequest(name, session_id=self.session_id, start_s=span.start_s, end_s=span.end_s, source=f"{PAD_SOURCE} ({where})")
+            request = LabelRequest(
+                name, session_id=self.session_id, start_s=span.start_s, end_s=span.end_s, source=f"{PAD_SOURCE} ({where})"
+            )
         else:
             window = self._window_under_cursor()
             where = f"w{window.id} under the cursor"
@@ -145,7 +149,9 @@ class Annotation:
             return Outcome(f"nothing needs attention: every window is labelled or across a change ({len(self.windows)} windows)")
         segment = None if self.suggestions is None else self.suggestions.segment_at((window.start_s + window.end_s) / 2)
         # The viewer slides a range that starts before its first data: start it at the first window.
-        span = TimeRange(max(segment.start_s, self.windows[0].start_s), segment.end_s) if segment else TimeRange(window.start_s, window.end_s)
+        span = (
+            TimeRange(max(segment.start_s, self.windows[0].start_s), segment.end_s) if segment else TimeRange(window.start_s, window.end_s)
+        )
         self.viewer.show(span, (window.start_s + window.end_s) / 2)
         state = label_text(self.labels()[window.id])
         return Outcome(f"{'next' if direction > 0 else 'previous'}: w{window.id} ({window.start_s:.1f}-{window.end_s:.1f} s, {state}), "
@@ -189,5 +195,7 @@ def describe(changes: list[LabelChange]) -> str:
             runs[-1].append(c)
         else:
             runs.append([c])
-    parts = [f"w{r[0].window}" + (f"-w{r[-1].window}" if len(r) > 1 else "") + f" {label_text(r[0].old)} -> {label_text(r[0].new)}" for r in runs]
+    parts = [
+        f"w{r[0].window}" + (f"-w{r[-1].window}" if len(r) > 1 else "") + f" {label_text(r[0].old)} -> {label_text(r[0].new)}" for r in runs
+    ]
     return f"{len(changes)} window(s) " + ", ".join(parts)

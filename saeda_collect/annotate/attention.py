@@ -19,7 +19,9 @@ def unlabelled(labels: Sequence[str | None], mixed: set[int]) -> list[int]:
     return [i for i, label in enumerate(labels) if label is None and i not in mixed]
 
 
-def next_window(windows: Sequence[Window], todo: Sequence[int], suggestions: Suggestions | None, cursor_s: float, direction: int) -> Window | None:
+def next_window(
+    windows: Sequence[Window], todo: Sequence[int], suggestions: Suggestions | None, cursor_s: float, direction: int
+) -> Window | None:
     """The window `n` (direction +1) or `p` (-1) moves to from the cursor; None when nothing needs attention."""
     if todo:
         changes = suggestions.change_points_s if suggestions else ()

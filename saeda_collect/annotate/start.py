@@ -57,9 +57,13 @@ def connect_viewer(url: str | None) -> tuple[object, str]:
         client = ViewerClient.connect(url)
         client.get_state()
     except ValueError as err:
-        raise ViewerError(f"--viewer {url}: not a viewer URL ({first_line(err)}); it looks like rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy") from err
+        raise ViewerError(
+            f"--viewer {url}: not a viewer URL ({first_line(err)}); it looks like rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy"
+        ) from err
     except (OSError, RuntimeError) as err:
-        raise ViewerError(f"no Rerun viewer answers at {url} ({first_line(err)}); start one (`rerun`) or drop --viewer to spawn one") from err
+        raise ViewerError(
+            f"no Rerun viewer answers at {url} ({first_line(err)}); start one (`rerun`) or drop --viewer to spawn one"
+        ) from err
     return client, url
 
 
@@ -71,7 +75,12 @@ def _viewer_executable() -> str:
 
 
 def start_annotation(
-    target: str, *, session_id: str | None, viewer_url: str | None, annotator: str, suggest: Callable[[ReviewItem], Suggestions | None] | None = None
+    target: str,
+    *,
+    session_id: str | None,
+    viewer_url: str | None,
+    annotator: str,
+    suggest: Callable[[ReviewItem], Suggestions | None] | None = None,
 ) -> tuple[Annotation, RerunViewerLink]:
     """Open `target`, show its session in a viewer with the pad's panel, and return the annotation."""
     opened, reopen = open_target(target)

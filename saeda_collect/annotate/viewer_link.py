@@ -72,7 +72,9 @@ class RerunViewerLink:
             return None
         timeline = panel.get("timeline") or self._current_timeline()
         if timeline != paths.TIMELINE:
-            raise ViewerError(f"the time selection is on timeline {timeline!r}, not {paths.TIMELINE!r}; pick {paths.TIMELINE} in the time panel and select again")
+            raise ViewerError(
+                f"the time selection is on timeline {timeline!r}, not {paths.TIMELINE!r}; pick {paths.TIMELINE} in the time panel and select again"
+            )
         return TimeRange(chosen["min"] / 1e9, chosen["max"] / 1e9)
 
     def cursor_s(self) -> float:
@@ -94,7 +96,9 @@ class RerunViewerLink:
             log(self.rec)
             self.rec.flush()
         except RuntimeError as err:
-            raise ViewerError(f"the Rerun viewer at {self.url} is gone ({first_line(err)}); start it again and rerun `saeda annotate`") from err
+            raise ViewerError(
+                f"the Rerun viewer at {self.url} is gone ({first_line(err)}); start it again and rerun `saeda annotate`"
+            ) from err
 
     def close(self) -> None:
         with contextlib.suppress(RuntimeError):  # closing a dead connection only repeats the error
@@ -110,4 +114,6 @@ class RerunViewerLink:
         try:
             return call()
         except (OSError, RuntimeError, ValueError) as err:
-            raise ViewerError(f"the Rerun viewer at {self.url} does not answer ({first_line(err)}); start it again and rerun `saeda annotate`") from err
+            raise ViewerError(
+                f"the Rerun viewer at {self.url} does not answer ({first_line(err)}); start it again and rerun `saeda annotate`"
+            ) from err

@@ -20,11 +20,11 @@ import json
 import signal
 import sys
 import threading
+from collections.abc import Iterator
 from dataclasses import asdict
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
-from collections.abc import Iterator
 from typing import Any, TextIO
 
 from saeda_collect.annotate.annotation import Annotation, Outcome
@@ -247,7 +247,7 @@ def key_of(body: bytes) -> str:
     try:
         doc = json.loads(body.decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as err:
-        raise Refused(HTTPStatus.BAD_REQUEST, f"the body is not JSON ({err}); send {{\"key\": \"3\"}}") from err
+        raise Refused(HTTPStatus.BAD_REQUEST, f'the body is not JSON ({err}); send {{"key": "3"}}') from err
     if not isinstance(doc, dict) or set(doc) != {"key"} or not isinstance(doc["key"], str) or len(doc["key"]) != 1:
-        raise Refused(HTTPStatus.BAD_REQUEST, f"the body must be {{\"key\": one character}}, not {body[:60].decode('utf-8', 'replace')!r}")
+        raise Refused(HTTPStatus.BAD_REQUEST, f'the body must be {{"key": one character}}, not {body[:60].decode("utf-8", "replace")!r}')
     return doc["key"]

@@ -202,7 +202,9 @@ class Recorder:
             stats = reader.stats()
             done = self._frames[name] - (last_frames or {}).get(name, 0)
             fps = done / interval_s if interval_s > 0 else 0.0
-            sensors[name] = SensorStatus(self._frames[name], fps, stats.device_drops, reader.queue_drops, stats.crc_errors, reader.connected)
+            sensors[name] = SensorStatus(
+                self._frames[name], fps, stats.device_drops, reader.queue_drops, stats.crc_errors, reader.connected
+            )
         return LiveStatus(self.elapsed_s(), self.duration_s, self.writer.bytes_written, sensors)
 
     def _store_stats(self) -> None:

@@ -15,7 +15,6 @@ from saeda_collect.errors import ConfigError
 from saeda_collect.simulation.route import Leg
 from saeda_collect.tasks import get_task
 
-
 SEED_RANGE = 2**31  # drawn seeds lie in [0, SEED_RANGE)
 
 
@@ -36,8 +35,7 @@ def simulated_capture_rig(
         get_task(task).check_label(surface)
     rig = simulated_rig(secrets.randbelow(SEED_RANGE) if seed is None else seed)
     sensors = {
-        name: dataclasses.replace(s, options={**s.options, **view, "task": task, "realtime": realtime})
-        for name, s in rig.sensors.items()
+        name: dataclasses.replace(s, options={**s.options, **view, "task": task, "realtime": realtime}) for name, s in rig.sensors.items()
     }
     return dataclasses.replace(rig, sensors=sensors)
 
@@ -69,7 +67,8 @@ def record(
     """
     check_request(task, label, duration_s)
     sensors = {name: make_sensor(config) for name, config in rig.sensors.items()}
-    recorder = Recorder(sensors, out_dir, rig=rig, task=task, label=label, duration_s=duration_s,
-                        operator=operator, note=note, on_update=on_update)
+    recorder = Recorder(
+        sensors, out_dir, rig=rig, task=task, label=label, duration_s=duration_s, operator=operator, note=note, on_update=on_update
+    )
     with stop_on_signals(recorder):
         return recorder.run()

@@ -42,7 +42,9 @@ def record_simulated(
         sensor.open()
     infos = {name: s.info() for name, s in sensors.items()}
     check_space(out_dir, infos, duration_s)
-    writer = SessionWriter(out_dir, rig=rig, sensors=infos, task=task, label=label, operator=operator, note=note, planned_duration_s=duration_s)
+    writer = SessionWriter(
+        out_dir, rig=rig, sensors=infos, task=task, label=label, operator=operator, note=note, planned_duration_s=duration_s
+    )
     start_ns = writer.backdate(duration_s + 1.0)  # every stamp lies before close() stamps the stop
     for name, frame in heapq.merge(*(_stream(name, s, start_ns, duration_s) for name, s in sensors.items()), key=lambda nf: nf[1].stamp_ns):
         writer.add(name, frame)

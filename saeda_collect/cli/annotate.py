@@ -4,7 +4,7 @@ page on 127.0.0.1 with --web): drag a time range in the viewer, press a class ke
 from __future__ import annotations
 
 import os
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
@@ -15,12 +15,14 @@ QUIET_SDK = "warn,re_grpc_client=off,re_sdk=off"
 
 def annotate(
     target: str = typer.Argument(..., help="session folder, or dataset repository (folder or s3://; its main branch)"),
-    session: Optional[str] = typer.Option(None, "--session", help="session id (needed where TARGET holds several)"),
-    viewer: Optional[str] = typer.Option(None, "--viewer", help="URL of a running Rerun viewer (default: spawn one)"),
-    annotator: Optional[str] = ANNOTATOR,
+    session: str | None = typer.Option(None, "--session", help="session id (needed where TARGET holds several)"),
+    viewer: str | None = typer.Option(None, "--viewer", help="URL of a running Rerun viewer (default: spawn one)"),
+    annotator: str | None = ANNOTATOR,
     web: bool = typer.Option(False, "--web", help="serve the pad as a page on 127.0.0.1 instead of the terminal"),
     port: int = typer.Option(0, "--port", help="with --web: the page's port (0: a free one)"),
-    run: Optional[str] = typer.Option(None, "--run", help="a trained run folder: label the suggested segments with it (s spreads their label)"),
+    run: str | None = typer.Option(
+        None, "--run", help="a trained run folder: label the suggested segments with it (s spreads their label)"
+    ),
 ) -> None:
     """Label a session in a Rerun viewer: keys 1-9 label the windows inside the dragged range
     (or under the cursor), s spreads, n / p go to the next / previous window needing attention, u undoes, q quits."""
@@ -34,7 +36,9 @@ def annotate(
     def suggest(item: Any) -> Any:  # at start, from the session's frames; a run, where given, labels the segments
         return suggestions(item.session, item.windows, run=run)
 
-    annotation, link = start_annotation(target, session_id=session, viewer_url=viewer, annotator=annotator or default_annotator(), suggest=suggest)
+    annotation, link = start_annotation(
+        target, session_id=session, viewer_url=viewer, annotator=annotator or default_annotator(), suggest=suggest
+    )
     try:
         if web:
             from saeda_collect.annotate.web import serve_pad

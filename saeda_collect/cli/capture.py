@@ -18,17 +18,29 @@ if TYPE_CHECKING:
 
 def capture(
     task: str = typer.Option(..., "--task", help="floor | sandpaper | activity"),
-    label: str | None = typer.Option(None, "--label", help="the surface, grit or activity being recorded (with --simulate also the surface rendered)"),
-    unlabelled: bool = typer.Option(False, "--unlabelled", help="store no label (instead of --label; with --simulate, --label still names the surface rendered)"),
+    label: str | None = typer.Option(
+        None, "--label", help="the surface, grit or activity being recorded (with --simulate also the surface rendered)"
+    ),
+    unlabelled: bool = typer.Option(
+        False, "--unlabelled", help="store no label (instead of --label; with --simulate, --label still names the surface rendered)"
+    ),
     duration: float | None = typer.Option(None, "--duration", help="seconds to record (Ctrl-C stops early); with --route, the route's"),
     out: Path = typer.Option(..., "--out", help="folder that receives the new session folder"),
     rig: Path | None = typer.Option(None, "--rig", help="rig TOML file"),
     simulate: bool = typer.Option(False, "--simulate", help="use the embedded simulated rig"),
     operator: str | None = typer.Option(None, "--operator", help="who records (default: login name)"),
     note: str = typer.Option("", "--note", help="free text kept with the session"),
-    seed: int | None = typer.Option(None, "--seed", help="simulator seed (with --simulate; default: a fresh one per capture, kept in the session)"),
-    route: str | None = typer.Option(None, "--route", help='with --simulate: surfaces crossed in turn, "tiles:40,thin_carpet:60" (seconds each); the session is unlabelled'),
-    fast: bool = typer.Option(False, "--fast", help="with --simulate: render at simulated time, as fast as the simulator can (no live display)"),
+    seed: int | None = typer.Option(
+        None, "--seed", help="simulator seed (with --simulate; default: a fresh one per capture, kept in the session)"
+    ),
+    route: str | None = typer.Option(
+        None,
+        "--route",
+        help='with --simulate: surfaces crossed in turn, "tiles:40,thin_carpet:60" (seconds each); the session is unlabelled',
+    ),
+    fast: bool = typer.Option(
+        False, "--fast", help="with --simulate: render at simulated time, as fast as the simulator can (no live display)"
+    ),
     quiet: bool = typer.Option(False, "--quiet", help="no live display, print only the session path"),
 ) -> None:
     """Record DURATION seconds into one new session folder under OUT, under --label or --unlabelled (or a simulated --route)."""
@@ -59,7 +71,9 @@ def capture(
     typer.echo(result.path)
     if result.stop_reason in ("disk_full", "write_error"):
         frames = ", ".join(f"{n} {s.frames}" for n, s in result.stats.items())
-        raise DiskError(f"{result.stop_reason} after {result.elapsed_s:.1f} s; session {result.path} kept with frames {frames} (status complete)")
+        raise DiskError(
+            f"{result.stop_reason} after {result.elapsed_s:.1f} s; session {result.path} kept with frames {frames} (status complete)"
+        )
 
 
 def _load_rig(path: Path | None) -> RigConfig:

@@ -93,7 +93,14 @@ def list_cmd(path: str = DATASET, as_json: bool = JSON) -> None:
         return
     table = Table("version", "released", "message", "sessions", "train", "val", "test", "dropped")
     for v in versions:
-        table.add_row(v.version, v.at, v.message, str(v.n_sessions), *(str(v.windows.get(s, 0)) for s in ("train", "val", "test")), str(v.dropped_windows))
+        table.add_row(
+            v.version,
+            v.at,
+            v.message,
+            str(v.n_sessions),
+            *(str(v.windows.get(s, 0)) for s in ("train", "val", "test")),
+            str(v.dropped_windows),
+        )
     _console().print(table)
 
 
@@ -122,13 +129,21 @@ def info_cmd(target: str = TARGET, as_json: bool = JSON) -> None:
         sessions.add_row(sid, label_text(s["label"]), str(s["windows"]), s["content_hash"][:19])
     console.print(sessions)
     console.print(_class_table("windows per class and split", info["windows_per_class"]))
-    console.print(f"{info['unlabelled_windows']} unlabelled window(s): train-split pairs only, no label; "
-                  f"{info['mixed_windows']} of them across a change of label (label policy: {info['label_policy']})")
+    console.print(
+        f"{info['unlabelled_windows']} unlabelled window(s): train-split pairs only, no label; "
+        f"{info['mixed_windows']} of them across a change of label (label policy: {info['label_policy']})"
+    )
     splits = info["splits"]
     console.print(f"split modes {splits['modes']}; {splits['dropped_windows']} window(s) dropped at block boundaries")
     stats = Table("modality", "frames", "pixels", "invalid", "mean", "std", "min", "max", "q01", "q50", "q99", title="train statistics")
     for kind, s in info["stats"].items():
-        stats.add_row(kind, *(f"{s.get(k, float('nan')):.6g}" for k in ("n_frames", "n_pixels", "n_invalid", "mean", "std", "min", "max", "q01", "q50", "q99")))
+        stats.add_row(
+            kind,
+            *(
+                f"{s.get(k, float('nan')):.6g}"
+                for k in ("n_frames", "n_pixels", "n_invalid", "mean", "std", "min", "max", "q01", "q50", "q99")
+            ),
+        )
     console.print(stats if info["stats"] else "no statistics yet (they are computed by `saeda dataset tag`)")
 
 
@@ -193,8 +208,10 @@ def export_cmd(
 
 
 @app.command("import")
-def import_cmd(source: Path = typer.Argument(..., help="HDF5 file written by `saeda dataset export`"),
-               path: str = typer.Argument(..., help="new dataset repository: a folder or s3://BUCKET/PREFIX")) -> None:
+def import_cmd(
+    source: Path = typer.Argument(..., help="HDF5 file written by `saeda dataset export`"),
+    path: str = typer.Argument(..., help="new dataset repository: a folder or s3://BUCKET/PREFIX"),
+) -> None:
     """Create a dataset from an HDF5 export (tagged with the version it came from)."""
     from saeda_collect.dataset.hdf5 import import_hdf5
 

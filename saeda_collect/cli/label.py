@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import getpass
 import json
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
+from saeda_collect.cli.common import make_app
 from saeda_collect.errors import LabelError
 from saeda_collect.labels import LabelChange, LabelRequest, LabelTarget, read_label_csv, set_labels
-from saeda_collect.cli.common import make_app
 from saeda_collect.tasks import label_text
 
 app = make_app("label windows of a session or dataset (by window id or time range), with history")
@@ -34,11 +34,11 @@ def default_annotator() -> str:
 def set_command(
     target: str = typer.Argument(..., help="session folder or dataset repository"),
     label: str = typer.Option(..., "--label", help="the new label (a class of the session's task)"),
-    window: Optional[list[int]] = typer.Option(None, "--window", help="window id (repeatable)"),
-    start_s: Optional[float] = typer.Option(None, "--from", help="range start, seconds from session start"),
-    end_s: Optional[float] = typer.Option(None, "--to", help="range end; labels every window wholly inside"),
-    session: Optional[str] = typer.Option(None, "--session", help="session id (needed where TARGET holds several)"),
-    annotator: Optional[str] = ANNOTATOR,
+    window: list[int] | None = typer.Option(None, "--window", help="window id (repeatable)"),
+    start_s: float | None = typer.Option(None, "--from", help="range start, seconds from session start"),
+    end_s: float | None = typer.Option(None, "--to", help="range end; labels every window wholly inside"),
+    session: str | None = typer.Option(None, "--session", help="session id (needed where TARGET holds several)"),
+    annotator: str | None = ANNOTATOR,
     note: str = typer.Option("", "--note", help="why, kept in the history"),
 ) -> None:
     """Label windows by id (--window) or by a time range (--from S --to S)."""
@@ -47,7 +47,7 @@ def set_command(
     if not window and (start_s is None or end_s is None):
         raise LabelError("give --window ID, or both --from S and --to S")
     common = {"label": label, "session_id": session, "note": note}
-    ids: list[Optional[int]] = list(window) if window else [None]
+    ids: list[int | None] = list(window) if window else [None]
     requests = [LabelRequest(window=w, start_s=start_s, end_s=end_s, **common) for w in ids]
     _label(_open(target), requests, annotator)
 
@@ -56,7 +56,7 @@ def set_command(
 def import_command(
     file: str = typer.Argument(..., help="CSV file: label, window or start_s+end_s, optional session_id, note, annotator"),
     target: str = typer.Option(..., "--target", help="session folder or dataset repository"),
-    annotator: Optional[str] = ANNOTATOR,
+    annotator: str | None = ANNOTATOR,
 ) -> None:
     """Apply a label CSV file: every row is checked first, and nothing is written unless all are valid."""
     requests = read_label_csv(file)
@@ -69,7 +69,7 @@ def _open(target: str, *, read_only: bool = False) -> LabelTarget:
     return open_label_target(target, read_only=read_only)
 
 
-def _label(target: LabelTarget, requests: list[LabelRequest], annotator: Optional[str], message: str = "") -> None:
+def _label(target: LabelTarget, requests: list[LabelRequest], annotator: str | None, message: str = "") -> None:
     changes = set_labels(target, requests, annotator or default_annotator(), message)
     if not changes:
         typer.echo("nothing changed: the windows already have these labels")
@@ -109,13 +109,24 @@ def show_command(
 def _session_doc(target: LabelTarget, session_id: str) -> dict[str, Any]:
     state = target.state(session_id)
     windows = [
-        {"id": w.id, "start_s": w.start_s, "end_s": w.end_s, "label": state.label(w.id),
-         "changed": w.id in state.overrides, "low_quality": w.low_quality}
+        {
+            "id": w.id,
+            "start_s": w.start_s,
+            "end_s": w.end_s,
+            "label": state.label(w.id),
+            "changed": w.id in state.overrides,
+            "low_quality": w.low_quality,
+        }
         for w in target.windows(session_id)
     ]
     history = [_change_doc(c) for c in state.history]
-    return {"session_id": session_id, "default": state.default, "window_params": state.window_params.to_dict(),
-            "windows": windows, "history": history}
+    return {
+        "session_id": session_id,
+        "default": state.default,
+        "window_params": state.window_params.to_dict(),
+        "windows": windows,
+        "history": history,
+    }
 
 
 def _change_doc(change: LabelChange) -> dict[str, Any]:
@@ -132,5 +143,7 @@ def _print_session(doc: dict[str, Any], history: bool) -> None:
         typer.echo(f"  history ({len(doc['history'])} change{'' if len(doc['history']) == 1 else 's'}):")
         for c in doc["history"]:
             note = f"  ({c['note']})" if c["note"] else ""
-            typer.echo(f"    {c['at']}  {c['annotator']}  window {c['window']}: {label_text(c['old'])} -> {label_text(c['new'])}  [{c['source']}]{note}")
+            typer.echo(
+                f"    {c['at']}  {c['annotator']}  window {c['window']}: {label_text(c['old'])} -> {label_text(c['new'])}  [{c['source']}]{note}"
+            )
     typer.echo("  (* relabelled, ! low quality: left out of training by default)")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
@@ -27,9 +27,9 @@ def register(app: typer.Typer) -> None:
 
 def suggest_command(
     target: str = typer.Argument(..., help="session folder, or dataset (folder, s3://, PATH@TAG, pack)"),
-    session: Optional[str] = typer.Option(None, "--session", help="only this session of a dataset"),
-    run: Optional[str] = typer.Option(None, "--run", help="a trained run folder: label each segment with its predictions"),
-    budget: Optional[int] = typer.Option(None, "--budget", help="list the K windows to label first (the trainer's selection)"),
+    session: str | None = typer.Option(None, "--session", help="only this session of a dataset"),
+    run: str | None = typer.Option(None, "--run", help="a trained run folder: label each segment with its predictions"),
+    budget: int | None = typer.Option(None, "--budget", help="list the K windows to label first (the trainer's selection)"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
     """Suggest segments between changes of surface per session, and the windows to check first."""
@@ -52,8 +52,8 @@ def suggest_command(
 
 def _items(target: str, session_id: str | None, progress: Any) -> Iterator[tuple[Any, Any]]:
     """Each session of TARGET (or the one --session names) opened for review, with a progress step."""
-    from saeda_collect.review.source import open_review
     from saeda_collect.addresses import SESSION, resolve
+    from saeda_collect.review.source import open_review
 
     if session_id is not None or resolve(target, error=SessionError).kind == SESSION:
         ids: list[str | None] = [session_id]
@@ -75,7 +75,10 @@ def suggestion_doc(s: Suggestions, windows: list[Any]) -> dict[str, Any]:
         "run": s.run,
         "segments": [{"start_s": g.start_s, "end_s": g.end_s, "label": g.label, "confidence": g.confidence} for g in s.segments],
         "change_points_s": list(s.change_points_s),
-        "check": [{"window": i, "start_s": windows[i].start_s, "end_s": windows[i].end_s, "why": why} for i, why in zip(s.check_order, s.check_why, strict=True)],
+        "check": [
+            {"window": i, "start_s": windows[i].start_s, "end_s": windows[i].end_s, "why": why}
+            for i, why in zip(s.check_order, s.check_why, strict=True)
+        ],
         "details": s.details,
     }
 
@@ -111,6 +114,11 @@ def _budget(target: str, session_id: str | None, budget: int, run: str | None, a
 
 def _budget_row(row: Any) -> dict[str, Any]:
     """A row of the budget selection, checked: it comes from another package."""
-    if not isinstance(row, dict) or not isinstance(row.get("session_id"), str) or isinstance(row.get("window"), bool) or not isinstance(row.get("window"), int):
+    if (
+        not isinstance(row, dict)
+        or not isinstance(row.get("session_id"), str)
+        or isinstance(row.get("window"), bool)
+        or not isinstance(row.get("window"), int)
+    ):
         raise ConfigError(f"the label-budget selection returned {str(row)[:80]!r}, not a row with session_id, window and why")
     return {"session_id": row["session_id"], "window": row["window"], "why": str(row.get("why", ""))}

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
@@ -26,16 +26,16 @@ def register(app: typer.Typer) -> None:
 
 def review_command(
     target: str = typer.Argument(..., help="a session folder, a dataset version PATH@1.0.0, or a pack X.zarr.zip"),
-    window: Optional[int] = typer.Option(None, "--window", help="start the view at this window id (its span is selected)"),
-    out: Optional[Path] = typer.Option(None, "--out", help="write a .rrd file (default: <session id>.rrd here)"),
+    window: int | None = typer.Option(None, "--window", help="start the view at this window id (its span is selected)"),
+    out: Path | None = typer.Option(None, "--out", help="write a .rrd file (default: <session id>.rrd here)"),
     spawn: bool = typer.Option(False, "--spawn", help="open the native Rerun viewer instead of writing a file"),
-    session_id: Optional[str] = typer.Option(None, "--session", help="dataset targets: the session to show"),
-    label: Optional[str] = typer.Option(None, "--label", help="dataset targets: show the first session holding this class"),
-    slop_ms: Optional[float] = typer.Option(None, "--slop-ms", help="pairing slop in ms (default: half a lidar period)"),
+    session_id: str | None = typer.Option(None, "--session", help="dataset targets: the session to show"),
+    label: str | None = typer.Option(None, "--label", help="dataset targets: show the first session holding this class"),
+    slop_ms: float | None = typer.Option(None, "--slop-ms", help="pairing slop in ms (default: half a lidar period)"),
     port: int = typer.Option(9876, "--port", help="--spawn: the viewer's gRPC port"),
     force: bool = typer.Option(False, "--force", help="replace the .rrd file if it exists"),
     suggest: bool = typer.Option(False, "--suggest", help="add the suggested segments (`saeda label suggest`) as a lane"),
-    run: Optional[str] = typer.Option(None, "--run", help="with --suggest: label the segments with this trained run"),
+    run: str | None = typer.Option(None, "--run", help="with --suggest: label the segments with this trained run"),
 ) -> None:
     """Write (or spawn) a Rerun recording: radar | lidar side by side on one timeline, window lanes, capture stats.
 
@@ -66,7 +66,9 @@ def review_command(
     with progress_bars(enabled=sys.stdout.isatty()) as progress:
         path = write_review(item, out, window=window, slop_s=slop_s, progress=progress, suggestions=suggestions)
     counts = ", ".join(f"{item.session.n_frames(s)} {s}" for s in item.session.sensors)
-    typer.echo(f"wrote {path} ({counts} frames, {len(item.windows)} windows) in {time.perf_counter() - began:.1f} s; open it with: rerun {path}")
+    typer.echo(
+        f"wrote {path} ({counts} frames, {len(item.windows)} windows) in {time.perf_counter() - began:.1f} s; open it with: rerun {path}"
+    )
 
 
 def _suggestions(item: Any, run: str | None) -> Any:

@@ -33,7 +33,9 @@ def list_cmd(directory: Path = typer.Argument(..., help="folder holding session 
 
 
 @app.command("info")
-def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
+def info_cmd(
+    path: Path = typer.Argument(..., help="session folder"), as_json: bool = typer.Option(False, "--json", help="print JSON")
+) -> None:
     """What the session holds: labels, clock, per-sensor frames, rates, drops, gaps, events."""
     from saeda_collect.session.catalog import describe
 
@@ -48,21 +50,47 @@ def info_cmd(path: Path = typer.Argument(..., help="session folder"), as_json: b
         console.print(f"note {info['note']}", markup=False, highlight=False)
     if info["imported"] is not None:
         origin = info["imported"]
-        console.print(f"imported from {origin['recording']} ({origin['format']}, {origin['library']}), stamps from the {origin['clock']} clock"
-                      + (f"; reading stopped {origin['stopped']}" if origin["stopped"] else ""), markup=False)
+        console.print(
+            f"imported from {origin['recording']} ({origin['format']}, {origin['library']}), stamps from the {origin['clock']} clock"
+            + (f"; reading stopped {origin['stopped']}" if origin["stopped"] else ""),
+            markup=False,
+        )
     if info["simulation"] is not None:
         from saeda_collect.simulation.route import route_from_legs, route_text
 
         sim = info["simulation"]
-        shown = f"route {route_text(route_from_legs(sim['route'], info['task'], 'route'))}" if sim.get("route") else f"surface {sim['surface']}"
+        shown = (
+            f"route {route_text(route_from_legs(sim['route'], info['task'], 'route'))}" if sim.get("route") else f"surface {sim['surface']}"
+        )
         console.print(f"simulated {shown}  seed {sim['seed']}  (the simulator's truth, not a label)")
-    table = Table("sensor", "frames", "fps nominal", "fps measured", "max interval s", "device drops", "queue drops", "CRC errors", "bytes discarded", "gaps")
+    table = Table(
+        "sensor",
+        "frames",
+        "fps nominal",
+        "fps measured",
+        "max interval s",
+        "device drops",
+        "queue drops",
+        "CRC errors",
+        "bytes discarded",
+        "gaps",
+    )
     for name, s in info["sensors"].items():
         gaps = ", ".join(f"{g['start_s']:.2f}-{g['end_s']:.2f} s" for g in s["gaps"] or []) or "-"
-        table.add_row(name, str(s["frames"]), f"{s['fps_nominal']:g}", str(s["fps_measured"]), str(s["max_interval_s"]),
-                      str(s["device_drops"]), str(s["queue_drops"]), str(s["crc_errors"]), str(s["discarded_bytes"]), gaps)
+        table.add_row(
+            name,
+            str(s["frames"]),
+            f"{s['fps_nominal']:g}",
+            str(s["fps_measured"]),
+            str(s["max_interval_s"]),
+            str(s["device_drops"]),
+            str(s["queue_drops"]),
+            str(s["crc_errors"]),
+            str(s["discarded_bytes"]),
+            gaps,
+        )
     console.print(table)
-    for name, s in info["sensors"].items():
+    for s in info["sensors"].values():
         for warning in s["warnings"]:
             console.print(f"  warning: {warning}", markup=False)
     for event in info["events"]:
@@ -103,7 +131,9 @@ def import_cmd(
     recording: Path = typer.Argument(..., help="a rosbag2 folder, .db3 or .mcap file, a ROS 1 .bag, or an MCAP file"),
     map_file: Path = typer.Option(..., "--map", help="import map TOML: topic per sensor, field, clock, task and label"),
     out: Path = typer.Option(..., "--out", help="folder to write the new session folder in"),
-    partial: bool = typer.Option(False, "--partial", help="a damaged recording: import what comes before the damage instead of refusing it"),
+    partial: bool = typer.Option(
+        False, "--partial", help="a damaged recording: import what comes before the damage instead of refusing it"
+    ),
 ) -> None:
     """Import a recording from another rig as one new session; print what was skipped."""
     with needs_ros_extra("session import"), progress_bars() as bars:

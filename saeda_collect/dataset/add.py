@@ -35,7 +35,6 @@ from saeda_collect.session.verify import verify
 from saeda_collect.windows import Window, WindowParams, compute_windows
 
 
-
 @dataclass
 class AddReport:
     added: list[str] = field(default_factory=list)
@@ -45,7 +44,9 @@ class AddReport:
 def _check(session: Session, record: DatasetRecord) -> bool:
     """True if the session must be copied, False if it is already there unchanged."""
     if session.task != record.task:
-        raise DatasetError(f"{session.path}: session task is {session.task!r} but the dataset's task is {record.task!r}; add it to a {session.task} dataset")
+        raise DatasetError(
+            f"{session.path}: session task is {session.task!r} but the dataset's task is {record.task!r}; add it to a {session.task} dataset"
+        )
     if session.status == session_layout.STATUS_RECORDING:
         raise DatasetError(f"{session.path}: session is still marked recording; run `saeda session repair {session.path}` first")
     problems = verify(session.path, decode=False)  # _copy decodes every chunk, checksums included
@@ -60,7 +61,9 @@ def _check(session: Session, record: DatasetRecord) -> bool:
         with _refused_if_damaged(session, key):
             hashes[key] = integrity.array_hashes(array_at(session.root, key))
     if integrity.content_hash(hashes) != known.content_hash:
-        raise DatasetError(f"{session.path}: a different session with id {session.session_id} is already in the dataset; it cannot be replaced")
+        raise DatasetError(
+            f"{session.path}: a different session with id {session.session_id} is already in the dataset; it cannot be replaced"
+        )
     return False
 
 
@@ -87,7 +90,9 @@ def _refused_if_damaged(session: Session, key: str) -> Iterator[None]:
     try:
         yield
     except (ValueError, RuntimeError) as err:
-        raise DatasetError(f"{session.path}: {key} is damaged ({err}); nothing was added, see `saeda session verify {session.path}`") from err
+        raise DatasetError(
+            f"{session.path}: {key} is damaged ({err}); nothing was added, see `saeda session verify {session.path}`"
+        ) from err
 
 
 def _labels(session: Session, params: WindowParams) -> dict[str, Any]:
@@ -142,7 +147,9 @@ def _add(draft: Draft, uploads: list[_Upload], source: str) -> list[str]:
         sid, chash = up.session.session_id, integrity.content_hash(up.hashes)
         if sid in entries:  # another writer added it since we looked
             if entries[sid].content_hash != chash:
-                raise DatasetError(f"{up.session.path}: a different session with id {sid} was added to the dataset meanwhile; it cannot be replaced")
+                raise DatasetError(
+                    f"{up.session.path}: a different session with id {sid} was added to the dataset meanwhile; it cannot be replaced"
+                )
             continue
         draft.include(up.fork)
         groups[sid] = SessionGroup.new(up.session.record, chash, up.hashes, up.windows, up.labels)
@@ -152,4 +159,3 @@ def _add(draft: Draft, uploads: list[_Upload], source: str) -> list[str]:
     if added:
         write_dataset(draft.root, resplit(draft.root, replace(record, sessions=entries), groups), source)
     return added
-

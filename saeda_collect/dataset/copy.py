@@ -22,8 +22,14 @@ def _same_codecs(source: zarr.Array[Any], group: zarr.Group, name: str) -> zarr.
     if source.serializer is None:  # zarr v2: a session folder is zarr v3, and so is a dataset
         raise DatasetError(f"{source.path}: a zarr v2 array; only zarr v3 arrays are copied")
     return group.create_array(
-        name, shape=source.shape, chunks=source.chunks, dtype=source.dtype, fill_value=source.fill_value,
-        serializer=source.serializer, compressors=source.compressors, filters=source.filters,
+        name,
+        shape=source.shape,
+        chunks=source.chunks,
+        dtype=source.dtype,
+        fill_value=source.fill_value,
+        serializer=source.serializer,
+        compressors=source.compressors,
+        filters=source.filters,
     )
 
 

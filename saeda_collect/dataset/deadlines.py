@@ -55,8 +55,10 @@ def answered(call: Callable[[], T], where: str, endpoint: str) -> T:
 
 
 def _timeout(where: str, endpoint: str) -> StorageTimeoutError:
-    return StorageTimeoutError(f"{where}: no answer from {endpoint} within {REQUEST_TIMEOUT_S:g} s (the server stopped answering, "
-                               "or the network did); the dataset keeps its last whole commit, run the command again")
+    return StorageTimeoutError(
+        f"{where}: no answer from {endpoint} within {REQUEST_TIMEOUT_S:g} s (the server stopped answering, "
+        "or the network did); the dataset keeps its last whole commit, run the command again"
+    )
 
 
 class Answered:

@@ -43,7 +43,9 @@ def describe(version: DatasetVersion) -> dict[str, Any]:
     """What `saeda dataset info` shows: sessions (label None: captured unlabelled), windows per
     class and split, the unlabelled (pairs-only) windows, splits, stats."""
     record = version.record
-    sessions = {sid: {"label": e.label, "windows": e.n_windows, "content_hash": e.content_hash} for sid, e in sorted(record.sessions.items())}
+    sessions = {
+        sid: {"label": e.label, "windows": e.n_windows, "content_hash": e.content_hash} for sid, e in sorted(record.sessions.items())
+    }
     table = version.window_table(include_unlabelled=True)
     labelled = table["labelled"].astype(bool)
     return {

@@ -37,9 +37,9 @@ from saeda_collect.dataset.storage import location
 from saeda_collect.errors import DatasetError
 from saeda_collect.outputs import check_free_space, written_whole
 from saeda_collect.progress import SILENT, Progress
+from saeda_collect.records.dataset import DatasetRecord, SessionGroup
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.nodes import group_at
-from saeda_collect.records.dataset import DatasetRecord, SessionGroup
 
 ROOT_ATTR = "saeda_dataset"
 EXPORT_FILTERS = ((), (h5py.h5z.FILTER_DEFLATE,))  # what export writes (gzip level 1), or no filter at all
@@ -85,8 +85,14 @@ def export_hdf5(target: str, out: str | Path, *, progress: Progress = SILENT) ->
             for sensor in sorted(stored.session.sensors):
                 for name in session_layout.ARRAYS:
                     array = version.array(sid, sensor, name)
-                    data = group.create_dataset(f"{sensor}/{name}", shape=array.shape, dtype=array.dtype,
-                                                chunks=array.chunks if array.shape[0] else None, compression="gzip", compression_opts=1)
+                    data = group.create_dataset(
+                        f"{sensor}/{name}",
+                        shape=array.shape,
+                        dtype=array.dtype,
+                        chunks=array.chunks if array.shape[0] else None,
+                        compression="gzip",
+                        compression_opts=1,
+                    )
                     for start, rows in integrity.batches(array):
                         data[start : start + len(rows)] = rows
             _write_windows(group, version, sid)
@@ -106,7 +112,9 @@ def _object(f: h5py.File, name: str, kind: type[Any]) -> Any:
         if isinstance(link, (h5py.ExternalLink, h5py.SoftLink)):
             target = f"{link.filename}:{link.path}" if isinstance(link, h5py.ExternalLink) else link.path
             kind_of = "an external link" if isinstance(link, h5py.ExternalLink) else "a soft link"
-            raise DatasetError(f"{f.filename}: /{name} is reached through {kind_of} (to {target}); import reads only objects stored in the file")
+            raise DatasetError(
+                f"{f.filename}: /{name} is reached through {kind_of} (to {target}); import reads only objects stored in the file"
+            )
         node = node[part]
     if not isinstance(node, kind):
         raise DatasetError(f"{f.filename}: /{name} is not a {'group' if kind is h5py.Group else 'dataset'}")
@@ -122,7 +130,9 @@ def _json_attr(node: Any, name: str, source: str) -> dict[str, Any]:
         raise DatasetError(f"{source}: not a saeda dataset export (no {name!r} attribute at {node.name})")
     value = node.attrs[name]
     if not isinstance(value, str) or len(value) > integrity.MAX_METADATA_BYTES:
-        raise DatasetError(f"{source}: attribute {name!r} at {node.name} must be JSON text of at most {integrity.MAX_METADATA_BYTES >> 20} MiB")
+        raise DatasetError(
+            f"{source}: attribute {name!r} at {node.name} must be JSON text of at most {integrity.MAX_METADATA_BYTES >> 20} MiB"
+        )
     try:
         doc = json.loads(value)
     except json.JSONDecodeError as err:
@@ -163,8 +173,10 @@ def _check_filters(data: h5py.Dataset, chunk_len: int, where: str) -> None:
         raise DatasetError(f"{where}: {data.name} is chunked {data.chunks}, not in whole frames as an export writes it; refused")
     filters = _filters(data)
     if filters not in EXPORT_FILTERS:
-        raise DatasetError(f"{where}: {data.name} is stored with HDF5 filter(s) {list(filters)}; import reads only deflate "
-                           f"(filter {h5py.h5z.FILTER_DEFLATE}), as export writes, and bounds what it inflates to; refused")
+        raise DatasetError(
+            f"{where}: {data.name} is stored with HDF5 filter(s) {list(filters)}; import reads only deflate "
+            f"(filter {h5py.h5z.FILTER_DEFLATE}), as export writes, and bounds what it inflates to; refused"
+        )
 
 
 def _stored_rows(data: h5py.Dataset, start: int, chunk_len: int, where: str) -> np.ndarray:
@@ -218,15 +230,16 @@ def _import_session(f: h5py.File, root: zarr.Group, sid: str) -> None:
         if sensor not in group:  # the sensor group's attributes, as a session folder has them
             group.create_group(sensor, attributes={"info": stored.session.sensors[sensor].to_json()})
         # Every chunk stored, even one equal to the fill value: a pack of this dataset must hold them all.
-        target = group_at(group, sensor).create_array(array_name, shape=data.shape, chunks=(chunk_len, *data.shape[1:]), dtype=data.dtype,
-                                                      config={"write_empty_chunks": True})
+        target = group_at(group, sensor).create_array(
+            array_name, shape=data.shape, chunks=(chunk_len, *data.shape[1:]), dtype=data.dtype, config={"write_empty_chunks": True}
+        )
         found, expected = _copy_rows(data, target, chunk_len, where), list(stored.chunk_hashes[key])
         if found != expected:
-            bad = next((i for i, (a, b) in enumerate(zip(found, expected, strict=False)) if a != b), min(len(found), len(expected)))  # either may be shorter
+            bad = next(
+                (i for i, (a, b) in enumerate(zip(found, expected, strict=False)) if a != b), min(len(found), len(expected))
+            )  # either may be shorter
             raise DatasetError(f"{f.filename}: {key} of session {sid} chunk {bad} does not match its stored sha256; the file is damaged")
     write_document(group, stored.to_json(), where)
-
-
 
 
 def import_hdf5(source: str | Path, path: str | Path, *, progress: Progress = SILENT) -> str | None:
@@ -243,7 +256,7 @@ def import_hdf5(source: str | Path, path: str | Path, *, progress: Progress = SI
         raise DatasetError(f"{source}: not an HDF5 file ({str(err).splitlines()[0]})") from err
     # A folder is built under a hidden name, so a refused file leaves nothing; on S3 nothing
     # is visible before the one commit (a killed import leaves an empty repository, reused).
-    with f, (contextlib.nullcontext(where) if where.is_s3 else written_whole(where.path)) as target:
+    with f, contextlib.nullcontext(where) if where.is_s3 else written_whole(where.path) as target:
         record = DatasetRecord.from_json(_json_attr(f, ROOT_ATTR, str(source)), str(source))  # refuses a newer major schema version
         repo = create_repository(target)
         session = repo.writable_session(layout.BRANCH)

@@ -26,9 +26,9 @@ import zarr
 
 from saeda_collect.dataset import layout
 from saeda_collect.errors import DatasetError
+from saeda_collect.records.dataset import DatasetRecord, SessionGroup
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.nodes import array_at, group_at, read_rows
-from saeda_collect.records.dataset import DatasetRecord, SessionGroup
 
 BATCH_CHUNKS = 64  # chunks read or written per zarr call (zarr parallelises inside a call)
 BATCH_BYTES = 64 << 20  # and at most about this many decoded bytes per call
@@ -84,7 +84,9 @@ def check_chunk_hashes(group: SessionGroup, source: str) -> None:
         raise DatasetError(f"{source}: chunk_hashes lists {sorted(group.chunk_hashes)}, expected one entry per array: {want}")
 
 
-def check_array_layout(group: SessionGroup, key: str, shape: tuple[int, ...], dtype: np.dtype, chunks: tuple[int, ...], source: str) -> None:
+def check_array_layout(
+    group: SessionGroup, key: str, shape: tuple[int, ...], dtype: np.dtype, chunks: tuple[int, ...], source: str
+) -> None:
     """Refuse array `key` of a session (`group`, passed by `check_chunk_hashes`) unless its dtype and
     frame shape are its sensor's, a chunk decodes to at most MAX_CHUNK_BYTES and it has one
     chunk per stored hash. Needs only the metadata: call it before reading any chunk."""
@@ -138,7 +140,11 @@ def verify_array(array: zarr.Array[Any], session_id: str, key: str, expected: li
         problems.append(Problem(session_id, name, None, f"{n_chunks} chunks, expected {len(expected)}"))
     for i, found in enumerate(_chunk_hashes_or_errors(array)):
         if i < len(expected) and found != expected[i]:
-            detail = found[1:] if found.startswith("!") else f"sha256 {found[:12]}... differs from {expected[i][:12]}... written with the version"
+            detail = (
+                found[1:]
+                if found.startswith("!")
+                else f"sha256 {found[:12]}... differs from {expected[i][:12]}... written with the version"
+            )
             problems.append(Problem(session_id, name, i, detail))
     return problems
 

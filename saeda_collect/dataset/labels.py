@@ -13,13 +13,13 @@ from pathlib import Path
 
 import zarr
 
+from saeda_collect.addresses import SESSION, resolve
+from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.dataset.repo import commit_change, open_root, read_dataset, write_dataset
 from saeda_collect.dataset.sessions import read_session_group, resplit, write_session_group
 from saeda_collect.errors import LabelError
 from saeda_collect.labels import LabelChange, LabelState, LabelTarget, SessionLabels, apply_changes
 from saeda_collect.labels.state import rebase_changes
-from saeda_collect.dataset.reader import DatasetVersion, open_version
-from saeda_collect.addresses import SESSION, resolve
 from saeda_collect.tasks import Task
 from saeda_collect.windows import Window
 
@@ -46,7 +46,9 @@ class VersionLabels:
 
     def _check(self, session_id: str) -> str:
         if session_id not in self._head.record.sessions:
-            raise LabelError(f"{self._head.address}: no session {session_id!r} in the dataset; see `saeda dataset info {self._head.address}`")
+            raise LabelError(
+                f"{self._head.address}: no session {session_id!r} in the dataset; see `saeda dataset info {self._head.address}`"
+            )
         return session_id
 
 
@@ -90,4 +92,6 @@ def open_label_target(target: str, *, read_only: bool = False) -> LabelTarget:
         return DatasetLabels(named.where)
     if read_only:
         return VersionLabels(open_version(target))
-    raise LabelError(f"{target}: labels of a released version are never rewritten; label the branch ({named.where}), then tag a new version")
+    raise LabelError(
+        f"{target}: labels of a released version are never rewritten; label the branch ({named.where}), then tag a new version"
+    )

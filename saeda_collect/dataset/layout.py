@@ -14,11 +14,21 @@ attributes names it. The same hierarchy is what a pack (.zarr.zip) holds.
 
 from __future__ import annotations
 
+from saeda_collect.records.dataset import SCHEMA_ID, SCHEMA_NAME, SESSION_SCHEMA_ID
 from saeda_collect.validation import check_session_id
 
-from saeda_collect.records.dataset import SCHEMA_ID, SCHEMA_NAME, SESSION_SCHEMA_ID
-
-__all__ = ["SCHEMA_ID", "SCHEMA_NAME", "SESSION_SCHEMA_ID", "BRANCH", "SESSIONS", "SPLITS", "DROPPED", "VERSION_PATTERN", "session_group", "array_key"]
+__all__ = [
+    "SCHEMA_ID",
+    "SCHEMA_NAME",
+    "SESSION_SCHEMA_ID",
+    "BRANCH",
+    "SESSIONS",
+    "SPLITS",
+    "DROPPED",
+    "VERSION_PATTERN",
+    "session_group",
+    "array_key",
+]
 BRANCH = "main"
 SESSIONS = "sessions"
 SPLITS = ("train", "val", "test")

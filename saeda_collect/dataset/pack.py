@@ -26,6 +26,7 @@ from typing import Any, NamedTuple, TypeVar
 import zarr
 from zarr.abc.store import Store
 
+from saeda_collect.addresses import PACK_SUFFIX
 from saeda_collect.bounded_codecs import use_bounded_codecs
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.integrity import MAX_METADATA_BYTES, check_array_layout, check_chunk_hashes, sha256_file
@@ -36,7 +37,6 @@ from saeda_collect.outputs import written_whole
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.session.nodes import listed_value
 from saeda_collect.zarr_private import buffer_prototype
-from saeda_collect.addresses import PACK_SUFFIX
 
 METADATA = "zarr.json"
 # Every part of an entry name: no empty part (a leading "/"), no "..", no "\\" or ":".
@@ -125,14 +125,18 @@ def _entry_sizes(path: Path, infos: list[zipfile.ZipInfo]) -> dict[str, int]:
     for info in infos:
         name = info.filename
         if not all(_NAME_PART.fullmatch(part) for part in name.split("/")):
-            raise DatasetError(f"{path}: entry {name!r} is not a plain relative name (absolute, '..', a backslash or an odd character); refused")
+            raise DatasetError(
+                f"{path}: entry {name!r} is not a plain relative name (absolute, '..', a backslash or an odd character); refused"
+            )
         if stat.S_ISLNK(info.external_attr >> 16):
             raise DatasetError(f"{path}: entry {name!r} is a symbolic link; a pack holds only plain files")
         if name in sizes:
             raise DatasetError(f"{path}: entry {name!r} appears twice; a reader could not tell which one is the version's")
         if name.rpartition("/")[2] == METADATA and info.file_size > MAX_METADATA_BYTES:
-            raise DatasetError(f"{path}: entry {name!r} inflates to {info.file_size} bytes, "
-                               f"over the {MAX_METADATA_BYTES >> 20} MiB limit of a {METADATA}; refused unread")
+            raise DatasetError(
+                f"{path}: entry {name!r} inflates to {info.file_size} bytes, "
+                f"over the {MAX_METADATA_BYTES >> 20} MiB limit of a {METADATA}; refused unread"
+            )
         sizes[name] = info.file_size
     return sizes
 
@@ -190,9 +194,13 @@ def _check_chunk_entries(path: Path, sizes: dict[str, int], chunks: dict[str, _C
     """Every chunk of the version is an entry of the pack, none larger than its chunk can hold encoded."""
     for name, chunk in chunks.items():
         if name not in sizes:
-            raise DatasetError(f"{path}: {chunk.array} chunk {chunk.number} is missing (no entry {name!r}); "
-                               "a reader would see zeros there, so the pack is refused")
+            raise DatasetError(
+                f"{path}: {chunk.array} chunk {chunk.number} is missing (no entry {name!r}); "
+                "a reader would see zeros there, so the pack is refused"
+            )
         limit = chunk.nbytes + chunk.nbytes // 64 + CODEC_SLACK
         if sizes[name] > limit:
-            raise DatasetError(f"{path}: entry {name!r} inflates to {sizes[name]} bytes, more than one chunk of {chunk.array} "
-                               f"can hold ({chunk.nbytes} bytes decoded, at most {limit} encoded); refused unread")
+            raise DatasetError(
+                f"{path}: entry {name!r} inflates to {sizes[name]} bytes, more than one chunk of {chunk.array} "
+                f"can hold ({chunk.nbytes} bytes decoded, at most {limit} encoded); refused unread"
+            )

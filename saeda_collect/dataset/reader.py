@@ -21,9 +21,10 @@ import numpy as np
 import pandas as pd
 import zarr
 
+from saeda_collect.addresses import PACK, PACK_SUFFIX, SESSION, Address, resolve
 from saeda_collect.dataset import layout
-from saeda_collect.dataset.integrity import verify_array
 from saeda_collect.dataset.frames_cache import mapped_frames
+from saeda_collect.dataset.integrity import verify_array
 from saeda_collect.dataset.pack import open_pack
 from saeda_collect.dataset.repo import open_root, open_snapshot, read_dataset
 from saeda_collect.dataset.sessions import read_session_group
@@ -34,7 +35,6 @@ from saeda_collect.records.dataset import ModalityStats, SessionGroup, WindowPar
 from saeda_collect.session import layout as session_layout
 from saeda_collect.session.nodes import array_at
 from saeda_collect.session.view import SessionView
-from saeda_collect.addresses import PACK, PACK_SUFFIX, SESSION, Address, resolve
 from saeda_collect.tasks import Task, get_task
 from saeda_collect.windows import Window
 
@@ -48,7 +48,7 @@ def open_root_of(target: str) -> tuple[zarr.Group, str | None]:
 
 
 def open_version(target: str, *, frames_cache: str | Path | None = None) -> DatasetVersion:
-    """"PATH@1.0.0", "PATH" (main branch head), or a .zarr.zip pack. With `frames_cache`
+    """ "PATH@1.0.0", "PATH" (main branch head), or a .zarr.zip pack. With `frames_cache`
     (a folder), `window_frames` reads memory-mapped frames decoded once (frames_cache.py)."""
     named = _dataset_target(target)
     cache = None if frames_cache is None else Path(frames_cache)
@@ -94,7 +94,9 @@ class DatasetVersion:
         """What names this version's content (its Icechunk snapshot id, or the sha256 its
         pack was checked against when opened): anything derived from it can be cached under it."""
         if self._content_key is None:
-            raise DatasetError(f"{self.address}: opened without its snapshot id; open it with open_version to cache what is derived from it")
+            raise DatasetError(
+                f"{self.address}: opened without its snapshot id; open it with open_version to cache what is derived from it"
+            )
         return self._content_key
 
     def sessions(self) -> list[str]:
@@ -152,7 +154,9 @@ class DatasetVersion:
         if self.frames_cache is None:
             return self.array(session_id, sensor)
         if (session_id, sensor) not in self._mapped:  # mapped once per version object
-            self._mapped[session_id, sensor] = mapped_frames(self.frames_cache, self.content_key, session_id, sensor, self.array(session_id, sensor))
+            self._mapped[session_id, sensor] = mapped_frames(
+                self.frames_cache, self.content_key, session_id, sensor, self.array(session_id, sensor)
+            )
         return self._mapped[session_id, sensor]
 
     def window_table(self, include_low_quality: bool = False, include_unlabelled: bool = False) -> pd.DataFrame:
@@ -185,9 +189,18 @@ class DatasetVersion:
 
     def _row(self, sid: str, window: Window, split: str, label: str | None, mixed: bool) -> dict[str, Any]:
         target = self.task.target(label) if self.task.kind == "regression" and label is not None else math.nan
-        row = {"session_id": sid, "window": window.id, "start_s": window.start_s, "end_s": window.end_s,
-               "label": label, "target": target, "labelled": label is not None, "mixed": mixed, "split": split,
-               "low_quality": window.low_quality}
+        row = {
+            "session_id": sid,
+            "window": window.id,
+            "start_s": window.start_s,
+            "end_s": window.end_s,
+            "label": label,
+            "target": target,
+            "labelled": label is not None,
+            "mixed": mixed,
+            "split": split,
+            "low_quality": window.low_quality,
+        }
         for sensor, span in sorted(window.spans.items()):
             row.update({f"{sensor}_start": span.start, f"{sensor}_stop": span.stop, f"{sensor}_coverage": span.coverage})
         return row

@@ -16,12 +16,13 @@ attributes are recomputed.
 from __future__ import annotations
 
 import copy
+import functools
 import random
 import re
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
@@ -35,8 +36,8 @@ from saeda_collect.dataset.storage import Location, location, storage_errors
 from saeda_collect.errors import DatasetError
 from saeda_collect.labels.mixed import LABEL_POLICY
 from saeda_collect.outputs import check_writable
-from saeda_collect.tasks import get_task
 from saeda_collect.records.dataset import DatasetRecord, SplitSummary, WindowParams
+from saeda_collect.tasks import get_task
 from saeda_collect.validation import schema_version, validate
 
 # Icechunk warns on every open that local storage is not for concurrent writers: ours take turns.
@@ -65,7 +66,7 @@ class SplitParams:
 
 
 def now_iso() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
 def open_repository(path: str | Path | Location) -> icechunk.Repository:
@@ -102,14 +103,14 @@ def _s3_repository(where: Location) -> icechunk.Repository:
     while not where.holds_repository():
         try:
             with storage_errors(str(where)):
-                storage = where.storage
-                return where.answered(lambda: icechunk.Repository.create(storage, config=where.config()))
+                return where.answered(functools.partial(icechunk.Repository.create, where.storage, config=where.config()))
         except DatasetError:
             if attempt >= CREATE_TRIES:
                 raise
         time.sleep(random.uniform(0, _BACKOFF_S[0] * 2**attempt))
         attempt += 1
     return _empty_repository(where)
+
 
 def _empty_repository(where: Location) -> icechunk.Repository:
     """The repository at `where` if a killed init or import left it empty (Icechunk's first
@@ -181,7 +182,9 @@ def commit_change(path: str | Path | Location, message: str, change: Callable[[D
                 return result, session.commit(message)
             except icechunk.ConflictError:
                 time.sleep(random.uniform(0, min(_BACKOFF_S[0] * 2**attempt, _BACKOFF_S[1])))
-    raise DatasetError(f"{where}: other writers committed first {COMMIT_TRIES} times in a row; nothing of this command was applied, run it again")
+    raise DatasetError(
+        f"{where}: other writers committed first {COMMIT_TRIES} times in a row; nothing of this command was applied, run it again"
+    )
 
 
 def open_root(path: str | Path | Location, version: str | None = None) -> zarr.Group:
@@ -206,8 +209,10 @@ def _root_group(store: Any, mode: Literal["r", "r+"], where: Any) -> zarr.Group:
     try:
         return zarr.open_group(store, mode=mode)
     except zarr.errors.GroupNotFoundError as err:
-        raise DatasetError(f"{where}: holds an Icechunk repository but no saeda dataset (no root group); "
-                           "run `saeda dataset init` there again, or choose another path") from err
+        raise DatasetError(
+            f"{where}: holds an Icechunk repository but no saeda dataset (no root group); "
+            "run `saeda dataset init` there again, or choose another path"
+        ) from err
 
 
 def read_dataset(root: zarr.Group, source: str) -> DatasetRecord:

@@ -36,7 +36,10 @@ def resplit(root: zarr.Group, record: DatasetRecord, groups: dict[str, SessionGr
     `groups` must hold every session of the dataset.
     """
     params = SplitParams(**record.split_params)
-    items = [SplitInput(sid, LabelState.from_dict(dict(g.labels), f"dataset session {sid} labels").default, list(g.windows)) for sid, g in groups.items()]
+    items = [
+        SplitInput(sid, LabelState.from_dict(dict(g.labels), f"dataset session {sid} labels").default, list(g.windows))
+        for sid, g in groups.items()
+    ]
     splits, summary = assign_splits(items, params)
     for sid, group in list(groups.items()):
         if group.splits != tuple(splits[sid]):

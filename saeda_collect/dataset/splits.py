@@ -126,7 +126,7 @@ def assign_splits(items: list[SplitInput], params: SplitParams) -> tuple[dict[st
         if len(group) >= params.min_sessions:
             modes[label] = MODE_SESSION
             order = _assignment(len(group), params, _rng(params, label))
-            for item, split in zip(group, order):
+            for item, split in zip(group, order, strict=True):
                 splits[item.session_id] = [split] * len(item.windows)
         else:
             modes[label] = MODE_BLOCK

@@ -16,10 +16,10 @@ import zarr
 
 from saeda_collect.dataset import layout
 from saeda_collect.progress import SILENT, Progress
-from saeda_collect.session import layout as session_layout
-from saeda_collect.session.nodes import array_at, read_rows
 from saeda_collect.records.dataset import ModalityStats
 from saeda_collect.records.session import SessionRecord
+from saeda_collect.session import layout as session_layout
+from saeda_collect.session.nodes import array_at, read_rows
 from saeda_collect.windows import Window
 
 QUANTILES = {"q01": 0.01, "q50": 0.50, "q99": 0.99}
@@ -27,7 +27,7 @@ QUANTILES = {"q01": 0.01, "q50": 0.50, "q99": 0.99}
 
 def frame_ranges(windows: list[Window], splits: list[str], sensor: str, split: str = "train") -> list[tuple[int, int]]:
     """Merged [start, stop) frame ranges of `sensor` covered by the windows of `split`."""
-    spans = sorted((w.spans[sensor].start, w.spans[sensor].stop) for w, s in zip(windows, splits) if s == split)
+    spans = sorted((w.spans[sensor].start, w.spans[sensor].stop) for w, s in zip(windows, splits, strict=True) if s == split)
     merged: list[list[int]] = []
     for lo, hi in spans:
         if merged and lo <= merged[-1][1]:

@@ -22,17 +22,18 @@ import os
 import re
 import ssl
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, ContextManager, Literal, TypedDict, TypeVar
+from typing import ClassVar, Literal, TypedDict, TypeVar
 from urllib.parse import urlsplit
 
 import icechunk
 
+from saeda_collect.addresses import S3_SCHEME
 from saeda_collect.dataset.deadlines import Answered, answered
 from saeda_collect.errors import DatasetError
 from saeda_collect.locks import exclusive
-from saeda_collect.addresses import S3_SCHEME
 
 T = TypeVar("T")
 DEFAULT_REGION = "us-east-1"
@@ -63,7 +64,7 @@ class LocalFolder:
     def holds_repository(self) -> bool:
         return (self.path / "refs").is_dir()
 
-    def writers(self) -> ContextManager[None]:
+    def writers(self) -> AbstractContextManager[None]:
         return exclusive(self.path)
 
     def config(self) -> icechunk.RepositoryConfig | None:
@@ -109,7 +110,7 @@ class S3Prefix:
         value = answered(call, str(self), self.endpoint)
         return Answered(value, str(self), self.endpoint) if isinstance(value, icechunk.Repository) else value  # type: ignore[return-value]
 
-    def writers(self) -> ContextManager[None]:
+    def writers(self) -> AbstractContextManager[None]:
         return contextlib.nullcontext()  # conditional commits: the loser retries (repo.commit_change)
 
     def config(self) -> icechunk.RepositoryConfig:
@@ -125,7 +126,7 @@ def location(text: str | Path | Location) -> Location:
         return text
     if not str(text).startswith(S3_SCHEME):
         return LocalFolder(text)
-    bucket, _, prefix = str(text)[len(S3_SCHEME):].partition("/")
+    bucket, _, prefix = str(text)[len(S3_SCHEME) :].partition("/")
     prefix = prefix.rstrip("/")
     if not _BUCKET.fullmatch(bucket) or not _PREFIX.fullmatch(prefix) or ".." in prefix.split("/"):
         raise DatasetError(f"{text}: not s3://BUCKET/PREFIX (a bucket name, then a prefix of letters, digits, '.', '_', '-' and '/')")
@@ -185,15 +186,21 @@ def _probe(endpoint: str, where: str, setting: str) -> None:
         connection.request("GET", "/", headers={"Authorization": _PROBE_AUTHORIZATION})
         reply = connection.getresponse()
         if not any(reply.getheader(h) for h in _S3_HEADERS) and "xml" not in (reply.getheader("Content-Type") or ""):
-            _NOT_S3[endpoint] = f"HTTP {reply.status} ({reply.getheader('Content-Type', 'no content type')}) from {reply.getheader('Server', 'a server that does not name itself')!r}"
+            _NOT_S3[endpoint] = (
+                f"HTTP {reply.status} ({reply.getheader('Content-Type', 'no content type')}) from {reply.getheader('Server', 'a server that does not name itself')!r}"
+            )
     except ssl.SSLError as err:
-        raise DatasetError(f"{where}: {name} does not speak https ({err.reason or err}); "
-                           f"if it is a plain http server, say http:// in {setting}") from err
+        raise DatasetError(
+            f"{where}: {name} does not speak https ({err.reason or err}); if it is a plain http server, say http:// in {setting}"
+        ) from err
     except TimeoutError as err:
-        raise DatasetError(f"{where}: {name} took the connection but sent no answer within {CONNECT_TIMEOUT_S:g} s; "
-                           f"check {setting} and the server") from err
+        raise DatasetError(
+            f"{where}: {name} took the connection but sent no answer within {CONNECT_TIMEOUT_S:g} s; check {setting} and the server"
+        ) from err
     except (OSError, http.client.HTTPException) as err:
-        raise DatasetError(f"{where}: cannot reach {name} ({getattr(err, 'strerror', None) or err}); check {setting} and the network") from err
+        raise DatasetError(
+            f"{where}: cannot reach {name} ({getattr(err, 'strerror', None) or err}); check {setting} and the network"
+        ) from err
     finally:
         connection.close()
 
@@ -212,7 +219,9 @@ def error_line(err: Exception, where: str) -> str:
     if code == "NoSuchBucket":
         return f"{where}: the bucket does not exist ({message}); create it or fix the s3:// path"
     if code in _CREDENTIAL_CODES:
-        return f"{where}: S3 refused the credentials ({code}: {message}); check AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY and AWS_SESSION_TOKEN"
+        return (
+            f"{where}: S3 refused the credentials ({code}: {message}); check AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY and AWS_SESSION_TOKEN"
+        )
     return f"{where}: S3 said {code}: {message}"
 
 

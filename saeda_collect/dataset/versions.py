@@ -12,16 +12,15 @@ import json
 import reprlib
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import icechunk
 import zarr
 
 from saeda_collect.dataset import layout
 from saeda_collect.dataset.repo import Draft, check_version_name, commit_change, now_iso, open_repository, read_dataset, write_dataset
-from saeda_collect.dataset.storage import location
 from saeda_collect.dataset.sessions import read_session_group
 from saeda_collect.dataset.stats import train_stats
+from saeda_collect.dataset.storage import location
 from saeda_collect.errors import DatasetError
 from saeda_collect.progress import SILENT, Progress
 from saeda_collect.records.dataset import DatasetRecord, Release, SessionGroup
@@ -108,6 +107,15 @@ def list_versions(path: str | Path) -> list[VersionInfo]:
         root = zarr.open_group(repo.readonly_session(tag=tag).store, mode="r")
         record = read_dataset(root, f"{path}@{tag}")
         release = record.release or Release(version=tag, message="", at="")
-        out.append(VersionInfo(tag, release.message, release.at, repo.lookup_tag(tag),
-                               dict(record.splits.windows), record.splits.dropped_windows, len(record.sessions)))
+        out.append(
+            VersionInfo(
+                tag,
+                release.message,
+                release.at,
+                repo.lookup_tag(tag),
+                dict(record.splits.windows),
+                record.splits.dropped_windows,
+                len(record.sessions),
+            )
+        )
     return out

@@ -56,8 +56,11 @@ class SensorChecks:
         """Whether message `index`'s frame, stamped `stamp_ns`, can be stored (else it is counted)."""
         layout = Layout.of(decoded)
         if layout != self.layout:
-            self.skip("layout", f"message {index}: {list(layout.shape)} {layout.dtype} {layout.units}, "
-                                f"not {list(self.layout.shape)} {self.layout.dtype} {self.layout.units}")
+            self.skip(
+                "layout",
+                f"message {index}: {list(layout.shape)} {layout.dtype} {layout.units}, "
+                f"not {list(self.layout.shape)} {self.layout.dtype} {self.layout.units}",
+            )
             return False
         if self.last_stamp is not None and stamp_ns <= self.last_stamp:
             self.skip("stamp", f"message {index} at {stamp_ns} ns after {self.last_stamp} ns")
@@ -79,10 +82,14 @@ class SensorChecks:
     def warnings(self) -> list[str]:
         """One line per kind of problem found (empty: none)."""
         where = f"{self.sensor} ({self.topic!r})"
-        lines = [f"{where}: {count} of {self.messages} messages skipped, {SKIP_REASONS[reason]} (first: {detail})"
-                 for reason, (count, detail) in self.skipped.items()]
+        lines = [
+            f"{where}: {count} of {self.messages} messages skipped, {SKIP_REASONS[reason]} (first: {detail})"
+            for reason, (count, detail) in self.skipped.items()
+        ]
         fps = self.measured_fps()
         if fps is not None and abs(fps / self.nominal_fps - 1.0) > RATE_TOLERANCE:
-            lines.append(f"{where}: {fps:.3g} frames/s measured from the stamps, the map's nominal rate is {self.nominal_fps:g}; "
-                         f"more than {RATE_TOLERANCE:.0%} off, windows' coverage is counted against the nominal rate")
+            lines.append(
+                f"{where}: {fps:.3g} frames/s measured from the stamps, the map's nominal rate is {self.nominal_fps:g}; "
+                f"more than {RATE_TOLERANCE:.0%} off, windows' coverage is counted against the nominal rate"
+            )
         return lines

@@ -100,9 +100,18 @@ def _write_frames(writer: Writer, session: Session, encodings: dict[str, str], p
     for sensor, stamp, counter, frame in heapq.merge(*(_frames(session, s) for s in session.sensors), key=lambda row: row[1]):
         when = wall_ns(session, stamp)
         height, width = (int(np.prod(frame.shape[:-1])), frame.shape[-1]) if frame.ndim > 1 else (1, frame.shape[0])
-        image = RawImage(timestamp=timestamp(when), frame_id=sensor, width=width, height=height, encoding=encodings[sensor],
-                         step=width * frame.itemsize, data=frame.tobytes())
-        writer.add_message(channels[sensor], log_time=when, data=image.SerializeToString(), publish_time=when, sequence=counter & 0xFFFFFFFF)
+        image = RawImage(
+            timestamp=timestamp(when),
+            frame_id=sensor,
+            width=width,
+            height=height,
+            encoding=encodings[sensor],
+            step=width * frame.itemsize,
+            data=frame.tobytes(),
+        )
+        writer.add_message(
+            channels[sensor], log_time=when, data=image.SerializeToString(), publish_time=when, sequence=counter & 0xFFFFFFFF
+        )
         advance(1)
     return {s: session.n_frames(s) for s in session.sensors}
 
@@ -140,7 +149,10 @@ def _write_session_records(writer: Writer, session: Session) -> None:
     """The session's identity at its start and its capture statistics at its stop (JSON)."""
     record = session.record
     stop = wall_ns(session, record.clock.stop_monotonic_ns or record.clock.start_monotonic_ns)
-    for topic, when, doc in ((SESSION_TOPIC, record.clock.start_unix_ns, record.identity_json()), (STATS_TOPIC, stop, record.capture_json())):
+    for topic, when, doc in (
+        (SESSION_TOPIC, record.clock.start_unix_ns, record.identity_json()),
+        (STATS_TOPIC, stop, record.capture_json()),
+    ):
         channel = writer.register_channel(topic=topic, message_encoding="json", schema_id=0)
         writer.add_message(channel, log_time=when, publish_time=when, data=json.dumps(doc).encode())
 
@@ -151,8 +163,14 @@ def export_map(session: Session, encodings: dict[str, str]) -> ImportMap:
     for name in session.sensors:
         info = session.info(name)
         shape = info.shape if len(info.shape) != 2 else None
-        sensors[name] = SensorMap(name=name, topic=f"/{name}", fps=info.fps, shape=shape, modality=info.modality,
-                                  units=info.units, invalid_min=info.invalid_min)
+        sensors[name] = SensorMap(
+            name=name, topic=f"/{name}", fps=info.fps, shape=shape, modality=info.modality, units=info.units, invalid_min=info.invalid_min
+        )
     state = load_session_labels(session)
-    return ImportMap(task=session.task, label=session.label, clock="log_time", sensors=sensors,
-                     labels=LabelsMap(LABELS_TOPIC, LABEL_KEY, state.window_params))
+    return ImportMap(
+        task=session.task,
+        label=session.label,
+        clock="log_time",
+        sensors=sensors,
+        labels=LabelsMap(LABELS_TOPIC, LABEL_KEY, state.window_params),
+    )

@@ -41,8 +41,13 @@ class ImportReport:
 
 
 def import_recording(
-    recording_path: str | Path, import_map: ImportMap, out_dir: str | Path, *, partial: bool = False,
-    operator: str | None = None, progress: Progress = SILENT,
+    recording_path: str | Path,
+    import_map: ImportMap,
+    out_dir: str | Path,
+    *,
+    partial: bool = False,
+    operator: str | None = None,
+    progress: Progress = SILENT,
 ) -> ImportReport:
     """Import the recording at `recording_path` as `import_map` says, into a new session
     folder under `out_dir`. Damage (a cut file, a message that does not decode) is a
@@ -52,7 +57,9 @@ def import_recording(
         return _import(recording, import_map, Path(out_dir), partial, operator, progress)
 
 
-def _import(recording: Recording, import_map: ImportMap, out_dir: Path, partial: bool, operator: str | None, progress: Progress) -> ImportReport:
+def _import(
+    recording: Recording, import_map: ImportMap, out_dir: Path, partial: bool, operator: str | None, progress: Progress
+) -> ImportReport:
     _check_topics(recording, import_map)
     firsts = _first_frames(recording, import_map, partial)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -61,8 +68,15 @@ def _import(recording: Recording, import_map: ImportMap, out_dir: Path, partial:
     try:
         staging.mkdir()
         run = _Run(recording, import_map, firsts, partial)
-        writer = SessionWriter(staging, rig=_rig(recording, import_map), sensors=run.infos(), task=import_map.task,
-                               label=import_map.label, operator=operator, note=f"imported from {recording.path.name}")
+        writer = SessionWriter(
+            staging,
+            rig=_rig(recording, import_map),
+            sensors=run.infos(),
+            task=import_map.task,
+            label=import_map.label,
+            operator=operator,
+            note=f"imported from {recording.path.name}",
+        )
         run.write(writer, progress)
         path = run.finish(writer)
         final = out_dir / path.name
@@ -126,8 +140,10 @@ def _decoded(entry: Entry, kind: str, sensor: SensorMap, index: int, recording: 
         reason = one_line(err)
         if partial:
             return None
-        raise RecordingError(f"{recording.path}: topic {entry.topic!r} message {index} at log time {entry.log_time_ns} ns "
-                             f"holds no frame ({reason}); nothing was imported (--partial imports around it)") from err
+        raise RecordingError(
+            f"{recording.path}: topic {entry.topic!r} message {index} at log time {entry.log_time_ns} ns "
+            f"holds no frame ({reason}); nothing was imported (--partial imports around it)"
+        ) from err
 
 
 class _Run:
@@ -144,9 +160,18 @@ class _Run:
         infos = {}
         for name, sensor in self.map.sensors.items():
             layout = self.checks[name].layout
-            infos[name] = SensorInfo(model=self.firsts[name].kind, serial="", firmware="", shape=layout.shape, dtype=layout.dtype,
-                                     fps=sensor.fps, stamp_point=self.map.clock, modality=sensor.modality_name,
-                                     units=layout.units, invalid_min=layout.invalid_min)
+            infos[name] = SensorInfo(
+                model=self.firsts[name].kind,
+                serial="",
+                firmware="",
+                shape=layout.shape,
+                dtype=layout.dtype,
+                fps=sensor.fps,
+                stamp_point=self.map.clock,
+                modality=sensor.modality_name,
+                units=layout.units,
+                invalid_min=layout.invalid_min,
+            )
         return infos
 
     def write(self, writer: SessionWriter, progress: Progress) -> None:
@@ -168,13 +193,17 @@ class _Run:
                 writer.add(sensor.name, Frame(decoded.frame, checks.last_stamp, index))
                 advance(1)
         if self.recording.damage and not self.partial:
-            raise RecordingError(f"{self.recording.path}: damaged {self.recording.damage}; nothing was imported (--partial imports what comes before it)")
+            raise RecordingError(
+                f"{self.recording.path}: damaged {self.recording.damage}; nothing was imported (--partial imports what comes before it)"
+            )
 
     def _stamp(self, entry: Entry, decoded: messages.Decoded, sensor: SensorMap) -> int:
         if self.map.clock == "log_time":
             return entry.log_time_ns
         if decoded.stamp_ns is None:
-            raise RecordingError(f"{self.recording.path}: topic {sensor.topic!r} ({entry.type_name!r}) has no header stamp; use clock = \"log_time\"")
+            raise RecordingError(
+                f'{self.recording.path}: topic {sensor.topic!r} ({entry.type_name!r}) has no header stamp; use clock = "log_time"'
+            )
         return decoded.stamp_ns
 
     def _label(self, entry: Entry) -> None:
@@ -183,7 +212,9 @@ class _Run:
         except SaedaError:
             raise
         except Exception as err:  # noqa: BLE001 - untrusted bytes, as for frames
-            self.all_warnings.append(f"labels ({entry.topic!r}): an event at log time {entry.log_time_ns} ns was skipped ({type(err).__name__})")
+            self.all_warnings.append(
+                f"labels ({entry.topic!r}): an event at log time {entry.log_time_ns} ns was skipped ({type(err).__name__})"
+            )
 
     def finish(self, writer: SessionWriter) -> Path:
         """Check that every sensor stored frames, set the clock, stats and provenance, close, label."""
@@ -196,13 +227,23 @@ class _Run:
         self.all_warnings[:0] = sensor_warnings
         start, stop = self._span()
         writer.start_clock_at(start, start)
-        writer.set_imported({"recording": self.recording.path.name, "format": self.recording.format, "library": self.recording.library,
-                             "clock": self.map.clock, "map": self.map.to_dict(), "stopped": self.recording.damage})
+        writer.set_imported(
+            {
+                "recording": self.recording.path.name,
+                "format": self.recording.format,
+                "library": self.recording.library,
+                "clock": self.map.clock,
+                "map": self.map.to_dict(),
+                "stopped": self.recording.damage,
+            }
+        )
         if self.recording.damage:
             writer.add_event("", "recording_cut", (stop - start) / 1e9, f"reading stopped {self.recording.damage}")
         path = writer.close(stop_ns=stop)
         if self.map.labels is not None and not self.events:
-            self.all_warnings.append(f"labels ({self.map.labels.topic!r}): the recording holds no label event there; the session keeps its map label")
+            self.all_warnings.append(
+                f"labels ({self.map.labels.topic!r}): the recording holds no label event there; the session keeps its map label"
+            )
         elif self.map.labels is not None:
             self.all_warnings += apply_label_events(path, self.events, self.map.labels, start, self.recording.path.name)
         return path
@@ -220,6 +261,10 @@ class _Run:
 
 def _rig(recording: Recording, import_map: ImportMap) -> RigConfig:
     """The rig as the map describes it: one `imported` sensor per topic."""
-    sensors = {name: SensorConfig(name, DRIVER, s.fps, {k: v for k, v in (("topic", s.topic), ("field", s.field), ("modality", s.modality_name)) if v})
-               for name, s in import_map.sensors.items()}
+    sensors = {
+        name: SensorConfig(
+            name, DRIVER, s.fps, {k: v for k, v in (("topic", s.topic), ("field", s.field), ("modality", s.modality_name)) if v}
+        )
+        for name, s in import_map.sensors.items()
+    }
     return RigConfig(name=f"imported: {recording.path.name}", sensors=sensors)

@@ -70,15 +70,23 @@ class ImportMap:
 
 
 def _sensor_dict(s: SensorMap) -> dict[str, Any]:
-    d = {"topic": s.topic, "field": s.field, "fps": s.fps, "shape": list(s.shape) if s.shape else None,
-         "modality": s.modality, "units": s.units, "invalid_min": s.invalid_min, "dtype": s.dtype}
+    d = {
+        "topic": s.topic,
+        "field": s.field,
+        "fps": s.fps,
+        "shape": list(s.shape) if s.shape else None,
+        "modality": s.modality,
+        "units": s.units,
+        "invalid_min": s.invalid_min,
+        "dtype": s.dtype,
+    }
     return {k: v for k, v in d.items() if v is not None}
 
 
 def map_from_dict(data: dict[str, Any], source: str) -> ImportMap:
     """Validate `data` (a parsed map) and build the ImportMap; ConfigError names `source` and the field."""
     if isinstance(data, dict) and ("label" in data) == ("unlabelled" in data):
-        raise ConfigError(f"{source}: give the session's label (label = \"tiles\") or unlabelled = true, one of the two")
+        raise ConfigError(f'{source}: give the session\'s label (label = "tiles") or unlabelled = true, one of the two')
     try:
         validate(data, "import_map", source)
         label = data.get("label")
@@ -95,10 +103,16 @@ def map_from_dict(data: dict[str, Any], source: str) -> ImportMap:
     topics = [s["topic"] for s in data["sensors"].values()]
     if len(set(topics)) != len(topics):
         raise ConfigError(f"{source}: two sensors read one topic; give each sensor its own topic")
-    sensors = {name: SensorMap(name=name, **{**spec, "shape": tuple(spec["shape"]) if "shape" in spec else None})
-               for name, spec in data["sensors"].items()}
+    sensors = {
+        name: SensorMap(name=name, **{**spec, "shape": tuple(spec["shape"]) if "shape" in spec else None})
+        for name, spec in data["sensors"].items()
+    }
     return ImportMap(
-        task=data["task"], label=label, clock=data["clock"], sensors=sensors, source=source,
+        task=data["task"],
+        label=label,
+        clock=data["clock"],
+        sensors=sensors,
+        source=source,
         labels=None if labels is None else LabelsMap(labels["topic"], labels["key"], window_params),
     )
 

@@ -68,8 +68,9 @@ def apply_label_events(session_path: Path, events: list[LabelEvent], labels: Lab
     sid = session.session_id
     requests, warnings = [], []
     for i, event in enumerate(events):
-        request = LabelRequest(event.label, start_s=(event.start_ns - start_ns) / 1e9, end_s=(event.end_ns - start_ns) / 1e9,
-                               source=f"{source} event {i}")
+        request = LabelRequest(
+            event.label, start_s=(event.start_ns - start_ns) / 1e9, end_s=(event.end_ns - start_ns) / 1e9, source=f"{source} event {i}"
+        )
         try:
             plan_changes(target.task, {sid: target.windows(sid)}, {sid: target.state(sid)}, [request], IMPORTER)
             requests.append(request)

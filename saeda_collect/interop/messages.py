@@ -41,8 +41,17 @@ UNKNOWN_UNITS = "unknown"
 POINTFIELD_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 PACKED_TYPES = {1: "u1", 2: "i1", 3: "u2", 4: "i2", 5: "u4", 6: "i4", 7: "f4", 8: "f8"}
 # one-channel image encodings (REP 118 depth: 16UC1 mm, 32FC1 m)
-IMAGE_ENCODINGS = {"mono8": "u1", "8UC1": "u1", "8SC1": "i1", "mono16": "u2", "16UC1": "u2", "16SC1": "i2",
-                   "32SC1": "i4", "32FC1": "f4", "64FC1": "f8"}
+IMAGE_ENCODINGS = {
+    "mono8": "u1",
+    "8UC1": "u1",
+    "8SC1": "i1",
+    "mono16": "u2",
+    "16UC1": "u2",
+    "16SC1": "i2",
+    "32SC1": "i4",
+    "32FC1": "f4",
+    "64FC1": "f8",
+}
 DEPTH_MM, DEPTH_M = "16UC1", "32FC1"
 
 
@@ -59,10 +68,16 @@ class Decoded:
 
 
 def message_kind(type_name: str) -> str:
-    """"pointcloud2" | "image" | "points" | "array" for a message type name from a recording."""
+    """ "pointcloud2" | "image" | "points" | "array" for a message type name from a recording."""
     name = type_name.replace("/msg/", "/")
-    return {"sensor_msgs/PointCloud2": "pointcloud2", "sensor_msgs/Image": "image", "foxglove.RawImage": "image",
-            "foxglove_msgs/RawImage": "image", "foxglove.PointCloud": "points", "foxglove_msgs/PointCloud": "points"}.get(name, "array")
+    return {
+        "sensor_msgs/PointCloud2": "pointcloud2",
+        "sensor_msgs/Image": "image",
+        "foxglove.RawImage": "image",
+        "foxglove_msgs/RawImage": "image",
+        "foxglove.PointCloud": "points",
+        "foxglove_msgs/PointCloud": "points",
+    }.get(name, "array")
 
 
 def decode(message: Any, kind: str, sensor: SensorMap) -> Decoded:
@@ -120,7 +135,9 @@ def _grid(data: memoryview, dtype: np.dtype, height: int, width: int, row_step: 
     if width * height == 0:
         raise MessageError(f"an empty frame ({height} x {width})")
     if item_step < dtype.itemsize or row_step < width * item_step:
-        raise MessageError(f"a row of {width} items of {item_step} bytes does not fit its step of {row_step} bytes (item size {dtype.itemsize})")
+        raise MessageError(
+            f"a row of {width} items of {item_step} bytes does not fit its step of {row_step} bytes (item size {dtype.itemsize})"
+        )
     need = (height - 1) * row_step + (width - 1) * item_step + dtype.itemsize
     if need > len(data) or height * row_step > MAX_FRAME_BYTES:
         raise MessageError(f"{height} x {width} items {row_step} bytes a row need {need} bytes, the data holds {len(data)}")
@@ -143,7 +160,9 @@ def _points(message: Any, sensor: SensorMap) -> tuple[np.ndarray, str | None]:
     data = _bytes(message)
     count = len(data) // stride if stride else 0
     if sensor.shape is None or int(np.prod(sensor.shape)) != count:
-        raise MessageError(f"an unorganised cloud of {count} points needs the map's shape to hold as many (shape {list(sensor.shape or [])})")
+        raise MessageError(
+            f"an unorganised cloud of {count} points needs the map's shape to hold as many (shape {list(sensor.shape or [])})"
+        )
     points = _grid(data, dtype, 1, count, count * stride, stride).reshape(sensor.shape)
     return _field_frame(points, sensor, dtype)
 
@@ -154,9 +173,17 @@ def _point_dtype(fields: tuple[tuple[Any, int, int, int], ...], table: str, orde
     bytes; `table` names the datatype numbering ("pointfield": ROS, "packed": foxglove)."""
     types = POINTFIELD_TYPES if table == "pointfield" else PACKED_TYPES
     try:
-        formats = [(f"{order}{types[datatype]}", (count,)) if count > 1 else f"{order}{types[datatype]}" for _, _, datatype, count in fields]
-        return np.dtype({"names": [str(name) for name, *_ in fields], "formats": formats,
-                         "offsets": [offset for _, offset, _, _ in fields], "itemsize": itemsize})
+        formats = [
+            (f"{order}{types[datatype]}", (count,)) if count > 1 else f"{order}{types[datatype]}" for _, _, datatype, count in fields
+        ]
+        return np.dtype(
+            {
+                "names": [str(name) for name, *_ in fields],
+                "formats": formats,
+                "offsets": [offset for _, offset, _, _ in fields],
+                "itemsize": itemsize,
+            }
+        )
     except KeyError as err:
         raise MessageError(f"point field datatype {err.args[0]!r} is not one of {sorted(types)}") from None
     except (ValueError, TypeError) as err:  # overlapping or repeated fields, offsets beyond the point

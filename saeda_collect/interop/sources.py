@@ -104,7 +104,9 @@ def open_recording(path: str | Path) -> Recording:
         if storage:
             return _mcap_recording(path, storage, "rosbag2 (mcap)")
         if not (path / "metadata.yaml").is_file():
-            raise RecordingError(f"{path}: a folder with no .mcap files and no metadata.yaml is no rosbag2 recording; give the bag's storage file")
+            raise RecordingError(
+                f"{path}: a folder with no .mcap files and no metadata.yaml is no rosbag2 recording; give the bag's storage file"
+            )
         return _rosbags_recording(path, "rosbag2 (sqlite3)")
     if path.is_symlink():
         raise RecordingError(f"{path}: is a link; give the recording itself")
@@ -151,7 +153,9 @@ def _rosbags_entries(reader: AnyReader, recording: Recording, topics: set[str]) 
         if connections:
             for connection, log_time, raw in reader.messages(connections=connections):
                 count, last = count + 1, log_time
-                yield Entry(connection.topic, log_time, connection.msgtype, lambda raw=raw, t=connection.msgtype: reader.deserialize(raw, t))
+                yield Entry(
+                    connection.topic, log_time, connection.msgtype, lambda raw=raw, t=connection.msgtype: reader.deserialize(raw, t)
+                )
     except (AnyReaderError, OSError, sqlite3.Error, EOFError, ValueError, MemoryError) as err:
         recording.damage = f"after {count} messages (log time {last} ns): {one_line(err)}"
 
@@ -218,8 +222,14 @@ def _decompressed(chunk: Chunk) -> Chunk:
         raise McapError(f"a chunk decompressed to {len(data):,} bytes, not the {size:,} it declares")
     if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
         raise McapError("a chunk fails its CRC")
-    return Chunk(compression="", data=data, message_end_time=chunk.message_end_time, message_start_time=chunk.message_start_time,
-                 uncompressed_crc=0, uncompressed_size=size)
+    return Chunk(
+        compression="",
+        data=data,
+        message_end_time=chunk.message_end_time,
+        message_start_time=chunk.message_start_time,
+        uncompressed_crc=0,
+        uncompressed_size=size,
+    )
 
 
 class _Decoders:
@@ -249,6 +259,7 @@ class _Decoders:
     def decoder(self, channel: Channel, data: bytes) -> Callable[[], Any]:
         """The decode of one message; the channel's decoder is made on the first call, so a
         schema that does not parse fails that call (a damaged message), not the reading."""
+
         def decode() -> Any:
             if channel.id not in self._decoders:
                 self._decoders[channel.id] = self._make(channel)
@@ -271,8 +282,10 @@ class _Decoders:
                 return lambda raw: self._store.deserialize_cdr(raw, schema.name)
             return lambda raw: self._store.deserialize_ros1(raw, schema.name)
         schema_encoding = schema.encoding if schema is not None else "none"
-        raise RecordingError(f"topic {channel.topic!r}: message encoding {encoding!r} with schema encoding {schema_encoding!r} is not read "
-                             "(cdr and ros1 with their msg schemas, protobuf, json)")
+        raise RecordingError(
+            f"topic {channel.topic!r}: message encoding {encoding!r} with schema encoding {schema_encoding!r} is not read "
+            "(cdr and ros1 with their msg schemas, protobuf, json)"
+        )
 
     def _register(self, schema: Schema) -> None:
         if schema.name in self._store.fielddefs:

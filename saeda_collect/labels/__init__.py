@@ -1,6 +1,7 @@
 """Labels of windows, with the history of every change (who, when, old, new)."""
 
 from saeda_collect.labels.csvfile import read_label_csv
+from saeda_collect.labels.session_store import SessionLabels, load_session_labels, save_session_labels
 from saeda_collect.labels.state import (
     LabelChange,
     LabelRequest,
@@ -10,7 +11,6 @@ from saeda_collect.labels.state import (
     plan_changes,
     set_labels,
 )
-from saeda_collect.labels.session_store import SessionLabels, load_session_labels, save_session_labels
 
 __all__ = [
     "LabelChange",

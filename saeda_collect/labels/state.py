@@ -16,7 +16,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, field, replace
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from typing import Any, Protocol
 
 from saeda_collect.errors import LabelError
@@ -128,7 +128,7 @@ class LabelTarget(Protocol):
 
 
 def now_iso() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
 def plan_changes(
@@ -168,8 +168,7 @@ def plan_changes(
 
 
 def _check_texts(request: LabelRequest, annotator: str) -> None:
-    texts = {"label": request.label, "session_id": request.session_id, "note": request.note,
-             "annotator": request.annotator or annotator}
+    texts = {"label": request.label, "session_id": request.session_id, "note": request.note, "annotator": request.annotator or annotator}
     for name, value in texts.items():
         if value is not None:
             check_text(value, name, request.source, error=LabelError)
@@ -193,7 +192,9 @@ def _windows_of(request: LabelRequest, session_id: str, windows: list[Window]) -
         raise LabelError(f"{request.source}: session {session_id} has no windows (shorter than one window?)")
     if request.window is not None:
         if not 0 <= request.window < len(windows):
-            raise LabelError(f"{request.source}: window {request.window} does not exist in session {session_id}; ids run 0..{len(windows) - 1}")
+            raise LabelError(
+                f"{request.source}: window {request.window} does not exist in session {session_id}; ids run 0..{len(windows) - 1}"
+            )
         return [request.window]
     return _windows_in_range(request, session_id, windows)
 
@@ -206,7 +207,9 @@ def _windows_in_range(request: LabelRequest, session_id: str, windows: list[Wind
         raise LabelError(f"{request.source}: time range {start}..{end} s needs a start below its end")
     first, last = windows[0].start_s, windows[-1].end_s
     if end <= first or start >= last:
-        raise LabelError(f"{request.source}: time range {start}..{end} s is outside session {session_id}, whose windows cover {first}..{last} s")
+        raise LabelError(
+            f"{request.source}: time range {start}..{end} s is outside session {session_id}, whose windows cover {first}..{last} s"
+        )
     inside = [w.id for w in windows if w.start_s >= start - _TOLERANCE_S and w.end_s <= end + _TOLERANCE_S]
     if not inside:
         near = min(windows, key=lambda w: abs(w.start_s - start) + abs(w.end_s - end))
@@ -227,9 +230,7 @@ def _choose(chosen: dict[tuple[str, int], LabelRequest], key: tuple[str, int], r
     chosen.setdefault(key, request)
 
 
-def _changes(
-    chosen: dict[tuple[str, int], LabelRequest], states: Mapping[str, LabelState], annotator: str
-) -> dict[str, list[LabelChange]]:
+def _changes(chosen: dict[tuple[str, int], LabelRequest], states: Mapping[str, LabelState], annotator: str) -> dict[str, list[LabelChange]]:
     at = now_iso()
     changes: dict[str, list[LabelChange]] = {}
     for (session_id, window), request in sorted(chosen.items()):

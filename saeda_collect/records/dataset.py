@@ -107,7 +107,14 @@ class SessionGroup:
     splits: tuple[str, ...] = ()
 
     @classmethod
-    def new(cls, session: SessionRecord, content_hash: str, chunk_hashes: Mapping[str, list[str]], windows: list[Window], labels: Mapping[str, Any]) -> SessionGroup:
+    def new(
+        cls,
+        session: SessionRecord,
+        content_hash: str,
+        chunk_hashes: Mapping[str, list[str]],
+        windows: list[Window],
+        labels: Mapping[str, Any],
+    ) -> SessionGroup:
         """A session's group before its windows are split (`resplit` splits them)."""
         return cls(schema_version=schema_version(SCHEMA_NAME), session=session, content_hash=content_hash,
                    chunk_hashes={k: tuple(v) for k, v in chunk_hashes.items()}, windows=tuple(windows), labels=labels)  # fmt: skip

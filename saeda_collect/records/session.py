@@ -168,7 +168,11 @@ class Clock:
         return None if self.stop_monotonic_ns is None else (self.stop_monotonic_ns - self.start_monotonic_ns) / 1e9
 
     def to_json(self) -> dict[str, Any]:
-        doc: dict[str, Any] = {"start_monotonic_ns": self.start_monotonic_ns, "start_unix_ns": self.start_unix_ns, "start_iso": self.start_iso}
+        doc: dict[str, Any] = {
+            "start_monotonic_ns": self.start_monotonic_ns,
+            "start_unix_ns": self.start_unix_ns,
+            "start_iso": self.start_iso,
+        }
         if self.stop_monotonic_ns is not None:
             doc["stop_monotonic_ns"] = self.stop_monotonic_ns
         return doc
@@ -210,7 +214,9 @@ class SessionRecord:
         check_schema_version("session", doc.get("schema_version", "0"), source)
         validate(doc, "session", source)
         rig_sensors = doc["rig"].get("sensors", {})
-        sensors = {name: SensorRecord.from_json(info, _mapping_or_empty(rig_sensors.get(name)), name=name) for name, info in doc["sensors"].items()}
+        sensors = {
+            name: SensorRecord.from_json(info, _mapping_or_empty(rig_sensors.get(name)), name=name) for name, info in doc["sensors"].items()
+        }
         return cls(schema_version=doc["schema_version"], saeda_version=doc["saeda_version"], session_id=doc["session_id"],
                    status=doc["status"], task=doc["task"], label=doc["label"], operator=doc["operator"], note=doc["note"],
                    rig=doc["rig"], clock=Clock.from_json(doc["clock"]), planned_duration_s=doc.get("planned_duration_s"),

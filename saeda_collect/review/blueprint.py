@@ -45,7 +45,12 @@ def review_blueprint(item: ReviewItem, *, window: int | None = None, pad: bool =
     n_lanes = len(assign_lanes(item.windows))
     lanes = rrb.StateTimelineView(
         origin="/",
-        contents=[*([f"/{paths.SUGGESTED_SEGMENTS}"] if pad or suggested else []), *[f"/{paths.window_lane(k)}" for k in range(n_lanes)], "/gaps/**", f"/{paths.PAIR_UNPAIRED}"],
+        contents=[
+            *([f"/{paths.SUGGESTED_SEGMENTS}"] if pad or suggested else []),
+            *[f"/{paths.window_lane(k)}" for k in range(n_lanes)],
+            "/gaps/**",
+            f"/{paths.PAIR_UNPAIRED}",
+        ],
         name="windows, gaps, unpaired",
     )
     series = rrb.Horizontal(

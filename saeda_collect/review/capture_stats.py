@@ -53,7 +53,9 @@ def _log_drops(rec: rr.RecordingStream, sensor: str, times: np.ndarray, counter:
     # A counter that jumps by k + 1 between two frames lost k frames on the device.
     lost = np.clip(np.diff(counter, prepend=counter[:1]) - 1, 0, None)
     rec.send_columns(
-        paths.device_drops(sensor), indexes=[rr.TimeColumn(paths.TIMELINE, duration=times)], columns=rr.Scalars.columns(scalars=np.cumsum(lost))
+        paths.device_drops(sensor),
+        indexes=[rr.TimeColumn(paths.TIMELINE, duration=times)],
+        columns=rr.Scalars.columns(scalars=np.cumsum(lost)),
     )
 
 
@@ -65,7 +67,11 @@ def _log_gaps(rec: rr.RecordingStream, sensor: str, gaps: Sequence[Gap]) -> None
         times += [gap.start_s, gap.end_s]
         reason = gap.reason or "no reason recorded"
         states += [f"{sensor} gap: {reason}", ""]
-    rec.send_columns(paths.gaps(sensor), indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))], columns=rr.StateChange.columns(state=states))
+    rec.send_columns(
+        paths.gaps(sensor),
+        indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))],
+        columns=rr.StateChange.columns(state=states),
+    )
 
 
 def _log_events(rec: rr.RecordingStream, events: Sequence[SessionEvent]) -> None:
@@ -95,7 +101,10 @@ def summary_text(item: ReviewItem, pairing: Pairing | None) -> str:
         )
     if pairing is not None:
         n = pairing.partner.size
-        lines += ["", f"pairing: {pairing.n_paired} of {n} frames paired within {pairing.slop_s * 1e3:.1f} ms, {n - pairing.n_paired} unpaired"]
+        lines += [
+            "",
+            f"pairing: {pairing.n_paired} of {n} frames paired within {pairing.slop_s * 1e3:.1f} ms, {n - pairing.n_paired} unpaired",
+        ]
     low = sum(w.low_quality for w in item.windows)
     lines += ["", f"{len(item.windows)} windows, {low} low quality; {len(s.events)} events"]
     if item.others:

@@ -92,7 +92,9 @@ def read_cursor(state: ViewerStateLike, url: str = DEFAULT_VIEWER_URL) -> Cursor
     cursor is unset or sits on another timeline (a frame index is not a time)."""
     recording = shown_recording(state, url)
     if recording.current_timeline is None or recording.current_time is None:
-        raise ViewerError(f"the Rerun viewer at {url} has no time cursor on {recording.store_id}; pick the {paths.TIMELINE} timeline and move the cursor")
+        raise ViewerError(
+            f"the Rerun viewer at {url} has no time cursor on {recording.store_id}; pick the {paths.TIMELINE} timeline and move the cursor"
+        )
     if recording.current_timeline != paths.TIMELINE:
         raise ViewerError(
             f"the viewer's time cursor is on timeline {recording.current_timeline!r}, not {paths.TIMELINE!r}; "

@@ -1,19 +1,19 @@
 """Entity paths and timeline names of a review recording (the viewer, the blueprint and tests share them).
 
-    <sensor>/image          radar power (colormapped Image) or lidar depth (DepthImage, mm)
-    pairing/offset_ms       per radar frame: partner time - own time (NaN where unpaired)
-    pairing/status          per radar frame: which lidar frame it pairs with, or "unpaired"
-    pairing/unpaired        state lane: on while frames have no partner within the slop
-    windows/lane<k>         state lanes: window "w<id> <label>" from its start to its end
-    windows/current         the window(s) under the cursor, with label and quality
-    windows/table           every window with its label history (static)
-    stats/<sensor>/fps      frames per second, per 1 s bin of arrival stamps
-    stats/<sensor>/device_drops   cumulative frames the device counter says were lost
-    gaps/<sensor>           state lane: on during each recorded gap
-    events/<sensor>         text log markers: unplug, reconnect, ...
-    session/summary         session, origin, capture totals (static)
-    suggested/segments      state lane: the suggested segments between changes of surface
-    annotate/pad            the label pad: keys, status, the last changes (static, logged again per key)
+<sensor>/image          radar power (colormapped Image) or lidar depth (DepthImage, mm)
+pairing/offset_ms       per radar frame: partner time - own time (NaN where unpaired)
+pairing/status          per radar frame: which lidar frame it pairs with, or "unpaired"
+pairing/unpaired        state lane: on while frames have no partner within the slop
+windows/lane<k>         state lanes: window "w<id> <label>" from its start to its end
+windows/current         the window(s) under the cursor, with label and quality
+windows/table           every window with its label history (static)
+stats/<sensor>/fps      frames per second, per 1 s bin of arrival stamps
+stats/<sensor>/device_drops   cumulative frames the device counter says were lost
+gaps/<sensor>           state lane: on during each recorded gap
+events/<sensor>         text log markers: unplug, reconnect, ...
+session/summary         session, origin, capture totals (static)
+suggested/segments      state lane: the suggested segments between changes of surface
+annotate/pad            the label pad: keys, status, the last changes (static, logged again per key)
 """
 
 from __future__ import annotations

@@ -16,26 +16,30 @@ import numpy as np
 import rerun as rr
 
 from saeda_collect.devices.hps3d.protocol import INVALID_MIN
-from saeda_collect.review import paths
+from saeda_collect.errors import DiskError
+from saeda_collect.outputs import check_free_space, written_whole
+from saeda_collect.progress import SILENT, Progress
+from saeda_collect.review import colormap, paths
 from saeda_collect.review.blueprint import review_blueprint
 from saeda_collect.review.capture_stats import log_capture_stats, log_summary
 from saeda_collect.review.pairing import Pairing, default_slop_s, pair_nearest
 from saeda_collect.review.segments import log_windows
-from saeda_collect.review import colormap
 from saeda_collect.review.source import ReviewItem, frame_times
 from saeda_collect.review.suggested import log_suggestions
-from saeda_collect.suggestions import Suggestions
 from saeda_collect.session.view import SessionView
-from saeda_collect.errors import DiskError
-from saeda_collect.outputs import check_free_space, written_whole
-from saeda_collect.progress import SILENT, Progress
+from saeda_collect.suggestions import Suggestions
 from saeda_collect.tasks import get_task
 
 BATCH_FRAMES = 512  # frames per send_columns call: bounded memory, few calls
 
 
 def write_review(
-    item: ReviewItem, out: str | Path, *, window: int | None = None, slop_s: float | None = None, progress: Progress = SILENT,
+    item: ReviewItem,
+    out: str | Path,
+    *,
+    window: int | None = None,
+    slop_s: float | None = None,
+    progress: Progress = SILENT,
     suggestions: Suggestions | None = None,
 ) -> Path:
     """Write `item` as an .rrd file at `out` (with its default blueprint, and the lane of
@@ -105,7 +109,9 @@ def log_frames(rec: rr.RecordingStream, session: SessionView, sensor: str, progr
             rr.TimeColumn(paths.frame_timeline(sensor), sequence=np.arange(start, stop)),
         ]
         archetype = rr.DepthImage if depth else rr.Image
-        rec.send_columns(paths.image(sensor), indexes=indexes, columns=archetype.columns(buffer=buffer.reshape(stop - start, -1).view(np.uint8)))
+        rec.send_columns(
+            paths.image(sensor), indexes=indexes, columns=archetype.columns(buffer=buffer.reshape(stop - start, -1).view(np.uint8))
+        )
         advance(stop - start)
 
 
@@ -153,7 +159,9 @@ def log_pairing(rec: rr.RecordingStream, session: SessionView, own: str, other: 
     if flips.size:
         states = [f"{own} unpaired" if unpaired[i] else "" for i in flips]
         rec.send_columns(
-            paths.PAIR_UNPAIRED, indexes=[rr.TimeColumn(paths.TIMELINE, duration=times[flips])], columns=rr.StateChange.columns(state=states)
+            paths.PAIR_UNPAIRED,
+            indexes=[rr.TimeColumn(paths.TIMELINE, duration=times[flips])],
+            columns=rr.StateChange.columns(state=states),
         )
 
 
@@ -164,4 +172,3 @@ def _pair_line(own: str, other: str, i: int, pairing: Pairing) -> str:
     if nearest < 0:
         return f"{own} frame {i}: UNPAIRED ({other} has no frames)"
     return f"{own} frame {i}: UNPAIRED (nearest {other} frame {nearest} is {offset_ms:+.1f} ms away, slop {pairing.slop_s * 1e3:.1f} ms)"
-

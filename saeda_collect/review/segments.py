@@ -71,7 +71,9 @@ def _log_lane(rec: rr.RecordingStream, entity: str, lane: list[WindowView], colo
         if not touching_next:
             times.append(w.end_s)
             states.append("")  # an empty state ends the segment
-    rec.send_columns(entity, indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))], columns=rr.StateChange.columns(state=states))
+    rec.send_columns(
+        entity, indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))], columns=rr.StateChange.columns(state=states)
+    )
     alpha = [_LOW_QUALITY_ALPHA if w.low_quality else 0xFF for w in lane]
     # packed 0xRRGGBBAA as uint32: a plain list of three ints would read as one RGB colour
     rgba = np.array([(colors.get(w.label, NO_CLASS["unlabelled"]) << 8) | a for w, a in zip(lane, alpha, strict=True)], dtype=np.uint32)
@@ -103,7 +105,9 @@ def current_text(active: list[WindowView], chosen: WindowView | None) -> str:
         mark = " (here)" if w is chosen else ""
         lines.append(f"| **{w.id}**{mark} | {w.start_s:.3f} .. {w.end_s:.3f} | **{w.label}** | {quality} |")
     lines.append("")
-    lines.append(f"Relabel: `saeda label here TARGET --label CLASS` (the window marked here) or `saeda label set TARGET --window {chosen.id} --label CLASS`")
+    lines.append(
+        f"Relabel: `saeda label here TARGET --label CLASS` (the window marked here) or `saeda label set TARGET --window {chosen.id} --label CLASS`"
+    )
     return "\n".join(lines)
 
 
@@ -111,7 +115,9 @@ def window_table(windows: list[WindowView]) -> str:
     """Markdown: one row per window with its bounds, label, quality and every change of its label."""
     lines = ["| window | start s | end s | label | quality | history |", "|---|---|---|---|---|---|"]
     for w in windows:
-        history = "; ".join(f"{label_text(c.old)} -> {label_text(c.new)} by {c.annotator} at {c.at}" + (f" ({c.note})" if c.note else "") for c in w.history)
+        history = "; ".join(
+            f"{label_text(c.old)} -> {label_text(c.new)} by {c.annotator} at {c.at}" + (f" ({c.note})" if c.note else "") for c in w.history
+        )
         quality = f"{LOW}: {'; '.join(w.reasons)}" if w.low_quality else "ok"
         lines.append(f"| {w.id} | {w.start_s:.3f} | {w.end_s:.3f} | {w.label} | {quality} | {history or '-'} |")
     return "\n".join(lines)

@@ -13,16 +13,14 @@ from typing import Any
 
 import numpy as np
 
+from saeda_collect.addresses import SESSION, resolve
 from saeda_collect.errors import LabelError, SessionError
 from saeda_collect.labels import LabelChange, LabelState, load_session_labels
 from saeda_collect.labels.mixed import MIXED, mixed_windows
-from saeda_collect.session.reader import Session
 from saeda_collect.session.verify import open_checked
 from saeda_collect.session.view import SessionView
-from saeda_collect.addresses import SESSION, resolve
 from saeda_collect.tasks import label_text
 from saeda_collect.windows import Window, compute_windows
-
 
 
 @dataclass(frozen=True)
@@ -62,7 +60,9 @@ def window_views(windows: list[Window], state: LabelState) -> list[WindowView]:
     labels = [state.label(w.id) for w in windows]
     mixed = mixed_windows(windows, labels)
     return [
-        WindowView(w.id, w.start_s, w.end_s, MIXED if i in mixed else label_text(label), w.low_quality, w.reasons, tuple(history.get(w.id, ())))
+        WindowView(
+            w.id, w.start_s, w.end_s, MIXED if i in mixed else label_text(label), w.low_quality, w.reasons, tuple(history.get(w.id, ()))
+        )
         for i, (w, label) in enumerate(zip(windows, labels, strict=True))
     ]
 
@@ -81,7 +81,9 @@ def _from_session_folder(path: Path, session_id: str | None, label: str | None) 
         raise SessionError(f"{path}: holds session {session.session_id}, not {session_id!r}; drop --session or pick another folder")
     state = load_session_labels(session)
     if label is not None and label != session.label:
-        raise SessionError(f"{path}: session {session.session_id} was captured as {label_text(session.label)!r}, not {label!r}; drop --label")
+        raise SessionError(
+            f"{path}: session {session.session_id} was captured as {label_text(session.label)!r}, not {label!r}; drop --label"
+        )
     windows = compute_windows(session, state.window_params)
     return ReviewItem(session, window_views(windows, state), origin=f"session folder {path}")
 

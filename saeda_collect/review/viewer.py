@@ -18,9 +18,9 @@ from pathlib import Path
 import rerun as rr
 
 from saeda_collect.errors import SaedaError
+from saeda_collect.progress import SILENT, Progress
 from saeda_collect.review import paths
 from saeda_collect.review.blueprint import review_blueprint
-from saeda_collect.progress import SILENT, Progress
 from saeda_collect.review.recording import log_review
 from saeda_collect.review.source import ReviewItem
 from saeda_collect.review.suggested import log_suggestions
@@ -59,7 +59,12 @@ def _listening(port: int) -> bool:
 
 
 def spawn_review(
-    item: ReviewItem, *, window: int | None = None, slop_s: float | None = None, port: int = DEFAULT_PORT, progress: Progress = SILENT,
+    item: ReviewItem,
+    *,
+    window: int | None = None,
+    slop_s: float | None = None,
+    port: int = DEFAULT_PORT,
+    progress: Progress = SILENT,
     suggestions: Suggestions | None = None,
 ) -> None:
     """Spawn a native viewer and stream the review into it (with the lane of `suggestions` where given)."""

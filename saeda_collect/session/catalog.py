@@ -91,11 +91,18 @@ def list_sessions(directory: str | Path) -> list[dict[str, Any]]:
     for path in sorted(p for p in Path(directory).iterdir() if (p / "zarr.json").is_file()):
         try:
             session = Session(path)
-            rows.append({
-                "path": str(path), "session_id": session.session_id, "status": session.status,
-                "task": session.task, "label": session.label, "started": session.record.clock.start_iso,
-                "frames": {s: frames_held(session, s) for s in session.sensors}, "error": None,
-            })
+            rows.append(
+                {
+                    "path": str(path),
+                    "session_id": session.session_id,
+                    "status": session.status,
+                    "task": session.task,
+                    "label": session.label,
+                    "started": session.record.clock.start_iso,
+                    "frames": {s: frames_held(session, s) for s in session.sensors},
+                    "error": None,
+                }
+            )
         except SaedaError as err:
             rows.append({"path": str(path), "session_id": path.name, "status": "unreadable", "error": str(err)})
     return sorted(rows, key=lambda r: r.get("started", ""))

@@ -29,7 +29,9 @@ import numpy as np
 import zarr
 from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, TransposeCodec, ZstdCodec
 
-from saeda_collect.outputs import write_file as write_file  # re-exported: the session writer and skeleton write through it, tests patch it here
+from saeda_collect.outputs import (
+    write_file as write_file,  # re-exported: the session writer and skeleton write through it, tests patch it here
+)
 from saeda_collect.zarr_private import compressor_encoder
 
 # What an encoder takes: an array of rows, or a list of frames (each one row).
@@ -144,4 +146,3 @@ def write_files(root: Path, items: list[tuple[str, bytes]]) -> None:
     folder = os.fspath(root)
     for key, data in items:
         write_file(f"{folder}/{key}", data)
-

@@ -30,7 +30,9 @@ def open_session_group(path: Path, *, writable: bool) -> zarr.Group:
     try:
         return zarr.open_group(zarr.storage.LocalStore(path, read_only=not writable), mode="r+" if writable else "r")
     except (ValueError, TypeError, KeyError, OSError) as err:  # JSONDecodeError is a ValueError
-        raise SessionError(f"{path}: its zarr.json cannot be read as a session ({type(err).__name__}: {err}); the folder is damaged") from err
+        raise SessionError(
+            f"{path}: its zarr.json cannot be read as a session ({type(err).__name__}: {err}); the folder is damaged"
+        ) from err
 
 
 MAX_SESSION_S = 7 * 24 * 3600  # a week: far beyond a lab capture, small enough to window
@@ -51,7 +53,9 @@ class Session(SessionView):
         """A clock spanning more than MAX_SESSION_S would make windowing and review run for ever."""
         span = self.record.clock.duration_s
         if span is not None and span > MAX_SESSION_S:
-            raise SessionError(f"{self.path}: clock spans {span:.3g} s, more than a session can ({MAX_SESSION_S} s); the attributes are damaged")
+            raise SessionError(
+                f"{self.path}: clock spans {span:.3g} s, more than a session can ({MAX_SESSION_S} s); the attributes are damaged"
+            )
 
     def array(self, sensor: str, name: str) -> zarr.Array[Any]:
         try:

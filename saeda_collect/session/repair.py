@@ -34,10 +34,11 @@ class SensorRepair:
     trimmed: int  # frames on disk in some of frames/stamps/counter but not all
     unwritten: int  # frames the arrays' shape claimed (grown ahead) that no chunk held
 
-
     def describe(self) -> str:
-        return (f"kept {self.kept} frames, trimmed {self.trimmed} whose chunks were not in all three arrays "
-                f"and {self.unwritten} that the arrays' shape counted but no chunk held")
+        return (
+            f"kept {self.kept} frames, trimmed {self.trimmed} whose chunks were not in all three arrays "
+            f"and {self.unwritten} that the arrays' shape counted but no chunk held"
+        )
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,9 @@ def repair(path: str | Path) -> RepairReport:
         end_s = (last - record.clock.start_monotonic_ns) / 1e9
     for fix in done:
         detail = f"{fix.describe()}; frames buffered in memory at the kill (at most 1 s) are lost"
-        event = SessionEvent(sensor=fix.sensor, kind="repaired", t_s=end_s or 0.0, detail=detail, extra={"trimmed": fix.trimmed, "kept": fix.kept})
+        event = SessionEvent(
+            sensor=fix.sensor, kind="repaired", t_s=end_s or 0.0, detail=detail, extra={"trimmed": fix.trimmed, "kept": fix.kept}
+        )
         record = record.with_stats(fix.sensor, frames=fix.kept).with_event(event)
     attributes = replace(record, status=layout.STATUS_REPAIRED).to_json()
     validate(attributes, "session", str(path))

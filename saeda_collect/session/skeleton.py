@@ -27,7 +27,9 @@ ROOT_DOCUMENT = "zarr.json"
 GroupSpecs = dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]]
 
 
-def create_hierarchy(path: Path, attributes: dict[str, Any], groups: GroupSpecs) -> tuple[zarr.Group, dict[str, dict[str, zarr.Array[Any]]]]:
+def create_hierarchy(
+    path: Path, attributes: dict[str, Any], groups: GroupSpecs
+) -> tuple[zarr.Group, dict[str, dict[str, zarr.Array[Any]]]]:
     """Create the root group at `path` (which must hold no zarr hierarchy yet) with `attributes`,
     and its groups and arrays; returns the root and the arrays by group and name."""
     if (path / ROOT_DOCUMENT).exists():
@@ -47,10 +49,12 @@ async def _made_in_memory(attributes: dict[str, Any], groups: GroupSpecs) -> tup
     store = MemoryStore()
     root = await open_group(store, mode="w-", attributes=attributes)
     made = await asyncio.gather(*(root.create_group(name, attributes=attrs) for name, (attrs, _) in groups.items()))
-    specs = [(name, key, group, spec) for (name, (_, arrays)), group in zip(groups.items(), made) for key, spec in arrays.items()]
+    specs = [
+        (name, key, group, spec) for (name, (_, arrays)), group in zip(groups.items(), made, strict=True) for key, spec in arrays.items()
+    ]
     created = await asyncio.gather(*(group.create_array(key, **spec) for _, key, group, spec in specs))
     arrays: dict[str, dict[str, Any]] = {name: {} for name in groups}
-    for (name, key, _, _), array in zip(specs, created):
+    for (name, key, _, _), array in zip(specs, created, strict=True):
         arrays[name][key] = array
     prototype = buffer_prototype()
     documents = {key: (await listed_value(store, key, prototype)).to_bytes() async for key in store.list()}
@@ -59,4 +63,6 @@ async def _made_in_memory(attributes: dict[str, Any], groups: GroupSpecs) -> tup
 
 def _array_in(store: LocalStore, array: Any) -> zarr.Array[Any]:
     """The same array (metadata and config) on `store`."""
-    return zarr.Array[Any](zarr.AsyncArray(metadata=array.metadata, store_path=StorePath(store, array.store_path.path), config=array.config))
+    return zarr.Array[Any](
+        zarr.AsyncArray(metadata=array.metadata, store_path=StorePath(store, array.store_path.path), config=array.config)
+    )

@@ -79,7 +79,9 @@ def _check_chunks(array: zarr.Array[Any], name: str, n_chunks: int) -> list[str]
         try:
             array[lo:hi]
         except Exception as err:  # noqa: BLE001 - any codec's failure means damaged bytes
-            return [f"{name}: chunk {k} (frames {lo}-{hi - 1}) is damaged: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"]
+            return [
+                f"{name}: chunk {k} (frames {lo}-{hi - 1}) is damaged: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+            ]
     return []
 
 

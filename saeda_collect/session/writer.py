@@ -30,7 +30,7 @@ import getpass
 import time
 import uuid
 from dataclasses import dataclass, field, replace
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +42,15 @@ from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.errors import ConfigError, DiskError
 from saeda_collect.records.session import Clock, Gap, SensorRecord, SensorStats, SessionEvent, SessionRecord
 from saeda_collect.session import layout
-from saeda_collect.session.chunks import COLUMN_COMPRESSORS, COUNTER_COMPRESSORS, ChunkEncoder, Rows, frame_compressors, frame_filters, write_files
+from saeda_collect.session.chunks import (
+    COLUMN_COMPRESSORS,
+    COUNTER_COMPRESSORS,
+    ChunkEncoder,
+    Rows,
+    frame_compressors,
+    frame_filters,
+    write_files,
+)
 from saeda_collect.session.skeleton import create_hierarchy
 from saeda_collect.tasks import label_text
 from saeda_collect.validation import check_text, schema_version, validate
@@ -96,7 +104,7 @@ class SessionWriter:
         for name, text in (("label", label), ("operator", operator), ("note", note)):
             if text:  # before anything is written: a newline or an escape code would reach every listing
                 check_text(text, name, "capture", error=ConfigError)
-        now = datetime.now(timezone.utc)
+        now = datetime.now(UTC)
         self.session_id = new_session_id(task, label, now)
         self.path = Path(out_dir) / self.session_id
         rig_doc = rig.to_dict()
@@ -197,7 +205,7 @@ class SessionWriter:
         """Start the session's clock at `start_ns` (wall clock `unix_ns`), for a recording made
         elsewhere whose stamps are on its own clock (`saeda session import`); `close(stop_ns=...)`
         then ends it where the recording ends."""
-        start_iso = datetime.fromtimestamp(unix_ns / 1e9, timezone.utc).isoformat()
+        start_iso = datetime.fromtimestamp(unix_ns / 1e9, UTC).isoformat()
         self.record = replace(self.record, clock=Clock(start_monotonic_ns=start_ns, start_unix_ns=unix_ns, start_iso=start_iso))
 
     def set_imported(self, provenance: dict[str, Any]) -> None:
@@ -264,7 +272,9 @@ class SessionWriter:
             self._trim()
             self._put_attrs()
         except OSError as err:
-            raise DiskError(f"{self.path}: could not write the final attributes ({err}); free space, then run `saeda session repair {self.path}`") from err
+            raise DiskError(
+                f"{self.path}: could not write the final attributes ({err}); free space, then run `saeda session repair {self.path}`"
+            ) from err
         return self.path
 
     def _put_attrs(self) -> None:
@@ -279,8 +289,11 @@ def _array_specs(info: SensorInfo) -> dict[str, dict[str, Any]]:
     shape = tuple(info.shape)
     column = {"shape": (0,), "chunks": (chunk_len,), "dtype": "int64", "compressors": COLUMN_COMPRESSORS, "config": ARRAY_CONFIG}
     frames = {
-        "shape": (0, *shape), "chunks": (chunk_len, *shape), "dtype": info.dtype, "config": ARRAY_CONFIG,
-        "filters": frame_filters(info.dtype, 1 + len(shape)), "compressors": frame_compressors(info.dtype),
+        "shape": (0, *shape),
+        "chunks": (chunk_len, *shape),
+        "dtype": info.dtype,
+        "config": ARRAY_CONFIG,
+        "filters": frame_filters(info.dtype, 1 + len(shape)),
+        "compressors": frame_compressors(info.dtype),
     }
     return {layout.FRAMES: frames, layout.STAMPS: column, layout.COUNTER: column | {"compressors": COUNTER_COMPRESSORS}}
-

@@ -87,9 +87,7 @@ def dataset(modality: str, task: str, plan: SessionPlan, progress=None) -> tuple
     return np.concatenate(xs), np.array(ys), np.array(groups)
 
 
-def session_split_score(
-    task: str, x: np.ndarray, y: np.ndarray, groups: np.ndarray, folds: int = 3, components: int = 20
-) -> float:
+def session_split_score(task: str, x: np.ndarray, y: np.ndarray, groups: np.ndarray, folds: int = 3, components: int = 20) -> float:
     """Accuracy (classification) or R^2 (regression) over folds that hold out whole sessions."""
     from sklearn.decomposition import PCA
     from sklearn.discriminant_analysis import LinearDiscriminantAnalysis

@@ -55,8 +55,15 @@ class ReplaySensor(Sensor):
     index, kept across reopen; frame i of a stream is due i / (fps * speed) after it began.
     """
 
-    def __init__(self, config: SensorConfig, info: SensorInfo, frames: Sequence[np.ndarray], *,
-                 speed: float | None = 1.0, n_frames: int | None = None) -> None:
+    def __init__(
+        self,
+        config: SensorConfig,
+        info: SensorInfo,
+        frames: Sequence[np.ndarray],
+        *,
+        speed: float | None = 1.0,
+        n_frames: int | None = None,
+    ) -> None:
         super().__init__(config)
         if not frames:
             raise ValueError(f"sensors.{config.name}: a replay needs at least one frame")

@@ -72,7 +72,9 @@ def route_from_legs(legs: Sequence[Sequence[object]], task: str, source: str) ->
     return tuple(checked)
 
 
-def random_route(task: str, rng: np.random.Generator, *, seconds: float = 180.0, changes: tuple[int, int] = (4, 6), min_leg_s: float = 15.0) -> tuple[Leg, ...]:
+def random_route(
+    task: str, rng: np.random.Generator, *, seconds: float = 180.0, changes: tuple[int, int] = (4, 6), min_leg_s: float = 15.0
+) -> tuple[Leg, ...]:
     """A route of `seconds` with a number of changes drawn from `changes` (inclusive), each
     leg at least `min_leg_s` long and on another surface than the leg before it."""
     n = int(rng.integers(changes[0], changes[1] + 1)) + 1

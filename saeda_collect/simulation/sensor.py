@@ -74,7 +74,9 @@ class SimulatedSensor(Sensor):
             if self.route is None:
                 self._renderer = make_renderer(self.modality, self.surface, self.task, self.shape, self.seed, self.scene_seed, self.arena)
             else:
-                self._renderer = make_route_renderer(self.modality, self.route, self.task, self.shape, self.seed, self.scene_seed, self.arena)
+                self._renderer = make_route_renderer(
+                    self.modality, self.route, self.task, self.shape, self.seed, self.scene_seed, self.arena
+                )
         self._opened = True
 
     def _resume_after_outage(self) -> None:

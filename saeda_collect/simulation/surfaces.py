@@ -133,29 +133,38 @@ class Surface:
 # --- floor surfaces --------------------------------------------------------------------
 _FLOOR_LOOKS: dict[str, tuple[LidarLook, RadarLook]] = {
     "wooden_floor": (
-        LidarLook(lift_mm=2.0, plank_mm=140.0, joint_mm=3.0, joint_depth_mm=3.0, step_mm=0.8,
-                  rough_mm=0.35, rough_len_mm=(2.0, 40.0), wave_mm=0.3, wave_len_mm=300.0,
-                  noise_mm=1.4, dropout=2e-4, gloss=0.02),
+        LidarLook(
+            lift_mm=2.0,
+            plank_mm=140.0,
+            joint_mm=3.0,
+            joint_depth_mm=3.0,
+            step_mm=0.8,
+            rough_mm=0.35,
+            rough_len_mm=(2.0, 40.0),
+            wave_mm=0.3,
+            wave_len_mm=300.0,
+            noise_mm=1.4,
+            dropout=2e-4,
+            gloss=0.02,
+        ),
         RadarLook(specular=0.12, diffuse=0.022, spec_width_deg=3.0, layer_mm=15.0, layer_eps=2.0, subsurface=0.035),
     ),
     "tiles": (
-        LidarLook(lift_mm=1.0, tile_mm=300.0, joint_mm=6.0, joint_depth_mm=2.5, step_mm=0.5,
-                  rough_mm=0.08, noise_mm=1.2, dropout=1e-4, gloss=0.05),
+        LidarLook(
+            lift_mm=1.0, tile_mm=300.0, joint_mm=6.0, joint_depth_mm=2.5, step_mm=0.5, rough_mm=0.08, noise_mm=1.2, dropout=1e-4, gloss=0.05
+        ),
         RadarLook(specular=0.17, diffuse=0.018, spec_width_deg=2.5, layer_mm=10.0, layer_eps=6.0, subsurface=0.02),
     ),
     "thin_carpet": (
-        LidarLook(lift_mm=6.0, rough_mm=1.2, rough_len_mm=(2.5, 2.5), wave_mm=0.5, wave_len_mm=80.0,
-                  noise_mm=2.0, dropout=8e-4),
+        LidarLook(lift_mm=6.0, rough_mm=1.2, rough_len_mm=(2.5, 2.5), wave_mm=0.5, wave_len_mm=80.0, noise_mm=2.0, dropout=8e-4),
         RadarLook(specular=0.05, diffuse=0.055, spec_width_deg=8.0, layer_mm=6.0, layer_eps=1.5, subsurface=0.07),
     ),
     "thick_carpet": (
-        LidarLook(lift_mm=20.0, rough_mm=4.0, rough_len_mm=(3.5, 3.5), wave_mm=1.5, wave_len_mm=60.0,
-                  noise_mm=3.4, dropout=2e-3),
+        LidarLook(lift_mm=20.0, rough_mm=4.0, rough_len_mm=(3.5, 3.5), wave_mm=1.5, wave_len_mm=60.0, noise_mm=3.4, dropout=2e-3),
         RadarLook(specular=0.045, diffuse=0.065, spec_width_deg=10.0, layer_mm=18.0, layer_eps=1.3, subsurface=0.05),
     ),
     "leather": (
-        LidarLook(lift_mm=2.0, rough_mm=0.12, wave_mm=1.6, wave_len_mm=30.0, noise_mm=1.4,
-                  dropout=2e-4, gloss=0.04),
+        LidarLook(lift_mm=2.0, rough_mm=0.12, wave_mm=1.6, wave_len_mm=30.0, noise_mm=1.4, dropout=2e-4, gloss=0.04),
         RadarLook(specular=0.12, diffuse=0.024, spec_width_deg=4.0, layer_mm=2.0, layer_eps=3.0, subsurface=0.05),
     ),
 }
@@ -181,21 +190,38 @@ SAND_LIDAR_DROPOUT = 0.05  # low-amplitude chance at zero roughness
 SAND_LIDAR_DROPOUT_UM = 30.0  # e-folding roughness of that chance
 SAND_LIDAR_GLOSS = 0.5  # saturation chance in the specular spot at zero roughness
 SAND_LIDAR_NOISE_MM = 2.0  # ranging noise (roughness changes it by a tiny amount)
-SAND_SPREAD = SessionSpread(height_sd_mm=3.0, speed_mm_s=(0.0, 0.0), texture_sd=0.1, radar_gain_sd=0.06,
-                            coverage_sd=0.0, angle_deg=8.0, jitter_mm=0.3, tilt_deg=0.1, roughness_sd=0.03,
-                            albedo_sd=0.12)
+SAND_SPREAD = SessionSpread(
+    height_sd_mm=3.0,
+    speed_mm_s=(0.0, 0.0),
+    texture_sd=0.1,
+    radar_gain_sd=0.06,
+    coverage_sd=0.0,
+    angle_deg=8.0,
+    jitter_mm=0.3,
+    tilt_deg=0.1,
+    roughness_sd=0.03,
+    albedo_sd=0.12,
+)
 
 
 def _sandpaper_surface(grit: str) -> Surface:
     um = SANDPAPER.target(grit)
-    lidar = LidarLook(rough_mm=0.02, noise_mm=SAND_LIDAR_NOISE_MM,
-                      dropout=SAND_LIDAR_DROPOUT * math.exp(-um / SAND_LIDAR_DROPOUT_UM),
-                      gloss=SAND_LIDAR_GLOSS * math.exp(-um / SAND_LIDAR_DROPOUT_UM))
-    radar = RadarLook(specular=SAND_RADAR_SPECULAR * (1 - SAND_RADAR_SPECULAR_LOSS_PER_UM * um),
-                      diffuse=SAND_RADAR_DIFFUSE_PER_UM * um, diffuse_exp=1.5, spec_width_deg=2.0,
-                      layer_mm=5.0, layer_eps=2.6, subsurface=0.02)
-    return Surface("sandpaper", grit, SANDPAPER_DISTANCE_MM, lidar, radar, static=True,
-                   roughness_um=um, spread=SAND_SPREAD)
+    lidar = LidarLook(
+        rough_mm=0.02,
+        noise_mm=SAND_LIDAR_NOISE_MM,
+        dropout=SAND_LIDAR_DROPOUT * math.exp(-um / SAND_LIDAR_DROPOUT_UM),
+        gloss=SAND_LIDAR_GLOSS * math.exp(-um / SAND_LIDAR_DROPOUT_UM),
+    )
+    radar = RadarLook(
+        specular=SAND_RADAR_SPECULAR * (1 - SAND_RADAR_SPECULAR_LOSS_PER_UM * um),
+        diffuse=SAND_RADAR_DIFFUSE_PER_UM * um,
+        diffuse_exp=1.5,
+        spec_width_deg=2.0,
+        layer_mm=5.0,
+        layer_eps=2.6,
+        subsurface=0.02,
+    )
+    return Surface("sandpaper", grit, SANDPAPER_DISTANCE_MM, lidar, radar, static=True, roughness_um=um, spread=SAND_SPREAD)
 
 
 def get_surface(task: str, label: str) -> Surface:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -53,7 +54,7 @@ def change_points(series: FeatureSeries, search: ChangeSearch = ChangeSearch()) 
             cuts = [start + b for b in _search(series.values[start:stop], search.penalty, min_bins)]
             if cuts:
                 edges = [start, *cuts, stop]
-                split += list(zip(edges[:-1], edges[1:]))
+                split += list(pairwise(edges))
                 bounds.update(cuts)
         if not split:
             break

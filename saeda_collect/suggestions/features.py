@@ -57,7 +57,13 @@ def depth_features(frames: np.ndarray, invalid_min: int) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):  # a frame with no valid pixel: NaN, filled later
         offset = _masked_mean(depth, valid)
         spread = np.sqrt(np.maximum(_masked_mean(depth**2, valid) - offset**2, 0.0))
-        columns = [n_valid / flat.shape[1], np.where(n_valid > 0, median, np.nan), spread, _mean_step(depth, valid, axis=-1), _mean_step(depth, valid, axis=-2)]
+        columns = [
+            n_valid / flat.shape[1],
+            np.where(n_valid > 0, median, np.nan),
+            spread,
+            _mean_step(depth, valid, axis=-1),
+            _mean_step(depth, valid, axis=-2),
+        ]
     return np.stack(columns, axis=1)
 
 

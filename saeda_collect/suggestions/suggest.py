@@ -14,6 +14,7 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 from saeda_collect.errors import ConfigError
 from saeda_collect.session.view import SessionView
@@ -49,7 +50,7 @@ def suggest(
     changes = change_points(series, search)
     bounds = [series.start_s, *changes, max(series.boundary_s(len(series.values)), windows[-1].end_s)]
     per_window = None if predictions is None else aligned(windows, predictions, run)
-    segments = tuple(_segment(a, b, windows, per_window) for a, b in zip(bounds[:-1], bounds[1:]))
+    segments = tuple(_segment(a, b, windows, per_window) for a, b in pairwise(bounds))
     order, why = _check_order(windows, changes, segments, per_window)
     return Suggestions(session.session_id, segments, tuple(order), run, details, tuple(why))
 
@@ -115,7 +116,11 @@ def _disagreeing(windows: Sequence[Span], segments: tuple[Segment, ...], per_win
     """Windows predicted otherwise than their segment's label, least confident first."""
     out = []
     for segment in segments:
-        out += [i for i in _inside(windows, segment.start_s, segment.end_s) if segment.label is not None and per_window[i].label != segment.label]
+        out += [
+            i
+            for i in _inside(windows, segment.start_s, segment.end_s)
+            if segment.label is not None and per_window[i].label != segment.label
+        ]
     return sorted(out, key=lambda i: (per_window[i].confidence if per_window[i].confidence is not None else 0.0, i))
 
 

@@ -38,6 +38,8 @@ def needs_train_extra(name: str, command: Callable[..., Any]) -> Callable[..., A
         except ModuleNotFoundError as err:
             if (err.name or "").split(".")[0] not in TRAINER_PACKAGES:
                 raise
-            raise ConfigError(f"saeda {name} needs the trainer's packages ({err.name} is not installed): pip install 'saeda[train]'") from err
+            raise ConfigError(
+                f"saeda {name} needs the trainer's packages ({err.name} is not installed): pip install 'saeda[train]'"
+            ) from err
 
     return run

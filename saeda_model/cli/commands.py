@@ -10,7 +10,7 @@ import contextlib
 import json
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
@@ -22,16 +22,30 @@ SOURCE = typer.Option("lidar", "--source", help="the sensor whose labels are all
 TARGET = typer.Option("radar", "--target", help="the sensor the model will run on (few labels)")
 SEED = typer.Option(0, "--seed", help="seed of the labelled draw and of training")
 EPOCHS = typer.Option(None, "--epochs", help="cap on epochs per training stage (default: the method's; stages stop at convergence)")
-VIEW = typer.Option("meanstd", "--view", help="window image: meanstd (temporal mean + std, + valid-return fraction for the lidar) or stack (frames as channels)")
+VIEW = typer.Option(
+    "meanstd",
+    "--view",
+    help="window image: meanstd (temporal mean + std, + valid-return fraction for the lidar) or stack (frames as channels)",
+)
 # 32x32 by default: on native lidar frames (60x160) one small-data SAEDA fit took 4x
 # as long (docs/decisions.md, D-01); "native" keeps each sensor's size.
 SIZE = typer.Option("32x32", "--size", help="resize window images to HxW, or 'native' to keep each sensor's size")
 PARAM = typer.Option([], "--param", help="extra method setting KEY=VALUE (VALUE as JSON), repeatable, e.g. --param beta=0.5")
-PROTOCOL = typer.Option("paper", "--protocol", help="paper: every source label, k target labels per class, every train window a pair; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs")
-CACHE = typer.Option(None, "--cache", help="folder for decoded windows, keyed by the version's snapshot: later runs on the same version skip decoding")
+PROTOCOL = typer.Option(
+    "paper",
+    "--protocol",
+    help="paper: every source label, k target labels per class, every train window a pair; rig: labelled sessions give the labels, unlabelled sessions (capture --unlabelled) the pairs",
+)
+CACHE = typer.Option(
+    None, "--cache", help="folder for decoded windows, keyed by the version's snapshot: later runs on the same version skip decoding"
+)
 # The registry's names (a lab install, without torch, lists them too); what a method can do is its class's.
 METHOD_NAMES = ", ".join(METHODS)
-HIDE = typer.Option(0, "--hide-sessions", help="--protocol rig: treat this many labelled train sessions per class as unlabelled (their labels hidden), to compare pairs with labels")
+HIDE = typer.Option(
+    0,
+    "--hide-sessions",
+    help="--protocol rig: treat this many labelled train sessions per class as unlabelled (their labels hidden), to compare pairs with labels",
+)
 
 
 @contextlib.contextmanager
@@ -97,13 +111,13 @@ def train_command(
     method: str = typer.Option("saeda", "--method", help=f"one of {METHOD_NAMES} (one that fuses both sensors runs in `saeda sweep` only)"),
     labelled_per_class: int = typer.Option(5, "--labelled-per-class", help="labelled target windows per class (0: all of the train split)"),
     seed: int = SEED,
-    epochs: Optional[int] = EPOCHS,
+    epochs: int | None = EPOCHS,
     view: str = VIEW,
-    size: Optional[str] = SIZE,
+    size: str | None = SIZE,
     param: list[str] = PARAM,
     protocol: str = PROTOCOL,
     hide_sessions: int = HIDE,
-    cache: Optional[Path] = CACHE,
+    cache: Path | None = CACHE,
     device: str = typer.Option("cpu", "--device", help="cpu, or cuda (under torchrun: one GPU per process, nccl)"),
 ) -> None:
     """Train one method and write a run folder (config, metrics, pictures, checkpoint).
@@ -154,7 +168,7 @@ def _summary(metrics: dict[str, Any]) -> str:
 
 def evaluate_command(
     run: Path = typer.Argument(..., help="a run folder written by saeda train"),
-    dataset: Optional[str] = typer.Option(None, "--dataset", help="score on this version's test split instead of the run's"),
+    dataset: str | None = typer.Option(None, "--dataset", help="score on this version's test split instead of the run's"),
     as_json: bool = typer.Option(False, "--json", help="print the metrics as JSON"),
 ) -> None:
     """Score a trained run on a test split (its own dataset version by default)."""
@@ -162,18 +176,22 @@ def evaluate_command(
 
     metrics = evaluate_run(run, dataset)
     say_warnings(metrics)
-    typer.echo(json.dumps(metrics, indent=2) if as_json else f"{metrics['method']} {metrics['direction']} on {metrics['dataset']}: {_summary(metrics)}")
+    typer.echo(
+        json.dumps(metrics, indent=2)
+        if as_json
+        else f"{metrics['method']} {metrics['direction']} on {metrics['dataset']}: {_summary(metrics)}"
+    )
 
 
 def predict_command(
     run: Path = typer.Argument(..., help="a run folder written by saeda train"),
-    session: Optional[Path] = typer.Argument(None, help="a session folder: one prediction per window"),
+    session: Path | None = typer.Argument(None, help="a session folder: one prediction per window"),
     live: bool = typer.Option(False, "--live", help="run on the live target-sensor stream (the radar-only robot)"),
-    rig: Optional[Path] = typer.Option(None, "--rig", help="--live: the rig TOML"),
+    rig: Path | None = typer.Option(None, "--rig", help="--live: the rig TOML"),
     simulate: bool = typer.Option(False, "--simulate", help="--live: the simulated rig"),
-    label: Optional[str] = typer.Option(None, "--label", help="--live --simulate: the surface the simulated robot drives over"),
+    label: str | None = typer.Option(None, "--label", help="--live --simulate: the surface the simulated robot drives over"),
     duration: float = typer.Option(30.0, "--duration", help="--live: seconds to run"),
-    rrd: Optional[Path] = typer.Option(None, "--rrd", help="--live: also log frames and predictions to this Rerun file"),
+    rrd: Path | None = typer.Option(None, "--rrd", help="--live: also log frames and predictions to this Rerun file"),
 ) -> None:
     """Predict with a trained run: each window of a session folder, or live."""
     if live:
@@ -199,21 +217,33 @@ def predict_command(
 def sweep_command(
     dataset: str = typer.Argument(..., help="dataset version PATH@1.0.0"),
     out: Path = typer.Option(..., "--out", help="folder for the table (JSON, CSV) and the curve picture"),
-    methods: str = typer.Option("saeda,distill,target-only,coral,dann,vada,ape", "--methods", help=f"comma-separated methods, of {METHOD_NAMES}"),
+    methods: str = typer.Option(
+        "saeda,distill,target-only,coral,dann,vada,ape", "--methods", help=f"comma-separated methods, of {METHOD_NAMES}"
+    ),
     budgets: str = typer.Option("1,2,5,10,20", "--budgets", help="labelled target windows per class, comma-separated (0: every label)"),
     seeds: int = typer.Option(5, "--seeds", help="seeds per cell (mean and std over them)"),
     directions: str = typer.Option("lidar->radar,radar->lidar", "--directions", help="source->target pairs"),
     columns: bool = typer.Option(True, "--columns/--no-columns", help="also the paper's five columns (alone, transfer, fusion)"),
-    epochs: Optional[int] = EPOCHS,
+    epochs: int | None = EPOCHS,
     view: str = VIEW,
-    size: Optional[str] = SIZE,
-    param: list[str] = typer.Option([], "--param", help="a method's setting METHOD.KEY=VALUE (VALUE as JSON), repeatable, e.g. saeda.lr=1e-3"),
+    size: str | None = SIZE,
+    param: list[str] = typer.Option(
+        [], "--param", help="a method's setting METHOD.KEY=VALUE (VALUE as JSON), repeatable, e.g. saeda.lr=1e-3"
+    ),
     protocol: str = PROTOCOL,
     hide_sessions: int = HIDE,
-    cache: Optional[Path] = CACHE,
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="run the fits on this dask.distributed cluster, tcp://HOST:PORT (its workers must see the dataset)"),
-    workers: Optional[int] = typer.Option(None, "--workers", help="run the fits on N local worker processes (one thread each), started and stopped here"),
-    resume: bool = typer.Option(False, "--resume", help="--out holds an unfinished sweep of the same grid: fit only the cells missing from its cells.csv (and the failed ones)"),
+    cache: Path | None = CACHE,
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="run the fits on this dask.distributed cluster, tcp://HOST:PORT (its workers must see the dataset)"
+    ),
+    workers: int | None = typer.Option(
+        None, "--workers", help="run the fits on N local worker processes (one thread each), started and stopped here"
+    ),
+    resume: bool = typer.Option(
+        False,
+        "--resume",
+        help="--out holds an unfinished sweep of the same grid: fit only the cells missing from its cells.csv (and the failed ones)",
+    ),
 ) -> None:
     """The label-budget question: every method x budget x seed x direction, as a table and a curve."""
     from rich.console import Console
@@ -243,7 +273,10 @@ def sweep_command(
         failed = result.cells[result.cells["status"] == "failed"]
         for row in failed.itertuples():
             typer.echo(f"failed: {row.direction} {row.method} k={row.budget} seed {row.seed}: {row.error}", err=True)
-        typer.echo(f"{len(failed)} of {len(result.cells)} fits failed (rows with status 'failed' in {out / 'cells.csv'}); --resume fits them again", err=True)
+        typer.echo(
+            f"{len(failed)} of {len(result.cells)} fits failed (rows with status 'failed' in {out / 'cells.csv'}); --resume fits them again",
+            err=True,
+        )
         raise typer.Exit(1)
 
 

@@ -49,11 +49,15 @@ def demo(
     from saeda_model.run import method_class
 
     if labelled < 3 or unlabelled < 1:
-        raise ConfigError(f"--labelled-sessions {labelled} --unlabelled-sessions {unlabelled}: the demo needs 3+ labelled (whole-session splits) and 1+ unlabelled per class")
+        raise ConfigError(
+            f"--labelled-sessions {labelled} --unlabelled-sessions {unlabelled}: the demo needs 3+ labelled (whole-session splits) and 1+ unlabelled per class"
+        )
     names = [m.strip() for m in methods.split(",") if m.strip()]
     classes = [method_class(name) for name in names]  # an unknown one is refused before anything is captured
     if not names or any(cls.fuses_sensors for cls in classes):
-        raise ConfigError(f"--methods {methods!r}: name one or more methods that run on one sensor (one that fuses both needs both at inference)")
+        raise ConfigError(
+            f"--methods {methods!r}: name one or more methods that run on one sensor (one that fuses both needs both at inference)"
+        )
     if out.exists() and (not out.is_dir() or any(out.iterdir())):  # never mix two demos, never delete anything
         raise ConfigError(f"--out {out}: already holds files (an earlier demo?); remove it or pick a new folder with --out")
     out.mkdir(parents=True, exist_ok=True)
@@ -65,7 +69,9 @@ def demo(
     review = write_review_file(console, dataset, out / "review.rrd")
     runs = RigRuns(console, out / "runs", out / "cache", epochs or None, size, seed)
     rows = runs.compare(dataset, names)
-    console.print(f"5/5 every-label ceiling: the {len(sessions.unlabelled)} unlabelled sessions labelled afterwards (here from the simulator's surface), tag 1.1.0 ...")
+    console.print(
+        f"5/5 every-label ceiling: the {len(sessions.unlabelled)} unlabelled sessions labelled afterwards (here from the simulator's surface), tag 1.1.0 ..."
+    )
     rows.append(runs.ceiling(label_afterwards(out / "floor-ds", sessions.unlabelled, "1.1.0")))
     print_results(console, rows, labelled, unlabelled, seconds)
     robot = out / "runs" / ("distill" if "distill" in names else names[0])
@@ -92,7 +98,9 @@ class RigRuns:
         self.console, self.folder, self.cache, self.epochs, self.size, self.seed = console, folder, cache, epochs, size, seed
 
     def compare(self, dataset: str, methods: list[str]) -> list[dict[str, Any]]:
-        self.console.print(f"4/5 rig protocol, lidar -> radar: labels of the labelled sessions, pairs of the unlabelled ones: {', '.join(methods)}")
+        self.console.print(
+            f"4/5 rig protocol, lidar -> radar: labels of the labelled sessions, pairs of the unlabelled ones: {', '.join(methods)}"
+        )
         return [self.run(dataset, method, method, "rig") for method in methods]
 
     def ceiling(self, dataset: str) -> dict[str, Any]:
@@ -109,7 +117,14 @@ class RigRuns:
             result = train_run(spec, self.folder / name, cache=self.cache)
         m = result.metrics
         self.console.print(f"    {name:<12} accuracy {m['accuracy']:.3f}  macro F1 {m['macro_f1']:.3f}  ({result.seconds:.0f} s)")
-        return {"method": name, "accuracy": m["accuracy"], "macro_f1": m["macro_f1"], "seconds": result.seconds, "run": result.out, "warnings": m.get("warnings", [])}
+        return {
+            "method": name,
+            "accuracy": m["accuracy"],
+            "macro_f1": m["macro_f1"],
+            "seconds": result.seconds,
+            "run": result.out,
+            "warnings": m.get("warnings", []),
+        }
 
 
 def print_results(console: Any, rows: list[dict[str, Any]], labelled: int, unlabelled: int, seconds: float) -> None:

@@ -162,7 +162,17 @@ class AdaptationMethod(Method):
 
         rows = [torch.from_numpy(s_tr)]
         val = [torch.from_numpy(s_va)] if len(s_va) else None
-        hist = train(self._trained_modules(), loss_fn, rows, cfg, rng, stage="adaptation", progress=self.progress, on_epoch=end_epoch, val_tensors=val)
+        hist = train(
+            self._trained_modules(),
+            loss_fn,
+            rows,
+            cfg,
+            rng,
+            stage="adaptation",
+            progress=self.progress,
+            on_epoch=end_epoch,
+            val_tensors=val,
+        )
         hist["adaptation"] = terms.means
         hist["held_out_target_rows"] = int(len(t_va))
         self.history["adaptation"] = hist

@@ -23,8 +23,8 @@ import numpy as np
 import torch
 
 from saeda_model.methods.checks import Images, ModelError, check_images, check_pair, chw
-from saeda_model.methods.model import Fitted, Model
 from saeda_model.methods.label_encoding import LabelEncoding
+from saeda_model.methods.model import Fitted, Model
 from saeda_model.rows import ScaledRows
 
 
@@ -124,7 +124,9 @@ class Method(Model):
         Xsp = None if Xsp is None else _same_shape(check_images(Xsp, "X_source_paired"), Xs, "X_source")
         if Xsp is not None and (Xu is None or len(Xu) != len(Xsp)):
             n_u = 0 if Xu is None else len(Xu)
-            raise ModelError(f"X_source_paired has {len(Xsp)} windows, X_target_unlabelled {n_u}: give one source view per unlabelled target window")
+            raise ModelError(
+                f"X_source_paired has {len(Xsp)} windows, X_target_unlabelled {n_u}: give one source view per unlabelled target window"
+            )
         encoding = LabelEncoding.fit(self.problem, ys, yt)
         if validation is not None:
             Xv, yv = check_pair(validation[0], validation[1], "validation")

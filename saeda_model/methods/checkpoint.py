@@ -44,7 +44,9 @@ def read_checkpoint(path: Path) -> Any:
             doc = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
     except pickle.UnpicklingError as err:
         # torch's message advises weights_only=False, which runs the file's code: never that.
-        raise ModelError(f"checkpoint {path}: not a saeda checkpoint (no torch file of tensors and plain values only); nothing in it was loaded or run") from err
+        raise ModelError(
+            f"checkpoint {path}: not a saeda checkpoint (no torch file of tensors and plain values only); nothing in it was loaded or run"
+        ) from err
     except Exception as e:  # torch raises several types for a damaged or foreign file
         raise ModelError(f"checkpoint {path}: not a saeda checkpoint ({type(e).__name__}: {_one_line(e)})") from e
     return doc
@@ -61,11 +63,15 @@ def check_records(path: Path) -> None:
         raise ModelError(f"checkpoint {path}: not a saeda checkpoint (not the zip file torch.save writes: {err})") from err
     for record in records:
         if record.compress_type != zipfile.ZIP_STORED or record.compress_size != record.file_size:
-            raise ModelError(f"checkpoint {path}: record {record.filename!r} is compressed ({record.compress_size} bytes inflating to "
-                             f"{record.file_size}); torch.save stores its records as they are, so it is refused unread")
+            raise ModelError(
+                f"checkpoint {path}: record {record.filename!r} is compressed ({record.compress_size} bytes inflating to "
+                f"{record.file_size}); torch.save stores its records as they are, so it is refused unread"
+            )
         if record.filename.rpartition("/")[2] == "data.pkl" and record.file_size > MAX_PICKLE_BYTES:
-            raise ModelError(f"checkpoint {path}: record {record.filename!r} is {record.file_size} bytes, over the "
-                             f"{MAX_PICKLE_BYTES >> 20} MiB a checkpoint's settings and history take; refused unread")
+            raise ModelError(
+                f"checkpoint {path}: record {record.filename!r} is {record.file_size} bytes, over the "
+                f"{MAX_PICKLE_BYTES >> 20} MiB a checkpoint's settings and history take; refused unread"
+            )
 
 
 def check_fields(doc: Any) -> None:
@@ -102,7 +108,9 @@ def check_weights(weights: dict[Any, Any], built: dict[str, torch.Tensor]) -> No
         if not isinstance(w, torch.Tensor) or w.layout != torch.strided or w.device.type != "cpu":
             raise ModelError(f"weights[{key!r}]: {reprlib.repr(w)}, expected a dense tensor on the CPU")
         if (w.shape, w.dtype) != (like.shape, like.dtype):
-            raise ModelError(f"weights[{key!r}]: {w.dtype} of shape {tuple(w.shape)}, the settings build {like.dtype} of shape {tuple(like.shape)}")
+            raise ModelError(
+                f"weights[{key!r}]: {w.dtype} of shape {tuple(w.shape)}, the settings build {like.dtype} of shape {tuple(like.shape)}"
+            )
 
 
 def _one_line(e: BaseException, limit: int = 200) -> str:

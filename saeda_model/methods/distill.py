@@ -69,7 +69,9 @@ class Distill(Method):
 
     def _fit(self, data: FitData, rng: np.random.Generator) -> None:
         if data.xsp is None or data.xu is None or len(data.xu) == 0:
-            raise ModelError("Distill needs paired windows: X_target_unlabelled and X_source_paired (the source's view of the same moments)")
+            raise ModelError(
+                "Distill needs paired windows: X_target_unlabelled and X_source_paired (the source's view of the same moments)"
+            )
         teacher_modules = [self.nets["teacher_encoder"], self.nets["teacher_head"]]
         self.fit_supervised(teacher_modules, self._teacher, data.xs, data.ys, rng, stage="teacher")
         for m in teacher_modules:
@@ -84,7 +86,9 @@ class Distill(Method):
 
         def loss_fn(batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
             (rows,) = batch
-            paired = distillation_loss(spread(self._target_outputs, xu[rows]), taught[rows], problem=self.problem, temperature=s.temperature)
+            paired = distillation_loss(
+                spread(self._target_outputs, xu[rows]), taught[rows], problem=self.problem, temperature=s.temperature
+            )
             ti = torch.from_numpy(rng.integers(0, len(data.xt), size=cfg.batch_size)) if training else torch.arange(len(data.xt))
             labelled = encoding.loss(spread(self._target_outputs, data.xt[ti]), data.yt[ti])
             return labelled + s.distill_weight * paired

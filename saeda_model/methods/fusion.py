@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from saeda_model.methods.checks import Images, ModelError, check_images, check_pair, chw
-from saeda_model.methods.model import Fitted, Model
 from saeda_model.methods.label_encoding import LabelEncoding
+from saeda_model.methods.model import Fitted, Model
 
 
 class Fusion(Model):

@@ -100,7 +100,12 @@ class LabelEncoding:
         if d.get("task") not in PROBLEMS:
             raise ModelError(f"fitted.targets.task: {reprlib.repr(d.get('task'))}, expected one of {', '.join(PROBLEMS)}")
         levels = d.get("levels")
-        if not isinstance(levels, list) or not levels or len({type(v) for v in levels}) != 1 or type(levels[0]) not in (str, int, float, bool):
+        if (
+            not isinstance(levels, list)
+            or not levels
+            or len({type(v) for v in levels}) != 1
+            or type(levels[0]) not in (str, int, float, bool)
+        ):
             raise ModelError(f"fitted.targets.levels: {reprlib.repr(levels)}, expected a list of labels of one kind (strings or numbers)")
         mean, std = finite([d.get("mean"), d.get("std")], "fitted.targets.mean/std", 2)
         if std <= 0:
@@ -128,4 +133,3 @@ def _as_float(y: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(y)):
         raise ModelError("regression labels contain NaN or inf: drop or fix those windows")
     return y
-

@@ -27,9 +27,9 @@ from torch import nn
 from saeda_model.distributed import spread
 from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT, check_device, check_fields, check_weights, read_checkpoint
 from saeda_model.methods.checks import Images, ModelError, as_dict, check_images, finite, image_shape
+from saeda_model.methods.label_encoding import LabelEncoding
 from saeda_model.methods.registry import UnknownMethod, class_names, registered_class
 from saeda_model.methods.settings import MethodSettings
-from saeda_model.methods.label_encoding import LabelEncoding
 from saeda_model.nets import Encoder, NetConfig, make_head
 from saeda_model.rows import ScaledRows
 from saeda_model.scaling import Scaler
@@ -302,5 +302,7 @@ def _registered_model(cls: type[Model], name: str) -> type[Model]:
     except UnknownMethod as e:
         raise ModelError(f"it is for method {e}") from e
     if not issubclass(found, cls):
-        raise ModelError(f"it is for method {name!r}, which is no {cls.__name__}: load it with {name}.from_checkpoint or Model.from_checkpoint")
+        raise ModelError(
+            f"it is for method {name!r}, which is no {cls.__name__}: load it with {name}.from_checkpoint or Model.from_checkpoint"
+        )
     return found

@@ -115,7 +115,15 @@ class SAEDA(Method):
         self.history["head_source"]["target_score_before_finetune"] = self._score(batched(head, zt), data.yt)
         self._fit_head(zt, data.yt, rng, "head_target", s.finetune_lr)
 
-    def _fit_head(self, z: torch.Tensor, y: torch.Tensor, rng: np.random.Generator, stage: str, lr: float, val: list[torch.Tensor | ScaledRows] | None = None) -> None:
+    def _fit_head(
+        self,
+        z: torch.Tensor,
+        y: torch.Tensor,
+        rng: np.random.Generator,
+        stage: str,
+        lr: float,
+        val: list[torch.Tensor | ScaledRows] | None = None,
+    ) -> None:
         """Steps 3 and 4: the head alone on frozen features, to convergence (class-wise
         MMD shrinks the bottleneck norms, so a short schedule under-fits)."""
         head = self.nets["head"]
@@ -200,8 +208,10 @@ def match_classes(gs: np.ndarray, gt: np.ndarray, rng: np.random.Generator) -> t
     of stage 2 (listed in the returned info)."""
     shared = np.intersect1d(gs, gt)
     if len(shared) == 0:
-        raise ModelError("source and labelled target share no class (for regression: no target value or range of values): "
-                         "SAEDA aligns classes, give target labels of the source's classes or range")
+        raise ModelError(
+            "source and labelled target share no class (for regression: no target value or range of values): "
+            "SAEDA aligns classes, give target labels of the source's classes or range"
+        )
     s_parts, t_parts = [], []
     for k in shared:
         s, t = np.flatnonzero(gs == k), np.flatnonzero(gt == k)

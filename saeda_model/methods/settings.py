@@ -101,7 +101,9 @@ class MethodSettings:
         return dataclasses.asdict(self)
 
 
-_KINDS: dict[type[MethodSettings], dict[str, type]] = {}  # resolved once per class (functools.cache's Hashable type refuses a frozen dataclass's class)
+_KINDS: dict[
+    type[MethodSettings], dict[str, type]
+] = {}  # resolved once per class (functools.cache's Hashable type refuses a frozen dataclass's class)
 
 
 def kinds(cls: type[MethodSettings]) -> dict[str, type]:

@@ -15,7 +15,6 @@ import numpy as np
 
 from saeda_collect.dataset.reader import DatasetVersion, open_version
 from saeda_collect.errors import ConfigError
-from saeda_collect.windows import WindowParams
 from saeda_model.data import WindowDataset
 from saeda_model.selection.rounds import STRATEGIES, Fits, Pool, Round
 from saeda_model.selection.strategies import Overlaps

@@ -40,7 +40,9 @@ class Pool:
 
     def __post_init__(self) -> None:
         if len(self.teacher) != len(self.student) or len(self.teacher) != len(self.overlaps.sessions):
-            raise ValueError(f"pool of {len(self.teacher)} teacher, {len(self.student)} student windows and {len(self.overlaps.sessions)} window records: one of each per window")
+            raise ValueError(
+                f"pool of {len(self.teacher)} teacher, {len(self.student)} student windows and {len(self.overlaps.sessions)} window records: one of each per window"
+            )
 
     def __len__(self) -> int:
         return len(self.teacher)
@@ -112,7 +114,10 @@ def random_round(r: Round) -> Picked:
 
 def typiclust_round(r: Round) -> Picked:
     rows, scores = s.pick_typiclust(r.pool.embedding, r.labelled, r.k, r.seed)
-    return rows, [f"typiclust: most typical window of a cluster without labels in the {r.pool.names[0]} embedding (typicality {v:.2f})" for v in scores]
+    return rows, [
+        f"typiclust: most typical window of a cluster without labels in the {r.pool.names[0]} embedding (typicality {v:.2f})"
+        for v in scores
+    ]
 
 
 def probcover_round(r: Round) -> Picked:
@@ -136,7 +141,10 @@ def disagreement_round(r: Round) -> Picked:
     student, _ = r.fits.proba("student", r.rows, r.labels)
     rows, scores = s.pick_disagreement(teacher, student, r.labelled, r.k, r.pool.overlaps)
     t, u = r.pool.names
-    return rows, [f"disagreement: {t} teacher {classes[teacher[i].argmax()]}, {u} student {classes[student[i].argmax()]} (KL {v:.2f})" for i, v in zip(rows, scores, strict=True)]
+    return rows, [
+        f"disagreement: {t} teacher {classes[teacher[i].argmax()]}, {u} student {classes[student[i].argmax()]} (KL {v:.2f})"
+        for i, v in zip(rows, scores, strict=True)
+    ]
 
 
 def _top(p: np.ndarray, classes: np.ndarray) -> str:

@@ -71,8 +71,19 @@ def reset():
     INSTRUMENTS = b"FAKE-0001"
     CALLS.clear()
     _state.clear()
-    _state.update(loaded=False, initialized=False, connected=False, started=False, profile=None,
-                  arena={}, threshold=35.0, filter=FILTER_TYPE_NONE, calibrating=0, triggers=0, image=False)
+    _state.update(
+        loaded=False,
+        initialized=False,
+        connected=False,
+        started=False,
+        profile=None,
+        arena={},
+        threshold=35.0,
+        filter=FILTER_TYPE_NONE,
+        calibrating=0,
+        triggers=0,
+        image=False,
+    )
 
 
 reset()

@@ -66,7 +66,9 @@ class HPS3DSensor(Sensor):
         try:
             self._serial = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=self.POLL_S, write_timeout=self.timeout_s)
         except (serial.SerialException, OSError) as err:
-            raise DeviceNotFoundError(f"{self.port}: cannot open the HPS-3D port ({err}); check the cable and sensors.{self.config.name}.port") from err
+            raise DeviceNotFoundError(
+                f"{self.port}: cannot open the HPS-3D port ({err}); check the cable and sensors.{self.config.name}.port"
+            ) from err
         try:
             self._startup()
         except BaseException:
@@ -80,7 +82,9 @@ class HPS3DSensor(Sensor):
         reply = self._query(p.CMD_ADDRESS, p.BROADCAST, p.READ)
         found = reply.value[0] if reply.value else reply.address
         if found != self.address:
-            raise DeviceError(f"{self.port}: HPS-3D answers at address {found}, config says {self.address}; set sensors.{self.config.name}.address = {found}")
+            raise DeviceError(
+                f"{self.port}: HPS-3D answers at address {found}, config says {self.address}; set sensors.{self.config.name}.address = {found}"
+            )
         self._firmware = _text(self._query(p.CMD_VERSION, self.address, p.READ).value)
         self._serial_no = _text(self._query(p.CMD_FACTORY_INFO, self.address, p.READ).value)
         self._query(p.CMD_PACKET_TYPE, self.address, p.WRITE, bytes((p.PACKET_FULL,)))
@@ -172,7 +176,9 @@ class HPS3DSensor(Sensor):
             cause = f"{received} bytes arrived but formed no valid packet; check the baud rate and that the port is the sensor's"
         else:
             cause = "check that it is powered and streaming"
-        return DeviceTimeoutError(f"{self.port}: no valid frame from the HPS-3D for {self.timeout_s} s; {cause} (sensors.{self.config.name}.timeout_s)")
+        return DeviceTimeoutError(
+            f"{self.port}: no valid frame from the HPS-3D for {self.timeout_s} s; {cause} (sensors.{self.config.name}.timeout_s)"
+        )
 
     def _read_chunk(self) -> tuple[bytes, int] | None:
         """Whatever has arrived, stamped on its first byte; None after POLL_S of silence."""
@@ -208,9 +214,13 @@ class HPS3DSensor(Sensor):
                 if packet.rid == cmd:
                     reply = p.decode_reply(packet.raw)
                     if not reply.success:
-                        raise DeviceError(f"{self.port}: HPS-3D refused command 0x{cmd:02X} (value {value.hex() or '-'}); check the firmware supports it")
+                        raise DeviceError(
+                            f"{self.port}: HPS-3D refused command 0x{cmd:02X} (value {value.hex() or '-'}); check the firmware supports it"
+                        )
                     return reply
-        raise DeviceTimeoutError(f"{self.port}: no reply from the HPS-3D to command 0x{cmd:02X} within {self.timeout_s} s; check the port is the sensor's")
+        raise DeviceTimeoutError(
+            f"{self.port}: no reply from the HPS-3D to command 0x{cmd:02X} within {self.timeout_s} s; check the port is the sensor's"
+        )
 
     def _write(self, frame: bytes) -> None:
         ser = self._require_open()

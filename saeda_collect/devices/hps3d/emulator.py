@@ -85,7 +85,10 @@ class HPS3DEmulator:
         self.frame_cnt = 0
         self.mode = p.RUN_IDLE
         self._max_backlog = max_backlog_frames * p.FULL_DEPTH_SIZE
-        self._templates = [bytearray(p.encode_packet(address, p.RID_FULL_DEPTH, p.encode_depth_payload(synthetic_depth(k), 0, 35))) for k in range(_VARIANTS)]
+        self._templates = [
+            bytearray(p.encode_packet(address, p.RID_FULL_DEPTH, p.encode_depth_payload(synthetic_depth(k), 0, 35)))
+            for k in range(_VARIANTS)
+        ]
         self._framer = p.CommandFramer()
         self._faults: dict[str, int] = {"corrupt_crc": 0, "skip": 0, "truncate": 0, "tail": 0}
         self._garbage = bytearray()

@@ -101,7 +101,9 @@ class _Worker:
         try:
             return self.submit(fn).result(timeout=timeout_s)
         except FutureTimeout as err:
-            raise DeviceTimeoutError(f"Walabot: the device thread did not answer within {timeout_s:.0f} s; unplug and replug the Walabot") from err
+            raise DeviceTimeoutError(
+                f"Walabot: the device thread did not answer within {timeout_s:.0f} s; unplug and replug the Walabot"
+            ) from err
 
     def shutdown(self) -> None:
         self._jobs.put(None)
@@ -190,7 +192,9 @@ class WalabotSensor(Sensor):
             try:
                 stream.result(timeout=self._answer_s(self.options.timeout_s))
             except FutureTimeout as err:
-                raise DeviceTimeoutError(f"sensors.{self.config.name}: the Walabot did not stop within {self._answer_s(self.options.timeout_s):.0f} s") from err
+                raise DeviceTimeoutError(
+                    f"sensors.{self.config.name}: the Walabot did not stop within {self._answer_s(self.options.timeout_s):.0f} s"
+                ) from err
 
     def close(self) -> None:
         """Stop, Disconnect and Clean; safe to call twice, and open() works again after it."""
@@ -245,7 +249,9 @@ class WalabotSensor(Sensor):
         try:
             return getattr(self._sdk, name)
         except AttributeError as err:
-            raise DeviceError(f"sensors.{self.config.name}.{option}: this Walabot SDK has no {name}; choose another {option} or update the SDK") from err
+            raise DeviceError(
+                f"sensors.{self.config.name}.{option}: this Walabot SDK has no {name}; choose another {option} or update the SDK"
+            ) from err
 
     def _dev_open(self) -> None:
         self._sdk = sdk = walabot_sdk.load_sdk()
@@ -298,7 +304,9 @@ class WalabotSensor(Sensor):
         deadline = time.monotonic() + CALIBRATION_TIMEOUT_S
         while self._call("GetStatus")[0] == sdk.STATUS_CALIBRATING:
             if time.monotonic() > deadline:
-                raise DeviceTimeoutError(f"sensors.{self.config.name}: Walabot calibration took over {CALIBRATION_TIMEOUT_S:.0f} s; keep the arena still and retry")
+                raise DeviceTimeoutError(
+                    f"sensors.{self.config.name}: Walabot calibration took over {CALIBRATION_TIMEOUT_S:.0f} s; keep the arena still and retry"
+                )
             self._call("Trigger")
 
     def _dev_stream(self) -> None:
