@@ -154,7 +154,7 @@ def test_a_sensor_whose_stop_and_close_fail_leaves_events_and_does_not_keep_the_
     assert result.stop_reason == "duration" and verify(result.path) == []
     session = Session(result.path)
     assert session.status == "complete" and session.n_frames("lidar") > 0
-    failed = {e["kind"]: e["detail"] for e in session.events if e["sensor"] == "radar"}
+    failed = {e.kind: e.detail for e in session.events if e.sensor == "radar"}
     assert failed == {
         "stop_failed": "DeviceError: radar: stop not acknowledged (device busy)",
         "close_failed": "DeviceError: radar: port already closed",
