@@ -206,8 +206,7 @@ class CellLog:
         self.rows.append(row)
         self.out.mkdir(parents=True, exist_ok=True)
         if not (self.out / GRID).exists():
-            with written_whole(self.out / GRID) as tmp:
-                write_json(tmp, _grid_doc(self.grid))
+            write_json(self.out / GRID, _grid_doc(self.grid))
         with written_whole(self.out / CELLS) as tmp:
             cells_frame(self.rows, self.grid).to_csv(tmp, index=False)
 

@@ -22,7 +22,7 @@ from saeda_collect.session.view import SessionView
 from saeda_collect.tasks import label_text
 
 RATE_BIN_S = 1.0
-_WARN_KINDS = {"unplug", "gap", "disk_full", "error", "timeout"}
+_WARN_KINDS = {"unplug", "gap", "disk_full", "error", "timeout", "stop_failed", "close_failed"}
 
 
 def log_capture_stats(rec: rr.RecordingStream, session: SessionView) -> None:
