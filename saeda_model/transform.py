@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 import re
 import reprlib
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
@@ -39,6 +38,7 @@ import torch.nn.functional as F
 
 from saeda_collect.errors import ConfigError, DatasetError
 from saeda_collect.meanstd import meanstd
+from saeda_collect.records.fields import mapping, number, sides, text
 from saeda_collect.windows import WindowParams
 
 VIEWS = ("meanstd", "stack")
@@ -76,11 +76,11 @@ class ViewSpec:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, field: str = "view") -> ViewSpec:
         """What `to_dict` wrote; DatasetError names `field`.view or `field`.size of a bad one."""
-        d = _mapping(d, field)
+        d = mapping(d, field, DatasetError)
         if d.get("view") not in VIEWS:
             raise DatasetError(f"{field}.view: {reprlib.repr(d.get('view'))}, expected one of {', '.join(VIEWS)}")
         size = d.get("size")
-        return cls(d["view"], None if size is None else _sides(size, 2, f"{field}.size", low=4))
+        return cls(d["view"], None if size is None else sides(size, 2, f"{field}.size", DatasetError, low=4, high=MAX_IMAGE_SIDE))
 
 
 def parse_size(text: str | None) -> tuple[int, int] | None:
@@ -111,15 +111,21 @@ class SensorInput:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, field: str = "sensor") -> SensorInput:
         """What `to_dict` wrote; DatasetError names the field (`field`.fps, ...) of a bad one."""
-        d = _mapping(d, field)
+        d = mapping(d, field, DatasetError)
         for key in ("modality", "dtype"):
-            if not isinstance(d.get(key), str):
-                raise DatasetError(f"{field}.{key}: {reprlib.repr(d.get(key))}, expected a string")
+            text(d.get(key), f"{field}.{key}", DatasetError)
         invalid = d.get("invalid_min")
         if invalid is not None:
-            invalid = _number(d, "invalid_min", field, integer=True)
-        return cls(d["modality"], _number(d, "fps", field, positive=True), _sides(d.get("frame_shape"), 2, f"{field}.frame_shape"), d["dtype"],
-                   invalid, _number(d, "mean", field), _number(d, "std", field, positive=True))  # fmt: skip
+            invalid = number(invalid, f"{field}.invalid_min", DatasetError, integer=True)
+        return cls(
+            d["modality"],
+            number(d.get("fps"), f"{field}.fps", DatasetError, positive=True),
+            sides(d.get("frame_shape"), 2, f"{field}.frame_shape", DatasetError, low=1, high=MAX_IMAGE_SIDE),
+            d["dtype"],
+            invalid,
+            number(d.get("mean"), f"{field}.mean", DatasetError),
+            number(d.get("std"), f"{field}.std", DatasetError, positive=True),
+        )
 
 
 def grid_indices(seconds: np.ndarray, start_s: float, fps: float, length_s: float) -> np.ndarray:
@@ -219,12 +225,12 @@ class WindowTransform:
         """What `to_dict` wrote, type-checked and bounded (it comes from a file: MAX_WINDOW_FRAMES,
         MAX_IMAGE_SIDE, MAX_IMAGE_VALUES and WindowParams' ranges); DatasetError names the
         field (e.g. `field`.sensors.radar.fps)."""
-        d = _mapping(d, field)
+        d = mapping(d, field, DatasetError)
         if d.get("format") != TRANSFORM_FORMAT:
             raise DatasetError(f"{field}.format: {reprlib.repr(d.get('format'))}, expected {TRANSFORM_FORMAT!r}")
         sensors = {
             str(s): SensorInput.from_dict(v, field=f"{field}.sensors.{s}")
-            for s, v in _mapping(d.get("sensors"), f"{field}.sensors").items()
+            for s, v in mapping(d.get("sensors"), f"{field}.sensors", DatasetError).items()
         }
         transform = cls(
             _window(d.get("window"), f"{field}.window"),
@@ -252,38 +258,9 @@ class WindowTransform:
 def _window(d: Any, field: str) -> WindowParams:
     """Window parameters (bounded by `WindowParams` itself), an error naming `field`."""
     try:
-        return WindowParams.from_dict(_mapping(d, field))
+        return WindowParams.from_dict(mapping(d, field, DatasetError))
     except ConfigError as e:
         raise DatasetError(f"{field}: {e}") from e
-
-
-def _mapping(value: Any, field: str) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise DatasetError(f"{field}: {reprlib.repr(value)}, expected a dict")
-    return value
-
-
-def _number(d: Mapping[str, Any], key: str, field: str, *, positive: bool = False, integer: bool = False) -> Any:
-    """d[key]: a finite number (an int if `integer`; > 0 if `positive`), else DatasetError naming `field`.key."""
-    v = d.get(key)
-    number = isinstance(v, int if integer else (int, float)) and not isinstance(v, bool)
-    # abs(v) <= max float refuses NaN, inf and ints too large for a float alike
-    if not number or not abs(v) <= sys.float_info.max or (positive and v <= 0):
-        raise DatasetError(
-            f"{field}.{key}: {reprlib.repr(v)}, expected a finite {'integer' if integer else 'number'}{' > 0' if positive else ''}"
-        )
-    return v if integer else float(v)
-
-
-def _sides(value: Any, n: int, field: str, *, low: int = 1) -> tuple[int, ...]:
-    """`n` integer sides from `low` to MAX_IMAGE_SIDE (a frame shape or an image size)."""
-    if not (
-        isinstance(value, list | tuple)
-        and len(value) == n
-        and all(isinstance(v, int) and not isinstance(v, bool) and low <= v <= MAX_IMAGE_SIDE for v in value)
-    ):
-        raise DatasetError(f"{field}: {reprlib.repr(value)}, expected {n} integers from {low} to {MAX_IMAGE_SIDE}")
-    return tuple(value)
 
 
 def _windows(d: Mapping[str, float]) -> str:

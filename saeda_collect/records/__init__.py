@@ -1,7 +1,9 @@
-"""Every document saeda stores, as frozen keyword-only records: parsed once, written back as read.
+"""Every session and dataset document saeda stores, as frozen keyword-only records: parsed
+once, written back as read.
 
 `session` holds a session folder's attributes, `dataset` a dataset's root and session
-groups (and the windows those hold), `fields` the checks every parse goes through.
-Nothing outside this package (and saeda_model's run and transform records) subscripts a
-stored document by key: tests/test_records.py checks it.
+groups (and the windows those hold), `fields` the field checks every parse goes through
+(saeda_model's window transform and checkpoint fields use them too). tests/test_records.py
+checks that zarr attributes are read only by a record's parse, and that no module outside
+this package subscripts a key only these documents use.
 """

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import reprlib
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from saeda_collect.errors import SaedaError
@@ -25,26 +25,19 @@ def is_a(value: Any, kind: type) -> bool:
     return isinstance(value, (int, float) if kind is float else kind)
 
 
-def mapping(value: Any, field: str, error: ErrorType) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
+def mapping(value: Any, field: str, error: ErrorType) -> dict[str, Any]:
+    """A JSON object (every stored document loads as dicts)."""
+    if not isinstance(value, dict):
         raise error(f"{field}: {reprlib.repr(value)}, expected a dict")
     return value
 
 
-def number(value: Any, field: str, error: ErrorType, *, positive: bool = False) -> float:
-    """A finite number (> 0 if `positive`) as a float."""
+def number(value: Any, field: str, error: ErrorType, *, positive: bool = False, integer: bool = False) -> Any:
+    """A finite number (an int if `integer`, else as a float; > 0 if `positive`)."""
     # abs(v) <= max float refuses NaN, inf and ints too large for a float alike
-    if not is_a(value, float) or not abs(value) <= sys.float_info.max or (positive and value <= 0):
-        raise error(f"{field}: {reprlib.repr(value)}, expected a finite number{' > 0' if positive else ''}")
-    return float(value)
-
-
-def integer(value: Any, field: str, error: ErrorType, *, low: int | None = None, high: int | None = None) -> int:
-    """An int within [low, high] (either bound may be left open)."""
-    if not is_a(value, int) or (low is not None and value < low) or (high is not None and value > high):
-        bounds = f" from {low}" * (low is not None) + f" to {high}" * (high is not None)
-        raise error(f"{field}: {reprlib.repr(value)}, expected an integer{bounds}")
-    return int(value)
+    if not is_a(value, int if integer else float) or not abs(value) <= sys.float_info.max or (positive and value <= 0):
+        raise error(f"{field}: {reprlib.repr(value)}, expected a finite {'integer' if integer else 'number'}{' > 0' if positive else ''}")
+    return value if integer else float(value)
 
 
 def text(value: Any, field: str, error: ErrorType) -> str:

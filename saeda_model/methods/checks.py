@@ -7,12 +7,12 @@ so a damaged checkpoint or a wrong array shape is one line that says where.
 from __future__ import annotations
 
 import reprlib
-import sys
 from typing import Any
 
 import numpy as np
 
 from saeda_collect.errors import SaedaError
+from saeda_collect.records.fields import finite_list, is_a, mapping
 from saeda_model.rows import Rows
 
 Images = np.ndarray | Rows  # (N, C, H, W): in memory, memory-mapped, or rows of either
@@ -46,25 +46,13 @@ def check_pair(X: Images, y: np.ndarray, name: str) -> tuple[Images, np.ndarray]
     return X, y
 
 
-def is_a(value: Any, kind: type) -> bool:
-    """isinstance, except that a bool is no number and an int is a float."""
-    if isinstance(value, bool) and kind is not bool:
-        return False
-    return isinstance(value, (int, float) if kind is float else kind)
-
-
 def as_dict(value: Any, field: str) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise ModelError(f"{field}: {reprlib.repr(value)}, expected a dict")
-    return value
+    return mapping(value, field, ModelError)
 
 
 def finite(values: Any, field: str, n: int) -> tuple[float, ...]:
     """`values` as floats: a list of n finite numbers, else ModelError naming the field."""
-    # abs(v) <= max float refuses NaN, inf and ints too large for a float alike
-    if not (isinstance(values, list) and len(values) == n and all(is_a(v, float) and abs(v) <= sys.float_info.max for v in values)):
-        raise ModelError(f"{field}: {reprlib.repr(values)}, expected {n} finite number(s)")
-    return tuple(float(v) for v in values)
+    return finite_list(values, field, ModelError, n)
 
 
 def image_shape(value: Any, field: str) -> tuple[int, int, int]:

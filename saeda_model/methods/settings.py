@@ -19,7 +19,8 @@ from typing import Any, Self
 
 import torch
 
-from saeda_model.methods.checks import ModelError, is_a
+from saeda_collect.records.fields import is_a
+from saeda_model.methods.checks import ModelError
 from saeda_model.methods.label_encoding import PROBLEMS
 from saeda_model.nets import BOTTLENECK_ACTIVATIONS
 from saeda_model.training import TrainConfig
