@@ -57,6 +57,20 @@ def test_no_stored_document_is_subscripted_outside_the_records() -> None:
     assert found == []
 
 
+def _own_parts(statement: ast.stmt) -> list[ast.AST]:
+    """A statement without the statements nested in it (those are checked on their own):
+    a compound statement's header (an if's test, a for's iterable, a with's items)."""
+    if isinstance(statement, ast.If | ast.While):
+        return [statement.test]
+    if isinstance(statement, ast.For | ast.AsyncFor):
+        return [statement.target, statement.iter]
+    if isinstance(statement, ast.With | ast.AsyncWith):
+        return list(statement.items)
+    if isinstance(statement, ast.Try):
+        return []
+    return [statement]
+
+
 def _unparsed_attribute_reads(path: Path) -> list[str]:
     """Reads of `.attrs` (not `.attrs.put`) in a statement that calls no record parser."""
     tree = ast.parse(path.read_text())
@@ -67,7 +81,7 @@ def _unparsed_attribute_reads(path: Path) -> list[str]:
         for statement in [
             n for n in ast.walk(function) if isinstance(n, ast.stmt) and not isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)
         ]:
-            nodes = list(ast.walk(statement)) if not isinstance(statement, ast.If | ast.For | ast.With | ast.Try) else []
+            nodes = [n for part in _own_parts(statement) for n in ast.walk(part)]
             reads = [n for n in nodes if isinstance(n, ast.Attribute) and n.attr == "attrs" and isinstance(n.ctx, ast.Load)]
             puts = {id(n.value) for n in nodes if isinstance(n, ast.Attribute) and n.attr == "put"}
             targets = {id(t.value) for n in nodes if isinstance(n, ast.Assign) for t in n.targets if isinstance(t, ast.Subscript)}
@@ -88,7 +102,7 @@ def test_a_session_document_written_by_main_writes_back_unchanged() -> None:
     doc = _attributes(GOLDEN / "session")
     record = SessionRecord.from_json(copy.deepcopy(doc), "golden session", DatasetError)
     assert record.to_json() == doc
-    assert record.sensors["lidar"].invalid_min == 65300 and record.sensor_stats("radar").frames == record.sensor_stats("radar").frames > 0
+    assert record.sensors["lidar"].invalid_min == 65300 and record.sensor_stats("radar").frames > 0
 
 
 @pytest.fixture
