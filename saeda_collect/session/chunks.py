@@ -10,6 +10,13 @@ temporary name beside it (`*.partial`, which `session repair` removes), then
 renamed into place, so a chunk file is whole or absent whenever the process
 dies. Any zarr reader decodes the files with the codecs in the array metadata.
 
+A bit-shuffled chunk whose samples' top bits are often set (lidar frames of a wet floor,
+where a quarter or more of the returns are the sensor's invalid codes) is stored unshuffled
+instead (see `frame_compressors`). Blosc records each chunk's shuffle, type size and block
+size in the chunk's own header, and every blosc decoder reads them from there, so such a
+chunk decodes with the array's blosc codec like any other; zarr writes only bit-shuffled
+ones, so the writer's files match zarr's byte for byte where the choice is bit shuffling.
+
 Every array ends its codecs with zarr's crc32c checksum (4 bytes after each encoded
 chunk), so a flipped byte on disk fails the read of that chunk wherever it is read:
 `session verify`, `dataset add` (which copies the stored bytes, checksum included,
@@ -23,13 +30,14 @@ import os
 import struct
 import uuid
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import google_crc32c
 import numpy as np
 import zarr
-from zarr.codecs import BloscCodec, BytesCodec, Crc32cCodec, TransposeCodec, ZstdCodec
+from zarr.codecs import BloscCodec, BloscShuffle, BytesCodec, Crc32cCodec, TransposeCodec, ZstdCodec
 
 from saeda_collect.zarr_private import compressor_encoder
 
@@ -38,11 +46,17 @@ from saeda_collect.zarr_private import compressor_encoder
 # Wider samples (uint16 lidar depth): the chunk transposed so that each pixel's second of
 # samples lies together (a pixel's depth changes less over a second than from one pixel
 # to the next), then blosc zstd-1 on the bit-shuffled chunk as one block (one block: one
-# pass over the chunk, on the writer's thread only). Plain zstd compresses surfaces where
-# the lidar loses many returns better, at twice the cost of this one.
+# pass over the chunk, on the writer's thread only). Where the lidar loses many returns, the
+# invalid codes (65300, 65400: top bits set, low bits unlike any depth) put their pattern
+# into every bit plane: a chunk with at least NOISY_TOP_BIT_SHARE of its samples' top bits
+# set is stored unshuffled, zstd-1 over 16 KiB blocks, 12-14% smaller there (17-43% of the
+# samples invalid) at 2-2.5x the time; bit shuffling stays smaller up to ~7% (sandpaper
+# 1000's lidar) and on every dry floor (under 0.5%).
 CHECKSUM = Crc32cCodec()
 BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=1), CHECKSUM)
 WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle", blocksize=1 << 20), CHECKSUM)
+NOISY_TOP_BIT_SHARE = 0.1
+UNSHUFFLED_BLOCK_BYTES = 1 << 14
 # Stamps: 8 bytes a frame whose low bytes are clock noise; zstd saves a few percent of them,
 # less than the call costs. Counters are consecutive integers: zstd-3 halves them.
 COLUMN_COMPRESSORS: tuple[Any, ...] = (CHECKSUM,)
@@ -71,12 +85,15 @@ class ChunkEncoder:
         if not isinstance(array.serializer, BytesCodec):
             raise ValueError(f"{array.path}: the writer encodes only bytes-serialised arrays")
         self.array = array
-        self.time_last = _stored_time_last(array)
         self.dtype = array.dtype.newbyteorder("<") if array.dtype.itemsize > 1 else array.dtype
         self.chunk_len = array.chunks[0]
         self.steps = [_encoder(codec, array) for codec in array.compressors]
         self.prefix = array.async_array.store_path.path
         self.tail = (0,) * (array.ndim - 1)
+        # The time-last block is filled in place, chunk after chunk: a new one per chunk cost
+        # twice the copy (fresh pages; the compressors are done with it before the next chunk).
+        time_last = _stored_time_last(array)
+        self.time_last_block = np.empty((*reversed(array.shape[1:]), self.chunk_len), self.dtype) if time_last else None
 
     def items(self, rows: Sequence[Any], first_chunk: int) -> list[tuple[str, bytes]]:
         """(store key, encoded bytes) of each chunk of `rows` (an array, or a list of frames),
@@ -100,12 +117,14 @@ class ChunkEncoder:
 
     def _block(self, rows: Sequence[Any]) -> np.ndarray:
         """One whole chunk of `rows` in the axis order stored, zero rows padding a short one."""
+        if self.time_last_block is not None:
+            block = self.time_last_block
+            for i, row in enumerate(rows):  # each row's axes reversed, into its place time last
+                block[..., i] = np.asarray(row).T
+            block[..., len(rows) :] = 0
+            return block
         short = self.chunk_len - len(rows)
-        pad = [np.zeros(self.array.shape[1:], self.array.dtype)] * short if short else []
-        if self.time_last:
-            # Each row's axes reversed, stacked time last in one copy (not stacked, then transposed).
-            return np.stack([np.asarray(row).T for row in [*rows, *pad]], axis=-1)
-        return np.concatenate([np.asarray(rows), pad]) if pad else np.asarray(rows)
+        return np.concatenate([np.asarray(rows), np.zeros((short, *self.array.shape[1:]), self.array.dtype)]) if short else np.asarray(rows)
 
 
 def _stored_time_last(array: zarr.Array) -> bool:
@@ -123,10 +142,27 @@ def _encoder(codec: Any, array: zarr.Array) -> Any:
     """The encode function of one zarr bytes-to-bytes codec."""
     if isinstance(codec, Crc32cCodec):
         return _append_crc32c
+    if isinstance(codec, BloscCodec) and codec.shuffle is BloscShuffle.bitshuffle and codec.typesize > 1:
+        return _bit_or_unshuffled(codec)
     encode = compressor_encoder(codec)
     if encode is not None:
         return encode
     raise ValueError(f"{array.path}: compressor {codec!r} is not one the writer encodes (zstd, blosc, crc32c)")
+
+
+def _bit_or_unshuffled(codec: BloscCodec) -> Any:
+    """The encode function of a bit-shuffling blosc codec whose chunks are stored unshuffled
+    where their samples' top bits are noise (see NOISY_TOP_BIT_SHARE)."""
+    bit_shuffled = compressor_encoder(codec)
+    unshuffled = compressor_encoder(replace(codec, shuffle=BloscShuffle.noshuffle, blocksize=UNSHUFFLED_BLOCK_BYTES))
+    # Every 8th sample's most significant byte (little-endian: the last of its bytes) is enough to tell.
+    stride = 8 * codec.typesize
+
+    def encode(data: np.ndarray) -> bytes:
+        top_bits_set = np.count_nonzero(data[codec.typesize - 1 :: stride] & 0x80)
+        return (unshuffled if top_bits_set >= NOISY_TOP_BIT_SHARE * (len(data) // stride) else bit_shuffled)(data)
+
+    return encode
 
 
 def _append_crc32c(data: Any) -> bytes:
