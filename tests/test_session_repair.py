@@ -90,7 +90,8 @@ def test_sigint_and_sigterm_finish_the_session_cleanly(tmp_path, sig):
     assert verify(path) == []
 
 
-def test_repair_after_a_kill_between_resize_and_chunk_write(tmp_path):
+def test_repair_after_a_kill_between_resize_and_chunk_write(tmp_path, monkeypatch):
+    monkeypatch.setattr("saeda_collect.session.writer.GROW_CHUNKS", 8)  # the counts below are for 8 chunks ahead
     path = killed_session(tmp_path)
     root = zarr.open_group(path, mode="r+")
     # The writer grew the arrays ahead (8 chunks); lidar: the 4th chunk reached frames, not stamps/counter

@@ -6,7 +6,7 @@ import pytest
 from saeda_collect.config import simulated_rig
 from saeda_collect.devices.base import Frame, SensorInfo
 from saeda_collect.session.reader import Session
-from saeda_collect.session.writer import SessionWriter
+from saeda_collect.session.writer import GROW_CHUNKS, SessionWriter
 from saeda_collect.windows import WindowParams, compute_windows
 
 
@@ -52,7 +52,7 @@ def test_all_zero_chunks_are_on_disk_and_close_sets_exact_shapes(tmp_path):
     for i in range(12):  # two whole chunks of 5 and a partial one of 2
         writer.add("lidar", Frame(np.zeros((3, 4), "uint16"), t0 + 1 + i * 200_000_000, i))
     assert writer.frames_written("lidar") == 10
-    assert writer.root["lidar/frames"].shape[0] == 40  # grown 8 chunks ahead while recording
+    assert writer.root["lidar/frames"].shape[0] == GROW_CHUNKS * 5  # grown GROW_CHUNKS chunks at the first one
     session = Session(writer.close())
     for name in ("frames", "stamps_ns", "counter"):
         array = session.array("lidar", name)

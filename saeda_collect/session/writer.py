@@ -63,7 +63,7 @@ class ChunkWriteError(DiskError):
 
 # Every array is created with these, so a chunk on disk proves its frames were written.
 ARRAY_CONFIG = {"write_empty_chunks": True}
-GROW_CHUNKS = 8  # chunks the arrays are grown by at a time (about 8 s of frames)
+GROW_CHUNKS = 64  # chunks the arrays are grown by at a time (about a minute of frames)
 # At real time a chunk is flushed as soon as it is full (its frames span ~1 s). Frames
 # arriving much faster (an unthrottled simulator, a writer catching up) are written up
 # to MAX_BATCH_CHUNKS chunks per flush, which costs about what one chunk costs.
