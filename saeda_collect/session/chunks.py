@@ -49,14 +49,14 @@ from saeda_collect.zarr_private import compressor_encoder
 # pass over the chunk, on the writer's thread only). Where the lidar loses many returns, the
 # invalid codes (65300, 65400: top bits set, low bits unlike any depth) put their pattern
 # into every bit plane: a chunk with at least NOISY_TOP_BIT_SHARE of its samples' top bits
-# set is stored unshuffled, zstd-1 over 16 KiB blocks, 12-14% smaller there (17-43% of the
-# samples invalid) at 2-2.5x the time; bit shuffling stays smaller up to ~7% (sandpaper
+# set is stored unshuffled, zstd-1 over 64 KiB blocks, 12-14% smaller there (17-43% of the
+# samples invalid) at 2.5x the time; bit shuffling stays smaller up to ~7% (sandpaper
 # 1000's lidar) and on every dry floor (under 0.5%).
 CHECKSUM = Crc32cCodec()
 BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=1), CHECKSUM)
 WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle", blocksize=1 << 20), CHECKSUM)
 NOISY_TOP_BIT_SHARE = 0.1
-UNSHUFFLED_BLOCK_BYTES = 1 << 14
+UNSHUFFLED_BLOCK_BYTES = 1 << 16
 # Stamps: 8 bytes a frame whose low bytes are clock noise; zstd saves a few percent of them,
 # less than the call costs. Counters are consecutive integers: zstd-3 halves them.
 COLUMN_COMPRESSORS: tuple[Any, ...] = (CHECKSUM,)
