@@ -47,11 +47,11 @@ def test_wide_frames_are_stored_time_last_and_bit_shuffled_and_bytes_with_zstd_a
 
 
 def test_wide_chunks_whose_top_bits_are_noise_are_stored_unshuffled_and_read_back(tmp_path):
-    """A wet floor's lidar chunk (a third of the returns invalid codes) is stored unshuffled,
-    a dry one bit-shuffled, both in the one array and both read back by zarr."""
+    """A wet floor's lidar chunk (half the returns invalid codes) is stored unshuffled, a dry
+    one bit-shuffled, both in the one array and both read back by zarr."""
     rng = np.random.default_rng(2)
     dry = rng.integers(350, 480, size=(3, 6, 10)).astype("uint16")
-    wet = np.where(rng.random(dry.shape) < 1 / 3, np.uint16(65300), dry)
+    wet = np.where(rng.random(dry.shape) < 1 / 2, np.uint16(65300), dry)
     data = np.concatenate([dry, wet])
     group = zarr.open_group(tmp_path / "g", mode="w")
     array = group.create_array("frames", shape=data.shape, chunks=(3, 6, 10), dtype="uint16",
@@ -83,7 +83,7 @@ def test_a_session_decodes_in_a_zarr_without_saeda(tmp_path):
     rng = np.random.default_rng(1)
     for sensor, info in sensors.items():
         for i in range(int(info.fps * 4) + 2):  # whole chunks, then a short last one
-            # uint16 values up to 51,054: a third of them have the top bit set, so the lidar's chunks are stored unshuffled.
+            # uint16 values up to 51,054, a third of them with the top bit set: the lidar's chunks stored either way.
             writer.add(sensor, Frame(rng.integers(0, 255, info.shape).astype(info.dtype) * (1 + 200 * (info.dtype == "uint16")), t0 + int(i * 1e9 / info.fps), i))
     session = Session(writer.close())
     proc = run_without_saeda(STOCK_ZARR_READER, str(session.path), cwd=tmp_path)

@@ -11,8 +11,8 @@ renamed into place, so a chunk file is whole or absent whenever the process
 dies. Any zarr reader decodes the files with the codecs in the array metadata.
 
 A bit-shuffled chunk whose samples' top bits are often set (lidar frames of a wet floor,
-where a quarter or more of the returns are the sensor's invalid codes) is stored unshuffled
-instead (see `frame_compressors`). Blosc records each chunk's shuffle, type size and block
+where a third or more of the returns are the sensor's invalid codes) is stored unshuffled
+instead (see NOISY_TOP_BIT_SHARE). Blosc records each chunk's shuffle, type size and block
 size in the chunk's own header, and every blosc decoder reads them from there, so such a
 chunk decodes with the array's blosc codec like any other; zarr writes only bit-shuffled
 ones, so the writer's files match zarr's byte for byte where the choice is bit shuffling.
@@ -48,14 +48,17 @@ from saeda_collect.zarr_private import compressor_encoder
 # to the next), then blosc zstd-1 on the bit-shuffled chunk as one block (one block: one
 # pass over the chunk, on the writer's thread only). Where the lidar loses many returns, the
 # invalid codes (65300, 65400: top bits set, low bits unlike any depth) put their pattern
-# into every bit plane: a chunk with at least NOISY_TOP_BIT_SHARE of its samples' top bits
-# set is stored unshuffled, zstd-1 over 64 KiB blocks, 12-14% smaller there (17-43% of the
-# samples invalid) at 2.5x the time; bit shuffling stays smaller up to ~7% (sandpaper
-# 1000's lidar) and on every dry floor (under 0.5%).
+# into every bit plane. Stored unshuffled instead (zstd-1 over 64 KiB blocks), a wet floor's
+# chunk is 7-16% smaller, the more so the more samples are invalid, at 2.5x the time; bit
+# shuffling stays smaller up to ~7% invalid (sandpaper 1000) and on every dry floor (<0.5%).
+# The writer stores unshuffled only the chunks with NOISY_TOP_BIT_SHARE or more of their
+# samples' top bits set, where it saves the most (13-16%): on the simulated wet floors (17-43%
+# invalid) a quarter of the chunks, which keeps the files below MCAP's at 1.3x its speed;
+# every wet chunk unshuffled would make them 11% smaller at its speed.
 CHECKSUM = Crc32cCodec()
 BYTE_COMPRESSORS: tuple[Any, ...] = (ZstdCodec(level=1), CHECKSUM)
 WIDE_COMPRESSORS: tuple[Any, ...] = (BloscCodec(cname="zstd", clevel=1, shuffle="bitshuffle", blocksize=1 << 20), CHECKSUM)
-NOISY_TOP_BIT_SHARE = 0.1
+NOISY_TOP_BIT_SHARE = 1 / 3
 UNSHUFFLED_BLOCK_BYTES = 1 << 16
 # Stamps: 8 bytes a frame whose low bytes are clock noise; zstd saves a few percent of them,
 # less than the call costs. Counters are consecutive integers: zstd-3 halves them.
