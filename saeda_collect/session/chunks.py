@@ -52,7 +52,7 @@ from saeda_collect.zarr_private import compressor_encoder
 # chunk is 7-16% smaller, the more so the more samples are invalid, at 2.5x the time; bit
 # shuffling stays smaller up to ~7% invalid (sandpaper 1000) and on every dry floor (<0.5%).
 # The writer stores unshuffled only the chunks with NOISY_TOP_BIT_SHARE or more of their
-# samples' top bits set, where it saves the most (13-16%): on the simulated wet floors (17-43%
+# samples' top bits set, where it saves the most (12-16%): on the simulated wet floors (17-43%
 # invalid) a quarter of the chunks, which keeps the files below MCAP's at 1.3x its speed;
 # every wet chunk unshuffled would make them 11% smaller at its speed.
 CHECKSUM = Crc32cCodec()
