@@ -82,7 +82,8 @@ def _reversed_axes(ndim: int) -> tuple[int, ...]:
 
 
 class ChunkEncoder:
-    """Encodes whole first-axis chunks of one array exactly as its codecs would."""
+    """Encodes whole first-axis chunks of one array as its codecs would (bar the unshuffled
+    chunks of NOISY_TOP_BIT_SHARE, which the same codecs decode)."""
 
     def __init__(self, array: zarr.Array) -> None:
         if not isinstance(array.serializer, BytesCodec):
