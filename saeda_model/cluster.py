@@ -118,13 +118,22 @@ def fit_on_cluster(
         except TimeoutError:
             done = set()
         for future in done:
-            on_row(finished_row(future, futures[future]))
+            row = finished_row(future, futures[future])
+            if row is None:  # lost with its worker: fitted again once a worker is there
+                pending.add(future)
+            else:
+                on_row(row)
         workerless_since = without_workers_since(client, workerless_since, len(pending))
 
 
-def finished_row(future: Future, cell: Cell) -> dict[str, Any]:
+def finished_row(future: Future, cell: Cell) -> dict[str, Any] | None:
+    """The row of a future `wait` found done; None where its result was lost with the worker
+    that held it before it was fetched (the future waits on a worker to fit it again: fetched
+    without a bound, it held a sweep on a cluster whose workers had all died)."""
     try:
-        return future.result()
+        return future.result(timeout=POLL_S)
+    except TimeoutError:
+        return None
     except Exception as e:  # the fit's own error (raised twice), or KilledWorker
         return failed_row(cell, error_line(e))
 

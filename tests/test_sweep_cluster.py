@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import shutil
+import time
 from pathlib import Path
 
 import dask
@@ -158,3 +159,25 @@ def test_a_cluster_without_workers_ends_the_sweep_in_one_line(in_process, tmp_pa
     assert result.exit_code == 2, result.output
     (line,) = [line for line in result.output.splitlines() if line.startswith("error:")]
     assert "no worker for 1 s; 10 cells are not fitted" in line and "--resume" in line, result.output
+
+
+def _one() -> int:
+    return 1
+
+
+def test_a_result_lost_with_its_worker_is_waited_for_again_not_fetched_for_ever(monkeypatch):
+    """`wait` reports a fit done; its worker dies before the result is fetched: the future is
+    lost (it waits on a worker to run again), and a fetch without a bound held a sweep on a
+    cluster whose workers had all died beyond the no-worker rule. The fetch gives it back."""
+    from saeda_model import cluster
+
+    monkeypatch.setattr(cluster, "POLL_S", 0.5)
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as local, Client(local) as client:
+        done, lost = client.submit(_one, pure=False), client.submit(_one, pure=False)
+        client.gather([done, lost])
+        assert cluster.finished_row(done, None) == 1
+        local.scale(0)
+        while client.nthreads():
+            time.sleep(0.05)
+        assert lost.status == "lost"
+        assert cluster.finished_row(lost, None) is None
