@@ -93,7 +93,10 @@ def test_failed_fits_are_retried_once_then_reported(in_process, tmp_path, monkey
     dataset, reference = in_process
     monkeypatch.setenv("SWEEP_TEST_FAULTS", str(tmp_path))  # inherited by the worker processes
     out = tmp_path / "faulty"
-    with dask.config.set({"distributed.worker.preload": [HOOKS]}):
+    # One task at a time on each 1-thread worker: the worker a hook kills holds no second,
+    # queued fit that its death would count against (under load a queued target-only fit
+    # died with it twice and was reported as killed).
+    with dask.config.set({"distributed.worker.preload": [HOOKS], "distributed.scheduler.worker-saturation": 1.0}):
         result = runner.invoke(app, sweep_args(dataset, out, "--workers", "2"))
     assert result.exit_code == 1, result.output
     assert "failed: lidar -> radar coral k=1 seed 0: KilledWorker: its worker died on each of 2 tries" in result.output
