@@ -6,37 +6,31 @@ table = predict_session("runs/saeda-5", "sessions/20261212T...")   # one row per
 
 from __future__ import annotations
 
-import dataclasses
-import reprlib
-import types
-import typing
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from saeda_collect.errors import ConfigError, DatasetError, SaedaError
+from saeda_collect.errors import ConfigError, DatasetError
 from saeda_collect.session.reader import Session
 from saeda_collect.session.view import SessionView
 from saeda_collect.tasks import get_task
 from saeda_collect.windows import compute_windows
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import shared_scene_notes
-from saeda_model.methods.registry import METHODS
 from saeda_model.metrics import score
 from saeda_model.preflight import open_release
-from saeda_model.run import CHECKPOINT, CONFIG, RunSpec, read_config
-from saeda_model.transform import ViewSpec, WindowTransform
+from saeda_model.run import CHECKPOINT
+from saeda_model.run_config import CONFIG, RunConfig, method_class, read_run_config
+from saeda_model.transform import WindowTransform
 
 
-def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any], WindowTransform]:
+def load_model(run_dir: str | Path) -> tuple[Any, RunConfig, WindowTransform]:
     """The fitted method of a run folder, its config.json, and the transform its inputs need.
     A damaged or crafted run folder is one error naming the file and the field."""
-    config = checked_config(run_dir)
-    from saeda_model.run import method_class
-
-    spec, checkpoint = RunSpec.from_dict(config["spec"]), Path(run_dir) / CHECKPOINT
+    config = read_run_config(run_dir)
+    spec, checkpoint = config.spec, Path(run_dir) / CHECKPOINT
     model = method_class(spec.method).from_checkpoint(checkpoint)
     if not model.inputs:
         raise ConfigError(f"{run_dir}: its model.pt holds no window transform (made by an older saeda); train it again")
@@ -56,60 +50,14 @@ def load_model(run_dir: str | Path) -> tuple[Any, dict[str, Any], WindowTransfor
     return model, config, transform
 
 
-def checked_config(run_dir: str | Path) -> dict[str, Any]:
-    """config.json of a run folder, the fields that evaluate and predict use checked:
-    ConfigError naming the file and the field."""
-    path = Path(run_dir) / CONFIG
-    config = read_config(run_dir)  # JSON, UTF-8, an object, the run format
-    dataset = config.get("dataset")
-    if not isinstance(dataset, dict):
-        raise ConfigError(f"{path}: dataset: {reprlib.repr(dataset)}, expected a dict")
-    if not isinstance(dataset.get("task"), str):
-        raise ConfigError(f"{path}: dataset.task: {reprlib.repr(dataset.get('task'))}, expected the task name")
-    _check_spec(config.get("spec"), path)
-    trained = config.get("train_sessions", [])
-    if not isinstance(trained, list) or not all(isinstance(sid, str) for sid in trained):
-        raise ConfigError(f"{path}: train_sessions: {reprlib.repr(trained)}, expected a list of session ids")
-    return config
-
-
-def _check_spec(spec: Any, path: Path) -> None:
-    """Every field of a RunSpec, of its annotated type, and a spec that RunSpec accepts."""
-    hints = typing.get_type_hints(RunSpec)
-    if not isinstance(spec, dict):
-        raise ConfigError(f"{path}: spec: {reprlib.repr(spec)}, expected a dict")
-    odd = sorted(set(spec) ^ set(hints))
-    if odd:
-        raise ConfigError(f"{path}: spec.{odd[0]}: {'not a field of a run spec' if odd[0] in spec else 'missing'}")
-    for key, hint in hints.items():
-        if not _fits(spec[key], hint):
-            raise ConfigError(f"{path}: spec.{key}: {reprlib.repr(spec[key])}, expected {getattr(hint, '__name__', hint)}")
-    if spec["method"] not in METHODS:
-        raise ConfigError(f"{path}: spec.method: {spec['method']!r}, expected one of {', '.join(METHODS)}")
-    try:
-        ViewSpec.from_dict(spec["view"], field="spec.view")
-        RunSpec.from_dict(spec)
-    except SaedaError as e:
-        raise ConfigError(f"{path}: {e}") from e
-
-
-def _fits(value: Any, hint: Any) -> bool:
-    """isinstance for RunSpec's annotations: `X | None`, `dict[...]`, a dataclass (written as
-    its dict); a bool is no int."""
-    if isinstance(hint, types.UnionType):
-        return any(_fits(value, h) for h in typing.get_args(hint))
-    kind = typing.get_origin(hint) or (dict if dataclasses.is_dataclass(hint) else hint)
-    return isinstance(value, kind) and (kind is bool or not isinstance(value, bool))
-
-
 def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, Any]:
     """Scores of a run on the test split of its dataset version (or of `dataset`, whose
     windows, sensors and frame shapes must be the run's)."""
     model, config, transform = load_model(run_dir)
-    spec = RunSpec.from_dict(config["spec"])
+    spec = config.spec
     version = open_release(dataset or spec.dataset)
-    if version.task.name != config["dataset"]["task"]:
-        raise ConfigError(f"{version.address} is a {version.task.name} dataset; the run {run_dir} predicts {config['dataset']['task']}")
+    if version.task.name != config.trained_on.task:
+        raise ConfigError(f"{version.address} is a {version.task.name} dataset; the run {run_dir} predicts {config.trained_on.task}")
     robot = transform.restricted([spec.target])
     robot.check_applies_to(WindowTransform.for_version(version, [spec.target], robot.view))
     test = WindowDataset(version, robot, split="test")
@@ -118,8 +66,8 @@ def evaluate_run(run_dir: str | Path, dataset: str | None = None) -> dict[str, A
     truth = test.labels()
     metrics = score(version.task.kind, truth, model.predict(test.arrays(spec.target))) | {"warnings": []}
     notes = [unseen_class_notes(model.fitted.encoding.levels, truth)] if version.task.kind == "classification" else []
-    if "train_sessions" in config:  # runs made before it was recorded are scored without the check
-        notes.append(shared_scene_notes(config["train_sessions"], test.table["session_id"]))
+    if config.train_sessions is not None:  # runs made before it was recorded are scored without the check
+        notes.append(shared_scene_notes(list(config.train_sessions), test.table["session_id"]))
     for note in notes:
         metrics["warnings"] += note.pop("warnings")
         metrics |= note
@@ -151,10 +99,10 @@ def session_images(session: SessionView, sensor: str, transform: WindowTransform
 def predict_session(run_dir: str | Path, session_path: str | Path) -> pd.DataFrame:
     """One prediction per window of a session folder, from the run's target sensor alone."""
     model, config, transform = load_model(run_dir)
-    spec = RunSpec.from_dict(config["spec"])
+    spec = config.spec
     session = Session(session_path)
-    if session.task != config["dataset"]["task"]:
-        raise ConfigError(f"{session.path} is a {session.task} session; the run {run_dir} predicts {config['dataset']['task']}")
+    if session.task != config.trained_on.task:
+        raise ConfigError(f"{session.path} is a {session.task} session; the run {run_dir} predicts {config.trained_on.task}")
     table, images = session_images(session, spec.target, transform.restricted([spec.target]))
     table["prediction"] = model.predict(images)
     if get_task(session.task).unit:

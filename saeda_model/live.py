@@ -29,7 +29,7 @@ from saeda_collect.devices.registry import make_sensor
 from saeda_collect.errors import ConfigError, DeviceTimeoutError
 from saeda_collect.windows import WindowParams, frame_span, window_starts
 from saeda_model.evaluate import load_model
-from saeda_model.run import RunSpec
+from saeda_model.run_config import RunSpec
 from saeda_model.transform import WindowTransform
 
 GRACE_S = 5.0  # wall time beyond --duration for a late first frame; a stalled device must not hang the robot
@@ -103,9 +103,9 @@ def run_live(
     if duration_s <= 0:
         raise ConfigError(f"--duration {duration_s}: must be > 0 seconds")
     model, config, transform = load_model(run_dir)
-    spec = RunSpec.from_dict(config["spec"])
+    spec = config.spec
     robot = transform.restricted([spec.target])
-    sensor_config = live_sensor_config(spec, config["dataset"]["task"], rig, simulate_label)
+    sensor_config = live_sensor_config(spec, config.trained_on.task, rig, simulate_label)
     sensor = make_sensor(sensor_config)  # checks the rig's values (frame size included) before anything is opened
     log = _rerun_log(rrd, spec.target) if rrd is not None else None
     buffer = WindowBuffer(robot.window, robot.sensors[spec.target].fps)

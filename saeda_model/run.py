@@ -24,7 +24,7 @@ import contextlib
 import json
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,76 +39,11 @@ from saeda_model import distributed
 from saeda_model.data import WindowDataset
 from saeda_model.diagnostics import collapse_warnings, shared_scene_notes, source_only_note
 from saeda_model.methods.checks import ModelError
-from saeda_model.methods.model import Model
-from saeda_model.methods.registry import UnknownMethod, registered_class
 from saeda_model.preflight import check_pairs, open_release, rig_needs_pairs
-from saeda_model.transform import ViewSpec, WindowTransform
+from saeda_model.run_config import CONFIG, LabelBudget, RunConfig, RunSpec, TrainedOn, method_class
+from saeda_model.transform import WindowTransform
 
-CONFIG, METRICS, PREDICTIONS, CHECKPOINT = "config.json", "metrics.json", "predictions.csv", "model.pt"
-RUN_FORMAT = "saeda-run/1"
-EPOCH_CAPS = ("max_epochs", "head_max_epochs")  # constructor arguments that --epochs caps
-
-
-def method_class(name: str) -> type[Model]:
-    """The class behind a CLI method name (methods/registry.py), e.g. 'saeda' -> SAEDA."""
-    try:
-        return registered_class(name)
-    except UnknownMethod as e:
-        raise ConfigError(f"--method {e}") from e
-
-
-PROTOCOLS = ("paper", "rig")
-
-
-@dataclass(frozen=True, kw_only=True)
-class RunSpec:
-    """Everything that decides a run (written to config.json).
-
-    protocol "paper": every source label; `labelled_per_class` target labels per class
-    drawn from the train split; every train-split window (unlabelled ones too) is a
-    pair, its target label hidden. "rig": the labelled sessions give the source
-    labels and up to `labelled_per_class` target labels per class (None: all); only the
-    unlabelled windows are pairs, plus the windows of `hidden_sessions` labelled train
-    sessions per class whose labels are hidden (to measure what pairs are worth
-    against labels on data that has both).
-    """
-
-    dataset: str
-    source: str = "lidar"
-    target: str = "radar"
-    method: str = "saeda"
-    labelled_per_class: int | None = 5  # None: every train-split target label
-    seed: int = 0
-    epochs: int | None = None  # cap on epochs per stage (None: the method's default)
-    view: ViewSpec = ViewSpec()
-    params: dict[str, Any] = field(default_factory=dict)  # extra method settings
-    protocol: str = "paper"
-    hidden_sessions: int = 0
-
-    def __post_init__(self) -> None:
-        if self.labelled_per_class is not None and self.labelled_per_class < 1:
-            raise ConfigError(f"--labelled-per-class {self.labelled_per_class}: must be >= 1")
-        if self.source == self.target and not method_class(self.method).trains_on_target_only:
-            raise ConfigError(f"--source and --target are both {self.source!r}: name two different sensors")
-        if self.protocol not in PROTOCOLS:
-            raise ConfigError(f"--protocol {self.protocol!r}: use one of {', '.join(PROTOCOLS)}")
-        if self.hidden_sessions < 0 or (self.hidden_sessions and self.protocol != "rig"):
-            raise ConfigError(f"--hide-sessions {self.hidden_sessions}: a count >= 0, with --protocol rig only")
-
-    def method_settings(self, cls: type[Model], problem: str) -> dict[str, Any]:
-        """The settings `cls` is built with for `problem` ("classification" | "regression",
-        the settings' `task`); `epochs` caps every stage its settings have."""
-        settings = {"task": problem, "seed": self.seed} | self.params
-        if self.epochs:
-            settings |= {k: self.epochs for k in EPOCH_CAPS if k in cls.settings_type.names()}
-        return settings
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self) | {"view": self.view.to_dict()}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RunSpec:
-        return cls(**(d | {"view": ViewSpec.from_dict(d["view"])}))
+METRICS, PREDICTIONS, CHECKPOINT = "metrics.json", "predictions.csv", "model.pt"
 
 
 def new_method(spec: RunSpec, problem: str, progress: Any = None) -> Any:
@@ -134,7 +69,8 @@ class RunData:
     y_test: np.ndarray
     test_table: pd.DataFrame
     labelled_rows: list[int]
-    notes: dict[str, Any] = field(default_factory=dict)
+    budget: LabelBudget
+    train_sessions: list[str]
     validation: tuple[np.ndarray, np.ndarray] | None = None  # target windows + labels of the val split
 
 
@@ -179,18 +115,13 @@ def protocol_rows(train: WindowDataset, spec: RunSpec) -> tuple[np.ndarray, np.n
     return labelled, drawn, pairs
 
 
-def budget_notes(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> dict[str, Any]:
+def label_budget(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> LabelBudget:
     """What was asked for and what the train split had: fewer labels than asked is said, not hidden."""
     counts = pd.Series(train.labels(drawn)).astype(str).value_counts()
-    notes: dict[str, Any] = {
-        "labelled_per_class_requested": spec.labelled_per_class,
-        "labelled_per_class_drawn": {k: int(v) for k, v in sorted(counts.items())},
-    }
     short = {k: int(v) for k, v in counts.items() if spec.labelled_per_class is not None and v < spec.labelled_per_class}
-    if short:
-        available = ", ".join(f"{n} available for {label}" for label, n in sorted(short.items()))
-        notes["warnings"] = [f"--labelled-per-class {spec.labelled_per_class}: only {available}"]
-    return notes
+    available = ", ".join(f"{n} available for {label}" for label, n in sorted(short.items()))
+    return LabelBudget(requested=spec.labelled_per_class, drawn={k: int(v) for k, v in sorted(counts.items())},
+                       warnings=(f"--labelled-per-class {spec.labelled_per_class}: only {available}",) if short else ())  # fmt: skip
 
 
 def decode_splits(
@@ -231,7 +162,7 @@ def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec, val: Wi
         train.arrays(spec.source, source), train.labels(source), train.arrays(spec.target, drawn), train.labels(drawn),
         train.arrays(spec.target, pairs) if len(pairs) else None, train.arrays(spec.source, pairs) if len(pairs) else None,
         test.arrays(spec.target), test.labels(), test.table, [int(i) for i in drawn],
-        budget_notes(train, drawn, spec) | {"train_sessions": sorted(set(train.table["session_id"]))}, validation,
+        label_budget(train, drawn, spec), sorted(set(train.table["session_id"])), validation,
     )  # fmt: skip
 
 
@@ -252,37 +183,15 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON-able")
 
 
-def read_config(run_dir: str | Path) -> dict[str, Any]:
-    path = Path(run_dir) / CONFIG
-    if not path.is_file():
-        raise ConfigError(f"{run_dir}: not a run folder (no {CONFIG}); train one with `saeda train ... --out {run_dir}`")
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ConfigError(f"{path}: not a JSON document in UTF-8 ({e}); the run folder is damaged") from e
-    if not isinstance(doc, dict):
-        raise ConfigError(f"{path}: not a JSON object; the run folder is damaged")
-    if doc.get("format") != RUN_FORMAT:
-        raise ConfigError(f"{path}: format {doc.get('format')!r}, expected {RUN_FORMAT!r}")
-    return doc
-
-
-def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData, transform: WindowTransform) -> dict[str, Any]:
-    return {
-        "format": RUN_FORMAT,
-        "saeda_version": __version__,
-        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "world_size": distributed.world_size(),
-        "spec": spec.to_dict(),
-        "dataset": {"target": version.address, "version": version.version, "content_key": version.content_key, "task": version.task.name,
-                    "kind": version.task.kind, "window_params": version.window_params.to_dict()},
-        "method_class": type(model).__name__,
-        "hyper_parameters": model.settings.to_dict(),
-        "transform": transform.to_dict(),
-        "counts": {"source": len(data.ys), "target_labelled": len(data.yt),
-                   "target_unlabelled": 0 if data.xu is None else len(data.xu), "test": len(data.y_test)},
-        "labelled_windows": [int(i) for i in data.labelled_rows],
-    } | data.notes  # fmt: skip
+def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData, transform: WindowTransform) -> RunConfig:
+    trained_on = TrainedOn(address=str(version.address), version=version.version, content_key=version.content_key, task=version.task.name,
+                           kind=version.task.kind, window_params=version.window_params)  # fmt: skip
+    counts = {"source": len(data.ys), "target_labelled": len(data.yt), "target_unlabelled": 0 if data.xu is None else len(data.xu),
+              "test": len(data.y_test)}  # fmt: skip
+    return RunConfig(saeda_version=__version__, created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), world_size=distributed.world_size(),
+                     spec=spec, trained_on=trained_on, method_class=type(model).__name__, hyper_parameters=model.settings.to_dict(),
+                     transform=transform, counts=counts, labelled_windows=tuple(data.labelled_rows), budget=data.budget,
+                     train_sessions=tuple(data.train_sessions))  # fmt: skip
 
 
 @dataclass
@@ -331,15 +240,15 @@ def train_run(
         y_pred = model.predict(data.x_test)
         metrics = score(problem, data.y_test, y_pred) | {"fit_seconds": round(time.perf_counter() - started, 2)}
         features = model.embed_target(data.x_test)
-        scenes = shared_scene_notes(data.notes["train_sessions"], data.test_table["session_id"])
-        metrics["warnings"] = data.notes.get("warnings", []) + scenes.pop("warnings") + collapse_warnings(problem, y_pred)
+        scenes = shared_scene_notes(data.train_sessions, data.test_table["session_id"])
+        metrics["warnings"] = [*data.budget.warnings, *scenes.pop("warnings"), *collapse_warnings(problem, y_pred)]
         metrics |= scenes
         if model.trains_on_source_only:  # a low score that is the expected one, said as such
             metrics["warnings"].append(source_only_note(spec.source, spec.target, problem, len(set(data.y_test.tolist()))))
         if folder is None:
             return RunResult(out, metrics, time.perf_counter() - started, [])
         try:
-            write_json(folder / CONFIG, run_config(version, spec, model, data, transform))
+            write_json(folder / CONFIG, run_config(version, spec, model, data, transform).to_json())
             write_json(folder / METRICS, metrics)
             write_predictions(folder / PREDICTIONS, data.test_table, data.y_test, y_pred, version.task.unit)
             model.save(folder / CHECKPOINT)

@@ -36,7 +36,8 @@ from saeda_collect.progress import SILENT, Progress
 from saeda_model.data import WindowDataset
 from saeda_model.metrics import headline, score
 from saeda_model.preflight import check_pairs, open_release
-from saeda_model.run import RunSpec, decode_splits, fit_method, method_class, new_method, run_arrays, write_json
+from saeda_model.run import decode_splits, fit_method, new_method, run_arrays, write_json
+from saeda_model.run_config import RunSpec, method_class
 from saeda_model.sweep_resume import resumed_rows
 from saeda_model.transform import ViewSpec, WindowTransform
 

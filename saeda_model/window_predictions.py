@@ -20,7 +20,7 @@ from saeda_collect.session.view import SessionView
 from saeda_collect.suggestions import WindowPrediction
 from saeda_collect.tasks import get_task
 from saeda_model.evaluate import load_model, session_images
-from saeda_model.run import CHECKPOINT, RunSpec
+from saeda_model.run import CHECKPOINT
 from saeda_model.transform import WindowTransform
 
 
@@ -40,8 +40,7 @@ def predict_windows(run: str, session: SessionView) -> list[WindowPrediction]:
 @functools.lru_cache(maxsize=2)  # the sessions of one dataset share the run: load it once (again once it changes)
 def _loaded(run_dir: str, checkpoint_mtime_ns: int) -> tuple[Any, str, str, WindowTransform]:
     model, config, transform = load_model(run_dir)
-    spec = RunSpec.from_dict(config["spec"])
-    return model, config["dataset"]["task"], spec.target, transform.restricted([spec.target])
+    return model, config.trained_on.task, config.spec.target, transform.restricted([config.spec.target])
 
 
 def _labels(model: Any, images: np.ndarray, task: str) -> tuple[list[str], list[float | None]]:

@@ -14,7 +14,8 @@ from typer.testing import CliRunner
 from saeda_collect.cli.main import app
 from saeda_collect.dataset import add_sessions, init_dataset, tag_version
 from saeda_collect.dataset.reader import open_version
-from saeda_model.run import RunSpec, train_run
+from saeda_model.run import train_run
+from saeda_model.run_config import RunSpec
 
 runner = CliRunner()
 FAST = ["--epochs", "2", "--size", "4x4"]
@@ -64,7 +65,7 @@ def test_a_run_records_the_snapshot_of_the_version_it_trained_on(two_classes, tm
 
 
 class _Labels:
-    """The one thing budget_notes reads of a train split: its labels by row."""
+    """The one thing label_budget reads of a train split: its labels by row."""
 
     def __init__(self, labels: list[str]) -> None:
         self._labels = np.array(labels)
@@ -74,11 +75,11 @@ class _Labels:
 
 
 def test_the_short_budget_warning_gives_each_class_its_own_count():
-    from saeda_model.run import budget_notes
+    from saeda_model.run import label_budget
 
     train = _Labels(["tiles"] + ["thick_carpet"] * 3 + ["wet_tiles"] * 5)
-    notes = budget_notes(train, np.arange(9), RunSpec(dataset="x@1.0.0", labelled_per_class=5))
-    assert notes["warnings"] == ["--labelled-per-class 5: only 3 available for thick_carpet, 1 available for tiles"]
+    budget = label_budget(train, np.arange(9), RunSpec(dataset="x@1.0.0", labelled_per_class=5))
+    assert budget.warnings == ("--labelled-per-class 5: only 3 available for thick_carpet, 1 available for tiles",)
 
 
 @pytest.mark.slow

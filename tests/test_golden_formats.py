@@ -66,11 +66,12 @@ def test_the_folder_and_the_pack_hold_the_same_windows(golden: Path) -> None:
 
 @pytest.mark.train
 def test_the_run_folder_loads_and_predicts(golden: Path) -> None:
-    from saeda_model.run import read_config
+    from saeda_model.run_config import read_run_config
     from saeda_model.window_predictions import predict_windows
 
-    config = read_config(golden / "run")
-    assert config["spec"]["method"] == "saeda" and config["transform"]["sensors"]["radar"]["frame_shape"] == [61, 96]
+    config = read_run_config(golden / "run")
+    assert config.spec.method == "saeda" and config.transform is not None and config.transform.sensors["radar"].frame_shape == (61, 96)
+    assert config.trained_on.task == "floor" and config.budget is not None and config.budget.drawn == {"thin_carpet": 2, "tiles": 2}
     session = open_version(str(golden / "dataset-1.0.0.zarr.zip")).session(SESSION_ID)
     predictions = predict_windows(str(golden / "run"), session)
     assert len(predictions) == 1

@@ -119,6 +119,20 @@ VARIANTS = [
     ("config-spec-unknown-field", edit_config(setitem("spec.colour", "red")), ["config.json", "spec.colour"]),
     ("config-task-type", edit_config(setitem("dataset.task", 7)), ["config.json", "dataset.task"]),
     ("config-no-dataset", edit_config(setitem("dataset", DELETE)), ["config.json", "dataset"]),
+    (
+        "config-window-params",
+        edit_config(setitem("dataset.window_params.length_s", -5)),
+        ["config.json", "dataset.window_params", "length_s"],
+    ),
+    ("config-world-size-type", edit_config(setitem("world_size", "two")), ["config.json", "world_size"]),
+    ("config-counts-type", edit_config(setitem("counts.test", 1.5)), ["config.json", "counts.test"]),
+    ("config-labelled-windows-type", edit_config(setitem("labelled_windows", "all")), ["config.json", "labelled_windows"]),
+    ("config-transform-format", edit_config(setitem("transform.format", "other/9")), ["config.json", "transform.format"]),
+    (
+        "config-budget-type",
+        edit_config(setitem("labelled_per_class_drawn.tiles", "two")),
+        ["config.json", "labelled_per_class_drawn.tiles"],
+    ),
     ("checkpoint-garbage", write_checkpoint(b"not a checkpoint at all"), ["model.pt", "not a saeda checkpoint"]),
     ("checkpoint-empty", write_checkpoint(b""), ["model.pt", "not a saeda checkpoint"]),
     (

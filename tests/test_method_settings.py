@@ -12,7 +12,8 @@ from saeda_model import Method, MethodSettings, Model, ModelError
 from saeda_model.methods.checkpoint import CHECKPOINT_FORMAT
 from saeda_model.methods.registry import METHODS
 from saeda_model.methods.settings import kinds
-from saeda_model.run import RunSpec, method_class, new_method
+from saeda_model.run import new_method
+from saeda_model.run_config import RunSpec, method_class
 
 pytestmark = pytest.mark.train
 CLASSES = {name: method_class(name) for name in METHODS}

@@ -1,5 +1,5 @@
-"""The stored documents are typed records (saeda_collect/records): parsed once, written back
-as read, and read nowhere else by key."""
+"""The stored documents are typed records (saeda_collect/records, and a run folder's config.json
+in saeda_model/run_config.py): parsed once, written back as read, and read nowhere else by key."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from saeda_collect.records.session import SessionRecord
 ROOT = Path(__file__).parent.parent
 PACKAGES = [ROOT / "saeda_collect", ROOT / "saeda_model"]
 RECORDS = ROOT / "saeda_collect" / "records"
+RUN_RECORD = ROOT / "saeda_model" / "run_config.py"
 GOLDEN = Path(__file__).parent / "golden" / "main-2026-12-24"
 # Keys that only the session and dataset documents use (no CLI output, table column or
 # config shares them), so a subscript by one of them anywhere else reads a stored document
@@ -28,6 +29,9 @@ DOCUMENT_KEYS = frozenset({
     "added_at", "capture_stats", "chunk_hashes", "coverage", "created_at", "firmware", "n_frames", "n_invalid", "n_pixels",
     "n_windows", "planned_duration_s", "q01", "q50", "q99", "reasons", "saeda_version", "serial", "session", "spans",
     "split_params", "stamp_point", "start_iso", "start_monotonic_ns", "start_unix_ns", "stats_key", "stop_monotonic_ns", "units",
+    # a run folder's config.json
+    "hyper_parameters", "labelled_per_class_drawn", "labelled_per_class_requested", "labelled_windows", "method_class", "train_sessions",
+    "world_size",
 })  # fmt: skip
 PARSERS = {"from_json", "from_dict"}
 # Where zarr or HDF5 attributes are read without a parse in the same statement, and why.
@@ -38,7 +42,7 @@ UNPARSED_READS = {
 
 
 def _modules() -> list[Path]:
-    return [p for package in PACKAGES for p in sorted(package.rglob("*.py")) if RECORDS not in p.parents]
+    return [p for package in PACKAGES for p in sorted(package.rglob("*.py")) if RECORDS not in p.parents and p != RUN_RECORD]
 
 
 def _key(node: ast.AST) -> str | None:
@@ -126,3 +130,24 @@ def test_a_session_group_whose_splits_do_not_match_its_windows_is_refused(golden
     doc["windows"] = doc["windows"] * 2  # a crafted pack: one split for two windows
     with pytest.raises(DatasetError, match=r"windows and splits: 2 windows, 1 splits; one per window expected"):
         SessionGroup.from_json(doc, "crafted")
+
+
+@pytest.mark.train
+def test_a_run_config_written_by_main_writes_back_unchanged() -> None:
+    from saeda_model.run_config import RunConfig
+
+    doc = json.loads((GOLDEN / "run" / "config.json").read_text())
+    assert RunConfig.from_json(copy.deepcopy(doc), Path("golden")).to_json() == doc
+
+
+@pytest.mark.train
+def test_a_run_config_of_a_run_before_a_field_was_recorded_reads_and_writes_back_without_it() -> None:
+    from saeda_model.run_config import RunConfig
+
+    doc = json.loads((GOLDEN / "run" / "config.json").read_text())
+    for key in ("world_size", "transform", "train_sessions", "labelled_per_class_requested", "labelled_per_class_drawn"):
+        del doc[key]
+    del doc["dataset"]["content_key"]
+    record = RunConfig.from_json(copy.deepcopy(doc), Path("older"))
+    assert (record.world_size, record.transform, record.train_sessions, record.budget, record.trained_on.content_key) == (None,) * 5
+    assert record.to_json() == doc

@@ -14,7 +14,8 @@ from saeda_collect.cli.main import app
 from saeda_collect.dataset import open_version
 from saeda_collect.errors import ConfigError
 from saeda_model.data import WindowDataset
-from saeda_model.run import RunSpec, protocol_rows
+from saeda_model.run import protocol_rows
+from saeda_model.run_config import RunSpec
 from saeda_model.sweep import SweepGrid, aggregate
 from saeda_model.transform import ViewSpec, WindowTransform
 

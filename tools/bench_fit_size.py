@@ -25,7 +25,8 @@ import numpy as np
 import torch
 
 from saeda_collect.dataset import open_version
-from saeda_model.run import RunData, RunSpec, decode_splits, new_method, run_arrays, run_transform
+from saeda_model.run import RunData, decode_splits, new_method, run_arrays, run_transform
+from saeda_model.run_config import RunSpec
 from saeda_model.transform import ViewSpec
 
 

@@ -29,7 +29,8 @@ import torch
 
 from saeda_collect.dataset import open_version
 from saeda_model.methods.distill import Distill
-from saeda_model.run import RunSpec, decode_splits, run_transform
+from saeda_model.run import decode_splits, run_transform
+from saeda_model.run_config import RunSpec
 from saeda_model.selection.budget import VIEW, split_pool
 from saeda_model.selection.rounds import FIT_SETTINGS, STRATEGIES, Fits, select_rounds
 

@@ -26,7 +26,8 @@ import torch
 
 from saeda_collect.dataset import open_version
 from saeda_model.options import view_spec
-from saeda_model.run import RunSpec, decode_splits, run_transform
+from saeda_model.run import decode_splits, run_transform
+from saeda_model.run_config import RunSpec, read_run_config
 
 SAEDA = Path(sys.executable).with_name("saeda")
 
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace, out: Path, cache: Path, nproc: int) -> dict[st
     subprocess.run([*launcher, *train], env=os.environ | {"OMP_NUM_THREADS": "1"}, check=True, capture_output=True)
     wall = time.perf_counter() - began
     metrics = json.loads((out / "metrics.json").read_text())
-    batch = json.loads((out / "config.json").read_text())["hyper_parameters"]["batch_size"]
+    batch = read_run_config(out).hyper_parameters["batch_size"]
     history = torch.load(out / "model.pt", weights_only=True)["history"]
     steps = sum(h["steps"] for h in history.values() if isinstance(h, dict) and "steps" in h)
     score = metrics["accuracy"] if metrics["kind"] == "classification" else metrics["r2"]

@@ -109,9 +109,9 @@ def read_results(path: Path) -> dict[str, Any]:
 
 def display_names(df: pd.DataFrame) -> pd.DataFrame:
     """Methods by their class names (target-only -> TargetOnly), as the README writes them."""
-    from saeda_model import run
+    from saeda_model.methods.registry import METHODS, registered_class
 
-    return df.assign(method=[run.method_class(m).__name__ if m in run.METHODS else m for m in df["method"]])
+    return df.assign(method=[registered_class(m).__name__ if m in METHODS else m for m in df["method"]])
 
 
 def measure(args: argparse.Namespace) -> dict[str, Any]:

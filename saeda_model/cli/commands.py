@@ -127,7 +127,8 @@ def train_command(
     batch; rank 0 writes the run folder and draws the progress bars."""
     from saeda_model import distributed
     from saeda_model.options import parse_params, view_spec
-    from saeda_model.run import RunSpec, train_run
+    from saeda_model.run import train_run
+    from saeda_model.run_config import RunSpec
 
     params = parse_params(param) | ({} if device == "cpu" else {"device": check_device(device)})
     spec = RunSpec(dataset=dataset, source=source, target=target, method=method, labelled_per_class=labelled_per_class or None, seed=seed,
@@ -249,7 +250,7 @@ def sweep_command(
     from rich.console import Console
 
     from saeda_model.options import parse_method_params, view_spec
-    from saeda_model.run import method_class
+    from saeda_model.run_config import method_class
     from saeda_model.sweep import SweepGrid, run_sweep
 
     grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size),

@@ -46,7 +46,7 @@ def demo(
     """Capture, curate, review and train on the simulated rig: what the rig's pairs are worth on new scenes."""
     from rich.console import Console
 
-    from saeda_model.run import method_class
+    from saeda_model.run_config import method_class
 
     if labelled < 3 or unlabelled < 1:
         raise ConfigError(
@@ -107,7 +107,8 @@ class RigRuns:
         return self.run(dataset, CEILING, "ceiling", "paper")  # paper protocol, every label: the radar with all the train split's labels
 
     def run(self, dataset: str, method: str, name: str, protocol: str) -> dict[str, Any]:
-        from saeda_model.run import RunSpec, train_run
+        from saeda_model.run import train_run
+        from saeda_model.run_config import RunSpec
         from saeda_model.transform import ViewSpec, parse_size
 
         view = ViewSpec("meanstd", parse_size(self.size))

@@ -54,9 +54,9 @@ def _transform(version: DatasetVersion, run: str | None) -> tuple[WindowTransfor
     """The window transform and the (teacher, student) sensors: the run's, or the defaults."""
     sensors, view = SENSORS, VIEW
     if run is not None:
-        from saeda_model.run import RunSpec, read_config
+        from saeda_model.run_config import read_run_config
 
-        spec = RunSpec.from_dict(read_config(run)["spec"])
+        spec = read_run_config(run).spec
         sensors, view = (spec.source, spec.target), spec.view
     return WindowTransform.for_version(version, sorted(set(sensors)), view), sensors
 
