@@ -16,7 +16,7 @@ array is opened):
 Every other codec (sharding, vlen, the numcodecs.* family, zarr v2 metadata) is refused.
 The per-chunk checks override zarr's private decode hook (`zarr_private.DECODE_HOOK`) and the
 pipeline subclasses zarr's own (`zarr_private.CodecPipeline`), both checked against the
-installed zarr by tests/test_zarr_private.py. `use_bounded_codecs()` makes the pipeline
+installed zarr by tests/collect/test_zarr_private.py. `use_bounded_codecs()` makes the pipeline
 zarr's (its `codec_pipeline.path` setting); saeda calls it wherever it opens stored data
 (session folders, dataset repositories, packs).
 """

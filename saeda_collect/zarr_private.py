@@ -5,7 +5,7 @@ metadata documents private. The session writer (whole chunks encoded by hand, sh
 stored without a hop through the event loop), the dataset copy and the pack (stored
 bytes moved without decoding) need them for speed, and the bounded codecs override the
 per-chunk decode hook and zarr's codec pipeline, and a command ends by closing what zarr left
-on its loop. `tests/test_zarr_private.py` checks each against the installed
+on its loop. `tests/collect/test_zarr_private.py` checks each against the installed
 zarr, so a zarr release that changes one fails there, naming it, instead of a writer
 producing chunks or metadata that zarr cannot read.
 """

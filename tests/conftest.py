@@ -1,17 +1,18 @@
 """Fixtures shared by the dataset tests (where their datasets live: a folder or S3), and
 the lab lane.
 
+tests/collect tests the lab side, tests/model the trainer; the tests here are the
+project's own (docs, layers, stored formats), and tests/helpers holds what tests share.
 The lab lane (`SAEDA_TEST_LANE=lab python -m pytest -m "not train"`, in a venv without
 the train extra, .ci/run) proves that capture and curation work without the trainer's
-packages: it leaves out the test modules that import them, and the tests marked `train`.
+packages: it leaves out tests/model, and the tests marked `train` (a test of the lab side
+that also runs a trainer imports it inside the test).
 """
 
 from __future__ import annotations
 
-import ast
 import os
 from collections.abc import Callable, Iterator
-from pathlib import Path
 
 import pytest
 from s3_server import S3Server, s3_server
@@ -41,7 +42,8 @@ def dataset_at(request: pytest.FixtureRequest, tmp_path) -> Callable[[str], str]
     return lambda name: f"s3://{bucket}/{name}"
 
 
-TRAINER_PACKAGES = {"saeda_model", "torch", "sklearn", "matplotlib", "dask", "distributed"}
+# The lab lane runs tests/collect and the project-wide tests here; tests/model is the trainer's.
+collect_ignore = ["model"] if os.environ.get("SAEDA_TEST_LANE") == "lab" else []
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -52,19 +54,3 @@ def pytest_configure(config: pytest.Config) -> None:
         import torch
 
         torch.set_num_threads(int(threads))
-
-
-def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:
-    if os.environ.get("SAEDA_TEST_LANE") != "lab" or collection_path.suffix != ".py":
-        return None
-    return bool(_imported(collection_path) & TRAINER_PACKAGES) or None
-
-
-def _imported(path: Path) -> set[str]:
-    """Top-level package names a test module imports when it loads, and those of the tests/
-    helpers it imports (an import inside a test is that test's: it is marked `train`)."""
-    body = ast.parse(path.read_text()).body
-    names = {alias.name for node in body if isinstance(node, ast.Import) for alias in node.names}
-    names |= {node.module for node in body if isinstance(node, ast.ImportFrom) and node.module and not node.level}
-    helpers = {path.parent / f"{n}.py" for n in names} - {path}
-    return {n.split(".")[0] for n in names} | set().union(*(_imported(h) for h in helpers if h.is_file()))

@@ -3,6 +3,7 @@ module of saeda_collect and saeda_model has a layer and a line in docs/ARCHITECT
 
 from __future__ import annotations
 
+import ast
 import re
 import subprocess
 import sys
@@ -30,6 +31,33 @@ def test_every_module_has_one_line_in_the_architecture():
     assert sorted(modules - set(lines)) == [], "modules without a line in docs/ARCHITECTURE.md"
     assert sorted(set(lines) - modules) == [], "lines in docs/ARCHITECTURE.md naming no module"
     assert len(lines) == len(set(lines)), "a module with two lines in docs/ARCHITECTURE.md"
+
+
+TRAINER_PACKAGES = {"saeda_model", "torch", "sklearn", "matplotlib", "dask", "distributed"}
+HELPERS = ROOT / "tests" / "helpers"
+
+
+def imported_at_load(path: Path) -> set[str]:
+    """Top-level package names a test module imports when it loads, and those of the
+    tests/helpers modules it imports (an import inside a test is that test's)."""
+    body = ast.parse(path.read_text()).body
+    names = {alias.name for node in body if isinstance(node, ast.Import) for alias in node.names}
+    names |= {node.module for node in body if isinstance(node, ast.ImportFrom) and node.module and not node.level}
+    helpers = {HELPERS / f"{n}.py" for n in names} - {path}
+    return {n.split(".")[0] for n in names} | set().union(*(imported_at_load(h) for h in helpers if h.is_file()))
+
+
+def test_the_lab_lanes_tests_load_without_the_trainer():
+    """The lab lane picks tests/collect and the project's tests by folder (conftest.py): none
+    may import a trainer package when it loads (a lab install has none; a test that trains
+    imports it inside the test and is marked train)."""
+    lab = [*(ROOT / "tests").glob("test_*.py"), *(ROOT / "tests" / "collect").rglob("test_*.py")]
+    assert {
+        p.relative_to(ROOT).as_posix(): sorted(imported_at_load(p) & TRAINER_PACKAGES)
+        for p in lab
+        if imported_at_load(p) & TRAINER_PACKAGES
+    } == {}
+    assert len(lab) > 40  # the folders are where this test looks
 
 
 MISSING_TORCH = "import sys; sys.modules['torch'] = None; from saeda_collect.cli.main import main; main()"  # as on a lab install

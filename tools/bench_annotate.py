@@ -30,7 +30,7 @@ from saeda_collect.annotate.start import start_annotation
 from saeda_collect.demo_data import route_sessions
 from saeda_collect.simulation.route import random_route
 
-TESTS = Path(__file__).resolve().parent.parent / "tests"
+TESTS = Path(__file__).resolve().parent.parent / "tests" / "helpers"
 
 
 def select(viewer, start_s: float, end_s: float) -> None:

@@ -175,7 +175,7 @@ class RequestCount(logging.Handler):
 
 
 def s3_rows(args, sessions: list[Path], work: Path, folder: tuple) -> None:
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "helpers"))
     from s3_server import s3_server  # moto, from the test extra
 
     with s3_server() as (_, server):

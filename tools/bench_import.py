@@ -4,7 +4,7 @@ alone, and `saeda session export` against MCAP's own writer on the same frames.
     python tools/bench_import.py [--seconds 60] [--repeat 3]
 
 The simulated rig's frames (tools/bench_writer.py's: lidar 60x160 at 17 fps, radar 61x96
-at 8 fps, wet tiles) are written as ROS 2 bags by rosbags' writer (tests/ros_recordings.py:
+at 8 fps, wet tiles) are written as ROS 2 bags by rosbags' writer (tests/helpers/ros_recordings.py:
 the lidar an organised PointCloud2 of x, y, z, intensity float32 with z the depth in
 metres, the radar a custom message with a float32 array), once with MCAP storage and once
 with sqlite3. Then, side by side, best of `--repeat` rounds taken in turns:
@@ -35,7 +35,7 @@ from rich.table import Table
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_types_from_msg
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "helpers"))
 from bench_writer import frames, mcap_writer, saeda_writer  # noqa: E402 - the same frames and writers as the writer benchmark
 from ros_recordings import MAP_TOML, storage_file, typestore, write_ros2_bag  # noqa: E402
 

@@ -50,7 +50,7 @@ CPUS = {
 
 def claim_function(name: str):
     module, function, seeds = CLAIMS[name]
-    sys.path.insert(0, str(TESTS))
+    sys.path[:0] = [str(TESTS / "model"), str(TESTS / "helpers")]  # the claim's test module, and the helpers it imports
     loaded = importlib.import_module(module)
     return getattr(loaded, function), tuple(getattr(loaded, seeds))
 

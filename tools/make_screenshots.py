@@ -27,7 +27,7 @@ from saeda_collect.demo_data import route_sessions
 from saeda_collect.simulation.route import random_route, surface_at
 from saeda_collect.suggestions.plugins import suggestions
 
-TESTS = Path(__file__).resolve().parent.parent / "tests"
+TESTS = Path(__file__).resolve().parent.parent / "tests" / "helpers"
 
 
 def label_segments(annotation, legs, count: int) -> None:

@@ -1,6 +1,6 @@
 """The radar power colormap of the review, as a table: matplotlib's "inferno" (CC0,
 Smith and van der Walt), 256 RGB entries rounded to uint8. A table here keeps matplotlib
-out of the lab install; tests/test_review.py checks it against matplotlib's where that is
+out of the lab install; tests/collect/test_review.py checks it against matplotlib's where that is
 installed."""
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 `ReplaySensor` repeats frames held in memory (rendered once by the simulator, say), so
 the recorder and writer can be driven at any rate while reading costs nothing: the
-benchmarks' replay and paced runs, and the tests' fake sensor (tests/capture_fakes.py).
+benchmarks' replay and paced runs, and the tests' fake sensor (tests/helpers/capture_fakes.py).
 `PacedSensor` hands on another sensor's frames no faster than a multiple of its nominal
 rate. Both pace on absolute deadlines (`Pacer`), so a late frame does not push later
 ones back.

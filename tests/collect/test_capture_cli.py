@@ -1,4 +1,4 @@
-"""`saeda capture` and `saeda session ...` through typer's CliRunner (the demo has tests/test_demo.py).
+"""`saeda capture` and `saeda session ...` through typer's CliRunner (the demo has tests/model/test_demo.py).
 
 Drivers are swapped for the fake sensor where a test needs frames without the
 simulator; everything else (label checks, rig loading, disk checks, the

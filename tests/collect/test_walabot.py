@@ -1,4 +1,4 @@
-"""The Walabot driver against the fake vendor module in tests/fake_walabot/."""
+"""The Walabot driver against the fake vendor module in tests/collect/fake_walabot/."""
 
 from __future__ import annotations
 

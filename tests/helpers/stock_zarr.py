@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-PROJECT = Path(__file__).resolve().parents[1]
+PROJECT = Path(__file__).resolve().parents[2]
 
 # Run isolated (-I: no user site, no PYTHONPATH). The project's source tree comes last in argv.
 WITHOUT_SAEDA = """

@@ -226,7 +226,7 @@ def test_label_here_against_the_readmes_headless_viewer_of_a_review_file(tmp_pat
     import signal
     import subprocess
 
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
     (documented,) = {line.split("  #")[0] for line in readme.splitlines() if line.startswith("WGPU_BACKEND=vulkan rerun")}
     assert documented == "WGPU_BACKEND=vulkan rerun --headless --port 9876 FILE.rrd"
     session = make_session(tmp_path)

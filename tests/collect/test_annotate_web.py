@@ -386,7 +386,6 @@ def test_an_error_the_annotation_does_not_handle_stops_the_pad_and_is_raised(ses
 
 CTRL_C_SCRIPT = """
 import sys
-sys.path.insert(0, sys.argv[2])
 from pathlib import Path
 from saeda_collect.annotate.annotation import Annotation
 from saeda_collect.annotate.web import serve_pad
@@ -399,7 +398,7 @@ print("stopped", flush=True)
 
 
 def test_ctrl_c_stops_the_server_cleanly(session):
-    process = subprocess.Popen([sys.executable, "-c", CTRL_C_SCRIPT, str(session), str(Path(__file__).parent)],
+    process = subprocess.Popen([sys.executable, "-c", CTRL_C_SCRIPT, str(session)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
         port = port_in(process.stdout.readline())  # the URL is printed once the port listens
