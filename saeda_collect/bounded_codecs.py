@@ -114,7 +114,10 @@ class BoundedBloscCodec(BloscCodec):
 class BoundedGzipCodec(GzipCodec):
     def _decode_sync(self, chunk_bytes: Any, chunk_spec: Any) -> Any:
         limit = chunk_bytes_limit(chunk_spec)
-        inflate = lambda data: inflate_within(bytes(data), limit, wbits=GZIP_WBITS, what="gzip chunk")  # noqa: E731
+
+        def inflate(data: Any) -> bytes:
+            return inflate_within(bytes(data), limit, wbits=GZIP_WBITS, what="gzip chunk")
+
         return as_numpy_array_wrapper(inflate, chunk_bytes, chunk_spec.prototype)
 
 

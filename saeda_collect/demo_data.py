@@ -45,8 +45,10 @@ def capture_sessions(console: Any, folder: Path, seconds: float, labelled: int, 
         for k in range(labelled + unlabelled)
         for i, label in enumerate(labels)
     ]
-    console.print(f"1/5 capturing {len(plan)} simulated {DEMO_TASK} sessions of {seconds:g} s, {labelled} labelled and {unlabelled} unlabelled per class, "
-                  "at simulated time (saeda capture --simulate --fast: rendered as fast as the simulator can, not paced in real time) ...")  # fmt: skip
+    console.print(
+        f"1/5 capturing {len(plan)} simulated {DEMO_TASK} sessions of {seconds:g} s, {labelled} labelled and {unlabelled} unlabelled per class, "
+        "at simulated time (saeda capture --simulate --fast: rendered as fast as the simulator can, not paced in real time) ..."
+    )
     captured = DemoSessions([], {})
     for label, is_labelled, scene in plan:
         rig = simulated_capture_rig(DEMO_TASK, label, seed=scene)

@@ -71,8 +71,14 @@ def sweep_client(scheduler: str | None, workers: int | None) -> Iterator[Client]
     with dask.config.set(LOCAL_CONFIG | {"distributed.nanny.pre-spawn-environ": environ}):
         # No dashboard; the scheduler's own HTTP server (health, metrics) on a free local port,
         # not dask's default 8787, which another cluster may hold (dask then warns on stderr).
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1",
-                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})  # fmt: skip
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            host="127.0.0.1",
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+        )
     with cluster, Client(cluster) as client:
         yield client
 
@@ -110,7 +116,7 @@ def fit_on_cluster(
     target, folder = worker_target(grid.dataset), None if cache is None else str(Path(cache).resolve())
     futures = {
         client.submit(fit_remote, target, tuple(grid.sensors), grid.view, folder, cell, retries=1, pure=False): cell for cell in cells
-    }  # fmt: skip
+    }
     pending, workerless_since = set(futures), None
     while pending:
         try:
@@ -146,8 +152,10 @@ def without_workers_since(client: Client, since: float | None, unfitted: int) ->
         return None
     now = time.monotonic()
     if since is not None and now - since > NO_WORKERS_S:
-        raise ConfigError(f"the cluster has had no worker for {NO_WORKERS_S:g} s; {unfitted} cells are not fitted "
-                          "(the others are in cells.csv): start workers, then run the sweep again with --resume")  # fmt: skip
+        raise ConfigError(
+            f"the cluster has had no worker for {NO_WORKERS_S:g} s; {unfitted} cells are not fitted "
+            "(the others are in cells.csv): start workers, then run the sweep again with --resume"
+        )
     return now if since is None else since
 
 

@@ -112,7 +112,7 @@ class WindowDataset(Dataset):
         decoded = {
             s: self.transform.window_image(session, s, int(row[f"{s}_start"]), int(row[f"{s}_stop"]), float(row["start_s"]))
             for s in self.sensors
-        }  # fmt: skip
+        }
         if self.cache_folder is None:  # with a cache folder, decode() streams them there instead
             self._cache[i] = decoded
         return decoded

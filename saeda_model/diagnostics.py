@@ -44,7 +44,9 @@ def shared_scene_notes(trained_sessions: Iterable[str], test_sessions: Iterable[
     from the scenes the model trained on, and score higher than new scenes would."""
     tested = sorted(set(test_sessions))
     shared = sorted(set(tested) & set(trained_sessions))
-    warning = (f"{len(shared)} of the {len(tested)} test sessions also gave this run training windows (block splits: too few sessions "
-               "per class to hold whole sessions out), so its test windows share scenes with training windows and the score "
-               "overstates what new scenes would get; capture 3 or more sessions per class")  # fmt: skip
+    warning = (
+        f"{len(shared)} of the {len(tested)} test sessions also gave this run training windows (block splits: too few sessions "
+        "per class to hold whole sessions out), so its test windows share scenes with training windows and the score "
+        "overstates what new scenes would get; capture 3 or more sessions per class"
+    )
     return {"test_sessions_in_training": shared, "warnings": [warning] if shared else []}

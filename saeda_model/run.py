@@ -120,8 +120,11 @@ def label_budget(train: WindowDataset, drawn: np.ndarray, spec: RunSpec) -> Labe
     counts = pd.Series(train.labels(drawn)).astype(str).value_counts()
     short = {k: int(v) for k, v in counts.items() if spec.labelled_per_class is not None and v < spec.labelled_per_class}
     available = ", ".join(f"{n} available for {label}" for label, n in sorted(short.items()))
-    return LabelBudget(requested=spec.labelled_per_class, drawn={k: int(v) for k, v in sorted(counts.items())},
-                       warnings=(f"--labelled-per-class {spec.labelled_per_class}: only {available}",) if short else ())  # fmt: skip
+    return LabelBudget(
+        requested=spec.labelled_per_class,
+        drawn={k: int(v) for k, v in sorted(counts.items())},
+        warnings=(f"--labelled-per-class {spec.labelled_per_class}: only {available}",) if short else (),
+    )
 
 
 def decode_splits(
@@ -159,11 +162,20 @@ def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec, val: Wi
     rows = np.flatnonzero(val.labelled) if val is not None and spec.labelled_per_class is None else np.array([], int)
     validation = (val.arrays(spec.target, rows), val.labels(rows)) if len(rows) else None
     return RunData(
-        train.arrays(spec.source, source), train.labels(source), train.arrays(spec.target, drawn), train.labels(drawn),
-        train.arrays(spec.target, pairs) if len(pairs) else None, train.arrays(spec.source, pairs) if len(pairs) else None,
-        test.arrays(spec.target), test.labels(), test.table, [int(i) for i in drawn],
-        label_budget(train, drawn, spec), sorted(set(train.table["session_id"])), validation,
-    )  # fmt: skip
+        train.arrays(spec.source, source),
+        train.labels(source),
+        train.arrays(spec.target, drawn),
+        train.labels(drawn),
+        train.arrays(spec.target, pairs) if len(pairs) else None,
+        train.arrays(spec.source, pairs) if len(pairs) else None,
+        test.arrays(spec.target),
+        test.labels(),
+        test.table,
+        [int(i) for i in drawn],
+        label_budget(train, drawn, spec),
+        sorted(set(train.table["session_id"])),
+        validation,
+    )
 
 
 def run_transform(version: DatasetVersion, spec: RunSpec) -> WindowTransform:
@@ -184,14 +196,34 @@ def _jsonable(value: Any) -> Any:
 
 
 def run_config(version: DatasetVersion, spec: RunSpec, model: Any, data: RunData, transform: WindowTransform) -> RunConfig:
-    trained_on = TrainedOn(address=str(version.address), version=version.version, content_key=version.content_key, task=version.task.name,
-                           kind=version.task.kind, window_params=version.window_params)  # fmt: skip
-    counts = {"source": len(data.ys), "target_labelled": len(data.yt), "target_unlabelled": 0 if data.xu is None else len(data.xu),
-              "test": len(data.y_test)}  # fmt: skip
-    return RunConfig(saeda_version=__version__, created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), world_size=distributed.world_size(),
-                     spec=spec, trained_on=trained_on, method_class=type(model).__name__, hyper_parameters=model.settings.to_dict(),
-                     transform=transform, counts=counts, labelled_windows=tuple(data.labelled_rows), budget=data.budget,
-                     train_sessions=tuple(data.train_sessions))  # fmt: skip
+    trained_on = TrainedOn(
+        address=str(version.address),
+        version=version.version,
+        content_key=version.content_key,
+        task=version.task.name,
+        kind=version.task.kind,
+        window_params=version.window_params,
+    )
+    counts = {
+        "source": len(data.ys),
+        "target_labelled": len(data.yt),
+        "target_unlabelled": 0 if data.xu is None else len(data.xu),
+        "test": len(data.y_test),
+    }
+    return RunConfig(
+        saeda_version=__version__,
+        created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        world_size=distributed.world_size(),
+        spec=spec,
+        trained_on=trained_on,
+        method_class=type(model).__name__,
+        hyper_parameters=model.settings.to_dict(),
+        transform=transform,
+        counts=counts,
+        labelled_windows=tuple(data.labelled_rows),
+        budget=data.budget,
+        train_sessions=tuple(data.train_sessions),
+    )
 
 
 @dataclass

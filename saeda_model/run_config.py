@@ -136,14 +136,24 @@ class TrainedOn:
             window_params = WindowParams.from_dict(mapping(doc.get("window_params"), f"{field}.window_params", ConfigError))
         except ConfigError as e:
             raise ConfigError(f"{field}.window_params: {e}") from e
-        return cls(address=text(doc.get("target"), f"{field}.target", ConfigError), version=text(doc.get("version"), f"{field}.version", ConfigError),
-                   content_key=None if content_key is None else text(content_key, f"{field}.content_key", ConfigError),
-                   task=_task_name(doc.get("task"), f"{field}.task"), kind=text(doc.get("kind"), f"{field}.kind", ConfigError),
-                   window_params=window_params)  # fmt: skip
+        return cls(
+            address=text(doc.get("target"), f"{field}.target", ConfigError),
+            version=text(doc.get("version"), f"{field}.version", ConfigError),
+            content_key=None if content_key is None else text(content_key, f"{field}.content_key", ConfigError),
+            task=_task_name(doc.get("task"), f"{field}.task"),
+            kind=text(doc.get("kind"), f"{field}.kind", ConfigError),
+            window_params=window_params,
+        )
 
     def to_json(self) -> dict[str, Any]:
-        doc = {"target": self.address, "version": self.version, "content_key": self.content_key, "task": self.task, "kind": self.kind,
-               "window_params": self.window_params.to_dict()}  # fmt: skip
+        doc = {
+            "target": self.address,
+            "version": self.version,
+            "content_key": self.content_key,
+            "task": self.task,
+            "kind": self.kind,
+            "window_params": self.window_params.to_dict(),
+        }
         return {k: v for k, v in doc.items() if v is not None}
 
 
@@ -184,23 +194,35 @@ class RunConfig:
             raise ConfigError(f"format {doc.get('format')!r}, expected {RUN_FORMAT!r}")
         transform = doc.get("transform")
         return cls(
-            saeda_version=text(doc.get("saeda_version"), "saeda_version", ConfigError), created=text(doc.get("created"), "created", ConfigError),
+            saeda_version=text(doc.get("saeda_version"), "saeda_version", ConfigError),
+            created=text(doc.get("created"), "created", ConfigError),
             world_size=_optional(doc, "world_size", lambda v, f: number(v, f, ConfigError, positive=True, integer=True)),
-            spec=RunSpec.parse(doc.get("spec"), "spec"), trained_on=TrainedOn.parse(doc.get("dataset"), "dataset"),
+            spec=RunSpec.parse(doc.get("spec"), "spec"),
+            trained_on=TrainedOn.parse(doc.get("dataset"), "dataset"),
             method_class=text(doc.get("method_class"), "method_class", ConfigError),
             hyper_parameters=mapping(doc.get("hyper_parameters"), "hyper_parameters", ConfigError),
             transform=None if transform is None else WindowTransform.from_dict(mapping(transform, "transform", ConfigError)),
-            counts=_counts(doc.get("counts"), "counts"), labelled_windows=tuple(_ints(doc.get("labelled_windows"), "labelled_windows")),
+            counts=_counts(doc.get("counts"), "counts"),
+            labelled_windows=tuple(_ints(doc.get("labelled_windows"), "labelled_windows")),
             budget=LabelBudget.parse(doc) if "labelled_per_class_drawn" in doc else None,
             train_sessions=_optional(doc, "train_sessions", lambda v, f: tuple(_strings(v, f, "a list of session ids"))),
-        )  # fmt: skip
+        )
 
     def to_json(self) -> dict[str, Any]:
-        doc = {"format": RUN_FORMAT, "saeda_version": self.saeda_version, "created": self.created, "world_size": self.world_size,
-               "spec": self.spec.to_dict(), "dataset": self.trained_on.to_json(), "method_class": self.method_class,
-               "hyper_parameters": self.hyper_parameters, "transform": None if self.transform is None else self.transform.to_dict(),
-               "counts": dict(self.counts), "labelled_windows": list(self.labelled_windows),
-               "train_sessions": None if self.train_sessions is None else list(self.train_sessions)}  # fmt: skip
+        doc = {
+            "format": RUN_FORMAT,
+            "saeda_version": self.saeda_version,
+            "created": self.created,
+            "world_size": self.world_size,
+            "spec": self.spec.to_dict(),
+            "dataset": self.trained_on.to_json(),
+            "method_class": self.method_class,
+            "hyper_parameters": self.hyper_parameters,
+            "transform": None if self.transform is None else self.transform.to_dict(),
+            "counts": dict(self.counts),
+            "labelled_windows": list(self.labelled_windows),
+            "train_sessions": None if self.train_sessions is None else list(self.train_sessions),
+        }
         # A field a run never recorded stays absent, as it was.
         return {k: v for k, v in doc.items() if v is not None} | ({} if self.budget is None else self.budget.to_json())
 
@@ -217,9 +239,11 @@ class LabelBudget:
     @classmethod
     def parse(cls, doc: Mapping[str, Any]) -> LabelBudget:
         requested = doc.get("labelled_per_class_requested")
-        return cls(requested=None if requested is None else number(requested, "labelled_per_class_requested", ConfigError, integer=True),
-                   drawn=_counts(doc["labelled_per_class_drawn"], "labelled_per_class_drawn"),
-                   warnings=tuple(_strings(doc.get("warnings", []), "warnings")))  # fmt: skip
+        return cls(
+            requested=None if requested is None else number(requested, "labelled_per_class_requested", ConfigError, integer=True),
+            drawn=_counts(doc["labelled_per_class_drawn"], "labelled_per_class_drawn"),
+            warnings=tuple(_strings(doc.get("warnings", []), "warnings")),
+        )
 
     def to_json(self) -> dict[str, Any]:
         doc = {"labelled_per_class_requested": self.requested, "labelled_per_class_drawn": dict(self.drawn)}

@@ -94,8 +94,19 @@ class SweepGrid:
         """One cell's run; budget 0 or None: every label. The supervised columns use the paper protocol."""
         protocol = protocol or self.protocol
         hidden = self.hidden_sessions if protocol == "rig" else 0
-        return RunSpec(dataset=self.dataset, source=direction[0], target=direction[1], method=method, labelled_per_class=budget or None,
-                       seed=seed, epochs=self.epochs, view=self.view, params=self.params.get(method, {}), protocol=protocol, hidden_sessions=hidden)  # fmt: skip
+        return RunSpec(
+            dataset=self.dataset,
+            source=direction[0],
+            target=direction[1],
+            method=method,
+            labelled_per_class=budget or None,
+            seed=seed,
+            epochs=self.epochs,
+            view=self.view,
+            params=self.params.get(method, {}),
+            protocol=protocol,
+            hidden_sessions=hidden,
+        )
 
 
 @dataclass

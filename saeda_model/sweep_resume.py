@@ -83,8 +83,12 @@ def _parse(record: list[str], header: list[str], where: str) -> dict[str, Any]:
     status = raw.get("status") or "ok"
     if status not in STATUSES:
         raise ConfigError(f"{where}: status {status!r} is not one of {', '.join(STATUSES)}")
-    row: dict[str, Any] = {"direction": _name(raw, "direction", where), "method": _name(raw, "method", where),
-                           "budget": _whole(raw, "budget", where), "seed": _whole(raw, "seed", where)}  # fmt: skip
+    row: dict[str, Any] = {
+        "direction": _name(raw, "direction", where),
+        "method": _name(raw, "method", where),
+        "budget": _whole(raw, "budget", where),
+        "seed": _whole(raw, "seed", where),
+    }
     row["score"] = _number(raw, "score", where, required=status == "ok")
     for name in ("macro_f1", "mse", "seconds"):
         if name in raw and (value := _number(raw, name, where, required=False)) is not None:

@@ -217,8 +217,13 @@ class WindowTransform:
         return WindowTransform(self.window, self.view, {s: self.sensors[s] for s in sensors}, self.origin)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"format": TRANSFORM_FORMAT, "window": self.window.to_dict(), "view": self.view.to_dict(),
-                "sensors": {s: v.to_dict() for s, v in self.sensors.items()}, "origin": self.origin}  # fmt: skip
+        return {
+            "format": TRANSFORM_FORMAT,
+            "window": self.window.to_dict(),
+            "view": self.view.to_dict(),
+            "sensors": {s: v.to_dict() for s, v in self.sensors.items()},
+            "origin": self.origin,
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, field: str = "transform") -> WindowTransform:
@@ -246,8 +251,10 @@ class WindowTransform:
         for name, spec in self.sensors.items():
             frames = self.window.length_s * spec.fps
             if frames > MAX_WINDOW_FRAMES:
-                raise DatasetError(f"{field}.window.length_s: {self.window.length_s:g} s at {spec.fps:g} fps ({field}.sensors.{name}.fps) "
-                                   f"is {frames:.3g} frames a window, above the limit of {MAX_WINDOW_FRAMES}")  # fmt: skip
+                raise DatasetError(
+                    f"{field}.window.length_s: {self.window.length_s:g} s at {spec.fps:g} fps ({field}.sensors.{name}.fps) "
+                    f"is {frames:.3g} frames a window, above the limit of {MAX_WINDOW_FRAMES}"
+                )
             shape = self.input_shape(name)
             if math.prod(shape) > MAX_IMAGE_VALUES:
                 raise DatasetError(

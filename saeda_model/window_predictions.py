@@ -33,8 +33,10 @@ def predict_windows(run: str, session: SessionView) -> list[WindowPrediction]:
         raise ConfigError(f"{session.path} is a {session.task} session; the run {run} predicts {task}")
     table, images = session_images(session, sensor, transform)
     labels, confidences = _labels(model, images, task)
-    return [WindowPrediction(float(start), float(end), label, confidence)
-            for start, end, label, confidence in zip(table["start_s"], table["end_s"], labels, confidences, strict=True)]  # fmt: skip
+    return [
+        WindowPrediction(float(start), float(end), label, confidence)
+        for start, end, label, confidence in zip(table["start_s"], table["end_s"], labels, confidences, strict=True)
+    ]
 
 
 @functools.lru_cache(maxsize=2)  # the sessions of one dataset share the run: load it once (again once it changes)

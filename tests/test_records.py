@@ -25,14 +25,45 @@ GOLDEN = Path(__file__).parent / "golden" / "main-2026-12-24"
 # config shares them), so a subscript by one of them anywhere else reads a stored document
 # by hand. Keys shared with other dicts ("label", "status", "frames", ...) cannot be told
 # apart by a scan; `test_stored_attributes_are_read_only_by_a_record` covers those documents.
-DOCUMENT_KEYS = frozenset({
-    "added_at", "capture_stats", "chunk_hashes", "coverage", "created_at", "firmware", "n_frames", "n_invalid", "n_pixels",
-    "n_windows", "planned_duration_s", "q01", "q50", "q99", "reasons", "saeda_version", "serial", "session", "spans",
-    "split_params", "stamp_point", "start_iso", "start_monotonic_ns", "start_unix_ns", "stats_key", "stop_monotonic_ns", "units",
-    # a run folder's config.json
-    "hyper_parameters", "labelled_per_class_drawn", "labelled_per_class_requested", "labelled_windows", "method_class", "train_sessions",
-    "world_size",
-})  # fmt: skip
+DOCUMENT_KEYS = frozenset(
+    {
+        "added_at",
+        "capture_stats",
+        "chunk_hashes",
+        "coverage",
+        "created_at",
+        "firmware",
+        "n_frames",
+        "n_invalid",
+        "n_pixels",
+        "n_windows",
+        "planned_duration_s",
+        "q01",
+        "q50",
+        "q99",
+        "reasons",
+        "saeda_version",
+        "serial",
+        "session",
+        "spans",
+        "split_params",
+        "stamp_point",
+        "start_iso",
+        "start_monotonic_ns",
+        "start_unix_ns",
+        "stats_key",
+        "stop_monotonic_ns",
+        "units",
+        # a run folder's config.json
+        "hyper_parameters",
+        "labelled_per_class_drawn",
+        "labelled_per_class_requested",
+        "labelled_windows",
+        "method_class",
+        "train_sessions",
+        "world_size",
+    }
+)
 PARSERS = {"from_json", "from_dict"}
 # Where zarr or HDF5 attributes are read without a parse in the same statement, and why.
 UNPARSED_READS = {
@@ -56,8 +87,12 @@ def _key(node: ast.AST) -> str | None:
 
 
 def test_no_stored_document_is_subscripted_outside_the_records() -> None:
-    found = [f"{p.relative_to(ROOT)}:{node.lineno} [{_key(node)!r}]"
-             for p in _modules() for node in ast.walk(ast.parse(p.read_text())) if _key(node) in DOCUMENT_KEYS]  # fmt: skip
+    found = [
+        f"{p.relative_to(ROOT)}:{node.lineno} [{_key(node)!r}]"
+        for p in _modules()
+        for node in ast.walk(ast.parse(p.read_text()))
+        if _key(node) in DOCUMENT_KEYS
+    ]
     assert found == []
 
 

@@ -186,8 +186,10 @@ class Oracle:
 
 def effort(sessions: list[tuple[Path, tuple[Leg, ...], int]], work: Path) -> None:
     print("\nEFFORT (SIMULATED route sessions; an ideal annotator, the route as its oracle)")
-    print(f"{'session':<7} {'legs':>4} {'segs':>4} | {'with suggestions: actions':<25} {'nav':>4} {'drags':>5} {'agree':>6} {'wall s':>6} "
-          f"| {'trusting: actions':<17} {'agree':>6} | {'window by window: actions':<25} {'nav':>4} {'agree':>6} {'wall s':>6}")  # fmt: skip
+    print(
+        f"{'session':<7} {'legs':>4} {'segs':>4} | {'with suggestions: actions':<25} {'nav':>4} {'drags':>5} {'agree':>6} {'wall s':>6} "
+        f"| {'trusting: actions':<17} {'agree':>6} | {'window by window: actions':<25} {'nav':>4} {'agree':>6} {'wall s':>6}"
+    )
     rows = []
     for k, (path, legs, _) in enumerate(sessions):
         session = Session(path)
@@ -199,9 +201,11 @@ def effort(sessions: list[tuple[Path, tuple[Leg, ...], int]], work: Path) -> Non
         without = Oracle(_copy(path, work / f"b{k}"), legs, None).run()
         rows.append((len(legs), len(found.segments), with_s, without, suggest_s, trusting))
         ok = "(<= legs + 2)" if with_s.actions <= len(legs) + 2 else "(OVER legs + 2)"
-        print(f"{k:<7} {len(legs):>4} {len(found.segments):>4} | {with_s.actions:>4} {ok:<20} {with_s.navigation:>4} {with_s.drags:>5} {with_s.agreement:>6.1%} "
-              f"{with_s.wall_s:>6.2f} | {trusting.actions:>4} {'':<12} {trusting.agreement:>6.1%} "
-              f"| {without.actions:>4} {'':<20} {without.navigation:>4} {without.agreement:>6.1%} {without.wall_s:>6.2f}")  # fmt: skip
+        print(
+            f"{k:<7} {len(legs):>4} {len(found.segments):>4} | {with_s.actions:>4} {ok:<20} {with_s.navigation:>4} {with_s.drags:>5} {with_s.agreement:>6.1%} "
+            f"{with_s.wall_s:>6.2f} | {trusting.actions:>4} {'':<12} {trusting.agreement:>6.1%} "
+            f"| {without.actions:>4} {'':<20} {without.navigation:>4} {without.agreement:>6.1%} {without.wall_s:>6.2f}"
+        )
     legs_n = np.array([r[0] for r in rows])
     with_a, base_a = np.array([r[2].actions for r in rows]), np.array([r[3].actions for r in rows])
     agree = np.array([r[2].agreement for r in rows])

@@ -202,9 +202,13 @@ def s3_rows(args, sessions: list[Path], work: Path, folder: tuple) -> None:
         _, cached, cache_s, _ = read_rates(f"{ds}@1.1.0", args.reads, seed=0, cache=work / "frames-cache-s3")
     table = Table("figure", "S3 (moto, 127.0.0.1)", "folder", "ratio", title="the same dataset on S3 and in a folder")
     f_build, f_size, f_direct, f_cached, f_cache_s, _ = folder
-    for name, a, b, fmt in [("build: init + add + tag (s)", add_s + tag_s, f_build, "{:.2f}"), ("size with 1.1.0 (MB)", size_2 / 1e6, f_size / 1e6, "{:.1f}"),
-                            ("random window reads/s", direct, f_direct, "{:.0f}"), ("random window reads/s, frames cache", cached, f_cached, "{:.0f}"),
-                            ("frames cache build (s)", cache_s, f_cache_s, "{:.2f}")]:  # fmt: skip
+    for name, a, b, fmt in [
+        ("build: init + add + tag (s)", add_s + tag_s, f_build, "{:.2f}"),
+        ("size with 1.1.0 (MB)", size_2 / 1e6, f_size / 1e6, "{:.1f}"),
+        ("random window reads/s", direct, f_direct, "{:.0f}"),
+        ("random window reads/s, frames cache", cached, f_cached, "{:.0f}"),
+        ("frames cache build (s)", cache_s, f_cache_s, "{:.2f}"),
+    ]:
         table.add_row(name, fmt.format(a), fmt.format(b), f"{a / b:.2f}x")
     table.add_row("S3 GET requests per window read (first read of each array included)", f"{gets_per_read:.2f}", "-", "")
     Console(width=160).print(table)

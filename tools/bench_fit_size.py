@@ -60,8 +60,14 @@ def fit_once(spec: RunSpec, data: RunData) -> Fit:
     stages = [h for h in model.history.values() if isinstance(h, dict) and "steps" in h]
     predicted = model.predict(data.x_test)
     constant = float(np.mean(model.embed_target(data.x_test).std(axis=0) < 1e-8))
-    return Fit(float(np.mean(predicted == data.y_test)), seconds, sum(h["steps"] for h in stages),
-               sum(h["stopped"] == "max_epochs" for h in stages), len(set(predicted.tolist())), constant)  # fmt: skip
+    return Fit(
+        float(np.mean(predicted == data.y_test)),
+        seconds,
+        sum(h["steps"] for h in stages),
+        sum(h["stopped"] == "max_epochs" for h in stages),
+        len(set(predicted.tolist())),
+        constant,
+    )
 
 
 def cell(fits: list[Fit]) -> str:
@@ -80,8 +86,10 @@ def print_constant_units(fits: list[Fit]) -> None:
         shares = np.array([f.constant_units for f in group])
         accuracy = np.array([f.accuracy for f in group])
         if len(group):
-            print(f"constant bottleneck units, {len(group)} fits {name}: {shares.min():.0%}-{shares.max():.0%} (median {np.median(shares):.0%}); "
-                  f"accuracy {accuracy.min():.3f}-{accuracy.max():.3f}")  # fmt: skip
+            print(
+                f"constant bottleneck units, {len(group)} fits {name}: {shares.min():.0%}-{shares.max():.0%} (median {np.median(shares):.0%}); "
+                f"accuracy {accuracy.min():.3f}-{accuracy.max():.3f}"
+            )
 
 
 def main() -> None:

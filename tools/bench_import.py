@@ -36,12 +36,12 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_types_from_msg
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "helpers"))
-from bench_writer import frames, mcap_writer, saeda_writer  # noqa: E402 - the same frames and writers as the writer benchmark
-from ros_recordings import MAP_TOML, storage_file, typestore, write_ros2_bag  # noqa: E402
+from bench_writer import frames, mcap_writer, saeda_writer  # the same frames and writers as the writer benchmark
+from ros_recordings import MAP_TOML, storage_file, typestore, write_ros2_bag
 
-from saeda_collect.interop.exporter import export_session  # noqa: E402
-from saeda_collect.interop.importer import import_recording  # noqa: E402
-from saeda_collect.interop.importmap import load_map  # noqa: E402
+from saeda_collect.interop.exporter import export_session
+from saeda_collect.interop.importer import import_recording
+from saeda_collect.interop.importmap import load_map
 
 
 def rosbags_alone(bag: Path) -> int:

@@ -85,9 +85,12 @@ def main() -> None:
     budgets = [int(k) for k in args.per_class.split(",")]
     per_round, strategies, seeds = DATA["pool"].n_classes, args.strategies.split(","), range(args.seeds)
     sizes = [per_round * (b - a) for a, b in zip([0, *budgets[:-1]], budgets, strict=True)]
-    print(f"{version.address}: {len(DATA['pool'])} candidate windows ({train.table.session_id.nunique()} train sessions), "
-          f"{len(DATA['y_test'])} radar test windows, K = {per_round} x k for k = {budgets}, {args.seeds} seeds, "
-          f"TargetOnly {FIT_SETTINGS} (SIMULATED)", flush=True)  # fmt: skip
+    print(
+        f"{version.address}: {len(DATA['pool'])} candidate windows ({train.table.session_id.nunique()} train sessions), "
+        f"{len(DATA['y_test'])} radar test windows, K = {per_round} x k for k = {budgets}, {args.seeds} seeds, "
+        f"TargetOnly {FIT_SETTINGS} (SIMULATED)",
+        flush=True,
+    )
     scores = {n: {k: [0.0] * args.seeds for k in budgets} for n in strategies}
     chosen: dict[str, list[Any]] = {n: [None] * args.seeds for n in strategies}
     distilled: dict[str, dict[int, list[float]]] = {}

@@ -44,8 +44,19 @@ def run(args: argparse.Namespace, out: Path, cache: Path, nproc: int) -> dict[st
     launcher = (
         [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}"] if nproc > 1 else [sys.executable]
     )
-    train = [str(SAEDA), "train", args.dataset, "--method", args.method, "--labelled-per-class", str(args.labelled_per_class),
-             "--cache", str(cache), "--out", str(out)] + (["--epochs", str(args.epochs)] if args.epochs else [])  # fmt: skip
+    train = [
+        str(SAEDA),
+        "train",
+        args.dataset,
+        "--method",
+        args.method,
+        "--labelled-per-class",
+        str(args.labelled_per_class),
+        "--cache",
+        str(cache),
+        "--out",
+        str(out),
+    ] + (["--epochs", str(args.epochs)] if args.epochs else [])
     began = time.perf_counter()
     subprocess.run([*launcher, *train], env=os.environ | {"OMP_NUM_THREADS": "1"}, check=True, capture_output=True)
     wall = time.perf_counter() - began

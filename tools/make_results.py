@@ -72,8 +72,10 @@ def timings(cells: pd.DataFrame) -> pd.DataFrame:
 def provenance(results: dict[str, Any]) -> str:
     """The line under each table: the command that made it and what it measured."""
     seeds = f"{results['seeds']} seed" + ("s" if results["seeds"] != 1 else "")
-    return (f"`{results['command']}`: dataset {results['dataset']}, {seeds}, view meanstd {results['size']}, "
-            f"{results['total_min']:.1f} min on 2 CPU cores (SIMULATED floor data).")  # fmt: skip
+    return (
+        f"`{results['command']}`: dataset {results['dataset']}, {seeds}, view meanstd {results['size']}, "
+        f"{results['total_min']:.1f} min on 2 CPU cores (SIMULATED floor data)."
+    )
 
 
 def block(results: dict[str, Any], name: str) -> str:
@@ -125,9 +127,17 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     dataset = args.dataset or build_version(
         console, args.out / "floor-ds", capture_sessions(console, args.out / "sessions", args.seconds, args.sessions_per_class).labelled
     )
-    grid = SweepGrid.parse(dataset, args.methods, str(args.budget), args.seeds, "lidar->radar,radar->lidar",
-                           columns=True, epochs=args.epochs, view=ViewSpec("meanstd", parse_size(args.size)),
-                           params=parse_method_params(args.param))  # fmt: skip
+    grid = SweepGrid.parse(
+        dataset,
+        args.methods,
+        str(args.budget),
+        args.seeds,
+        "lidar->radar,radar->lidar",
+        columns=True,
+        epochs=args.epochs,
+        view=ViewSpec("meanstd", parse_size(args.size)),
+        params=parse_method_params(args.param),
+    )
     with progress_bars() as progress:
         result = run_sweep(grid, args.out / "sweep", progress=progress)  # a new folder: the sweep refuses a used one
     print_tables(console, result.table, result.columns, result.metric)
@@ -135,9 +145,17 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     if result.columns is not None:
         tables["columns"] = table_doc(display_names(result.columns))
     tables["timings"] = table_doc(display_names(timings(result.cells)))
-    return {"command": f"python tools/make_results.py {' '.join(sys.argv[1:])}".strip(), "dataset": str(dataset), "seeds": args.seeds,
-            "budget": args.budget, "size": args.size, "metric": result.metric, "total_min": (time.perf_counter() - began) / 60,
-            "sweep_min": result.seconds / 60, "tables": tables}  # fmt: skip
+    return {
+        "command": f"python tools/make_results.py {' '.join(sys.argv[1:])}".strip(),
+        "dataset": str(dataset),
+        "seeds": args.seeds,
+        "budget": args.budget,
+        "size": args.size,
+        "metric": result.metric,
+        "total_min": (time.perf_counter() - began) / 60,
+        "sweep_min": result.seconds / 60,
+        "tables": tables,
+    }
 
 
 def main() -> None:

@@ -48,8 +48,18 @@ def web_shot(annotation, path: Path) -> None:
     with PadServer(annotation) as server:
         threading.Thread(target=server.serve_forever, daemon=True).start()
         options = webdriver.ChromeOptions()
-        for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-                     "--disable-component-update", "--disable-sync", f"--user-data-dir={tempfile.mkdtemp()}", "--window-size=1100,760"):  # fmt: skip
+        for flag in (
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={tempfile.mkdtemp()}",
+            "--window-size=1100,760",
+        ):
             options.add_argument(flag)
         options.binary_location = "/usr/bin/chromium"
         driver = webdriver.Chrome(options=options, service=webdriver.ChromeService("/usr/bin/chromedriver"))
@@ -76,8 +86,13 @@ def main() -> None:
     (session,) = route_sessions(folder, "floor", [legs], [2])
     viewer = spawn_headless()
     try:
-        annotation, link = start_annotation(str(session), session_id=None, viewer_url=viewer.url, annotator="ana",
-                                            suggest=lambda item: suggestions(item.session, item.windows))  # fmt: skip
+        annotation, link = start_annotation(
+            str(session),
+            session_id=None,
+            viewer_url=viewer.url,
+            annotator="ana",
+            suggest=lambda item: suggestions(item.session, item.windows),
+        )
         wait_for_timeline(viewer, 170_000_000_000)
         label_segments(annotation, legs, 3)
         time.sleep(1.5)  # the viewer draws the re-logged lanes on its next frames

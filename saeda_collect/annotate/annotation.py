@@ -30,8 +30,13 @@ from saeda_collect.windows import Window, window_at
 
 PAD_SOURCE = "label pad"
 RECENT = 8  # status lines the panel keeps
-KEYS = {"s": "spread the cursor window's label over its suggested segment", "n": "next window needing attention",
-        "p": "previous window needing attention", "u": "undo the last change", "q": "quit"}  # fmt: skip
+KEYS = {
+    "s": "spread the cursor window's label over its suggested segment",
+    "n": "next window needing attention",
+    "p": "previous window needing attention",
+    "u": "undo the last change",
+    "q": "quit",
+}
 
 
 @dataclass(frozen=True)
@@ -106,8 +111,13 @@ class Annotation:
     def _dispatch(self, key: str) -> Outcome:
         if key.isdigit() and 1 <= int(key) <= len(self.classes):
             return self.label(self.classes[int(key) - 1])
-        actions: dict[str, Callable[[], Outcome]] = {"s": self.spread, "n": lambda: self.go(+1), "p": lambda: self.go(-1), "u": self.undo,
-                                                     "q": lambda: Outcome("bye", quit=True)}  # fmt: skip
+        actions: dict[str, Callable[[], Outcome]] = {
+            "s": self.spread,
+            "n": lambda: self.go(+1),
+            "p": lambda: self.go(-1),
+            "u": self.undo,
+            "q": lambda: Outcome("bye", quit=True),
+        }
         if key not in actions:
             keys = f"1-{len(self.classes)}, " + ", ".join(KEYS)
             return Outcome(f"{key!r}: not a key of the pad ({keys})", ok=False)
@@ -137,8 +147,13 @@ class Annotation:
         name = self.target.state(self.session_id).label(window.id) or segment.label
         if name is None:
             raise LabelError(f"w{window.id} has no label to spread and its segment no suggested one: press a class key first")
-        request = LabelRequest(name, session_id=self.session_id, start_s=segment.start_s, end_s=segment.end_s,
-                               source=f"{PAD_SOURCE} (spread over {segment.start_s:.2f}-{segment.end_s:.2f} s)")  # fmt: skip
+        request = LabelRequest(
+            name,
+            session_id=self.session_id,
+            start_s=segment.start_s,
+            end_s=segment.end_s,
+            source=f"{PAD_SOURCE} (spread over {segment.start_s:.2f}-{segment.end_s:.2f} s)",
+        )
         return self._apply([request], f"{name} spread over {segment.start_s:.2f}-{segment.end_s:.2f} s")
 
     def go(self, direction: int) -> Outcome:
@@ -154,8 +169,10 @@ class Annotation:
         )
         self.viewer.show(span, (window.start_s + window.end_s) / 2)
         state = label_text(self.labels()[window.id])
-        return Outcome(f"{'next' if direction > 0 else 'previous'}: w{window.id} ({window.start_s:.1f}-{window.end_s:.1f} s, {state}), "
-                       f"selected {span.start_s:.1f}-{span.end_s:.1f} s; {len(todo)} left")  # fmt: skip
+        return Outcome(
+            f"{'next' if direction > 0 else 'previous'}: w{window.id} ({window.start_s:.1f}-{window.end_s:.1f} s, {state}), "
+            f"selected {span.start_s:.1f}-{span.end_s:.1f} s; {len(todo)} left"
+        )
 
     def undo(self) -> Outcome:
         """Put back the labels the last change replaced (a new history entry each)."""

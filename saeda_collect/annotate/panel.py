@@ -25,7 +25,6 @@ def log_labels(rec: rr.RecordingStream, annotation: Annotation) -> None:
 def pad_text(annotation: Annotation) -> str:
     """Markdown: the keys, how many windows are left, and the last status lines."""
     keys = " · ".join(f"**{key}** {meaning}" for key, meaning in annotation.legend())
-    lines = [f"Label pad for **{annotation.session_id}** by {annotation.annotator}", "", keys, "",
-             annotation.progress(), ""]  # fmt: skip
+    lines = [f"Label pad for **{annotation.session_id}** by {annotation.annotator}", "", keys, "", annotation.progress(), ""]
     lines += [f"- {line}" for line in reversed(annotation.recent)] or ["- drag a range in the time panel, then press a class key"]
     return "\n".join(lines)

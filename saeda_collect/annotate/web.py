@@ -36,8 +36,10 @@ REQUEST_TIMEOUT_S = 10.0  # a client that stops sending mid-request does not hol
 PAGE_FILES = {"/": ("index.html", "text/html"), "/pad.js": ("pad.js", "text/javascript"), "/pad.css": ("pad.css", "text/css")}
 # Scripts, styles and requests from the page's own origin only; no inline script, no
 # frames, no forms, no plugins; and Trusted Types make any HTML sink (innerHTML) throw.
-CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; connect-src 'self'; base-uri 'none'; "
-       "form-action 'none'; frame-ancestors 'none'; require-trusted-types-for 'script'")  # fmt: skip
+CSP = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; connect-src 'self'; base-uri 'none'; "
+    "form-action 'none'; frame-ancestors 'none'; require-trusted-types-for 'script'"
+)
 SECURITY_HEADERS = {
     "Content-Security-Policy": CSP,
     "X-Content-Type-Options": "nosniff",
@@ -89,8 +91,16 @@ class PadFace:
 
     def _state(self) -> dict[str, Any]:
         a = self.annotation
-        return {"session": a.session_id, "annotator": a.annotator, "legend": [list(pair) for pair in a.legend()], "left": a.left(),
-                "total": len(a.windows), "progress": a.progress(), "recent": list(a.recent), "stopped": self.stopped}  # fmt: skip
+        return {
+            "session": a.session_id,
+            "annotator": a.annotator,
+            "legend": [list(pair) for pair in a.legend()],
+            "left": a.left(),
+            "total": len(a.windows),
+            "progress": a.progress(),
+            "recent": list(a.recent),
+            "stopped": self.stopped,
+        }
 
 
 def outcome_json(outcome: Outcome) -> dict[str, Any]:
@@ -109,8 +119,9 @@ class PadServer(ThreadingHTTPServer):
             super().__init__((HOST, port), PadRequests)
         except (OSError, OverflowError) as err:
             reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
-            raise PadServerError(f"--port {port}: the label pad cannot listen on {HOST}:{port} ({reason}); "
-                                 "give another --port, or --port 0 for a free one") from err  # fmt: skip
+            raise PadServerError(
+                f"--port {port}: the label pad cannot listen on {HOST}:{port} ({reason}); give another --port, or --port 0 for a free one"
+            ) from err
         self.port = self.server_address[1]
         self.hosts = {f"{HOST}:{self.port}", f"localhost:{self.port}"}
 
@@ -238,7 +249,7 @@ class PadRequests(BaseHTTPRequestHandler):
         self.close_connection = True
         self._send(HTTPStatus(code), "application/json", json.dumps({"error": message or HTTPStatus(code).phrase}).encode())
 
-    def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - http.server's name
+    def log_message(self, format: str, *args: Any) -> None:  # http.server's name
         """Quiet: the pad's output is its URL line."""
 
 

@@ -86,8 +86,10 @@ def suggestion_doc(s: Suggestions, windows: list[Any]) -> dict[str, Any]:
 def suggestion_lines(s: Suggestions, windows: list[Any]) -> list[str]:
     """The text `label suggest` prints for one session."""
     by = f", labelled by the run {s.run}" if s.run else ""
-    lines = [f"{s.session_id}: {len(s.segments)} segment(s), {len(s.change_points_s)} change point(s){by}",
-             f"  {'segment':>7}  {'start s':>8}  {'end s':>8}  {'label':<18} confidence"]  # fmt: skip
+    lines = [
+        f"{s.session_id}: {len(s.segments)} segment(s), {len(s.change_points_s)} change point(s){by}",
+        f"  {'segment':>7}  {'start s':>8}  {'end s':>8}  {'label':<18} confidence",
+    ]
     for k, g in enumerate(s.segments, start=1):
         confidence = NONE if g.confidence is None else f"{g.confidence:.2f}"
         lines.append(f"  {k:>7}  {g.start_s:>8.2f}  {g.end_s:>8.2f}  {g.label or NONE:<18} {confidence}")

@@ -41,7 +41,7 @@ def answered(call: Callable[[], T], where: str, endpoint: str) -> T:
         try:
             value = call()
             outcome["value"] = list(value) if isinstance(value, Iterator) else value
-        except BaseException as err:  # noqa: BLE001 - handed to the waiting thread as it is
+        except BaseException as err:  # handed to the waiting thread as it is
             outcome["error"] = err
 
     helper = threading.Thread(target=run, name="saeda-storage-call", daemon=True)  # daemon: a stuck one must not hold the exit
@@ -74,8 +74,9 @@ class Answered:
             return AnsweredStore(value, self._where, self._endpoint)
         if not callable(value):
             return value
-        return lambda *args, **kwargs: self._wrap(answered(lambda: value(*map(unwrapped, args), **{k: unwrapped(v) for k, v in kwargs.items()}),
-                                                           self._where, self._endpoint))  # fmt: skip
+        return lambda *args, **kwargs: self._wrap(
+            answered(lambda: value(*map(unwrapped, args), **{k: unwrapped(v) for k, v in kwargs.items()}), self._where, self._endpoint)
+        )
 
     def _wrap(self, value: Any) -> Any:
         return Answered(value, self._where, self._endpoint) if isinstance(value, _WRAPPED) else value

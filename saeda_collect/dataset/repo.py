@@ -125,9 +125,20 @@ def init_dataset(
     path: str | Path, task: str, *, window_params: WindowParams = WindowParams(), split_params: SplitParams = SplitParams()
 ) -> None:
     """Create an empty dataset for `task` at `path` (which must not exist or be empty)."""
-    record = DatasetRecord(schema_version=schema_version(layout.SCHEMA_NAME), saeda_version=__version__, task=get_task(task).name,
-                           created_at=now_iso(), window_params=window_params, split_params=asdict(split_params), sessions={},
-                           splits=SplitSummary(), stats={}, stats_key="", release=None, label_policy=LABEL_POLICY)  # fmt: skip
+    record = DatasetRecord(
+        schema_version=schema_version(layout.SCHEMA_NAME),
+        saeda_version=__version__,
+        task=get_task(task).name,
+        created_at=now_iso(),
+        window_params=window_params,
+        split_params=asdict(split_params),
+        sessions={},
+        splits=SplitSummary(),
+        stats={},
+        stats_key="",
+        release=None,
+        label_policy=LABEL_POLICY,
+    )
     doc = record.to_json()
     validate(doc, layout.SCHEMA_NAME, str(path))
     session = create_repository(path).writable_session(layout.BRANCH)

@@ -136,7 +136,7 @@ def _decoded(entry: Entry, kind: str, sensor: SensorMap, index: int, recording: 
         return messages.decode(entry.decode(), kind, sensor)
     except SaedaError:
         raise
-    except Exception as err:  # noqa: BLE001 - untrusted bytes: any decoder failure is a damaged message
+    except Exception as err:  # untrusted bytes: any decoder failure is a damaged message
         reason = one_line(err)
         if partial:
             return None
@@ -211,7 +211,7 @@ class _Run:
             self.events.append(label_event(entry.decode(), self.map.labels.key))
         except SaedaError:
             raise
-        except Exception as err:  # noqa: BLE001 - untrusted bytes, as for frames
+        except Exception as err:  # untrusted bytes, as for frames
             self.all_warnings.append(
                 f"labels ({entry.topic!r}): an event at log time {entry.log_time_ns} ns was skipped ({type(err).__name__})"
             )

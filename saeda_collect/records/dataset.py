@@ -116,8 +116,14 @@ class SessionGroup:
         labels: Mapping[str, Any],
     ) -> SessionGroup:
         """A session's group before its windows are split (`resplit` splits them)."""
-        return cls(schema_version=schema_version(SCHEMA_NAME), session=session, content_hash=content_hash,
-                   chunk_hashes={k: tuple(v) for k, v in chunk_hashes.items()}, windows=tuple(windows), labels=labels)  # fmt: skip
+        return cls(
+            schema_version=schema_version(SCHEMA_NAME),
+            session=session,
+            content_hash=content_hash,
+            chunk_hashes={k: tuple(v) for k, v in chunk_hashes.items()},
+            windows=tuple(windows),
+            labels=labels,
+        )
 
     @classmethod
     def from_json(cls, doc: Any, source: str) -> SessionGroup:
@@ -125,15 +131,27 @@ class SessionGroup:
         windows = tuple(Window.from_dict(w) for w in doc["windows"])
         if doc["splits"]:  # empty until the first split, as `new` leaves it
             same_length(f"{source}: windows and splits", DatasetError, windows=windows, splits=doc["splits"])
-        return cls(schema_version=doc["schema_version"], session=SessionRecord.from_json(doc["session"], f"{source} session", DatasetError),
-                   content_hash=doc["content_hash"], chunk_hashes={k: tuple(v) for k, v in doc["chunk_hashes"].items()},
-                   windows=windows, labels=doc["labels"], splits=tuple(doc["splits"]))  # fmt: skip
+        return cls(
+            schema_version=doc["schema_version"],
+            session=SessionRecord.from_json(doc["session"], f"{source} session", DatasetError),
+            content_hash=doc["content_hash"],
+            chunk_hashes={k: tuple(v) for k, v in doc["chunk_hashes"].items()},
+            windows=windows,
+            labels=doc["labels"],
+            splits=tuple(doc["splits"]),
+        )
 
     def to_json(self) -> dict[str, Any]:
-        return {"schema": SESSION_SCHEMA_ID, "schema_version": self.schema_version, "session": self.session.to_json(),
-                "content_hash": self.content_hash, "chunk_hashes": {k: list(v) for k, v in self.chunk_hashes.items()},
-                "windows": [w.to_dict() for w in self.windows], "labels": copy.deepcopy(dict(self.labels)),
-                "splits": list(self.splits)}  # fmt: skip
+        return {
+            "schema": SESSION_SCHEMA_ID,
+            "schema_version": self.schema_version,
+            "session": self.session.to_json(),
+            "content_hash": self.content_hash,
+            "chunk_hashes": {k: list(v) for k, v in self.chunk_hashes.items()},
+            "windows": [w.to_dict() for w in self.windows],
+            "labels": copy.deepcopy(dict(self.labels)),
+            "splits": list(self.splits),
+        }
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -152,19 +170,41 @@ class SessionEntry:
 
     @classmethod
     def from_json(cls, doc: Mapping[str, Any]) -> SessionEntry:
-        return cls(content_hash=doc["content_hash"], label=doc["label"], added_at=doc["added_at"], folder=doc["source"], status=doc["status"],
-                   capture_stats=doc["capture_stats"], sensors=doc["sensors"], n_windows=doc["n_windows"])  # fmt: skip
+        return cls(
+            content_hash=doc["content_hash"],
+            label=doc["label"],
+            added_at=doc["added_at"],
+            folder=doc["source"],
+            status=doc["status"],
+            capture_stats=doc["capture_stats"],
+            sensors=doc["sensors"],
+            n_windows=doc["n_windows"],
+        )
 
     @classmethod
     def of(cls, session: SessionRecord, folder: str, content_hash: str, n_windows: int, added_at: str) -> SessionEntry:
-        return cls(content_hash=content_hash, label=session.label, added_at=added_at, folder=folder, status=session.status,
-                   capture_stats={n: s.to_json() for n, s in session.stats.items()},
-                   sensors={n: s.to_json() for n, s in session.sensors.items()}, n_windows=n_windows)  # fmt: skip
+        return cls(
+            content_hash=content_hash,
+            label=session.label,
+            added_at=added_at,
+            folder=folder,
+            status=session.status,
+            capture_stats={n: s.to_json() for n, s in session.stats.items()},
+            sensors={n: s.to_json() for n, s in session.sensors.items()},
+            n_windows=n_windows,
+        )
 
     def to_json(self) -> dict[str, Any]:
-        return {"content_hash": self.content_hash, "label": self.label, "added_at": self.added_at, "source": self.folder,
-                "status": self.status, "capture_stats": copy.deepcopy(dict(self.capture_stats)),
-                "sensors": copy.deepcopy(dict(self.sensors)), "n_windows": self.n_windows}  # fmt: skip
+        return {
+            "content_hash": self.content_hash,
+            "label": self.label,
+            "added_at": self.added_at,
+            "source": self.folder,
+            "status": self.status,
+            "capture_stats": copy.deepcopy(dict(self.capture_stats)),
+            "sensors": copy.deepcopy(dict(self.sensors)),
+            "n_windows": self.n_windows,
+        }
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -245,19 +285,36 @@ class DatasetRecord:
     def from_json(cls, doc: Any, source: str) -> DatasetRecord:
         _check_document(doc, SCHEMA_ID, source)
         release = doc["release"]
-        return cls(schema_version=doc["schema_version"], saeda_version=doc["saeda_version"], task=doc["task"], created_at=doc["created_at"],
-                   window_params=_window_params(doc["window_params"], source), split_params=dict(doc["split_params"]),
-                   sessions={sid: SessionEntry.from_json(e) for sid, e in doc["sessions"].items()},
-                   splits=SplitSummary.from_json(doc["splits"]),
-                   stats={m: ModalityStats.from_json(s) for m, s in doc["stats"].items()}, stats_key=doc["stats_key"],
-                   release=None if release is None else Release(**release), label_policy=doc.get("label_policy"))  # fmt: skip
+        return cls(
+            schema_version=doc["schema_version"],
+            saeda_version=doc["saeda_version"],
+            task=doc["task"],
+            created_at=doc["created_at"],
+            window_params=_window_params(doc["window_params"], source),
+            split_params=dict(doc["split_params"]),
+            sessions={sid: SessionEntry.from_json(e) for sid, e in doc["sessions"].items()},
+            splits=SplitSummary.from_json(doc["splits"]),
+            stats={m: ModalityStats.from_json(s) for m, s in doc["stats"].items()},
+            stats_key=doc["stats_key"],
+            release=None if release is None else Release(**release),
+            label_policy=doc.get("label_policy"),
+        )
 
     def to_json(self) -> dict[str, Any]:
-        doc = {"schema": SCHEMA_ID, "schema_version": self.schema_version, "saeda_version": self.saeda_version, "task": self.task,
-               "created_at": self.created_at, "window_params": self.window_params.to_dict(), "split_params": dict(self.split_params),
-               "sessions": {sid: e.to_json() for sid, e in self.sessions.items()}, "splits": self.splits.to_json(),
-               "stats": {m: s.to_json() for m, s in self.stats.items()}, "stats_key": self.stats_key,
-               "release": None if self.release is None else self.release.to_json()}  # fmt: skip
+        doc = {
+            "schema": SCHEMA_ID,
+            "schema_version": self.schema_version,
+            "saeda_version": self.saeda_version,
+            "task": self.task,
+            "created_at": self.created_at,
+            "window_params": self.window_params.to_dict(),
+            "split_params": dict(self.split_params),
+            "sessions": {sid: e.to_json() for sid, e in self.sessions.items()},
+            "splits": self.splits.to_json(),
+            "stats": {m: s.to_json() for m, s in self.stats.items()},
+            "stats_key": self.stats_key,
+            "release": None if self.release is None else self.release.to_json(),
+        }
         if self.label_policy is not None:
             doc["label_policy"] = self.label_policy
         return doc

@@ -68,13 +68,30 @@ class SensorRecord:
         else:
             modality = _DRIVER_MODALITY.get(rig_sensor.get("driver", ""), rig_sensor.get("modality", name))
             units, invalid_min = _DERIVED.get(modality, (UNKNOWN_UNITS, None))
-        return cls(model=doc["model"], serial=doc["serial"], firmware=doc["firmware"], shape=tuple(doc["shape"]), dtype=doc["dtype"],
-                   fps=float(doc["fps"]), stamp_point=doc["stamp_point"], modality=modality, units=units,
-                   invalid_min=invalid_min, declared=declared)  # fmt: skip
+        return cls(
+            model=doc["model"],
+            serial=doc["serial"],
+            firmware=doc["firmware"],
+            shape=tuple(doc["shape"]),
+            dtype=doc["dtype"],
+            fps=float(doc["fps"]),
+            stamp_point=doc["stamp_point"],
+            modality=modality,
+            units=units,
+            invalid_min=invalid_min,
+            declared=declared,
+        )
 
     def to_json(self) -> dict[str, Any]:
-        doc: dict[str, Any] = {"model": self.model, "serial": self.serial, "firmware": self.firmware, "shape": list(self.shape),
-                               "dtype": self.dtype, "fps": self.fps, "stamp_point": self.stamp_point}  # fmt: skip
+        doc: dict[str, Any] = {
+            "model": self.model,
+            "serial": self.serial,
+            "firmware": self.firmware,
+            "shape": list(self.shape),
+            "dtype": self.dtype,
+            "fps": self.fps,
+            "stamp_point": self.stamp_point,
+        }
         if self.declared:
             doc |= {"modality": self.modality, "units": self.units, "invalid_min": self.invalid_min}
         return doc
@@ -112,13 +129,23 @@ class SensorStats:
     @classmethod
     def from_json(cls, doc: Mapping[str, Any]) -> SensorStats:
         warnings = doc.get("warnings")
-        return cls(frames=doc["frames"], device_drops=doc["device_drops"], queue_drops=doc["queue_drops"], crc_errors=doc["crc_errors"],
-                   discarded_bytes=doc.get("discarded_bytes"), gaps=tuple(Gap.from_json(g) for g in doc["gaps"]),
-                   warnings=None if warnings is None else tuple(warnings))  # fmt: skip
+        return cls(
+            frames=doc["frames"],
+            device_drops=doc["device_drops"],
+            queue_drops=doc["queue_drops"],
+            crc_errors=doc["crc_errors"],
+            discarded_bytes=doc.get("discarded_bytes"),
+            gaps=tuple(Gap.from_json(g) for g in doc["gaps"]),
+            warnings=None if warnings is None else tuple(warnings),
+        )
 
     def to_json(self) -> dict[str, Any]:
-        doc: dict[str, Any] = {"frames": self.frames, "device_drops": self.device_drops, "queue_drops": self.queue_drops,
-                               "crc_errors": self.crc_errors}  # fmt: skip
+        doc: dict[str, Any] = {
+            "frames": self.frames,
+            "device_drops": self.device_drops,
+            "queue_drops": self.queue_drops,
+            "crc_errors": self.crc_errors,
+        }
         if self.discarded_bytes is not None:
             doc["discarded_bytes"] = self.discarded_bytes
         doc["gaps"] = [g.to_json() for g in self.gaps]
@@ -141,8 +168,13 @@ class SessionEvent:
     @classmethod
     def from_json(cls, doc: Mapping[str, Any]) -> SessionEvent:
         known = {"sensor", "kind", "t_s", "detail"}
-        return cls(sensor=doc["sensor"], kind=doc["kind"], t_s=float(doc["t_s"]), detail=doc["detail"],
-                   extra={k: v for k, v in doc.items() if k not in known})  # fmt: skip
+        return cls(
+            sensor=doc["sensor"],
+            kind=doc["kind"],
+            t_s=float(doc["t_s"]),
+            detail=doc["detail"],
+            extra={k: v for k, v in doc.items() if k not in known},
+        )
 
     def to_json(self) -> dict[str, Any]:
         return {"sensor": self.sensor, "kind": self.kind, "t_s": self.t_s, "detail": self.detail, **self.extra}
@@ -160,8 +192,12 @@ class Clock:
 
     @classmethod
     def from_json(cls, doc: Mapping[str, Any]) -> Clock:
-        return cls(start_monotonic_ns=doc["start_monotonic_ns"], start_unix_ns=doc["start_unix_ns"], start_iso=doc["start_iso"],
-                   stop_monotonic_ns=doc.get("stop_monotonic_ns"))  # fmt: skip
+        return cls(
+            start_monotonic_ns=doc["start_monotonic_ns"],
+            start_unix_ns=doc["start_unix_ns"],
+            start_iso=doc["start_iso"],
+            stop_monotonic_ns=doc.get("stop_monotonic_ns"),
+        )
 
     @property
     def duration_s(self) -> float | None:
@@ -178,8 +214,26 @@ class Clock:
         return doc
 
 
-_KNOWN_KEYS = frozenset({"schema", "schema_version", "saeda_version", "session_id", "status", "task", "label", "operator", "note", "rig",
-                         "clock", "planned_duration_s", "sensors", "stats", "events", "imported"})  # fmt: skip
+_KNOWN_KEYS = frozenset(
+    {
+        "schema",
+        "schema_version",
+        "saeda_version",
+        "session_id",
+        "status",
+        "task",
+        "label",
+        "operator",
+        "note",
+        "rig",
+        "clock",
+        "planned_duration_s",
+        "sensors",
+        "stats",
+        "events",
+        "imported",
+    }
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -217,20 +271,44 @@ class SessionRecord:
         sensors = {
             name: SensorRecord.from_json(info, _mapping_or_empty(rig_sensors.get(name)), name=name) for name, info in doc["sensors"].items()
         }
-        return cls(schema_version=doc["schema_version"], saeda_version=doc["saeda_version"], session_id=doc["session_id"],
-                   status=doc["status"], task=doc["task"], label=doc["label"], operator=doc["operator"], note=doc["note"],
-                   rig=doc["rig"], clock=Clock.from_json(doc["clock"]), planned_duration_s=doc.get("planned_duration_s"),
-                   sensors=sensors, stats={name: SensorStats.from_json(s) for name, s in doc["stats"].items()},
-                   events=tuple(SessionEvent.from_json(e) for e in doc["events"]), imported=doc.get("imported"),
-                   extra={k: v for k, v in doc.items() if k not in _KNOWN_KEYS})  # fmt: skip
+        return cls(
+            schema_version=doc["schema_version"],
+            saeda_version=doc["saeda_version"],
+            session_id=doc["session_id"],
+            status=doc["status"],
+            task=doc["task"],
+            label=doc["label"],
+            operator=doc["operator"],
+            note=doc["note"],
+            rig=doc["rig"],
+            clock=Clock.from_json(doc["clock"]),
+            planned_duration_s=doc.get("planned_duration_s"),
+            sensors=sensors,
+            stats={name: SensorStats.from_json(s) for name, s in doc["stats"].items()},
+            events=tuple(SessionEvent.from_json(e) for e in doc["events"]),
+            imported=doc.get("imported"),
+            extra={k: v for k, v in doc.items() if k not in _KNOWN_KEYS},
+        )
 
     def to_json(self) -> dict[str, Any]:
-        doc = {"schema": SCHEMA_ID, "schema_version": self.schema_version, "saeda_version": self.saeda_version,
-               "session_id": self.session_id, "status": self.status, "task": self.task, "label": self.label,
-               "operator": self.operator, "note": self.note, "rig": copy.deepcopy(dict(self.rig)), "clock": self.clock.to_json(),
-               "planned_duration_s": self.planned_duration_s, "sensors": {n: s.to_json() for n, s in self.sensors.items()},
-               "stats": {n: s.to_json() for n, s in self.stats.items()}, "events": [e.to_json() for e in self.events],
-               **self.extra}  # fmt: skip
+        doc = {
+            "schema": SCHEMA_ID,
+            "schema_version": self.schema_version,
+            "saeda_version": self.saeda_version,
+            "session_id": self.session_id,
+            "status": self.status,
+            "task": self.task,
+            "label": self.label,
+            "operator": self.operator,
+            "note": self.note,
+            "rig": copy.deepcopy(dict(self.rig)),
+            "clock": self.clock.to_json(),
+            "planned_duration_s": self.planned_duration_s,
+            "sensors": {n: s.to_json() for n, s in self.sensors.items()},
+            "stats": {n: s.to_json() for n, s in self.stats.items()},
+            "events": [e.to_json() for e in self.events],
+            **self.extra,
+        }
         if self.imported is not None:
             doc["imported"] = copy.deepcopy(dict(self.imported))
         return doc

@@ -30,7 +30,10 @@ def log_suggestions(rec: rr.RecordingStream, suggestions: Suggestions) -> None:
         return
     values = [segment_state(k, s) for k, s in enumerate(suggestions.segments, start=1)]
     times = [s.start_s for s in suggestions.segments] + [suggestions.segments[-1].end_s]
-    rec.send_columns(paths.SUGGESTED_SEGMENTS, indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))],
-                     columns=rr.StateChange.columns(state=[*values, ""]))  # fmt: skip  # an empty state ends the last one
+    rec.send_columns(
+        paths.SUGGESTED_SEGMENTS,
+        indexes=[rr.TimeColumn(paths.TIMELINE, duration=np.asarray(times))],
+        columns=rr.StateChange.columns(state=[*values, ""]),
+    )  # an empty state ends the last one
     colors = np.array([_COLORS[k % 2] for k in range(len(values))], dtype=np.uint32)
     rec.log(paths.SUGGESTED_SEGMENTS, rr.StateConfiguration(values=values, labels=values, colors=colors), static=True)

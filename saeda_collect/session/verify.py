@@ -78,7 +78,7 @@ def _check_chunks(array: zarr.Array[Any], name: str, n_chunks: int) -> list[str]
         lo, hi = k * length, min((k + 1) * length, array.shape[0])
         try:
             array[lo:hi]
-        except Exception as err:  # noqa: BLE001 - any codec's failure means damaged bytes
+        except Exception as err:  # any codec's failure means damaged bytes
             return [
                 f"{name}: chunk {k} (frames {lo}-{hi - 1}) is damaged: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
             ]

@@ -109,13 +109,20 @@ class SessionWriter:
         self.path = Path(out_dir) / self.session_id
         rig_doc = rig.to_dict()
         self.record = SessionRecord(
-            schema_version=schema_version("session"), saeda_version=__version__, session_id=self.session_id,
-            status=layout.STATUS_RECORDING, task=task, label=label, operator=operator or getpass.getuser(), note=note, rig=rig_doc,
+            schema_version=schema_version("session"),
+            saeda_version=__version__,
+            session_id=self.session_id,
+            status=layout.STATUS_RECORDING,
+            task=task,
+            label=label,
+            operator=operator or getpass.getuser(),
+            note=note,
+            rig=rig_doc,
             clock=Clock(start_monotonic_ns=time.monotonic_ns(), start_unix_ns=time.time_ns(), start_iso=now.isoformat()),
             planned_duration_s=planned_duration_s,
             sensors={name: SensorRecord.from_info(info, rig_doc["sensors"].get(name, {}), name=name) for name, info in sensors.items()},
             stats={name: SensorStats() for name in sensors},
-        )  # fmt: skip
+        )
         attributes = self.record.to_json()
         validate(attributes, "session", str(self.path))
         groups = {name: ({"info": info.to_dict()}, _array_specs(info)) for name, info in sensors.items()}

@@ -40,8 +40,12 @@ class ChangeSearch:
     min_segment_s: float = MIN_SEGMENT_S
 
     def describe(self) -> dict[str, object]:
-        return {"method": "ruptures KernelCPD (rbf, median-heuristic bandwidth), PELT", "penalty": f"{self.penalty:g} x ln(bins)",
-                "passes": self.passes, "min_segment_s": self.min_segment_s}  # fmt: skip
+        return {
+            "method": "ruptures KernelCPD (rbf, median-heuristic bandwidth), PELT",
+            "penalty": f"{self.penalty:g} x ln(bins)",
+            "passes": self.passes,
+            "min_segment_s": self.min_segment_s,
+        }
 
 
 def change_points(series: FeatureSeries, search: ChangeSearch = ChangeSearch()) -> list[float]:

@@ -39,9 +39,13 @@ class WindowPrediction:
 
 
 def suggest(
-    session: SessionView, windows: Sequence[Span], *, predictions: Sequence[WindowPrediction] | None = None, run: str | None = None,
+    session: SessionView,
+    windows: Sequence[Span],
+    *,
+    predictions: Sequence[WindowPrediction] | None = None,
+    run: str | None = None,
     search: ChangeSearch = ChangeSearch(),
-) -> Suggestions:  # fmt: skip
+) -> Suggestions:
     """The suggestions for `session` whose windows (in time order, ids their positions) are `windows`."""
     if not windows:  # shorter than one window: nothing to label, nothing to suggest
         return Suggestions(session.session_id, (), (), run, search.describe())
@@ -63,8 +67,10 @@ def aligned(windows: Sequence[Span], predictions: Sequence[WindowPrediction], ru
         p = by_start.get(round(w.start_s / ALIGN_S))
         if p is None or abs(p.end_s - w.end_s) > ALIGN_S:
             who = f"the run {run}" if run else "the predictions"
-            raise ConfigError(f"{who} cover other windows than these: window {i} ({w.start_s:.3f}-{w.end_s:.3f} s) has no prediction; "
-                              "use a run trained on windows of the same length and stride")  # fmt: skip
+            raise ConfigError(
+                f"{who} cover other windows than these: window {i} ({w.start_s:.3f}-{w.end_s:.3f} s) has no prediction; "
+                "use a run trained on windows of the same length and stride"
+            )
         out.append(p)
     return out
 

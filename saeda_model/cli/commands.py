@@ -131,8 +131,19 @@ def train_command(
     from saeda_model.run_config import RunSpec
 
     params = parse_params(param) | ({} if device == "cpu" else {"device": check_device(device)})
-    spec = RunSpec(dataset=dataset, source=source, target=target, method=method, labelled_per_class=labelled_per_class or None, seed=seed,
-                   epochs=epochs, view=view_spec(view, size), params=params, protocol=protocol, hidden_sessions=hide_sessions)  # fmt: skip
+    spec = RunSpec(
+        dataset=dataset,
+        source=source,
+        target=target,
+        method=method,
+        labelled_per_class=labelled_per_class or None,
+        seed=seed,
+        epochs=epochs,
+        view=view_spec(view, size),
+        params=params,
+        protocol=protocol,
+        hidden_sessions=hide_sessions,
+    )
     with distributed.process_group(params.get("device", "cpu")):
         if not distributed.is_main():  # the other ranks train silently: rank 0 reports
             train_run(spec, out, cache=cache)
@@ -253,8 +264,19 @@ def sweep_command(
     from saeda_model.run_config import method_class
     from saeda_model.sweep import SweepGrid, run_sweep
 
-    grid = SweepGrid.parse(dataset, methods, budgets, seeds, directions, columns=columns, epochs=epochs, view=view_spec(view, size),
-                           params=parse_method_params(param), protocol=protocol, hidden_sessions=hide_sessions)  # fmt: skip
+    grid = SweepGrid.parse(
+        dataset,
+        methods,
+        budgets,
+        seeds,
+        directions,
+        columns=columns,
+        epochs=epochs,
+        view=view_spec(view, size),
+        params=parse_method_params(param),
+        protocol=protocol,
+        hidden_sessions=hide_sessions,
+    )
     fit_cells = None
     if scheduler is not None or workers is not None:
         from saeda_model.cluster import cluster_fits

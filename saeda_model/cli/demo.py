@@ -112,8 +112,18 @@ class RigRuns:
         from saeda_model.transform import ViewSpec, parse_size
 
         view = ViewSpec("meanstd", parse_size(self.size))
-        spec = RunSpec(dataset=dataset, source="lidar", target="radar", method=method, labelled_per_class=None, seed=self.seed,
-                       epochs=self.epochs, view=view, params=DEMO_PARAMS.get(method, {}), protocol=protocol)  # fmt: skip
+        spec = RunSpec(
+            dataset=dataset,
+            source="lidar",
+            target="radar",
+            method=method,
+            labelled_per_class=None,
+            seed=self.seed,
+            epochs=self.epochs,
+            view=view,
+            params=DEMO_PARAMS.get(method, {}),
+            protocol=protocol,
+        )
         with self.console.status(f"    training {name} ..."):
             result = train_run(spec, self.folder / name, cache=self.cache)
         m = result.metrics
@@ -132,9 +142,11 @@ def print_results(console: Any, rows: list[dict[str, Any]], labelled: int, unlab
     """The table, each run's warnings under it (as its metrics.json keeps them)."""
     from rich.table import Table
 
-    title = (f"radar accuracy on held-out sessions (scenes never trained on), lidar -> radar, rig protocol: every label of the labelled "
-             f"train sessions plus the pairs of {unlabelled} unlabelled sessions per class; ceiling: every label of all of them "
-             f"({labelled} labelled sessions per class, {seconds:g} s each; SIMULATED data, one seed)")  # fmt: skip
+    title = (
+        f"radar accuracy on held-out sessions (scenes never trained on), lidar -> radar, rig protocol: every label of the labelled "
+        f"train sessions plus the pairs of {unlabelled} unlabelled sessions per class; ceiling: every label of all of them "
+        f"({labelled} labelled sessions per class, {seconds:g} s each; SIMULATED data, one seed)"
+    )
     notes = [f"{r['method']}: {w}" for r in rows for w in r["warnings"]]
     table = Table(title=title, caption="\n".join(["warnings:", *notes]) if notes else "warnings: none", caption_justify="left")
     for name in ("method", "accuracy", "macro F1", "train s", "warnings"):

@@ -181,10 +181,19 @@ class AdaptationMethod(Method):
         enc_s, enc_t = self.nets["encoder_source"], self.nets["encoder_target"]
         xs, xt = data.xs[si], data.xt[ti]
         return Step(
-            xs, data.ys[si], data.gs[si], spread(enc_s, xs),
-            xt, data.yt[ti], data.gt[ti], spread(enc_t, xt),
-            xu, spread(enc_t, xu), progress, terms,
-        )  # fmt: skip
+            xs,
+            data.ys[si],
+            data.gs[si],
+            spread(enc_s, xs),
+            xt,
+            data.yt[ti],
+            data.gt[ti],
+            spread(enc_t, xt),
+            xu,
+            spread(enc_t, xu),
+            progress,
+            terms,
+        )
 
     def _held_out_loss(self, data: FitData, si: torch.Tensor, t_rows: np.ndarray) -> torch.Tensor:
         """Supervised loss on held-out source rows and the held-out labelled target

@@ -135,11 +135,17 @@ class Method(Model):
         scalers = self._fit_scalers({"source": _joined(Xs, Xsp), "target": _joined(Xt, Xu)})
         self.fitted_ = Fitted({"source": chw(Xs), "target": chw(Xt)}, scalers, encoding)
         return FitData(
-            self.scale("source", Xs), encoding.encode(ys).to(self.device), encoding.groups(ys).to(self.device),
-            self.scale("target", Xt), encoding.encode(yt).to(self.device), encoding.groups(yt).to(self.device),
-            None if Xu is None else self.scale("target", Xu), None if Xsp is None else self.scale("source", Xsp),
-            None if validation is None else self.scale("target", Xv), None if validation is None else yv_encoded.to(self.device),
-        )  # fmt: skip
+            self.scale("source", Xs),
+            encoding.encode(ys).to(self.device),
+            encoding.groups(ys).to(self.device),
+            self.scale("target", Xt),
+            encoding.encode(yt).to(self.device),
+            encoding.groups(yt).to(self.device),
+            None if Xu is None else self.scale("target", Xu),
+            None if Xsp is None else self.scale("source", Xsp),
+            None if validation is None else self.scale("target", Xv),
+            None if validation is None else yv_encoded.to(self.device),
+        )
 
 
 def _same_shape(X: Images, like: Images, like_name: str) -> Images:

@@ -22,9 +22,13 @@ from saeda_model.methods.checks import ModelError
 CHECKPOINT_FORMAT = "saeda-model-checkpoint/1"
 # What a checkpoint holds besides "format": field -> (types, what a message calls it).
 CHECKPOINT_FIELDS: dict[str, tuple[type | tuple[type, ...], str]] = {
-    "method": (str, "a method name"), "config": (dict, "a dict of settings"), "fitted": (dict, "a dict"),
-    "weights": (dict, "a dict of tensors"), "history": (dict, "a dict"), "inputs": ((dict, type(None)), "a dict or null"),
-}  # fmt: skip
+    "method": (str, "a method name"),
+    "config": (dict, "a dict of settings"),
+    "fitted": (dict, "a dict"),
+    "weights": (dict, "a dict of tensors"),
+    "history": (dict, "a dict"),
+    "inputs": ((dict, type(None)), "a dict or null"),
+}
 OPTIONAL_FIELDS: dict[str, Any] = {"history": {}, "inputs": None}  # older checkpoints lack them
 # The pickle of a checkpoint (settings, history, transform; the tensors are records beside
 # it) is read whole by torch.load: a few hundred KB for a long history.

@@ -64,7 +64,8 @@ def _transform(version: DatasetVersion, run: str | None) -> tuple[WindowTransfor
 def split_pool(version: DatasetVersion, train: WindowDataset, sensors: tuple[str, str] = SENSORS) -> Pool:
     """The decoded windows of `train` as a selection pool, `sensors` = (teacher, student)."""
     table = train.table
-    overlaps = Overlaps(table["session_id"].astype("category").cat.codes.to_numpy(), table["start_s"].to_numpy(float),
-                        version.window_params.length_s)  # fmt: skip
+    overlaps = Overlaps(
+        table["session_id"].astype("category").cat.codes.to_numpy(), table["start_s"].to_numpy(float), version.window_params.length_s
+    )
     teacher, student = (np.asarray(train.arrays(s)) for s in sensors)
     return Pool(teacher, student, overlaps, len(version.task.labels), sensors)

@@ -162,9 +162,16 @@ STRATEGIES: dict[str, Strategy] = {
 
 
 def select_rounds(
-    pool: Pool, strategy: str, sizes: Sequence[int], oracle: Callable[[np.ndarray], np.ndarray], *, seed: int = 0,
-    fits: Fits | None = None, rows: np.ndarray | None = None, labels: np.ndarray | None = None,
-) -> list[np.ndarray]:  # fmt: skip
+    pool: Pool,
+    strategy: str,
+    sizes: Sequence[int],
+    oracle: Callable[[np.ndarray], np.ndarray],
+    *,
+    seed: int = 0,
+    fits: Fits | None = None,
+    rows: np.ndarray | None = None,
+    labels: np.ndarray | None = None,
+) -> list[np.ndarray]:
     """Run `strategy` for len(sizes) rounds of sizes[i] picks each, asking `oracle(rows)` for
     the labels of each round's picks (an annotator; a benchmark's hidden truth). Starts
     from `rows` labelled `labels` (default none). Returns the labelled rows after each round."""

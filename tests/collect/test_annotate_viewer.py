@@ -165,8 +165,13 @@ def test_the_viewer_gone_is_one_line_and_nothing_written(session: Path):
 def test_the_pad_needs_a_terminal(session: Path):
     viewer = spawn_headless()
     try:
-        done = subprocess.run([str(SAEDA), "annotate", str(session), "--viewer", viewer.url], stdin=subprocess.DEVNULL,
-                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        done = subprocess.run(
+            [str(SAEDA), "annotate", str(session), "--viewer", viewer.url],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     finally:
         viewer.quit()
     assert done.returncode == 2 and done.stderr.count("\n") == 1

@@ -120,8 +120,17 @@ def browser() -> Iterator[object]:
     options = webdriver.ChromeOptions()
     options.binary_location = shutil.which("chromium") or "/usr/bin/chromium"
     with tempfile.TemporaryDirectory(prefix="saeda-chromium-") as profile:
-        for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-                     "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}"):  # fmt: skip
+        for flag in (
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={profile}",
+        ):
             options.add_argument(flag)
         driver = webdriver.Chrome(options=options, service=Service(shutil.which("chromedriver") or "/usr/bin/chromedriver"))
         try:
@@ -398,8 +407,9 @@ print("stopped", flush=True)
 
 
 def test_ctrl_c_stops_the_server_cleanly(session):
-    process = subprocess.Popen([sys.executable, "-c", CTRL_C_SCRIPT, str(session)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    process = subprocess.Popen(
+        [sys.executable, "-c", CTRL_C_SCRIPT, str(session)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         port = port_in(process.stdout.readline())  # the URL is printed once the port listens
         assert request(port, "GET", "/state")[0] == 200

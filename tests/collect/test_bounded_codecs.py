@@ -51,11 +51,14 @@ def blosc_bomb(n: int) -> bytes:
     return numcodecs.Blosc(cname="zstd", clevel=9, shuffle=numcodecs.Blosc.BITSHUFFLE).encode(np.zeros(n, np.uint8).tobytes())
 
 
-@pytest.mark.parametrize(("sensor", "previous_codecs", "encode", "declared"), [
-    ("radar", False, zstd_bomb, BOMB),  # uint8 frames: zstd
-    ("lidar", False, blosc_bomb, 1 << 30),  # uint16 frames: transposed, then blosc (which declares at most 2 GiB)
-    ("lidar", True, blosc_bomb, 1 << 30),  # sessions written before: blosc, not transposed
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("sensor", "previous_codecs", "encode", "declared"),
+    [
+        ("radar", False, zstd_bomb, BOMB),  # uint8 frames: zstd
+        ("lidar", False, blosc_bomb, 1 << 30),  # uint16 frames: transposed, then blosc (which declares at most 2 GiB)
+        ("lidar", True, blosc_bomb, 1 << 30),  # sessions written before: blosc, not transposed
+    ],
+)
 @pytest.mark.slow
 def test_a_chunk_declaring_gigabytes_is_refused_without_inflating_it(tmp_path, monkeypatch, sensor, previous_codecs, encode, declared):
     if previous_codecs:
@@ -143,14 +146,17 @@ def test_a_gzip_chunk_inflating_past_its_chunk_is_refused_without_inflating_it(s
     assert peak < 8 << 20, peak  # before: gzip inflated it all (a 1 MB chunk: 2.24 GB)
 
 
-@pytest.mark.parametrize("codec", [
-    {"name": "numcodecs.zlib", "configuration": {"level": 1}},
-    {"name": "numcodecs.bz2", "configuration": {"level": 1}},
-    {"name": "numcodecs.lzma", "configuration": {}},
-    {"name": "numcodecs.lz4", "configuration": {}},
-    {"name": "numcodecs.zstd", "configuration": {"level": 1}},
-    {"name": "numcodecs.gzip", "configuration": {"level": 1}},
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "codec",
+    [
+        {"name": "numcodecs.zlib", "configuration": {"level": 1}},
+        {"name": "numcodecs.bz2", "configuration": {"level": 1}},
+        {"name": "numcodecs.lzma", "configuration": {}},
+        {"name": "numcodecs.lz4", "configuration": {}},
+        {"name": "numcodecs.zstd", "configuration": {"level": 1}},
+        {"name": "numcodecs.gzip", "configuration": {"level": 1}},
+    ],
+)
 @pytest.mark.filterwarnings("ignore:Numcodecs codecs are not in the Zarr version 3")
 def test_a_codec_saeda_cannot_bound_is_refused_by_every_session_reader(session, tmp_path, codec):
     set_codecs(session, "radar/frames", [{"name": "bytes"}, codec])

@@ -63,8 +63,9 @@ def test_a_refused_damaged_session_leaves_no_task_pending_at_exit(pristine, tmp_
     ds = tmp_path / "ds"
     init_dataset(ds, "floor")
     copy = damaged_copy(pristine, tmp_path / "copy")
-    proc = subprocess.run([sys.executable, "-c", SLOW_SIBLINGS, str(ds), str(copy), "lidar/frames/c/1/0/0"],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", SLOW_SIBLINGS, str(ds), str(copy), "lidar/frames/c/1/0/0"], capture_output=True, text=True, timeout=120
+    )
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and "lidar/frames is damaged" in lines[0], proc.stderr[-3000:]
 
@@ -147,7 +148,7 @@ class _ReadKeys(dict):
         ("walabot", {"profile": "sensor", "arena": {"r": [10, 200, 2], "theta": [-15, 15, 5], "phi": [-45, 45, 1.5]}}),
         ("simulated", {"modality": "radar"}),
         ("simulated", {"modality": "lidar"}),
-    ],  # fmt: skip
+    ],
 )
 def test_every_option_a_driver_reads_is_one_the_schema_allows_it(driver, options):
     """The schema's per-driver option lists are the one source of truth: a driver reading a
@@ -214,8 +215,24 @@ def test_session_info_shows_the_note_given_at_capture(tmp_path):
     from saeda_collect.cli.main import app
 
     runner = CliRunner()
-    captured = runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "tiles", "--duration", "1", "--out", str(tmp_path),
-                                   "--quiet", "--note", "puddle near the door"])  # fmt: skip
+    captured = runner.invoke(
+        app,
+        [
+            "capture",
+            "--simulate",
+            "--task",
+            "floor",
+            "--label",
+            "tiles",
+            "--duration",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+            "--note",
+            "puddle near the door",
+        ],
+    )
     assert captured.exit_code == 0, captured.output
     (session,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     info = runner.invoke(app, ["session", "info", str(session)])

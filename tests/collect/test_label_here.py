@@ -237,8 +237,13 @@ def test_label_here_against_the_readmes_headless_viewer_of_a_review_file(tmp_pat
     env = os.environ | dict([setting.split("=")])
     # its own process group: `rerun` is a Python entry point whose child is the viewer, and
     # terminating the entry point alone left the viewer running after the test
-    viewer_process = subprocess.Popen([rerun_executable() if program == "rerun" else program, *args], env=env,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+    viewer_process = subprocess.Popen(
+        [rerun_executable() if program == "rerun" else program, *args],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     url = f"rerun+http://127.0.0.1:{port}/proxy"
     try:
         viewer = _connect(url, viewer_process)

@@ -89,7 +89,10 @@ def test_a_session_in_the_previous_codecs_still_reads_verifies_and_enters_a_data
         write_with_previous_codecs(m)
         old = make_session(tmp_path / "old", "tiles", 3.0, seed=2)
     new = make_session(tmp_path / "new", "tiles", 3.0, seed=2)
-    names = lambda path: [c["name"] for c in json.loads((path / "lidar" / "frames" / "zarr.json").read_text())["codecs"]]  # noqa: E731
+
+    def names(path):
+        return [c["name"] for c in json.loads((path / "lidar" / "frames" / "zarr.json").read_text())["codecs"]]
+
     assert names(old) == ["bytes", "blosc", "crc32c"] and names(new) == ["transpose", "bytes", "blosc", "crc32c"]
     assert verify(old) == []
     for sensor in ("lidar", "radar"):
@@ -314,7 +317,23 @@ def test_a_broken_zarr_json_is_one_line_everywhere_and_list_shows_the_good_sessi
 
 @pytest.mark.parametrize(("option", "value"), [("--note", "wet\x1b[31m patch"), ("--operator", "ana\nforged line")])
 def test_capture_refuses_control_characters_in_its_note_and_operator(tmp_path, option, value):
-    result = runner.invoke(app, ["capture", "--simulate", "--task", "floor", "--label", "tiles", "--duration", "1",
-                                 "--out", str(tmp_path), "--quiet", option, value])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "capture",
+            "--simulate",
+            "--task",
+            "floor",
+            "--label",
+            "tiles",
+            "--duration",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+            option,
+            value,
+        ],
+    )
     assert result.exit_code != 0 and "control character" in result.output and option.strip("-") in result.output
     assert not any(tmp_path.iterdir())  # no session started

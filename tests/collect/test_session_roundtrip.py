@@ -74,7 +74,10 @@ def test_a_failed_chunk_write_rolls_back_and_the_session_still_closes(tmp_path, 
     writer = SessionWriter(tmp_path, rig=simulated_rig(), sensors=infos, task="floor", label="tiles")
     t0 = writer.record.clock.start_monotonic_ns
     monkeypatch.setattr("saeda_collect.session.writer.BATCH_SPAN_NS", 0)  # flush every whole chunk
-    frame = lambda i: Frame(np.full((2, 2), i, "uint8"), t0 + 1 + i, i)  # noqa: E731
+
+    def frame(i):
+        return Frame(np.full((2, 2), i, "uint8"), t0 + 1 + i, i)
+
     for i in range(8):
         writer.add("lidar", frame(i))
     real_write = chunks.write_file

@@ -123,8 +123,24 @@ def test_the_rig_protocol_on_a_version_without_unlabelled_windows_is_refused_bef
     monkeypatch.setattr(WindowDataset, "decode", lambda *args, **kwargs: pytest.fail("a window was decoded before the refusal"))
     needs = [f"{two_classes}@1.0.0", "--protocol rig needs unlabelled windows"]
     refused(["train", f"{two_classes}@1.0.0", "--protocol", "rig", "--method", "distill", *FAST, "--out", tmp_path / "run"], needs)
-    refused(["sweep", f"{two_classes}@1.0.0", "--protocol", "rig", "--methods", "distill", "--budgets", "0", "--seeds", "1", *FAST,
-             "--out", tmp_path / "sweep"], needs)  # fmt: skip
+    refused(
+        [
+            "sweep",
+            f"{two_classes}@1.0.0",
+            "--protocol",
+            "rig",
+            "--methods",
+            "distill",
+            "--budgets",
+            "0",
+            "--seeds",
+            "1",
+            *FAST,
+            "--out",
+            tmp_path / "sweep",
+        ],
+        needs,
+    )
 
 
 def test_a_long_dataset_path_in_the_sweep_curve_title_stays_inside_the_picture(tmp_path, monkeypatch):
@@ -166,8 +182,22 @@ def test_local_sweep_workers_start_no_dashboard_and_take_no_fixed_port():
 
 @pytest.mark.slow
 def test_a_sweep_whose_output_is_not_a_terminal_logs_a_line_per_finished_fit(two_classes, tmp_path):
-    args = ["sweep", f"{two_classes}@1.0.0", "--methods", "target-only", "--budgets", "1", "--seeds", "2", "--directions", "lidar->radar",
-            "--no-columns", *FAST, "--out", str(tmp_path / "sweep")]  # fmt: skip
+    args = [
+        "sweep",
+        f"{two_classes}@1.0.0",
+        "--methods",
+        "target-only",
+        "--budgets",
+        "1",
+        "--seeds",
+        "2",
+        "--directions",
+        "lidar->radar",
+        "--no-columns",
+        *FAST,
+        "--out",
+        str(tmp_path / "sweep"),
+    ]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     lines = [line for line in result.stderr.splitlines() if line.startswith("fit ")]
@@ -194,6 +224,23 @@ def test_train_and_sweep_of_source_only_print_the_reason_beside_the_score(two_cl
     note = "warning: source-only: trained on lidar alone and scored on radar, a sensor it never saw: expected near or below chance (1/2 = 0.500)"
     assert note in trained.stderr
     assert note.removeprefix("warning: ") in json.loads((tmp_path / "run" / "metrics.json").read_text())["warnings"][-1]
-    swept = runner.invoke(app, ["sweep", f"{two_classes}@1.0.0", "--methods", "source-only", "--budgets", "1", "--seeds", "1",
-                                "--directions", "lidar->radar", "--no-columns", *FAST, "--out", str(tmp_path / "sweep")])  # fmt: skip
+    swept = runner.invoke(
+        app,
+        [
+            "sweep",
+            f"{two_classes}@1.0.0",
+            "--methods",
+            "source-only",
+            "--budgets",
+            "1",
+            "--seeds",
+            "1",
+            "--directions",
+            "lidar->radar",
+            "--no-columns",
+            *FAST,
+            "--out",
+            str(tmp_path / "sweep"),
+        ],
+    )
     assert swept.exit_code == 0 and "note: source-only: trained on lidar alone and scored on radar" in swept.stderr, swept.output

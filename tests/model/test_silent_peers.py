@@ -42,8 +42,15 @@ def one_line(result: subprocess.CompletedProcess, *needles: str) -> str:
 
 
 def rank_env(rank: int, world_size: int, port: int) -> dict[str, str]:
-    return os.environ | {"RANK": str(rank), "WORLD_SIZE": str(world_size), "LOCAL_RANK": str(rank), "MASTER_ADDR": "127.0.0.1",
-                         "MASTER_PORT": str(port), "OMP_NUM_THREADS": "1", "SAEDA_JOIN_TIMEOUT_S": str(JOIN_TIMEOUT_S)}  # fmt: skip
+    return os.environ | {
+        "RANK": str(rank),
+        "WORLD_SIZE": str(world_size),
+        "LOCAL_RANK": str(rank),
+        "MASTER_ADDR": "127.0.0.1",
+        "MASTER_PORT": str(port),
+        "OMP_NUM_THREADS": "1",
+        "SAEDA_JOIN_TIMEOUT_S": str(JOIN_TIMEOUT_S),
+    }
 
 
 def start(args: list, env: dict[str, str]) -> subprocess.Popen:
@@ -67,9 +74,29 @@ def test_a_scheduler_that_takes_the_connection_and_never_speaks_is_one_line(data
     with socket.create_server(("127.0.0.1", 0)) as listener:  # the kernel takes connections; no one answers
         address = f"tcp://127.0.0.1:{listener.getsockname()[1]}"
         began = time.monotonic()
-        result = subprocess.run([SAEDA, "sweep", dataset, "--methods", "target-only", "--budgets", "1", "--seeds", "1", "--no-columns",
-                                 "--size", "4x4", "--scheduler", address, "--out", str(tmp_path / "s")],
-                                capture_output=True, text=True, timeout=CONNECT_S + STARTUP_S)  # fmt: skip
+        result = subprocess.run(
+            [
+                SAEDA,
+                "sweep",
+                dataset,
+                "--methods",
+                "target-only",
+                "--budgets",
+                "1",
+                "--seeds",
+                "1",
+                "--no-columns",
+                "--size",
+                "4x4",
+                "--scheduler",
+                address,
+                "--out",
+                str(tmp_path / "s"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=CONNECT_S + STARTUP_S,
+        )
     one_line(result, address, "did not answer as a dask scheduler")
     assert time.monotonic() - began < CONNECT_S + STARTUP_S
 

@@ -27,8 +27,22 @@ runner = CliRunner()
 def test_sweep_writes_table_columns_and_curve(tmp_path):
     ds = build_dataset(tmp_path, sessions_per_class=3, seconds=20.0)
     out = tmp_path / "sweep"
-    args = ["sweep", f"{ds}@1.0.0", "--methods", "target-only,coral", "--budgets", "1,2", "--seeds", "2",
-            "--epochs", "2", "--param", "coral.coral_weight=0.5", "--out", str(out)]  # fmt: skip
+    args = [
+        "sweep",
+        f"{ds}@1.0.0",
+        "--methods",
+        "target-only,coral",
+        "--budgets",
+        "1,2",
+        "--seeds",
+        "2",
+        "--epochs",
+        "2",
+        "--param",
+        "coral.coral_weight=0.5",
+        "--out",
+        str(out),
+    ]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     cells = pd.read_csv(out / "cells.csv")
@@ -91,8 +105,26 @@ def test_protocols_decide_labels_and_pairs(with_pairs):
 
 def test_rig_sweep_trains_distill_on_the_unlabelled_sessions(with_pairs, tmp_path):
     out = tmp_path / "rig"
-    args = ["sweep", with_pairs.address, "--protocol", "rig", "--methods", "target-only,distill", "--budgets", "0", "--seeds", "1",
-            "--epochs", "2", "--directions", "lidar->radar", "--size", "4x4", "--out", str(out)]  # fmt: skip
+    args = [
+        "sweep",
+        with_pairs.address,
+        "--protocol",
+        "rig",
+        "--methods",
+        "target-only,distill",
+        "--budgets",
+        "0",
+        "--seeds",
+        "1",
+        "--epochs",
+        "2",
+        "--directions",
+        "lidar->radar",
+        "--size",
+        "4x4",
+        "--out",
+        str(out),
+    ]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     cells = pd.read_csv(out / "cells.csv")

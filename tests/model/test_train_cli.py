@@ -74,8 +74,22 @@ def test_predict_gives_one_line_per_window_of_a_session(trained):
 def test_target_only_with_all_labels_and_a_resized_stack_view(trained):
     root, ds, _, _ = trained
     run = root / "runs" / "target-only"
-    args = ["train", f"{ds}@1.0.0", "--method", "target-only", "--labelled-per-class", "0", "--epochs", "40",
-            "--view", "stack", "--size", "4x6", "--out", str(run)]  # fmt: skip
+    args = [
+        "train",
+        f"{ds}@1.0.0",
+        "--method",
+        "target-only",
+        "--labelled-per-class",
+        "0",
+        "--epochs",
+        "40",
+        "--view",
+        "stack",
+        "--size",
+        "4x6",
+        "--out",
+        str(run),
+    ]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     config = json.loads((run / "config.json").read_text())

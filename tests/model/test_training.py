@@ -24,7 +24,10 @@ def fit_line(n_rows: int, loss: str = "mse", **settings) -> dict:
         return mse(b, training) * 0 + value
 
     cfg = TrainConfig(val_fraction=0.0, **({"max_epochs": 2, "patience": 5} | settings))  # no held-out rows
-    on_epoch = lambda epoch: epochs.__setitem__(0, epoch)  # noqa: E731
+
+    def on_epoch(epoch):
+        epochs[0] = epoch
+
     return train([net], mse if loss == "mse" else scripted, [x, y], cfg, np.random.default_rng(0), on_epoch=on_epoch)
 
 

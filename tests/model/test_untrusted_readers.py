@@ -58,7 +58,10 @@ def test_label_csv_of_any_bytes(tmp_path, data):
 )
 def test_label_csv_of_known_columns_and_any_cells(tmp_path, header, rows):
     path = tmp_path / "labels.csv"
-    quote = lambda v: '"' + v.replace('"', '""') + '"'  # noqa: E731
+
+    def quote(v):
+        return '"' + v.replace('"', '""') + '"'
+
     path.write_text("\n".join([",".join(header), *(",".join(map(quote, r)) for r in rows)]) + "\n", encoding="utf-8")
     requests = refuses_or_reads(read_label_csv, path)
     for request in requests or []:
