@@ -3,6 +3,7 @@
 The server speaks the S3 wire protocol (conditional writes included, which Icechunk's
 commits rely on); nothing reaches the network. It checks every request's signature
 against the IAM key it issued at start, so wrong credentials are refused as by AWS.
+Its PUTs are atomic, as S3's are (`_atomic_puts`).
 """
 
 from __future__ import annotations
@@ -12,17 +13,38 @@ import json
 import logging
 import os
 import socket
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import boto3
 from moto import settings as moto_settings
+from moto.s3.responses import S3Response
 from moto.server import ThreadedMotoServer
 
 REGION = "us-east-1"
 _buckets = itertools.count()
 logging.getLogger("werkzeug").setLevel(logging.ERROR)  # one line per request otherwise
+_ONE_PUT_AT_A_TIME = threading.Lock()
+
+
+def _atomic_puts() -> None:
+    """moto checks a PUT's If-Match / If-None-Match, then stores the object: two steps, so
+    of two racing conditional PUTs (two Icechunk commits to one branch) both could pass and
+    the later overwrite the earlier, where S3 fails one. A concurrent `label set` on S3 once
+    lost its label in CI (exit 0), which this race explains (docs/decisions.md, D-19). One
+    PUT at a time in the server gives S3's rule."""
+    put = S3Response.put_object
+    if getattr(put, "atomic", False):
+        return
+
+    def atomic_put(self: S3Response) -> object:
+        with _ONE_PUT_AT_A_TIME:
+            return put(self)
+
+    atomic_put.atomic = True
+    S3Response.put_object = atomic_put
 
 
 def free_port() -> int:
@@ -57,6 +79,7 @@ def s3_server() -> Iterator[tuple[ThreadedMotoServer, S3Server]]:
     """Start moto's server on a free port, issue an IAM key, and stop the server after.
     (moto's request count is per process: one such server per test process.)"""
     moto_settings.INITIAL_NO_AUTH_ACTION_COUNT = 3  # the three calls that make the IAM user
+    _atomic_puts()
     port = free_port()
     server = ThreadedMotoServer(ip_address="127.0.0.1", port=port, verbose=False)
     server.start()
