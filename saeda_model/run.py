@@ -55,7 +55,7 @@ def new_method(spec: RunSpec, problem: str, progress: Any = None) -> Any:
         raise ConfigError(f"--param for {spec.method}: {e}") from e
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RunData:
     """The arrays of one run: source, labelled target, pairs (target + source views), test."""
 
@@ -162,19 +162,19 @@ def run_arrays(train: WindowDataset, test: WindowDataset, spec: RunSpec, val: Wi
     rows = np.flatnonzero(val.labelled) if val is not None and spec.labelled_per_class is None else np.array([], int)
     validation = (val.arrays(spec.target, rows), val.labels(rows)) if len(rows) else None
     return RunData(
-        train.arrays(spec.source, source),
-        train.labels(source),
-        train.arrays(spec.target, drawn),
-        train.labels(drawn),
-        train.arrays(spec.target, pairs) if len(pairs) else None,
-        train.arrays(spec.source, pairs) if len(pairs) else None,
-        test.arrays(spec.target),
-        test.labels(),
-        test.table,
-        [int(i) for i in drawn],
-        label_budget(train, drawn, spec),
-        sorted(set(train.table["session_id"])),
-        validation,
+        xs=train.arrays(spec.source, source),
+        ys=train.labels(source),
+        xt=train.arrays(spec.target, drawn),
+        yt=train.labels(drawn),
+        xu=train.arrays(spec.target, pairs) if len(pairs) else None,
+        xsp=train.arrays(spec.source, pairs) if len(pairs) else None,
+        x_test=test.arrays(spec.target),
+        y_test=test.labels(),
+        test_table=test.table,
+        labelled_rows=[int(i) for i in drawn],
+        budget=label_budget(train, drawn, spec),
+        train_sessions=sorted(set(train.table["session_id"])),
+        validation=validation,
     )
 
 

@@ -22,7 +22,7 @@ from typing import Any
 
 from saeda_collect.errors import ConfigError, SaedaError
 from saeda_collect.records.dataset import WindowParams
-from saeda_collect.records.fields import is_a, mapping, number, text
+from saeda_collect.records.fields import list_of, mapping, number, text
 from saeda_model.methods.model import Model
 from saeda_model.methods.registry import METHODS, UnknownMethod, registered_class
 from saeda_model.transform import ViewSpec, WindowTransform
@@ -132,17 +132,13 @@ class TrainedOn:
     def parse(cls, doc: Any, field: str) -> TrainedOn:
         doc = mapping(doc, field, ConfigError)
         content_key = doc.get("content_key")
-        try:
-            window_params = WindowParams.from_dict(mapping(doc.get("window_params"), f"{field}.window_params", ConfigError))
-        except ConfigError as e:
-            raise ConfigError(f"{field}.window_params: {e}") from e
         return cls(
             address=text(doc.get("target"), f"{field}.target", ConfigError),
             version=text(doc.get("version"), f"{field}.version", ConfigError),
             content_key=None if content_key is None else text(content_key, f"{field}.content_key", ConfigError),
-            task=_task_name(doc.get("task"), f"{field}.task"),
+            task=text(doc.get("task"), f"{field}.task", ConfigError, expected="the task name"),
             kind=text(doc.get("kind"), f"{field}.kind", ConfigError),
-            window_params=window_params,
+            window_params=WindowParams.parse(doc.get("window_params"), f"{field}.window_params", ConfigError),
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -155,12 +151,6 @@ class TrainedOn:
             "window_params": self.window_params.to_dict(),
         }
         return {k: v for k, v in doc.items() if v is not None}
-
-
-def _task_name(value: Any, field: str) -> str:
-    if not isinstance(value, str):
-        raise ConfigError(f"{field}: {reprlib.repr(value)}, expected the task name")
-    return value
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -203,9 +193,9 @@ class RunConfig:
             hyper_parameters=mapping(doc.get("hyper_parameters"), "hyper_parameters", ConfigError),
             transform=None if transform is None else WindowTransform.from_dict(mapping(transform, "transform", ConfigError)),
             counts=_counts(doc.get("counts"), "counts"),
-            labelled_windows=tuple(_ints(doc.get("labelled_windows"), "labelled_windows")),
+            labelled_windows=list_of(doc.get("labelled_windows"), int, "labelled_windows", ConfigError, expected="a list of integers"),
             budget=LabelBudget.parse(doc) if "labelled_per_class_drawn" in doc else None,
-            train_sessions=_optional(doc, "train_sessions", lambda v, f: tuple(_strings(v, f, "a list of session ids"))),
+            train_sessions=_optional(doc, "train_sessions", lambda v, f: list_of(v, str, f, ConfigError, expected="a list of session ids")),
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -242,7 +232,7 @@ class LabelBudget:
         return cls(
             requested=None if requested is None else number(requested, "labelled_per_class_requested", ConfigError, integer=True),
             drawn=_counts(doc["labelled_per_class_drawn"], "labelled_per_class_drawn"),
-            warnings=tuple(_strings(doc.get("warnings", []), "warnings")),
+            warnings=list_of(doc.get("warnings", []), str, "warnings", ConfigError, expected="a list of strings"),
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -252,18 +242,6 @@ class LabelBudget:
 
 def _optional(doc: Mapping[str, Any], key: str, parse: Any) -> Any:
     return None if doc.get(key) is None else parse(doc[key], key)
-
-
-def _ints(values: Any, field: str) -> list[int]:
-    if not isinstance(values, list) or not all(is_a(v, int) for v in values):
-        raise ConfigError(f"{field}: {reprlib.repr(values)}, expected a list of integers")
-    return values
-
-
-def _strings(values: Any, field: str, expected: str = "a list of strings") -> list[str]:
-    if not isinstance(values, list) or not all(isinstance(v, str) for v in values):
-        raise ConfigError(f"{field}: {reprlib.repr(values)}, expected {expected}")
-    return values
 
 
 def _counts(doc: Any, field: str) -> dict[str, int]:

@@ -36,7 +36,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from saeda_collect.errors import ConfigError, DatasetError
+from saeda_collect.errors import DatasetError
 from saeda_collect.meanstd import meanstd
 from saeda_collect.records.fields import mapping, number, sides, text
 from saeda_collect.windows import WindowParams
@@ -238,7 +238,7 @@ class WindowTransform:
             for s, v in mapping(d.get("sensors"), f"{field}.sensors", DatasetError).items()
         }
         transform = cls(
-            _window(d.get("window"), f"{field}.window"),
+            WindowParams.parse(d.get("window"), f"{field}.window", DatasetError),
             ViewSpec.from_dict(d.get("view"), field=f"{field}.view"),
             sensors,
             str(d.get("origin", "")),
@@ -260,14 +260,6 @@ class WindowTransform:
                 raise DatasetError(
                     f"{field}: {name} window images of {shape} hold {math.prod(shape)} values, above the limit of {MAX_IMAGE_VALUES}"
                 )
-
-
-def _window(d: Any, field: str) -> WindowParams:
-    """Window parameters (bounded by `WindowParams` itself), an error naming `field`."""
-    try:
-        return WindowParams.from_dict(mapping(d, field, DatasetError))
-    except ConfigError as e:
-        raise DatasetError(f"{field}: {e}") from e
 
 
 def _windows(d: Mapping[str, float]) -> str:

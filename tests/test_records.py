@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import zarr
 
-from saeda_collect.errors import DatasetError
-from saeda_collect.records.dataset import DatasetRecord, SessionGroup
+from saeda_collect.errors import ConfigError, DatasetError
+from saeda_collect.records.dataset import DatasetRecord, SessionGroup, WindowParams
 from saeda_collect.records.session import SessionRecord
 
 ROOT = Path(__file__).parent.parent
@@ -131,6 +131,21 @@ def _unparsed_attribute_reads(path: Path) -> list[str]:
 
 def test_stored_attributes_are_read_only_by_a_record() -> None:
     assert [line for p in _modules() for line in _unparsed_attribute_reads(p)] == []
+
+
+@pytest.mark.parametrize(
+    ("value", "said"),
+    [
+        ([4.0], "expected a dict"),
+        ({"length_s": 4.0}, "lack stride_s"),
+        ({"length_s": -5, "stride_s": 2, "min_coverage": 0.9}, "length_s -5"),
+    ],
+)
+@pytest.mark.parametrize("error", [ConfigError, DatasetError])
+def test_stored_window_parameters_are_refused_naming_their_field_once(value, said, error) -> None:
+    with pytest.raises(error) as refused:
+        WindowParams.parse(value, "dataset.window_params", error)
+    assert str(refused.value).count("dataset.window_params") == 1 and said in str(refused.value), refused.value
 
 
 def _attributes(path: Path) -> dict:

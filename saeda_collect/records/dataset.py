@@ -19,7 +19,7 @@ from numbers import Real
 from typing import Any
 
 from saeda_collect.errors import ConfigError, DatasetError
-from saeda_collect.records.fields import same_length
+from saeda_collect.records.fields import ErrorType, mapping, same_length
 from saeda_collect.records.session import SessionRecord
 from saeda_collect.validation import check_schema_version, schema_version, validate
 
@@ -59,6 +59,16 @@ class WindowParams:
         if missing:
             raise ConfigError(f"window parameters lack {missing[0]}; expected {', '.join(PARAM_RANGES)}")
         return cls(d["length_s"], d["stride_s"], d["min_coverage"])
+
+    @classmethod
+    def parse(cls, value: Any, field: str, error: ErrorType) -> WindowParams:
+        """The parameters a stored document holds at `field`: `error` naming it for a value
+        that is no dict, lacks a parameter or has one out of range."""
+        d = mapping(value, field, error)  # outside the try: its message names the field already
+        try:
+            return cls.from_dict(d)
+        except ConfigError as err:
+            raise error(f"{field}: {err}") from err
 
 
 @dataclass(frozen=True)
@@ -290,7 +300,7 @@ class DatasetRecord:
             saeda_version=doc["saeda_version"],
             task=doc["task"],
             created_at=doc["created_at"],
-            window_params=_window_params(doc["window_params"], source),
+            window_params=WindowParams.parse(doc["window_params"], f"{source}: window_params", DatasetError),
             split_params=dict(doc["split_params"]),
             sessions={sid: SessionEntry.from_json(e) for sid, e in doc["sessions"].items()},
             splits=SplitSummary.from_json(doc["splits"]),
@@ -329,10 +339,3 @@ def _check_document(doc: Any, schema_id: str, source: str) -> None:
         raise DatasetError(f"{source}: attribute schema is {found!r}, expected {schema_id!r}")
     check_schema_version(SCHEMA_NAME, doc.get("schema_version", "0"), source)
     validate(doc, SCHEMA_NAME, source)
-
-
-def _window_params(doc: Mapping[str, Any], source: str) -> WindowParams:
-    try:
-        return WindowParams.from_dict(doc)
-    except ConfigError as err:
-        raise DatasetError(f"{source}: window_params: {err}") from err

@@ -40,10 +40,17 @@ def number(value: Any, field: str, error: ErrorType, *, positive: bool = False, 
     return value if integer else float(value)
 
 
-def text(value: Any, field: str, error: ErrorType) -> str:
+def text(value: Any, field: str, error: ErrorType, *, expected: str = "a string") -> str:
     if not isinstance(value, str):
-        raise error(f"{field}: {reprlib.repr(value)}, expected a string")
+        raise error(f"{field}: {reprlib.repr(value)}, expected {expected}")
     return value
+
+
+def list_of(values: Any, kind: type, field: str, error: ErrorType, *, expected: str) -> tuple[Any, ...]:
+    """A list whose every item is a `kind` (as `is_a` has it), as a tuple."""
+    if not (isinstance(values, list) and all(is_a(v, kind) for v in values)):
+        raise error(f"{field}: {reprlib.repr(values)}, expected {expected}")
+    return tuple(values)
 
 
 def finite_list(values: Any, field: str, error: ErrorType, n: int) -> tuple[float, ...]:

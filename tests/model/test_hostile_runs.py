@@ -124,6 +124,7 @@ VARIANTS = [
         edit_config(setitem("dataset.window_params.length_s", -5)),
         ["config.json", "dataset.window_params", "length_s"],
     ),
+    ("config-window-params-type", edit_config(setitem("dataset.window_params", [4.0])), ["config.json", "dataset.window_params", "dict"]),
     ("config-world-size-type", edit_config(setitem("world_size", "two")), ["config.json", "world_size"]),
     ("config-counts-type", edit_config(setitem("counts.test", 1.5)), ["config.json", "counts.test"]),
     ("config-labelled-windows-type", edit_config(setitem("labelled_windows", "all")), ["config.json", "labelled_windows"]),
