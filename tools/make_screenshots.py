@@ -41,34 +41,17 @@ def label_segments(annotation, legs, count: int) -> None:
 
 
 def web_shot(annotation, path: Path) -> None:
-    from selenium import webdriver
+    from headless_chromium import headless_chromium
 
     from saeda_collect.annotate.web import PadServer
 
-    with PadServer(annotation) as server:
+    with PadServer(annotation) as server, headless_chromium("--window-size=1100,760") as driver:
         threading.Thread(target=server.serve_forever, daemon=True).start()
-        options = webdriver.ChromeOptions()
-        for flag in (
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            f"--user-data-dir={tempfile.mkdtemp()}",
-            "--window-size=1100,760",
-        ):
-            options.add_argument(flag)
-        options.binary_location = "/usr/bin/chromium"
-        driver = webdriver.Chrome(options=options, service=webdriver.ChromeService("/usr/bin/chromedriver"))
         try:
             driver.get(server.url)
             time.sleep(1.0)
             driver.save_screenshot(str(path))
         finally:
-            driver.quit()
             server.shutdown()
 
 
